@@ -1,0 +1,241 @@
+//! Typed events the physics run emits, and the sink trait its front ends implement.
+//!
+//! The core knows nothing of terminals, files or rerun: the runner calls every
+//! [`EventSink`] with [`SimEvent`]s in order. The TUI forwards them over a channel, the
+//! recorder logs them from its own thread, the results writer serialises the summary.
+//! Particle frames are built only when some sink asks for them ([`EventSink::frames`]).
+
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// The phases of a run, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Placing particles and radius expansion.
+    Expand,
+    /// Isotropic compression to the initial stress at reduced friction.
+    Compress,
+    /// Friction reset and stress ramp to the confinement.
+    Confine,
+    /// Rod push, pull-back and equilibrium.
+    Install,
+    /// Blow number k (1-based).
+    Blow(u32),
+}
+
+impl Phase {
+    /// Human name, e.g. "blow 2".
+    pub fn label(&self) -> String {
+        match self {
+            Phase::Expand => "radius expansion".into(),
+            Phase::Compress => "compression".into(),
+            Phase::Confine => "confinement".into(),
+            Phase::Install => "installation".into(),
+            Phase::Blow(k) => format!("blow {k}"),
+        }
+    }
+}
+
+/// Progress of the whole run, sent a few times per second at most.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct Progress {
+    pub phase: Phase,
+    /// Fraction of the whole run done, 0..1 (an estimate for quasi-static stages).
+    pub fraction: f64,
+    /// Estimated wall seconds left, if known.
+    pub eta_seconds: Option<f64>,
+    /// Recent throughput, particle-steps per wall second.
+    pub particle_steps_per_second: f64,
+    /// Steps done in the whole run.
+    pub step: u64,
+    /// Sim time in the whole run, s.
+    pub sim_time: f64,
+    /// Current time step, s.
+    pub dt: f64,
+    /// Wall stresses (top, bottom, lateral), Pa.
+    pub wall_stress: [f64; 3],
+    /// Mean unbalanced-force ratio.
+    pub unbalanced: f64,
+}
+
+/// One time-series sample of a blow (every few steps).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct BlowSample {
+    /// Blow number, 1-based.
+    pub blow: u32,
+    /// Time since the blow started, s.
+    pub t: f64,
+    /// Sim time in the whole run, s.
+    pub sim_time: f64,
+    /// Driving force, N (downwards positive).
+    pub f_drv: f64,
+    /// Soil resistance on the rod, N (upwards positive).
+    pub f_soil: f64,
+    /// Rod velocity, m/s (downwards positive).
+    pub velocity: f64,
+    /// Tip penetration since the blow started, m (downwards positive).
+    pub penetration: f64,
+    /// Running energies of this blow, J.
+    pub w_h: f64,
+    pub u_r: f64,
+    pub e_blow: f64,
+    pub ledger: Ledger,
+}
+
+/// Energy ledger of a blow, J. `residual = input − (kinetic + strain + slip + damping)`,
+/// where kinetic and strain are changes since the blow started.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct Ledger {
+    /// W_H + U_R + wall work + particle gravity work.
+    pub input: f64,
+    pub kinetic: f64,
+    pub strain: f64,
+    pub slip: f64,
+    pub damping: f64,
+    pub wall_work: f64,
+    pub residual: f64,
+}
+
+/// Why a blow ended.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BlowEnd {
+    /// Rod at rest and packing in equilibrium (the criterion of model.md §5).
+    Rest,
+    /// Hard stop at `blow.max_duration`.
+    MaxDuration,
+    /// The user cancelled.
+    Cancelled,
+}
+
+/// Measures of one blow, model.md §7.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BlowResult {
+    /// Blow number, 1-based.
+    pub blow: u32,
+    pub eta_d: f64,
+    /// m
+    pub rod_length: f64,
+    /// kg
+    pub rod_mass: f64,
+    /// N
+    pub f_max: f64,
+    /// s
+    pub t_max: f64,
+    /// s
+    pub t_eq: f64,
+    pub end: BlowEnd,
+    /// J
+    pub w_h: f64,
+    /// J
+    pub u_r: f64,
+    /// J
+    pub e_blow: f64,
+    #[serde(rename = "ER")]
+    pub er: f64,
+    /// Permanent penetration Δρ, m.
+    pub penetration: f64,
+    /// 0.30 m / Δρ (None when Δρ ≤ 0).
+    #[serde(rename = "N")]
+    pub n: Option<f64>,
+    #[serde(rename = "N60")]
+    pub n60: Option<f64>,
+    pub ledger: Ledger,
+    /// Confinement σ, Pa (for tables).
+    pub confinement: f64,
+    pub steps: u64,
+    pub wall_seconds: f64,
+}
+
+/// Geometry a frame needs to draw the chamber and the rod.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct Geometry {
+    /// Chamber inner radius, m.
+    pub radius: f64,
+    /// Bottom and top wall heights, m.
+    pub z_bottom: f64,
+    pub z_top: f64,
+    /// Rod tip height and outside radius, m (None without a rod).
+    pub rod: Option<(f64, f64)>,
+}
+
+/// Particle snapshot for drawing (f32: it is for display only).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frame {
+    pub step: u64,
+    pub sim_time: f64,
+    /// Blow number if inside a blow.
+    pub blow: Option<u32>,
+    /// Indices into the full particle set (stable across frames of a run).
+    pub ids: Arc<Vec<u32>>,
+    pub positions: Vec<[f32; 3]>,
+    /// Radii of `ids`, m (same every frame unless the radii change, e.g. in expansion).
+    pub radii: Arc<Vec<f32>>,
+    /// Speed, m/s, or displacement since the blow started, m, as the request chose.
+    pub scalars: Vec<f32>,
+    pub geometry: Geometry,
+}
+
+/// Which particles a frame holds, and how often frames come.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameRequest {
+    /// A frame every this many steps.
+    pub every_steps: u64,
+    /// Or, if > 0, every this much sim time, s.
+    pub every_sim_time: f64,
+    pub subset: crate::preset::Subset,
+    /// Half-width of a slice or radius around the axis, m.
+    pub subset_width: f64,
+    pub color_by: crate::preset::ColorBy,
+}
+
+/// Everything the run says, in order.
+#[derive(Debug, Clone)]
+pub enum SimEvent {
+    /// A phase starts.
+    PhaseStarted { phase: Phase, sim_time: f64 },
+    /// A phase ends, with a one-line description of its outcome.
+    PhaseEnded { phase: Phase, sim_time: f64, note: String },
+    Progress(Progress),
+    Sample(BlowSample),
+    Frame(Arc<Frame>),
+    BlowDone(BlowResult),
+    /// A line for a log pane.
+    Log(String),
+    /// The run ended (finished, cancelled or failed); the summary is complete.
+    Finished(Box<crate::summary::Summary>),
+}
+
+/// A consumer of events. Called on the engine thread: keep it cheap (forward to a channel).
+pub trait EventSink: Send {
+    fn event(&mut self, event: &SimEvent);
+    /// Particle frames this sink wants; `None` (the default) means none are built for it.
+    fn frames(&self) -> Option<FrameRequest> {
+        None
+    }
+}
+
+/// A sink that forwards every event to a channel (for the TUI).
+pub struct ChannelSink {
+    pub sender: std::sync::mpsc::Sender<SimEvent>,
+    pub frames: Option<FrameRequest>,
+}
+
+impl EventSink for ChannelSink {
+    fn event(&mut self, event: &SimEvent) {
+        // A closed channel means the UI is gone; the run is cancelled through Command.
+        let _ = self.sender.send(event.clone());
+    }
+    fn frames(&self) -> Option<FrameRequest> {
+        self.frames
+    }
+}
+
+/// Commands from a front end to a running engine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Command {
+    Pause,
+    Resume,
+    Cancel,
+}

@@ -1,0 +1,923 @@
+//! Presets: the TOML description of a scene, with the canonical dotted names of
+//! `model.md` §10, SI units, and validation that names the field, the reason and the value.
+//!
+//! A section maps onto a scene part: an absent `[rod]` means no rod, no installation and
+//! no blow; an absent `[blow]` means specimen (and installation) only. Inside a present
+//! section every missing field takes the model default.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use std::fmt;
+use std::path::Path;
+
+/// One bad field: its dotted name, why it is bad, and the value given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldError {
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for FieldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {}", self.field, self.message)
+    }
+}
+
+/// Why a preset could not be used. Every variant names the file (or `--set`) it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum PresetError {
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Syntax { path: String, message: String },
+    #[error("{path}: invalid preset:\n{}", list(.errors))]
+    Invalid {
+        path: String,
+        errors: Vec<FieldError>,
+    },
+}
+
+fn list(errors: &[FieldError]) -> String {
+    errors
+        .iter()
+        .map(|e| format!("  - {e}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+impl PresetError {
+    /// The dotted names of the bad fields (empty for I/O and syntax errors).
+    pub fn fields(&self) -> Vec<&str> {
+        match self {
+            PresetError::Invalid { errors, .. } => errors.iter().map(|e| e.field.as_str()).collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
+/// A whole scene. Field docs give units and the model default.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    /// Short name, used for the default output folder `results/<name>/`.
+    pub name: String,
+    /// One line shown in the TUI's preset picker.
+    #[serde(default)]
+    pub description: String,
+    /// RNG seed for grading sampling and placement (default: 1).
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    #[serde(default)]
+    pub sand: Sand,
+    #[serde(default)]
+    pub chamber: Chamber,
+    #[serde(default)]
+    pub specimen: Specimen,
+    #[serde(default)]
+    pub numerics: Numerics,
+    #[serde(default)]
+    pub damping: Damping,
+    #[serde(default)]
+    pub gravity: Gravity,
+    /// The rod (absent: specimen only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rod: Option<Rod>,
+    /// Installation of the rod (needed with a rod).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub install: Option<Install>,
+    /// The hammer that defines the driving force (needed with a blow).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hammer: Option<Hammer>,
+    /// Blows (absent: no blow).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blow: Option<Blow>,
+    /// A study's sweep (used by `spt-vcc study`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<Sweep>,
+    /// Recording settings (used only when a recording sink is asked for).
+    #[serde(default)]
+    pub record: Record,
+}
+
+fn d_seed() -> u64 {
+    1
+}
+
+/// Particles (the sand analogue), model.md §1–2.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sand {
+    /// Particle shear modulus G, Pa (default: 9e9).
+    pub shear_modulus: f64,
+    /// Particle Poisson ratio ν (default: 0.2).
+    pub poisson: f64,
+    /// Inter-particle friction μ (default: 0.28).
+    pub friction: f64,
+    /// Particle density ρ_s, kg/m³ (default: 2650).
+    pub density: f64,
+    /// Grading: (diameter m, % passing by mass), increasing (default: NE34 ×79).
+    pub grading: Vec<[f64; 2]>,
+}
+
+impl Default for Sand {
+    fn default() -> Self {
+        Sand {
+            shear_modulus: 9e9,
+            poisson: 0.2,
+            friction: 0.28,
+            density: 2650.0,
+            grading: ne34_scaled(),
+        }
+    }
+}
+
+/// Fontainebleau NE34 grading scaled by 79 (assumed; model.md §1): D10 ≈ 11.9 mm,
+/// D50 = 16.6 mm, D60 ≈ 18.2 mm.
+pub fn ne34_scaled() -> Vec<[f64; 2]> {
+    vec![
+        [0.0095, 0.0],
+        [0.0119, 10.0],
+        [0.0166, 50.0],
+        [0.0182, 60.0],
+        [0.0210, 85.0],
+        [0.0240, 100.0],
+    ]
+}
+
+/// Chamber geometry and wall material, model.md §4.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Chamber {
+    /// Chamber diameter D_c, m (default: 0.76).
+    pub diameter: f64,
+    /// Chamber height H, m (default: 0.5).
+    pub height: f64,
+    /// Wall shear modulus, Pa (assumed: the rod's, 77e9).
+    pub wall_shear_modulus: f64,
+    /// Wall Poisson ratio (assumed: the rod's, 0.3).
+    pub wall_poisson: f64,
+    /// Wall friction (assumed: 0, frictionless).
+    pub wall_friction: f64,
+}
+
+impl Default for Chamber {
+    fn default() -> Self {
+        Chamber {
+            diameter: 0.76,
+            height: 0.5,
+            wall_shear_modulus: 77e9,
+            wall_poisson: 0.3,
+            wall_friction: 0.0,
+        }
+    }
+}
+
+/// Specimen preparation, model.md §4.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Specimen {
+    /// Target porosity (default: 0.382).
+    pub porosity: f64,
+    /// Isotropic confinement σ on every wall, Pa (default: 100e3).
+    pub confinement: f64,
+    /// Stress of the first isotropic compression, Pa (default: 5e3).
+    pub initial_stress: f64,
+    /// Friction during radius expansion and the first compression (default: 0.0).
+    pub prep_friction: f64,
+    /// Radius factor at which particles are placed before expansion (default: 0.6).
+    pub initial_radius_factor: f64,
+    /// Relative wall-stress tolerance that ends a servo stage (default: 0.01).
+    pub stress_tolerance: f64,
+    /// Unbalanced-force ratio that counts as equilibrium (default: 0.01).
+    pub unbalanced_ratio: f64,
+}
+
+impl Default for Specimen {
+    fn default() -> Self {
+        Specimen {
+            porosity: 0.382,
+            confinement: 100e3,
+            initial_stress: 5e3,
+            prep_friction: 0.0,
+            initial_radius_factor: 0.6,
+            stress_tolerance: 0.01,
+            unbalanced_ratio: 0.01,
+        }
+    }
+}
+
+/// Time stepping, model.md §3.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Numerics {
+    /// f in Δt = f·Δt_crit (default: 0.2).
+    pub dt_fraction: f64,
+    /// Density scaling factor for quasi-static phases (preparation, installation) (default: 1).
+    pub density_scale: f64,
+    /// Neighbour-list skin as a fraction of the smallest radius (default: 0.4).
+    pub skin_fraction: f64,
+    /// Overlap cap: a contact overlap beyond this fraction of the smaller radius stops the run (default: 0.1).
+    pub overlap_cap: f64,
+    /// Step budget of each quasi-static stage before it is declared stalled (default: 400000).
+    pub max_stage_steps: u64,
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Numerics {
+            dt_fraction: 0.2,
+            density_scale: 1.0,
+            skin_fraction: 0.4,
+            overlap_cap: 0.1,
+            max_stage_steps: 400_000,
+        }
+    }
+}
+
+/// Local (Cundall) damping per phase, model.md §3.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Damping {
+    /// α while preparing and installing (default: 0.7).
+    pub prepare: f64,
+    /// α during a blow (default: 0.05).
+    pub blow: f64,
+}
+
+impl Default for Damping {
+    fn default() -> Self {
+        Damping {
+            prepare: 0.7,
+            blow: 0.05,
+        }
+    }
+}
+
+/// Gravity. On the rod it is always on; on particles it is optional (model.md §1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gravity {
+    /// g, m/s² (default: 9.8, Table 3).
+    pub acceleration: f64,
+    /// Gravity on particles (default: false).
+    pub on_particles: bool,
+}
+
+impl Default for Gravity {
+    fn default() -> Self {
+        Gravity {
+            acceleration: 9.8,
+            on_particles: false,
+        }
+    }
+}
+
+/// The rod (macro-element), model.md §5.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rod {
+    /// Rod shear modulus, Pa (default: 77e9).
+    pub shear_modulus: f64,
+    /// Rod Poisson ratio (default: 0.3; the paper's 0.52 is impossible and refused).
+    pub poisson: f64,
+    /// Sand–rod friction (default: 0.3).
+    pub friction: f64,
+    /// Rod density ρ_r, kg/m³ (default: 8050).
+    pub density: f64,
+    /// Rod length l, m (default: 10).
+    pub length: f64,
+    /// Outside diameter, m (default: 0.0508).
+    pub diameter: f64,
+    /// Steel area a, m² (default: 0.002).
+    pub area: f64,
+}
+
+impl Default for Rod {
+    fn default() -> Self {
+        Rod {
+            shear_modulus: 77e9,
+            poisson: 0.3,
+            friction: 0.3,
+            density: 8050.0,
+            length: 10.0,
+            diameter: 0.0508,
+            area: 0.002,
+        }
+    }
+}
+
+impl Rod {
+    /// m_r = ρ_r·a·l, kg.
+    pub fn mass(&self) -> f64 {
+        self.density * self.area * self.length
+    }
+}
+
+/// Installation, model.md §5.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Install {
+    /// Tip depth below the top surface, m (default: 0.15).
+    pub depth: f64,
+    /// Push speed, m/s (default: 0.4).
+    pub speed: f64,
+    /// Pull-back, m (assumed default: 0.002).
+    pub pullback: f64,
+}
+
+impl Default for Install {
+    fn default() -> Self {
+        Install {
+            depth: 0.15,
+            speed: 0.4,
+            pullback: 0.002,
+        }
+    }
+}
+
+/// Hammer and rod wave data for the Fairhurst force, model.md §6 (Table 3).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Hammer {
+    /// m_h, kg (default: 63.5).
+    pub mass: f64,
+    /// Drop height h, m (default: 0.76).
+    pub drop: f64,
+    /// Hammer length L, m (default: 0.97).
+    pub length: f64,
+    /// Hammer area A_h, m² (default: 0.008).
+    pub area: f64,
+    /// Young's modulus of the rod steel E, Pa (default: 200e9).
+    pub modulus: f64,
+    /// Wave speed c, m/s (default: 4984).
+    pub wave_speed: f64,
+}
+
+impl Default for Hammer {
+    fn default() -> Self {
+        Hammer {
+            mass: 63.5,
+            drop: 0.76,
+            length: 0.97,
+            area: 0.008,
+            modulus: 200e9,
+            wave_speed: 4984.0,
+        }
+    }
+}
+
+/// Blows and their end criterion, model.md §5.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Blow {
+    /// Dynamic efficiency η_d (default: 1.0).
+    pub eta_d: f64,
+    /// Blows in sequence (default: 1).
+    pub count: u32,
+    /// Rod speed below which it counts as stopped, m/s (default: 1e-3).
+    pub rest_velocity: f64,
+    /// How long it must stay stopped after t_max, s (default: 1e-3).
+    pub rest_duration: f64,
+    /// Mean unbalanced-force ratio that counts as rest (default: 1e-2).
+    pub rest_unbalanced: f64,
+    /// Hard stop, s after the blow starts (default: 0.05).
+    pub max_duration: f64,
+}
+
+impl Default for Blow {
+    fn default() -> Self {
+        Blow {
+            eta_d: 1.0,
+            count: 1,
+            rest_velocity: 1e-3,
+            rest_duration: 1e-3,
+            rest_unbalanced: 1e-2,
+            max_duration: 0.05,
+        }
+    }
+}
+
+/// A study's sweep: each listed value is one case, all from the same installed state.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sweep {
+    /// η_d values (Fig. 3 study).
+    pub eta_d: Vec<f64>,
+    /// Rod lengths, m (Fig. 4 study).
+    pub rod_length: Vec<f64>,
+}
+
+/// Which particles a recording frame holds.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Subset {
+    #[default]
+    All,
+    /// Particles within `subset_width` of the x = 0 plane.
+    Slice,
+    /// Particles within `subset_width` of the rod axis.
+    NearRod,
+}
+
+/// How particles are coloured in a recording.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorBy {
+    #[default]
+    Speed,
+    Displacement,
+}
+
+/// Recording decimation (used only when a sink is asked for).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Record {
+    /// A particle frame every this many steps (default: 200).
+    pub every_steps: u64,
+    /// Or every this much sim time, s, if > 0 (default: 0, off).
+    pub every_sim_time: f64,
+    /// Particle subset (default: all).
+    pub subset: Subset,
+    /// Half-width of the slice or radius around the rod, m (default: 0.05).
+    pub subset_width: f64,
+    /// Colour particles by speed or by displacement since the blow started (default: speed).
+    pub color_by: ColorBy,
+}
+
+impl Default for Record {
+    fn default() -> Self {
+        Record {
+            every_steps: 200,
+            every_sim_time: 0.0,
+            subset: Subset::All,
+            subset_width: 0.05,
+            color_by: ColorBy::Speed,
+        }
+    }
+}
+
+/// Parse TOML text into a table, reporting syntax errors with line and column.
+fn parse_table(text: &str, origin: &str) -> Result<toml::Table, PresetError> {
+    text.parse::<toml::Table>().map_err(|e| PresetError::Syntax {
+        path: origin.to_string(),
+        message: describe_toml_error(text, &e),
+    })
+}
+
+fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
+    let msg = e.message().trim().to_string();
+    match e.span() {
+        Some(span) => {
+            let (line, col) = line_col(text, span.start);
+            format!("TOML error at line {line}, column {col}: {msg}")
+        }
+        None => format!("TOML error: {msg}"),
+    }
+}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before.rsplit('\n').next().map_or(0, |s| s.chars().count()) + 1;
+    (line, col)
+}
+
+/// Set a dotted key in a TOML table, creating sections as needed.
+fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), FieldError> {
+    let parts: Vec<&str> = key.split('.').collect();
+    if parts.iter().any(|p| p.is_empty()) {
+        return Err(FieldError {
+            field: key.to_string(),
+            message: "is not a dotted field name".into(),
+        });
+    }
+    let mut cur = table;
+    for (depth, part) in parts[..parts.len() - 1].iter().enumerate() {
+        let entry = cur
+            .entry(part.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        cur = match entry {
+            toml::Value::Table(t) => t,
+            _ => {
+                return Err(FieldError {
+                    field: parts[..=depth].join("."),
+                    message: "is a value, not a section".into(),
+                })
+            }
+        };
+    }
+    cur.insert(parts[parts.len() - 1].to_string(), value);
+    Ok(())
+}
+
+/// Parse the value side of `--set key=value`: TOML syntax, with a bare word taken as a string.
+fn parse_value(raw: &str) -> toml::Value {
+    let doc = format!("v = {raw}");
+    match doc.parse::<toml::Table>() {
+        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+        Err(_) => toml::Value::String(raw.to_string()),
+    }
+}
+
+impl Preset {
+    /// Load a preset file, apply `--set key=value` overrides, validate.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Preset, PresetError> {
+        let origin = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| PresetError::Io {
+            path: origin.clone(),
+            source,
+        })?;
+        Self::from_toml_str(&text, &origin, overrides)
+    }
+
+    /// Parse preset text (`origin` names it in errors), apply overrides, validate.
+    pub fn from_toml_str(
+        text: &str,
+        origin: &str,
+        overrides: &[String],
+    ) -> Result<Preset, PresetError> {
+        let mut table = parse_table(text, origin)?;
+        let mut errors = Vec::new();
+        for item in overrides {
+            match item.split_once('=') {
+                Some((k, v)) => {
+                    if let Err(e) = set_dotted(&mut table, k.trim(), parse_value(v.trim())) {
+                        errors.push(e);
+                    }
+                }
+                None => errors.push(FieldError {
+                    field: item.clone(),
+                    message: "override must look like key=value".into(),
+                }),
+            }
+        }
+        if !errors.is_empty() {
+            return Err(PresetError::Invalid {
+                path: origin.to_string(),
+                errors,
+            });
+        }
+        let preset: Preset = Preset::deserialize(toml::Value::Table(table.clone()))
+            .map_err(|e| deserialize_error(&table, origin, e))?;
+        preset.validated(origin)
+    }
+
+    /// Apply one override to an already loaded preset (TUI editor), validating the result.
+    pub fn with_override(&self, key: &str, value: &str) -> Result<Preset, PresetError> {
+        let text = toml::to_string(self).map_err(|e| PresetError::Syntax {
+            path: "preset".into(),
+            message: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, "--set", &[format!("{key}={value}")])
+    }
+
+    /// Validate every field; all bad fields are reported at once.
+    pub fn validated(self, origin: &str) -> Result<Preset, PresetError> {
+        let errors = self.validate();
+        if errors.is_empty() {
+            Ok(self)
+        } else {
+            Err(PresetError::Invalid {
+                path: origin.to_string(),
+                errors,
+            })
+        }
+    }
+
+    /// All field errors of this preset.
+    pub fn validate(&self) -> Vec<FieldError> {
+        let mut v = Validator::default();
+        if self.name.trim().is_empty() {
+            v.err("name", "must not be empty, got ''".into());
+        }
+        let s = &self.sand;
+        v.positive("sand.shear_modulus", s.shear_modulus);
+        v.poisson("sand.poisson", s.poisson);
+        v.range_closed("sand.friction", s.friction, 0.0, 10.0);
+        v.positive("sand.density", s.density);
+        v.grading("sand.grading", &s.grading);
+        let c = &self.chamber;
+        v.positive("chamber.diameter", c.diameter);
+        v.positive("chamber.height", c.height);
+        v.positive("chamber.wall_shear_modulus", c.wall_shear_modulus);
+        v.poisson("chamber.wall_poisson", c.wall_poisson);
+        v.range_closed("chamber.wall_friction", c.wall_friction, 0.0, 10.0);
+        let sp = &self.specimen;
+        v.range_open("specimen.porosity", sp.porosity, 0.25, 0.6);
+        v.non_negative("specimen.confinement", sp.confinement);
+        v.non_negative("specimen.initial_stress", sp.initial_stress);
+        v.range_closed("specimen.prep_friction", sp.prep_friction, 0.0, 10.0);
+        v.range_open("specimen.initial_radius_factor", sp.initial_radius_factor, 0.0, 1.0);
+        v.range_open("specimen.stress_tolerance", sp.stress_tolerance, 0.0, 0.5);
+        v.range_open("specimen.unbalanced_ratio", sp.unbalanced_ratio, 0.0, 1.0);
+        let n = &self.numerics;
+        // Δt at or above the critical step of the stiffest contact is unstable for any contact.
+        v.range_open("numerics.dt_fraction", n.dt_fraction, 0.0, 1.0);
+        v.range_closed("numerics.density_scale", n.density_scale, 1.0, 1e6);
+        v.range_open("numerics.skin_fraction", n.skin_fraction, 0.0, 2.0);
+        v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 1.0);
+        if n.max_stage_steps == 0 {
+            v.err("numerics.max_stage_steps", "must be at least 1, got 0".into());
+        }
+        v.range_closed_open("damping.prepare", self.damping.prepare, 0.0, 1.0);
+        v.range_closed_open("damping.blow", self.damping.blow, 0.0, 1.0);
+        v.positive("gravity.acceleration", self.gravity.acceleration);
+        if let Some(r) = &self.rod {
+            v.positive("rod.shear_modulus", r.shear_modulus);
+            v.poisson("rod.poisson", r.poisson);
+            v.range_closed("rod.friction", r.friction, 0.0, 10.0);
+            v.positive("rod.density", r.density);
+            v.positive("rod.length", r.length);
+            v.positive("rod.diameter", r.diameter);
+            v.positive("rod.area", r.area);
+            if r.diameter > 0.0 && r.area > std::f64::consts::PI * r.diameter * r.diameter / 4.0 {
+                v.err(
+                    "rod.area",
+                    format!(
+                        "must not exceed the full section π d²/4 = {:.6} m², got {}",
+                        std::f64::consts::PI * r.diameter * r.diameter / 4.0,
+                        r.area
+                    ),
+                );
+            }
+            if r.diameter >= c.diameter * 0.5 {
+                v.err(
+                    "rod.diameter",
+                    format!(
+                        "must be below half the chamber diameter ({} m), got {}",
+                        c.diameter * 0.5,
+                        r.diameter
+                    ),
+                );
+            }
+            if self.install.is_none() {
+                v.err("install", "section is required with [rod]".into());
+            }
+        }
+        if let Some(i) = &self.install {
+            if self.rod.is_none() {
+                v.err("install", "needs a [rod] section".into());
+            }
+            v.positive("install.depth", i.depth);
+            v.positive("install.speed", i.speed);
+            v.non_negative("install.pullback", i.pullback);
+            if i.depth >= c.height {
+                v.err(
+                    "install.depth",
+                    format!(
+                        "must be less than chamber.height ({} m), got {}",
+                        c.height, i.depth
+                    ),
+                );
+            }
+            if i.pullback >= i.depth {
+                v.err(
+                    "install.pullback",
+                    format!("must be less than install.depth ({}), got {}", i.depth, i.pullback),
+                );
+            }
+        }
+        if let Some(h) = &self.hammer {
+            v.positive("hammer.mass", h.mass);
+            v.positive("hammer.drop", h.drop);
+            v.positive("hammer.length", h.length);
+            v.positive("hammer.area", h.area);
+            v.positive("hammer.modulus", h.modulus);
+            v.positive("hammer.wave_speed", h.wave_speed);
+        }
+        if let Some(b) = &self.blow {
+            if self.rod.is_none() {
+                v.err("blow", "needs a [rod] section".into());
+            }
+            if self.hammer.is_none() {
+                v.err("blow", "needs a [hammer] section".into());
+            }
+            v.range_open("blow.eta_d", b.eta_d, 0.0, 10.0);
+            if b.count == 0 || b.count > 1000 {
+                v.err("blow.count", format!("must lie in [1, 1000], got {}", b.count));
+            }
+            v.positive("blow.rest_velocity", b.rest_velocity);
+            v.non_negative("blow.rest_duration", b.rest_duration);
+            v.range_open("blow.rest_unbalanced", b.rest_unbalanced, 0.0, 1.0);
+            v.positive("blow.max_duration", b.max_duration);
+        }
+        if let Some(sw) = &self.sweep {
+            if self.blow.is_none() {
+                v.err("sweep", "needs a [blow] section".into());
+            }
+            for (k, e) in sw.eta_d.iter().enumerate() {
+                v.range_open(&format!("sweep.eta_d[{k}]"), *e, 0.0, 10.0);
+            }
+            for (k, l) in sw.rod_length.iter().enumerate() {
+                v.positive(&format!("sweep.rod_length[{k}]"), *l);
+            }
+        }
+        let rc = &self.record;
+        if rc.every_steps == 0 {
+            v.err("record.every_steps", "must be at least 1, got 0".into());
+        }
+        v.non_negative("record.every_sim_time", rc.every_sim_time);
+        v.positive("record.subset_width", rc.subset_width);
+        v.errors
+    }
+
+    /// Hash of the parts that decide the prepared specimen (not the rod, blow or recording),
+    /// so a blow-only change reuses the specimen checkpoint.
+    pub fn specimen_hash(&self) -> String {
+        let key = serde_json::json!({
+            "seed": self.seed, "sand": self.sand, "chamber": self.chamber,
+            "specimen": self.specimen, "numerics": self.numerics,
+            "damping_prepare": self.damping.prepare, "gravity": self.gravity,
+        });
+        hex_sha256(key.to_string().as_bytes())
+    }
+
+    /// Hash of what decides the installed state: the specimen plus the rod's geometry and
+    /// contact material and the installation. Rod length and density are left out: the push
+    /// is velocity-controlled, so the rod's mass does not matter, and a rod-length study can
+    /// start every case from one installed state.
+    pub fn install_hash(&self) -> String {
+        let rod = self.rod.as_ref().map(|r| {
+            serde_json::json!({"G": r.shear_modulus, "nu": r.poisson, "mu": r.friction,
+                               "d": r.diameter})
+        });
+        let key = serde_json::json!({
+            "specimen": self.specimen_hash(), "rod": rod, "install": self.install,
+        });
+        hex_sha256(key.to_string().as_bytes())
+    }
+}
+
+fn hex_sha256(bytes: &[u8]) -> String {
+    let d = Sha256::digest(bytes);
+    d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Turn a serde error into a field error with the dotted path where we can find it.
+fn deserialize_error(table: &toml::Table, origin: &str, e: toml::de::Error) -> PresetError {
+    let message = e.message().trim().to_string();
+    // toml reports unknown fields as "unknown field `x`, expected ..."; find its section.
+    let field = if let Some(rest) = message.strip_prefix("unknown field `") {
+        let name = rest.split('`').next().unwrap_or("");
+        find_key_path(table, name).unwrap_or_else(|| name.to_string())
+    } else {
+        // Type errors: toml puts the key path in the message ("... for key `sand.poisson`").
+        message
+            .split("for key `")
+            .nth(1)
+            .and_then(|s| s.split('`').next())
+            .map(str::to_string)
+            .unwrap_or_else(|| "preset".to_string())
+    };
+    PresetError::Invalid {
+        path: origin.to_string(),
+        errors: vec![FieldError {
+            field,
+            message: format!("is not accepted: {message}"),
+        }],
+    }
+}
+
+fn find_key_path(table: &toml::Table, key: &str) -> Option<String> {
+    if table.contains_key(key) {
+        return Some(key.to_string());
+    }
+    for (k, v) in table {
+        if let toml::Value::Table(t) = v {
+            if let Some(p) = find_key_path(t, key) {
+                return Some(format!("{k}.{p}"));
+            }
+        }
+    }
+    None
+}
+
+#[derive(Default)]
+struct Validator {
+    errors: Vec<FieldError>,
+}
+
+impl Validator {
+    fn err(&mut self, field: &str, message: String) {
+        self.errors.push(FieldError {
+            field: field.to_string(),
+            message,
+        });
+    }
+    fn finite(&mut self, field: &str, x: f64) -> bool {
+        if x.is_finite() {
+            true
+        } else {
+            self.err(field, format!("must be a finite number, got {x}"));
+            false
+        }
+    }
+    fn positive(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && x <= 0.0 {
+            self.err(field, format!("must be positive, got {x}"));
+        }
+    }
+    fn non_negative(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && x < 0.0 {
+            self.err(field, format!("must not be negative, got {x}"));
+        }
+    }
+    fn poisson(&mut self, field: &str, x: f64) {
+        if self.finite(field, x) && !(x > -1.0 && x < 0.5) {
+            self.err(
+                field,
+                format!("must lie in (-1, 0.5) for an isotropic solid, got {x}"),
+            );
+        }
+    }
+    fn range_open(&mut self, field: &str, x: f64, lo: f64, hi: f64) {
+        if self.finite(field, x) && !(x > lo && x < hi) {
+            self.err(field, format!("must lie in ({lo}, {hi}), got {x}"));
+        }
+    }
+    fn range_closed(&mut self, field: &str, x: f64, lo: f64, hi: f64) {
+        if self.finite(field, x) && !(x >= lo && x <= hi) {
+            self.err(field, format!("must lie in [{lo}, {hi}], got {x}"));
+        }
+    }
+    fn range_closed_open(&mut self, field: &str, x: f64, lo: f64, hi: f64) {
+        if self.finite(field, x) && !(x >= lo && x < hi) {
+            self.err(field, format!("must lie in [{lo}, {hi}), got {x}"));
+        }
+    }
+    fn grading(&mut self, field: &str, g: &[[f64; 2]]) {
+        if g.len() < 2 {
+            self.err(
+                field,
+                format!("needs at least two (diameter, % passing) rows, got {}", g.len()),
+            );
+            return;
+        }
+        for (k, [d, p]) in g.iter().enumerate() {
+            if !(d.is_finite() && *d > 0.0) {
+                self.err(field, format!("row {k}: diameter must be positive, got {d}"));
+            }
+            if !(p.is_finite() && (0.0..=100.0).contains(p)) {
+                self.err(field, format!("row {k}: % passing must lie in [0, 100], got {p}"));
+            }
+            if k > 0 && (g[k - 1][0] >= *d || g[k - 1][1] > *p) {
+                self.err(
+                    field,
+                    format!("row {k}: diameters must increase and % passing must not fall, got {d} after {}", g[k - 1][0]),
+                );
+            }
+        }
+        if g[g.len() - 1][1] != 100.0 {
+            self.err(
+                field,
+                format!("last row must be 100 % passing, got {}", g[g.len() - 1][1]),
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "name = \"t\"\n";
+
+    #[test]
+    fn poisson_052_is_refused_by_name() {
+        let e = Preset::from_toml_str(MIN, "x", &["sand.poisson=0.52".into()]).unwrap_err();
+        assert_eq!(e.fields(), vec!["sand.poisson"]);
+        assert!(e.to_string().contains("sand.poisson must lie in (-1, 0.5)"));
+        assert!(e.to_string().contains("got 0.52"));
+    }
+
+    #[test]
+    fn unknown_field_is_named_with_section() {
+        let e = Preset::from_toml_str("name=\"t\"\n[sand]\nshear_mod = 1.0\n", "x", &[])
+            .unwrap_err();
+        assert_eq!(e.fields(), vec!["sand.shear_mod"]);
+    }
+
+    #[test]
+    fn syntax_error_has_line_and_column() {
+        let e = Preset::from_toml_str("name = \"t\"\n[sand\n", "x", &[]).unwrap_err();
+        assert!(e.to_string().contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn set_creates_section_and_hash_ignores_blow() {
+        let a = Preset::from_toml_str(MIN, "x", &[]).unwrap();
+        let b = Preset::from_toml_str(
+            MIN,
+            "x",
+            &["rod.length=5".into(), "install.depth=0.1".into()],
+        )
+        .unwrap();
+        assert_eq!(b.rod.as_ref().unwrap().length, 5.0);
+        assert_eq!(a.specimen_hash(), b.specimen_hash());
+        let c = Preset::from_toml_str(MIN, "x", &["seed=2".into()]).unwrap();
+        assert_ne!(a.specimen_hash(), c.specimen_hash());
+    }
+}

@@ -1,0 +1,68 @@
+//! `summary.json`: what a run measured. Written by the results writer; read by tests,
+//! `study --collect` and scripts.
+
+use crate::events::BlowResult;
+use serde::{Deserialize, Serialize};
+
+/// The prepared specimen.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct SpecimenSummary {
+    /// Bulk porosity inside the walls.
+    pub porosity: f64,
+    /// Wall stresses, Pa.
+    pub stress_top: f64,
+    pub stress_bottom: f64,
+    pub stress_lateral: f64,
+    /// Mean contacts per particle (particle–particle contacts counted at both ends).
+    pub coordination: f64,
+    /// Chamber as prepared, m.
+    pub radius: f64,
+    pub height: f64,
+    /// Whether the specimen came from a checkpoint.
+    pub from_checkpoint: bool,
+    /// Wall seconds spent preparing (0 when loaded).
+    pub wall_seconds: f64,
+}
+
+/// The installed rod.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct InstallSummary {
+    /// Tip height above the bottom, m.
+    pub tip_z: f64,
+    /// Tip depth below the top wall, m.
+    pub depth: f64,
+    /// Soil force on the rod at equilibrium, N.
+    pub soil_force: f64,
+    /// Density scaling used in this quasi-static phase.
+    pub density_scale: f64,
+    pub from_checkpoint: bool,
+    pub wall_seconds: f64,
+}
+
+/// Numbers of the whole run.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct RunStats {
+    pub steps: u64,
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+    /// Time step of the last blow (or of the last phase), s.
+    pub dt: f64,
+    /// Whether the user cancelled.
+    pub cancelled: bool,
+    /// A numerical failure (non-finite value, overlap beyond the cap), if any.
+    pub failure: Option<String>,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct Summary {
+    pub preset: String,
+    pub seed: u64,
+    pub threads: usize,
+    pub particles: usize,
+    pub specimen: SpecimenSummary,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub install: Option<InstallSummary>,
+    pub run: RunStats,
+    pub blows: Vec<BlowResult>,
+}
