@@ -1,12 +1,19 @@
 //! spt-vcc: the Standard Penetration Test as a 3-D DEM simulation in a virtual
 //! calibration chamber.
 //!
-//! - [`sim`]: the DEM core (particles, contacts, walls, rod), no I/O.
+//! - [`sim`]: the DEM core (particles, contacts, walls, rod, driving force), no I/O.
+//! - [`scene`] and [`phases`]: a world composed from a preset, and the phases run on it.
 //! - [`runner`]: runs a preset's phases (preparation, installation, blows), emitting
 //!   [`events::SimEvent`]s to [`events::EventSink`]s.
-//! - front ends are sinks: `tui`, `record` (rerun), the results writer.
+//! - Front ends are sinks: the progress printer and results writer ([`output`]), the TUI,
+//!   the rerun recorder.
 
+pub mod checkpoint;
 pub mod events;
+pub mod output;
+pub mod phases;
 pub mod preset;
 pub mod runner;
+pub mod scene;
+pub mod sim;
 pub mod summary;

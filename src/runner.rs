@@ -1,10 +1,20 @@
-//! Runs a preset: preparation, installation, blows; emits events to sinks.
+//! Runs a preset: specimen (from checkpoint or prepared), installation (likewise), blows.
+//! Emits [`SimEvent`]s to every sink; the last event is always `Finished`.
 
-use crate::events::{Command, EventSink};
-use crate::preset::Preset;
-use crate::summary::Summary;
+use crate::checkpoint::{self, Payload};
+use crate::events::{
+    BlowSample, Command, EventSink, Frame, FrameRequest, Geometry, Phase, Progress, SimEvent,
+};
+use crate::phases::{self, Monitor, Stop};
+use crate::preset::{ColorBy, Preset, Subset};
+use crate::scene::{self, Chamber};
+use crate::sim::World;
+use crate::summary::{InstallSummary, SpecimenSummary, Summary};
+use glam::DVec3;
 use std::path::PathBuf;
 use std::sync::mpsc::Receiver;
+use std::sync::Arc;
+use std::time::Instant;
 
 /// How to run (not part of the physics: results do not depend on it).
 #[derive(Debug, Clone, Default)]
@@ -15,14 +25,464 @@ pub struct RunOptions {
     pub checkpoint_dir: Option<PathBuf>,
 }
 
+/// Rough share of the run's wall time per phase, for the ETA.
+fn phase_span(phase: Phase, blows: u32, has_rod: bool) -> (f64, f64) {
+    let (prep, inst) = if has_rod { (0.45, 0.3) } else { (1.0, 0.0) };
+    let blow_share = (1.0f64 - prep - inst).max(0.0);
+    match phase {
+        Phase::Expand => (0.0, prep * 0.4),
+        Phase::Compress => (prep * 0.4, prep * 0.6),
+        Phase::Confine => (prep * 0.6, prep),
+        Phase::Install => (prep, prep + inst),
+        Phase::Blow(k) => {
+            let per = blow_share / blows.max(1) as f64;
+            let a = prep + inst + per * (k - 1) as f64;
+            (a, a + per)
+        }
+    }
+}
+
+/// Receives the phases' reports and turns them into events.
+struct Driver<'a> {
+    sinks: &'a mut [Box<dyn EventSink>],
+    commands: Option<&'a Receiver<Command>>,
+    frames: Option<FrameRequest>,
+    start: Instant,
+    last_progress: Instant,
+    last_steps: u64,
+    rate: f64,
+    phase: Option<Phase>,
+    blows: u32,
+    has_rod: bool,
+    last_frame_step: u64,
+    last_frame_time: f64,
+    frame_ids: Option<Arc<Vec<u32>>>,
+    frame_radii: Option<Arc<Vec<f32>>>,
+    blow_start: Vec<DVec3>,
+    cancelled: bool,
+}
+
+impl Driver<'_> {
+    fn emit(&mut self, e: SimEvent) {
+        for s in self.sinks.iter_mut() {
+            s.event(&e);
+        }
+    }
+
+    fn poll_commands(&mut self) -> bool {
+        let Some(rx) = self.commands else {
+            return true;
+        };
+        loop {
+            match rx.try_recv() {
+                Ok(Command::Cancel) => return false,
+                Ok(Command::Pause) => loop {
+                    match rx.recv() {
+                        Ok(Command::Resume) => break,
+                        Ok(Command::Cancel) | Err(_) => return false,
+                        Ok(Command::Pause) => {}
+                    }
+                },
+                Ok(Command::Resume) => {}
+                Err(std::sync::mpsc::TryRecvError::Empty) => return true,
+                // The front end hung up: stop rather than run unobserved.
+                Err(std::sync::mpsc::TryRecvError::Disconnected) => return false,
+            }
+        }
+    }
+
+    fn enter(&mut self, phase: Phase, w: &World) {
+        if self.phase != Some(phase) {
+            if let Some(prev) = self.phase {
+                self.emit(SimEvent::PhaseEnded {
+                    phase: prev,
+                    sim_time: w.time,
+                    note: String::new(),
+                });
+            }
+            self.phase = Some(phase);
+            self.emit(SimEvent::PhaseStarted {
+                phase,
+                sim_time: w.time,
+            });
+            if let Phase::Blow(_) = phase {
+                self.blow_start = w.positions.clone();
+            }
+        }
+    }
+
+    fn frame(&mut self, w: &World, ch: &Chamber, req: FrameRequest) -> Frame {
+        let ids = match &self.frame_ids {
+            Some(ids) if ids.len() <= w.len() => ids.clone(),
+            _ => {
+                let ids: Vec<u32> = (0..w.len() as u32)
+                    .filter(|&i| {
+                        let x = w.positions[i as usize];
+                        match req.subset {
+                            Subset::All => true,
+                            Subset::Slice => x.x.abs() < req.subset_width,
+                            Subset::NearRod => (x.x * x.x + x.y * x.y).sqrt() < req.subset_width,
+                        }
+                    })
+                    .collect();
+                let ids = Arc::new(ids);
+                self.frame_ids = Some(ids.clone());
+                self.frame_radii = None;
+                ids
+            }
+        };
+        // Radii change only during expansion; reuse the Arc otherwise so sinks can skip them.
+        let radii_now: Vec<f32> = ids.iter().map(|&i| w.radii[i as usize] as f32).collect();
+        let radii = match &self.frame_radii {
+            Some(r) if **r == radii_now => r.clone(),
+            _ => {
+                let r = Arc::new(radii_now);
+                self.frame_radii = Some(r.clone());
+                r
+            }
+        };
+        let in_blow = matches!(self.phase, Some(Phase::Blow(_)));
+        let scalars = ids
+            .iter()
+            .map(|&i| {
+                let i = i as usize;
+                match req.color_by {
+                    ColorBy::Speed => w.velocities[i].length() as f32,
+                    ColorBy::Displacement if in_blow && i < self.blow_start.len() => {
+                        (w.positions[i] - self.blow_start[i]).length() as f32
+                    }
+                    ColorBy::Displacement => 0.0,
+                }
+            })
+            .collect();
+        Frame {
+            step: w.step_count,
+            sim_time: w.time,
+            blow: match self.phase {
+                Some(Phase::Blow(k)) => Some(k),
+                _ => None,
+            },
+            positions: ids
+                .iter()
+                .map(|&i| {
+                    let x = w.positions[i as usize];
+                    [x.x as f32, x.y as f32, x.z as f32]
+                })
+                .collect(),
+            ids,
+            radii,
+            scalars,
+            geometry: geometry(w, ch),
+        }
+    }
+}
+
+fn geometry(w: &World, ch: &Chamber) -> Geometry {
+    Geometry {
+        radius: ch.radius(w),
+        z_bottom: ch.z_bottom(w),
+        z_top: ch.z_top(w),
+        rod: w.rod.as_ref().map(|r| (r.tip_z, r.radius)),
+    }
+}
+
+impl Monitor for Driver<'_> {
+    fn tick(&mut self, w: &World, ch: &Chamber, phase: Phase, stage_fraction: f64) -> bool {
+        self.enter(phase, w);
+        if let Some(req) = self.frames {
+            let due = if req.every_sim_time > 0.0 {
+                w.time - self.last_frame_time >= req.every_sim_time
+            } else {
+                w.step_count - self.last_frame_step >= req.every_steps
+            };
+            if due {
+                self.last_frame_step = w.step_count;
+                self.last_frame_time = w.time;
+                let f = self.frame(w, ch, req);
+                self.emit(SimEvent::Frame(Arc::new(f)));
+            }
+        }
+        if w.step_count % 32 != 0 {
+            return true;
+        }
+        let now = Instant::now();
+        let since = now.duration_since(self.last_progress).as_secs_f64();
+        if since >= 0.1 {
+            let steps = w.step_count - self.last_steps;
+            let inst = steps as f64 * w.len() as f64 / since;
+            self.rate = if self.rate > 0.0 { 0.7 * self.rate + 0.3 * inst } else { inst };
+            self.last_steps = w.step_count;
+            self.last_progress = now;
+            let (a, b) = phase_span(phase, self.blows, self.has_rod);
+            let fraction = a + (b - a) * stage_fraction.clamp(0.0, 1.0);
+            let elapsed = self.start.elapsed().as_secs_f64();
+            let eta = (fraction > 0.01).then(|| elapsed * (1.0 - fraction) / fraction);
+            self.emit(SimEvent::Progress(Progress {
+                phase,
+                fraction,
+                eta_seconds: eta,
+                particle_steps_per_second: self.rate,
+                step: w.step_count,
+                sim_time: w.time,
+                dt: w.dt,
+                wall_stress: ch.stresses(w),
+                unbalanced: w.unbalanced,
+            }));
+            if !self.poll_commands() {
+                self.cancelled = true;
+                return false;
+            }
+        }
+        true
+    }
+
+    fn sample(&mut self, _w: &World, _ch: &Chamber, s: &BlowSample) {
+        self.emit(SimEvent::Sample(*s));
+    }
+
+    fn log(&mut self, line: String) {
+        self.emit(SimEvent::Log(line));
+    }
+}
+
 /// Run the preset to the end (or until cancelled). Every sink sees every event, and the
-/// last event is always `SimEvent::Finished` with the complete summary.
+/// last event is always `SimEvent::Finished` with the complete summary. `Err` only for
+/// problems before any physics (bad scene, thread pool).
 pub fn run(
     preset: &Preset,
     opts: &RunOptions,
     sinks: &mut [Box<dyn EventSink>],
-    commands: Option<&Receiver<Command>>,
+    commands: Option<Receiver<Command>>,
 ) -> anyhow::Result<Summary> {
-    let _ = (preset, opts, sinks, commands);
-    anyhow::bail!("the runner is not written yet")
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads)
+        .build()?;
+    let threads = pool.current_num_threads();
+    pool.install(move || run_in_pool(preset, opts, sinks, commands.as_ref(), threads))
+}
+
+fn run_in_pool(
+    p: &Preset,
+    opts: &RunOptions,
+    sinks: &mut [Box<dyn EventSink>],
+    commands: Option<&Receiver<Command>>,
+    threads: usize,
+) -> anyhow::Result<Summary> {
+    let frames = sinks.iter().filter_map(|s| s.frames()).reduce(|a, b| FrameRequest {
+        every_steps: a.every_steps.min(b.every_steps),
+        every_sim_time: a.every_sim_time.min(b.every_sim_time),
+        ..a
+    });
+    let blows = p.blow.as_ref().map_or(0, |b| b.count);
+    let mut d = Driver {
+        sinks,
+        commands,
+        frames,
+        start: Instant::now(),
+        last_progress: Instant::now(),
+        last_steps: 0,
+        rate: 0.0,
+        phase: None,
+        blows,
+        has_rod: p.rod.is_some(),
+        last_frame_step: 0,
+        last_frame_time: f64::NEG_INFINITY,
+        frame_ids: None,
+        frame_radii: None,
+        blow_start: Vec::new(),
+        cancelled: false,
+    };
+    let mut summary = Summary {
+        preset: p.name.clone(),
+        seed: p.seed,
+        threads,
+        ..Default::default()
+    };
+    let run_start = Instant::now();
+    let result = run_phases(p, opts, &mut d, &mut summary);
+    summary.run.wall_seconds = run_start.elapsed().as_secs_f64();
+    summary.run.particle_steps_per_second = if summary.run.wall_seconds > 0.0 {
+        summary.run.steps as f64 * summary.particles as f64 / summary.run.wall_seconds
+    } else {
+        0.0
+    };
+    match result {
+        Ok(()) => {}
+        Err(Stop::Cancelled) => summary.run.cancelled = true,
+        Err(Stop::Failed(why)) => {
+            d.emit(SimEvent::Log(format!("numerical failure: {why}")));
+            summary.run.failure = Some(why);
+        }
+    }
+    if let Some(phase) = d.phase {
+        d.emit(SimEvent::PhaseEnded {
+            phase,
+            sim_time: 0.0,
+            note: if summary.run.cancelled { "cancelled".into() } else { String::new() },
+        });
+    }
+    d.emit(SimEvent::Finished(Box::new(summary.clone())));
+    Ok(summary)
+}
+
+fn specimen_info(w: &World, ch: &Chamber) -> SpecimenSummary {
+    let [top, bottom, lateral] = ch.stresses(w);
+    SpecimenSummary {
+        porosity: ch.porosity(w),
+        stress_top: top,
+        stress_bottom: bottom,
+        stress_lateral: lateral,
+        coordination: w.coordination(),
+        radius: ch.radius(w),
+        height: ch.height(w),
+        from_checkpoint: false,
+        wall_seconds: 0.0,
+    }
+}
+
+fn run_phases(p: &Preset, opts: &RunOptions, d: &mut Driver, summary: &mut Summary) -> Result<(), Stop> {
+    let (mut w, mut ch, final_radii) = scene::specimen_world(p).map_err(Stop::Failed)?;
+    summary.particles = w.len();
+    d.log(format!("{} particles in a {:.3} m × {:.3} m chamber", w.len(), p.chamber.diameter, p.chamber.height));
+    let steps_at = |w: &World| w.step_count;
+    let mut steps = 0u64;
+
+    // Specimen: from checkpoint, or prepared and saved.
+    let spec_hash = p.specimen_hash();
+    let spec_file = opts
+        .checkpoint_dir
+        .as_ref()
+        .map(|dir| checkpoint::path(dir, &p.name, "specimen", &spec_hash));
+    let mut loaded = false;
+    if let Some(f) = &spec_file {
+        match checkpoint::load(f, "specimen", &spec_hash, p.seed) {
+            Ok(Some(payload)) => match w.import_state(payload.state) {
+                Ok(()) => {
+                    loaded = true;
+                    d.log(format!("specimen loaded from {}", f.display()));
+                }
+                Err(e) => d.log(format!("checkpoint {} refused: {e}; preparing anew", f.display())),
+            },
+            Ok(None) => {}
+            Err(e) => d.log(format!("checkpoint {} refused: {e}; preparing anew", f.display())),
+        }
+    }
+    let t = Instant::now();
+    if !loaded {
+        w.law.friction = p.specimen.prep_friction;
+        let s0 = steps_at(&w);
+        phases::prepare(&mut w, &ch, &final_radii, p, d)?;
+        steps += w.step_count - s0;
+        if let Some(f) = &spec_file {
+            let payload = Payload {
+                state: w.export_state(),
+                info: String::new(),
+            };
+            match checkpoint::save(f, "specimen", &spec_hash, p.seed, &payload) {
+                Ok(()) => d.log(format!("specimen saved to {}", f.display())),
+                Err(e) => d.log(format!("could not save checkpoint {}: {e}", f.display())),
+            }
+        }
+    }
+    w.law.friction = p.sand.friction;
+    ch.update_areas(&mut w);
+    summary.specimen = specimen_info(&w, &ch);
+    summary.specimen.from_checkpoint = loaded;
+    summary.specimen.wall_seconds = t.elapsed().as_secs_f64();
+    summary.run.dt = w.dt;
+    d.log(format!(
+        "specimen: porosity {:.4}, stresses (top, bottom, lateral) {:.0} / {:.0} / {:.0} Pa, coordination {:.2}",
+        summary.specimen.porosity,
+        summary.specimen.stress_top,
+        summary.specimen.stress_bottom,
+        summary.specimen.stress_lateral,
+        summary.specimen.coordination
+    ));
+    summary.run.steps = steps;
+
+    let Some(rod_preset) = &p.rod else {
+        return Ok(());
+    };
+    // Installation: the rod's tip starts flush with the top wall, sealing the hole.
+    ch.open_hole(&mut w, rod_preset.diameter / 2.0);
+    let start_tip = ch.z_top(&w);
+    w.set_rod(scene::rod_part(p, start_tip));
+    let inst_hash = p.install_hash();
+    let inst_file = opts
+        .checkpoint_dir
+        .as_ref()
+        .map(|dir| checkpoint::path(dir, &p.name, "installed", &inst_hash));
+    let mut loaded = false;
+    if let Some(f) = &inst_file {
+        match checkpoint::load(f, "installed", &inst_hash, p.seed) {
+            Ok(Some(payload)) => match w.import_state(payload.state) {
+                Ok(()) => {
+                    loaded = true;
+                    d.log(format!("installed state loaded from {}", f.display()));
+                }
+                Err(e) => d.log(format!("checkpoint {} refused: {e}; installing anew", f.display())),
+            },
+            Ok(None) => {}
+            Err(e) => d.log(format!("checkpoint {} refused: {e}; installing anew", f.display())),
+        }
+    }
+    let t = Instant::now();
+    if !loaded {
+        let s0 = w.step_count;
+        phases::install(&mut w, &ch, p, d)?;
+        steps += w.step_count - s0;
+        if let Some(f) = &inst_file {
+            let payload = Payload {
+                state: w.export_state(),
+                info: String::new(),
+            };
+            match checkpoint::save(f, "installed", &inst_hash, p.seed, &payload) {
+                Ok(()) => d.log(format!("installed state saved to {}", f.display())),
+                Err(e) => d.log(format!("could not save checkpoint {}: {e}", f.display())),
+            }
+        }
+    }
+    let rod = w.rod.as_ref().map(|r| (r.tip_z, r.soil_force));
+    let (tip_z, soil) = rod.unwrap_or_default();
+    summary.install = Some(InstallSummary {
+        tip_z,
+        depth: ch.z_top(&w) - tip_z,
+        soil_force: soil,
+        density_scale: p.numerics.density_scale,
+        from_checkpoint: loaded,
+        wall_seconds: t.elapsed().as_secs_f64(),
+    });
+    summary.run.steps = steps;
+
+    let count = p.blow.as_ref().map_or(0, |b| b.count);
+    for k in 1..=count {
+        d.emit(SimEvent::Log(format!("blow {k} starts")));
+        let s0 = w.step_count;
+        let r = phases::blow(&mut w, &ch, p, k, d);
+        steps += w.step_count - s0;
+        summary.run.steps = steps;
+        summary.run.dt = w.dt;
+        match r {
+            Ok(res) => {
+                d.log(format!(
+                    "blow {k}: Δρ = {:.2} mm, N = {}, ER = {:.3}, N60 = {}, residual {:.2e} J ({:?})",
+                    res.penetration * 1e3,
+                    res.n.map_or("∞".into(), |n| format!("{n:.1}")),
+                    res.er,
+                    res.n60.map_or("∞".into(), |n| format!("{n:.1}")),
+                    res.ledger.residual,
+                    res.end
+                ));
+                d.emit(SimEvent::BlowDone(res.clone()));
+                summary.blows.push(res);
+            }
+            Err((stop, partial)) => {
+                if let Some(res) = partial {
+                    summary.blows.push(res);
+                }
+                return Err(stop);
+            }
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,111 @@
+//! Sinks for the non-interactive modes: progress with ETA on stderr, and the results
+//! writer that keeps `summary.json` current (so an interrupted run leaves it readable).
+
+use crate::events::{EventSink, SimEvent};
+use crate::summary::Summary;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Prints phases, log lines and a progress line (at most twice a second) to stderr.
+pub struct StderrProgress {
+    last: Option<Instant>,
+    quiet: bool,
+}
+
+impl StderrProgress {
+    pub fn new(quiet: bool) -> Self {
+        StderrProgress { last: None, quiet }
+    }
+}
+
+fn fmt_eta(s: Option<f64>) -> String {
+    match s {
+        Some(s) if s.is_finite() && s < 360_000.0 => {
+            let s = s.round() as u64;
+            format!("{}:{:02}:{:02}", s / 3600, (s / 60) % 60, s % 60)
+        }
+        _ => "--:--:--".into(),
+    }
+}
+
+impl EventSink for StderrProgress {
+    fn event(&mut self, e: &SimEvent) {
+        let mut err = std::io::stderr().lock();
+        match e {
+            SimEvent::PhaseStarted { phase, sim_time } => {
+                let _ = writeln!(err, "[{:>9.4} s] {} started", sim_time, phase.label());
+            }
+            SimEvent::Log(line) => {
+                let _ = writeln!(err, "  {line}");
+            }
+            SimEvent::Progress(p) if !self.quiet => {
+                if self.last.is_none_or(|t| t.elapsed().as_secs_f64() >= 0.5) {
+                    self.last = Some(Instant::now());
+                    let _ = writeln!(
+                        err,
+                        "  {:>5.1}%  ETA {}  {:<16} step {:>9}  dt {:.2e} s  σ {:.1}/{:.1}/{:.1} kPa  unbal {:.3}  {:.2} M p-steps/s",
+                        p.fraction * 100.0,
+                        fmt_eta(p.eta_seconds),
+                        p.phase.label(),
+                        p.step,
+                        p.dt,
+                        p.wall_stress[0] / 1e3,
+                        p.wall_stress[1] / 1e3,
+                        p.wall_stress[2] / 1e3,
+                        p.unbalanced,
+                        p.particle_steps_per_second / 1e6
+                    );
+                }
+            }
+            _ => {}
+        }
+    }
+}
+
+/// Writes `summary.json` (atomically) after every blow and at the end.
+pub struct ResultsWriter {
+    path: PathBuf,
+    blows: Vec<crate::events::BlowResult>,
+    preset: String,
+}
+
+impl ResultsWriter {
+    pub fn new(dir: &Path, preset: &str) -> std::io::Result<Self> {
+        std::fs::create_dir_all(dir)?;
+        Ok(ResultsWriter {
+            path: dir.join("summary.json"),
+            blows: Vec::new(),
+            preset: preset.into(),
+        })
+    }
+}
+
+/// Write JSON atomically: a reader never sees half a file.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
+    std::fs::write(&tmp, text + "\n")?;
+    std::fs::rename(tmp, path)
+}
+
+impl EventSink for ResultsWriter {
+    fn event(&mut self, e: &SimEvent) {
+        let r = match e {
+            SimEvent::BlowDone(b) => {
+                self.blows.push(b.clone());
+                let partial = Summary {
+                    preset: self.preset.clone(),
+                    blows: self.blows.clone(),
+                    ..Default::default()
+                };
+                write_json(&self.path, &partial)
+            }
+            SimEvent::Finished(s) => write_json(&self.path, s.as_ref()),
+            _ => Ok(()),
+        };
+        if let Err(err) = r {
+            eprintln!("could not write {}: {err}", self.path.display());
+        }
+    }
+}

@@ -1,0 +1,380 @@
+//! The phases of an SPT run on a [`World`]: specimen preparation (radius expansion,
+//! compression to the initial stress, friction reset and confinement ramp), rod
+//! installation, and blows with their measures (model.md §4–7).
+//!
+//! Phases report through a [`Monitor`]; they know nothing of sinks or files.
+
+use crate::events::{BlowEnd, BlowResult, BlowSample, Ledger, Phase};
+use crate::preset::Preset;
+use crate::scene::Chamber;
+use crate::sim::driving::Fairhurst;
+use crate::sim::{RodDrive, World};
+
+/// What phases report to.
+pub trait Monitor {
+    /// Called every step (keep it cheap); return false to stop the run (cancel).
+    fn tick(&mut self, world: &World, chamber: &Chamber, phase: Phase, stage_fraction: f64) -> bool;
+    /// A blow time-series sample.
+    fn sample(&mut self, world: &World, chamber: &Chamber, sample: &BlowSample);
+    /// A line for the log.
+    fn log(&mut self, line: String);
+}
+
+/// Why a phase stopped early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Stop {
+    Cancelled,
+    /// A numerical failure, with its diagnostic.
+    Failed(String),
+}
+
+/// Checks after each step: divergence and finiteness.
+fn check(w: &World) -> Result<(), Stop> {
+    if let Some(d) = &w.divergence {
+        return Err(Stop::Failed(format!(
+            "step {}: particle {}: {}",
+            d.step, d.particle, d.what
+        )));
+    }
+    // Non-finite values spread within a step or two; checking every 64 steps is cheap.
+    if w.step_count % 64 == 0 {
+        if let Some(i) = w.check_finite() {
+            return Err(Stop::Failed(format!(
+                "step {}: particle {i}: non-finite position or velocity",
+                w.step_count
+            )));
+        }
+        if !w.dt.is_finite() || w.dt <= 0.0 {
+            return Err(Stop::Failed(format!("step {}: time step {} is not usable", w.step_count, w.dt)));
+        }
+    }
+    Ok(())
+}
+
+/// One step with the chamber's areas kept current.
+fn step(w: &mut World, ch: &Chamber) -> Result<(), Stop> {
+    ch.update_areas(w);
+    w.step();
+    check(w)
+}
+
+/// Counts consecutive checks that pass, so one lucky instant does not end a stage.
+struct Settled {
+    streak: u32,
+}
+
+impl Settled {
+    fn update(&mut self, ok: bool) -> bool {
+        self.streak = if ok { self.streak + 1 } else { 0 };
+        self.streak >= 5
+    }
+}
+
+/// Steps between convergence checks of quasi-static stages.
+const CHECK_EVERY: u64 = 50;
+
+/// Servo the chamber to `target` until the stresses are within tolerance and the packing
+/// is in equilibrium. Returns the steps used.
+fn hold_stress(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+    phase: Phase,
+    target: f64,
+    unbalanced_limit: f64,
+    tol: f64,
+) -> Result<u64, Stop> {
+    ch.set_servo(w, Some(target));
+    let mut settled = Settled { streak: 0 };
+    let budget = p.numerics.max_stage_steps;
+    for k in 0..budget {
+        step(w, ch)?;
+        if !mon.tick(w, ch, phase, (k as f64 / budget as f64).min(0.99)) {
+            return Err(Stop::Cancelled);
+        }
+        if k % CHECK_EVERY == 0 {
+            let ok = ch.stress_error(w, target) < tol && w.unbalanced < unbalanced_limit;
+            if settled.update(ok) {
+                return Ok(k);
+            }
+        }
+    }
+    Err(Stop::Failed(format!(
+        "{}: walls did not reach {target:.0} Pa within numerics.max_stage_steps = {budget} (stresses {:?} Pa, unbalanced {:.3})",
+        phase.label(),
+        ch.stresses(w).map(|s| s.round()),
+        w.unbalanced
+    )))
+}
+
+/// Prepare the specimen: expansion at fixed walls and reduced friction, compression to
+/// the initial stress, friction reset, ramp to the confinement and equilibrium.
+pub fn prepare(
+    w: &mut World,
+    ch: &Chamber,
+    final_radii: &[f64],
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<(), Stop> {
+    let sp = &p.specimen;
+    w.set_density_scale(p.numerics.density_scale);
+    w.params.damping = p.damping.prepare;
+    w.law.friction = sp.prep_friction;
+    ch.set_servo(w, None);
+    // 1. Radius expansion: radii grow from the placed factor to 1, at fixed walls.
+    let expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
+    let start: Vec<f64> = w.radii.clone();
+    for k in 0..expand_steps {
+        let s = (k + 1) as f64 / expand_steps as f64;
+        for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
+            *r = r0 + (r1 - r0) * s;
+        }
+        step(w, ch)?;
+        if !mon.tick(w, ch, Phase::Expand, s * 0.5) {
+            return Err(Stop::Cancelled);
+        }
+    }
+    w.radii.copy_from_slice(final_radii);
+    // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
+    // settle and goes on to the compression.
+    let mut settled = Settled { streak: 0 };
+    let budget = expand_steps;
+    for k in 0..budget {
+        step(w, ch)?;
+        if !mon.tick(w, ch, Phase::Expand, 0.5 + 0.5 * (k as f64 / budget as f64)) {
+            return Err(Stop::Cancelled);
+        }
+        if k % CHECK_EVERY == 0 && settled.update(w.unbalanced < sp.unbalanced_ratio) {
+            break;
+        }
+    }
+    mon.log(format!(
+        "expanded to porosity {:.4}, stresses {:?} Pa",
+        ch.porosity(w),
+        ch.stresses(w).map(|s| s.round())
+    ));
+    // 2. Isotropic compression to the initial stress at the reduced friction.
+    // A frictionless packing at a few kPa keeps creeping; its balance is checked at the end
+    // of the confinement stage, with the calibrated friction.
+    hold_stress(w, ch, p, mon, Phase::Compress, sp.initial_stress, f64::INFINITY, 0.05)?;
+    mon.log(format!("compressed to {:.0} Pa, porosity {:.4}", sp.initial_stress, ch.porosity(w)));
+    // 3. Friction reset, stress ramp, equilibrium.
+    w.law.friction = p.sand.friction;
+    let ramp = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
+    ch.set_servo(w, Some(sp.initial_stress));
+    for k in 0..ramp {
+        let s = (k + 1) as f64 / ramp as f64;
+        let target = sp.initial_stress + (sp.confinement - sp.initial_stress) * s;
+        for i in [ch.bottom, ch.top, ch.lateral] {
+            if let Some(servo) = &mut w.walls[i].servo {
+                servo.target = target;
+            }
+        }
+        step(w, ch)?;
+        if !mon.tick(w, ch, Phase::Confine, 0.5 * s) {
+            return Err(Stop::Cancelled);
+        }
+    }
+    hold_stress(w, ch, p, mon, Phase::Confine, sp.confinement, sp.unbalanced_ratio, sp.stress_tolerance)?;
+    Ok(())
+}
+
+/// Install the rod: push at `install.speed` until the tip is `install.depth` below the top
+/// wall, pull back `install.pullback`, hold and let the packing equilibrate. The world
+/// must already have the rod, tip just above the top wall.
+pub fn install(w: &mut World, ch: &Chamber, p: &Preset, mon: &mut dyn Monitor) -> Result<(), Stop> {
+    let Some(inst) = &p.install else {
+        return Ok(());
+    };
+    w.set_density_scale(p.numerics.density_scale);
+    w.params.damping = p.damping.prepare;
+    ch.set_servo(w, Some(p.specimen.confinement));
+    let total = inst.depth + inst.pullback;
+    let rod_tip = |w: &World| w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+    let start = rod_tip(w);
+    set_drive(w, RodDrive::Velocity(-inst.speed));
+    loop {
+        step(w, ch)?;
+        let depth = ch.z_top(w) - rod_tip(w);
+        let frac = ((start - rod_tip(w)) / (start - ch.z_top(w) + total)).clamp(0.0, 1.0);
+        if !mon.tick(w, ch, Phase::Install, 0.8 * frac) {
+            return Err(Stop::Cancelled);
+        }
+        if depth >= inst.depth {
+            break;
+        }
+    }
+    let bottom = rod_tip(w);
+    set_drive(w, RodDrive::Velocity(inst.speed));
+    while rod_tip(w) - bottom < inst.pullback {
+        step(w, ch)?;
+        if !mon.tick(w, ch, Phase::Install, 0.8) {
+            return Err(Stop::Cancelled);
+        }
+    }
+    set_drive(w, RodDrive::Velocity(0.0));
+    hold_stress(w, ch, p, mon, Phase::Install, p.specimen.confinement, p.specimen.unbalanced_ratio, p.specimen.stress_tolerance)?;
+    Ok(())
+}
+
+fn set_drive(w: &mut World, d: RodDrive) {
+    if let Some(r) = &mut w.rod {
+        r.drive = d;
+    }
+}
+
+/// Energies at the start of a blow, to measure changes against.
+struct Baseline {
+    kinetic: f64,
+    strain: f64,
+    moment_z: f64,
+}
+
+fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
+    let kinetic = w.kinetic_energy() - base.kinetic;
+    let strain = w.strain_energy() - base.strain;
+    let slip = w.slip_energy();
+    let damping = w.damping_energy();
+    let gravity = if w.params.particle_gravity > 0.0 {
+        g * (base.moment_z - w.mass_moment_z())
+    } else {
+        0.0
+    };
+    let l = &w.ledger;
+    let input = l.w_h + l.u_r + l.wall_work + gravity;
+    Ledger {
+        input,
+        kinetic,
+        strain,
+        slip,
+        damping,
+        wall_work: l.wall_work,
+        residual: input - (kinetic + strain + slip + damping),
+    }
+}
+
+/// Run one blow from the current state (rod free afterwards) and measure it.
+pub fn blow(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    number: u32,
+    mon: &mut dyn Monitor,
+) -> Result<BlowResult, (Stop, Option<BlowResult>)> {
+    let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
+        return Err((Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()), None));
+    };
+    let g = p.gravity.acceleration;
+    let wall_clock = std::time::Instant::now();
+    w.set_density_scale(1.0);
+    w.params.damping = p.damping.blow;
+    ch.set_servo(w, Some(p.specimen.confinement));
+    let force = Fairhurst::new(h, b.eta_d, rod_p.area, rod_p.density, rod_p.length, g);
+    let t0 = w.time;
+    let steps0 = w.step_count;
+    if let Some(r) = &mut w.rod {
+        r.mass = rod_p.mass();
+        r.drive = RodDrive::Free {
+            force: Some(force),
+            t0,
+        };
+    }
+    w.set_ledger(true);
+    let base = Baseline {
+        kinetic: w.kinetic_energy(),
+        strain: w.strain_energy(),
+        moment_z: w.mass_moment_z(),
+    };
+    let tip0 = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+    let mut rest_since: Option<f64> = None;
+    let sample_dt = 2e-5;
+    let mut next_sample = 0.0;
+    let end;
+    let mut stop: Option<Stop> = None;
+    loop {
+        if let Err(s) = step(w, ch) {
+            stop = Some(s);
+            end = BlowEnd::Cancelled;
+            break;
+        }
+        let t = w.time - t0;
+        let rod = w.rod.as_ref().map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
+        let (vz, tip, soil, drv) = rod.unwrap_or_default();
+        if t >= next_sample {
+            next_sample = t + sample_dt;
+            let l = ledger_now(w, &base, g);
+            let s = BlowSample {
+                blow: number,
+                t,
+                sim_time: w.time,
+                f_drv: drv,
+                f_soil: soil,
+                velocity: -vz,
+                penetration: tip0 - tip,
+                w_h: w.ledger.w_h,
+                u_r: w.ledger.u_r,
+                e_blow: w.ledger.w_h + w.ledger.u_r,
+                ledger: l,
+            };
+            mon.sample(w, ch, &s);
+        }
+        if !mon.tick(w, ch, Phase::Blow(number), (t / (force.t_max * 4.0)).min(0.99)) {
+            stop = Some(Stop::Cancelled);
+            end = BlowEnd::Cancelled;
+            break;
+        }
+        if t > force.t_max {
+            let at_rest = vz.abs() < b.rest_velocity && w.unbalanced < b.rest_unbalanced;
+            match (at_rest, rest_since) {
+                (true, None) => rest_since = Some(t),
+                (false, _) => rest_since = None,
+                _ => {}
+            }
+            if let Some(t_rest) = rest_since {
+                if t - t_rest >= b.rest_duration {
+                    end = BlowEnd::Rest;
+                    break;
+                }
+            }
+        }
+        if t >= b.max_duration {
+            end = BlowEnd::MaxDuration;
+            break;
+        }
+    }
+    let t_eq = w.time - t0;
+    let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+    let ledger = ledger_now(w, &base, g);
+    let (w_h, u_r) = (w.ledger.w_h, w.ledger.u_r);
+    let e_blow = w_h + u_r;
+    let er = e_blow / (h.mass * g * h.drop);
+    let penetration = tip0 - tip;
+    let n = (penetration > 0.0).then(|| 0.30 / penetration);
+    let result = BlowResult {
+        blow: number,
+        eta_d: b.eta_d,
+        rod_length: rod_p.length,
+        rod_mass: rod_p.mass(),
+        f_max: force.f_max,
+        t_max: force.t_max,
+        t_eq,
+        end,
+        w_h,
+        u_r,
+        e_blow,
+        er,
+        penetration,
+        n,
+        n60: n.map(|n| n * er / 0.6),
+        ledger,
+        confinement: p.specimen.confinement,
+        steps: w.step_count - steps0,
+        wall_seconds: wall_clock.elapsed().as_secs_f64(),
+    };
+    w.set_ledger(false);
+    match stop {
+        Some(s) => Err((s, Some(result))),
+        None => Ok(result),
+    }
+}

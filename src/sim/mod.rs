@@ -1,0 +1,9 @@
+//! The DEM core: particles, contacts, walls, rod, driving force. No terminal, file or
+//! recording code lives here.
+
+pub mod contact;
+pub mod driving;
+pub mod neighbors;
+pub mod world;
+
+pub use world::{Divergence, Rod, RodDrive, Servo, Shape, Wall, World, WorldParams};

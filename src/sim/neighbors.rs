@@ -1,0 +1,186 @@
+//! Broad phase: a uniform cell grid builds a Verlet half list of particle pairs
+//! (i < j, sorted) within r_i + r_j + skin, plus the per-particle gather lists that let
+//! the force sum run per particle in a fixed order (bit-identical for any thread count).
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// Chunk size for parallel loops. Fixed, so that partial sums combine in the same order
+/// whatever the thread count.
+pub const CHUNK: usize = 1024;
+
+/// The pair list and its gather index.
+#[derive(Debug, Clone, Default)]
+pub struct PairList {
+    /// Pairs (i, j), i < j, sorted.
+    pub pairs: Vec<(u32, u32)>,
+    /// For particle p, `gather[gather_start[p]..gather_start[p+1]]` lists the pairs that
+    /// touch it; the high bit set means p is the pair's j (the force enters with a minus).
+    pub gather_start: Vec<u32>,
+    pub gather: Vec<u32>,
+}
+
+pub const J_FLAG: u32 = 1 << 31;
+
+/// All pairs with gap < `skin` by a cell grid.
+pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
+    let n = positions.len();
+    if n == 0 {
+        return PairList {
+            gather_start: vec![0],
+            ..Default::default()
+        };
+    }
+    let r_max = radii.iter().cloned().fold(0.0, f64::max);
+    let cell = (2.0 * r_max + skin).max(1e-12);
+    let (mut lo, mut hi) = (positions[0], positions[0]);
+    for p in positions {
+        lo = lo.min(*p);
+        hi = hi.max(*p);
+    }
+    let dims = ((hi - lo) / cell).floor().as_uvec3() + glam::UVec3::ONE;
+    let (nx, ny, nz) = (dims.x as usize, dims.y as usize, dims.z as usize);
+    let cell_of = |p: DVec3| -> (usize, usize, usize) {
+        let c = ((p - lo) / cell).floor();
+        (
+            (c.x as usize).min(nx - 1),
+            (c.y as usize).min(ny - 1),
+            (c.z as usize).min(nz - 1),
+        )
+    };
+    let flat = |c: (usize, usize, usize)| (c.2 * ny + c.1) * nx + c.0;
+    // Counting sort by cell; within a cell particles stay in index order.
+    let cells: Vec<usize> = positions.par_iter().map(|p| flat(cell_of(*p))).collect();
+    let mut start = vec![0u32; nx * ny * nz + 1];
+    for &c in &cells {
+        start[c + 1] += 1;
+    }
+    for k in 0..nx * ny * nz {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut sorted = vec![0u32; n];
+    for (i, &c) in cells.iter().enumerate() {
+        sorted[fill[c] as usize] = i as u32;
+        fill[c] += 1;
+    }
+    let per_chunk: Vec<Vec<(u32, u32)>> = (0..n)
+        .into_par_iter()
+        .chunks(CHUNK)
+        .map(|idx| {
+            let mut out = Vec::new();
+            let mut mine = Vec::new();
+            for i in idx {
+                mine.clear();
+                let pi = positions[i];
+                let ri = radii[i];
+                let (cx, cy, cz) = cell_of(pi);
+                for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
+                    for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
+                        for x in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
+                            let c = flat((x, y, z));
+                            for &j in &sorted[start[c] as usize..start[c + 1] as usize] {
+                                if (j as usize) <= i {
+                                    continue;
+                                }
+                                let reach = ri + radii[j as usize] + skin;
+                                if (positions[j as usize] - pi).length_squared() < reach * reach {
+                                    mine.push(j);
+                                }
+                            }
+                        }
+                    }
+                }
+                mine.sort_unstable();
+                out.extend(mine.iter().map(|&j| (i as u32, j)));
+            }
+            out
+        })
+        .collect();
+    let pairs: Vec<(u32, u32)> = per_chunk.into_iter().flatten().collect();
+    let (gather_start, gather) = gather_index(n, &pairs);
+    PairList {
+        pairs,
+        gather_start,
+        gather,
+    }
+}
+
+fn gather_index(n: usize, pairs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
+    let mut start = vec![0u32; n + 1];
+    for &(i, j) in pairs {
+        start[i as usize + 1] += 1;
+        start[j as usize + 1] += 1;
+    }
+    for k in 0..n {
+        start[k + 1] += start[k];
+    }
+    let mut fill = start.clone();
+    let mut gather = vec![0u32; pairs.len() * 2];
+    for (k, &(i, j)) in pairs.iter().enumerate() {
+        gather[fill[i as usize] as usize] = k as u32;
+        fill[i as usize] += 1;
+        gather[fill[j as usize] as usize] = k as u32 | J_FLAG;
+        fill[j as usize] += 1;
+    }
+    (start, gather)
+}
+
+/// Carry per-pair state from an old sorted pair list to a new one (merge join).
+pub fn carry<T: Copy + Default>(old: &[(u32, u32)], old_state: &[T], new: &[(u32, u32)]) -> Vec<T> {
+    let mut out = vec![T::default(); new.len()];
+    let mut a = 0;
+    for (k, p) in new.iter().enumerate() {
+        while a < old.len() && old[a] < *p {
+            a += 1;
+        }
+        if a < old.len() && old[a] == *p {
+            out[k] = old_state[a];
+        }
+    }
+    out
+}
+
+/// Brute-force reference: all pairs with gap < skin, sorted.
+pub fn brute_force(positions: &[DVec3], radii: &[f64], skin: f64) -> Vec<(u32, u32)> {
+    let mut out = Vec::new();
+    for i in 0..positions.len() {
+        for j in i + 1..positions.len() {
+            let reach = radii[i] + radii[j] + skin;
+            if (positions[j] - positions[i]).length_squared() < reach * reach {
+                out.push((i as u32, j as u32));
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn grid_equals_brute_force(
+            pts in prop::collection::vec((-1.0f64..1.0, -1.0f64..1.0, -0.5f64..0.5, 0.01f64..0.12), 0..400),
+            skin in 0.0f64..0.05,
+        ) {
+            let positions: Vec<DVec3> = pts.iter().map(|p| DVec3::new(p.0, p.1, p.2)).collect();
+            let radii: Vec<f64> = pts.iter().map(|p| p.3).collect();
+            let grid = build(&positions, &radii, skin);
+            prop_assert_eq!(&grid.pairs, &brute_force(&positions, &radii, skin));
+            // Every pair appears once from each end in the gather index.
+            prop_assert_eq!(grid.gather.len(), 2 * grid.pairs.len());
+        }
+    }
+
+    #[test]
+    fn carry_keeps_matching_pairs() {
+        let old = vec![(0, 1), (0, 3), (2, 5)];
+        let st = vec![1.0, 2.0, 3.0];
+        let new = vec![(0, 2), (0, 3), (2, 5), (4, 6)];
+        assert_eq!(carry(&old, &st, &new), vec![0.0, 2.0, 3.0, 0.0]);
+    }
+}

@@ -1,0 +1,1131 @@
+//! The DEM world: particles (SoA, translation only: rotation is blocked, so no angular
+//! state exists), walls, an optional rod, and the step.
+//!
+//! [`World::step`] runs, in this order:
+//! 1. first half-kick and drift of particles, walls and rod (velocity Verlet);
+//! 2. neighbour-list rebuild if anything moved more than the skin allows;
+//! 3. contact forces: particle pairs (in parallel, one slot per pair), walls and rod
+//!    (one slot per candidate particle);
+//! 4. per-particle gather of pair forces in a fixed order, local damping, second half-kick;
+//! 5. rod and wall bookkeeping (soil force, wall stresses, servo velocities for the next
+//!    step), energy ledger, stability checks, next Δt.
+//!
+//! Every reduction runs over fixed-size chunks combined in order, so the result is
+//! bit-identical for any thread count.
+
+use super::contact::{self, ContactLaw, ContactOut};
+use super::driving::Fairhurst;
+use super::neighbors::{self, PairList, CHUNK, J_FLAG};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// A wall's shape. Planes and the cylinder are infinite; a plane may have a hole around
+/// the z axis (the top plate's hole for the rod).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shape {
+    /// Surface n·x = position; `normal` points into the specimen.
+    Plane { normal: DVec3, hole_radius: f64 },
+    /// Inside of a cylinder of radius = position around the z axis.
+    Cylinder,
+}
+
+/// Stress control of a wall: speed = gain·(σ − target), capped.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Servo {
+    /// Target stress, Pa.
+    pub target: f64,
+    /// Relaxation factor λ: a step corrects λ of the force error with the current stiffness.
+    pub relaxation: f64,
+    /// Speed cap, m/s.
+    pub max_speed: f64,
+}
+
+/// A wall.
+#[derive(Debug, Clone)]
+pub struct Wall {
+    pub shape: Shape,
+    /// Plane offset (n·x on the surface) or cylinder radius, m.
+    pub position: f64,
+    /// d position/dt, m/s.
+    pub speed: f64,
+    pub law: ContactLaw,
+    pub servo: Option<Servo>,
+    /// Total normal force the particles put on the wall, N (≥ 0).
+    pub force: f64,
+    /// Σ k_n of its contacts, N/m.
+    pub stiffness: f64,
+    /// Wall area for the stress, m² (set by the chamber each step).
+    pub area: f64,
+    pub contacts: usize,
+    candidates: Vec<u32>,
+    shear: Vec<DVec3>,
+    moved: f64,
+}
+
+impl Wall {
+    pub fn new(shape: Shape, position: f64, law: ContactLaw) -> Self {
+        Wall {
+            shape,
+            position,
+            speed: 0.0,
+            law,
+            servo: None,
+            force: 0.0,
+            stiffness: 0.0,
+            area: 1.0,
+            contacts: 0,
+            candidates: Vec::new(),
+            shear: Vec::new(),
+            moved: 0.0,
+        }
+    }
+
+    /// Measured stress, Pa.
+    pub fn stress(&self) -> f64 {
+        self.force / self.area
+    }
+
+    /// Sign that turns "move away from the specimen" into d position/dt.
+    fn outward(&self) -> f64 {
+        match self.shape {
+            Shape::Plane { .. } => -1.0,
+            Shape::Cylinder => 1.0,
+        }
+    }
+
+    /// Gap between particle surface and wall, and the unit normal from wall to particle.
+    #[inline(always)]
+    fn probe(&self, x: DVec3) -> (f64, DVec3) {
+        match self.shape {
+            Shape::Plane {
+                normal,
+                hole_radius,
+            } => {
+                let d = normal.dot(x) - self.position;
+                if hole_radius > 0.0 {
+                    let rho = (x.x * x.x + x.y * x.y).sqrt();
+                    if rho < hole_radius {
+                        // Closest point is the hole's rim.
+                        if rho == 0.0 {
+                            return (f64::INFINITY, normal);
+                        }
+                        let on_plane = x - d * normal;
+                        let rim = DVec3::new(
+                            on_plane.x * hole_radius / rho,
+                            on_plane.y * hole_radius / rho,
+                            on_plane.z,
+                        );
+                        let v = x - rim;
+                        let l = v.length();
+                        return (l, v / l);
+                    }
+                }
+                (d, normal)
+            }
+            Shape::Cylinder => {
+                let rho = (x.x * x.x + x.y * x.y).sqrt();
+                let n = if rho > 0.0 {
+                    DVec3::new(-x.x / rho, -x.y / rho, 0.0)
+                } else {
+                    DVec3::X
+                };
+                (self.position - rho, n)
+            }
+        }
+    }
+
+    /// Velocity of the wall surface at x.
+    #[inline(always)]
+    fn velocity_at(&self, x: DVec3) -> DVec3 {
+        match self.shape {
+            Shape::Plane { normal, .. } => normal * self.speed,
+            Shape::Cylinder => {
+                let rho = (x.x * x.x + x.y * x.y).sqrt();
+                if rho > 0.0 {
+                    DVec3::new(x.x / rho, x.y / rho, 0.0) * self.speed
+                } else {
+                    DVec3::ZERO
+                }
+            }
+        }
+    }
+}
+
+/// How the rod moves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RodDrive {
+    /// Velocity-controlled (installation), m/s along z (negative = down).
+    Velocity(f64),
+    /// Free body under gravity, soil and an optional driving force history starting at
+    /// world time `t0`.
+    Free { force: Option<Fairhurst>, t0: f64 },
+}
+
+/// The rod: a rigid, closed-ended cylinder along the z axis with a flat tip, moving in z.
+#[derive(Debug, Clone)]
+pub struct Rod {
+    /// Outside radius, m.
+    pub radius: f64,
+    /// Tip height, m.
+    pub tip_z: f64,
+    /// Velocity along z, m/s (negative = down).
+    pub velocity: f64,
+    /// m_r, kg.
+    pub mass: f64,
+    pub law: ContactLaw,
+    pub drive: RodDrive,
+    /// Soil force on the rod along z, N (upwards positive).
+    pub soil_force: f64,
+    /// Σ k_n of its contacts, N/m.
+    pub stiffness: f64,
+    pub contacts: usize,
+    candidates: Vec<u32>,
+    shear: Vec<DVec3>,
+    moved: f64,
+    /// Driving force of the last kick, N (downwards), for display.
+    pub last_drive: f64,
+}
+
+impl Rod {
+    pub fn new(radius: f64, tip_z: f64, mass: f64, law: ContactLaw) -> Self {
+        Rod {
+            radius,
+            tip_z,
+            velocity: 0.0,
+            mass,
+            law,
+            drive: RodDrive::Velocity(0.0),
+            soil_force: 0.0,
+            stiffness: 0.0,
+            contacts: 0,
+            candidates: Vec::new(),
+            shear: Vec::new(),
+            moved: 0.0,
+            last_drive: 0.0,
+        }
+    }
+
+    /// Gap from the particle centre to the rod's solid, and the unit normal from rod to
+    /// particle (closest point on the semi-infinite solid cylinder z ≥ tip_z, ρ ≤ R).
+    #[inline(always)]
+    fn probe(&self, x: DVec3) -> (f64, DVec3) {
+        let rho = (x.x * x.x + x.y * x.y).sqrt();
+        let radial = if rho > 0.0 {
+            DVec3::new(x.x / rho, x.y / rho, 0.0)
+        } else {
+            DVec3::X
+        };
+        let above = x.z - self.tip_z;
+        if rho <= self.radius {
+            if above < 0.0 {
+                (-above, -DVec3::Z)
+            } else if above < self.radius - rho {
+                (-above, -DVec3::Z)
+            } else {
+                (rho - self.radius, radial)
+            }
+        } else if above >= 0.0 {
+            (rho - self.radius, radial)
+        } else {
+            let rim = DVec3::new(radial.x * self.radius, radial.y * self.radius, self.tip_z);
+            let v = x - rim;
+            let l = v.length();
+            (l, v / l)
+        }
+    }
+}
+
+/// Energy ledger accumulators (only kept while enabled, e.g. during a blow), J.
+#[derive(Debug, Clone, Default)]
+pub struct LedgerAcc {
+    pub enabled: bool,
+    /// Work of the driving force, W_H.
+    pub w_h: f64,
+    /// Work of gravity on the rod, U_R.
+    pub u_r: f64,
+    /// Work of the soil on the rod.
+    pub w_soil: f64,
+    /// Work of the walls on the particles.
+    pub wall_work: f64,
+    /// Work of gravity on particles.
+    pub gravity_work: f64,
+    /// Slip dissipation of pairs that have left the pair list.
+    pub slip_retired: f64,
+    /// Per-particle damping dissipation.
+    damping: Vec<f64>,
+    /// Per-particle slip at walls and rod.
+    body_slip: Vec<f64>,
+    /// Per-particle damping force of the last kick.
+    damping_force: Vec<DVec3>,
+}
+
+/// A numerical failure the step detected.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Divergence {
+    pub step: u64,
+    pub particle: usize,
+    pub what: String,
+}
+
+/// Parameters of the world (default values in parentheses).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WorldParams {
+    /// Δt = f·min(Δt_R, 2√(m_min/k_max)) (0.2).
+    pub dt_fraction: f64,
+    /// Skin of the neighbour list, m.
+    pub skin: f64,
+    /// Local damping α (0.7 preparing, 0.05 blows).
+    pub damping: f64,
+    /// Gravity on particles, m/s² along −z (0: off).
+    pub particle_gravity: f64,
+    /// Gravity on the rod, m/s².
+    pub rod_gravity: f64,
+    /// Overlap cap as a fraction of the smaller radius (0.1).
+    pub overlap_cap: f64,
+}
+
+/// The DEM world.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub positions: Vec<DVec3>,
+    pub velocities: Vec<DVec3>,
+    /// Total force of the last step (including damping), N.
+    pub forces: Vec<DVec3>,
+    pub radii: Vec<f64>,
+    /// Mass without density scaling, kg.
+    pub base_masses: Vec<f64>,
+    inv_masses: Vec<f64>,
+    /// Density scaling factor in use.
+    pub density_scale: f64,
+    pub law: ContactLaw,
+    /// Shear modulus, Poisson ratio and density of the particles (for the Rayleigh step).
+    pub particle_g: f64,
+    pub particle_nu: f64,
+    pub particle_density: f64,
+    pub walls: Vec<Wall>,
+    pub rod: Option<Rod>,
+    pub params: WorldParams,
+    pub time: f64,
+    pub step_count: u64,
+    pub dt: f64,
+    pairs: PairList,
+    shear: Vec<DVec3>,
+    pair_force: Vec<DVec3>,
+    pair_slip: Vec<f64>,
+    body_force: Vec<DVec3>,
+    body_overlap: (f64, usize),
+    build_positions: Vec<DVec3>,
+    build_radii: Vec<f64>,
+    pub rebuilds: u64,
+    pub ledger: LedgerAcc,
+    /// Largest k_n of the last step, N/m.
+    pub k_max: f64,
+    /// Pair contacts of the last step.
+    pub pair_contacts: usize,
+    /// Mean unbalanced-force ratio of the last step.
+    pub unbalanced: f64,
+    pub divergence: Option<Divergence>,
+}
+
+#[derive(Clone, Copy, Default)]
+struct PairStats {
+    k_max: f64,
+    contacts: usize,
+    overlap_ratio: f64,
+    worst: usize,
+    sum_force: f64,
+}
+
+impl World {
+    /// A world of particles, no walls, no rod. Velocities zero.
+    pub fn new(
+        positions: Vec<DVec3>,
+        radii: Vec<f64>,
+        density: f64,
+        g: f64,
+        nu: f64,
+        law: ContactLaw,
+        params: WorldParams,
+    ) -> Self {
+        let n = positions.len();
+        let base_masses: Vec<f64> = radii
+            .iter()
+            .map(|r| density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
+            .collect();
+        let inv_masses = base_masses.iter().map(|m| 1.0 / m).collect();
+        let mut w = World {
+            velocities: vec![DVec3::ZERO; n],
+            forces: vec![DVec3::ZERO; n],
+            build_positions: positions.clone(),
+            build_radii: radii.clone(),
+            positions,
+            radii,
+            base_masses,
+            inv_masses,
+            density_scale: 1.0,
+            law,
+            particle_g: g,
+            particle_nu: nu,
+            particle_density: density,
+            walls: Vec::new(),
+            rod: None,
+            params,
+            time: 0.0,
+            step_count: 0,
+            dt: 0.0,
+            pairs: PairList::default(),
+            shear: Vec::new(),
+            pair_force: Vec::new(),
+            pair_slip: Vec::new(),
+            body_force: vec![DVec3::ZERO; n],
+            body_overlap: (0.0, 0),
+            rebuilds: 0,
+            ledger: LedgerAcc::default(),
+            k_max: 0.0,
+            pair_contacts: 0,
+            unbalanced: 0.0,
+            divergence: None,
+        };
+        w.rebuild();
+        w.dt = w.next_dt();
+        w
+    }
+
+    pub fn len(&self) -> usize {
+        self.positions.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.positions.is_empty()
+    }
+
+    /// Set the density scaling (quasi-static phases only; a blow uses 1).
+    pub fn set_density_scale(&mut self, s: f64) {
+        self.density_scale = s;
+        self.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
+        self.dt = self.next_dt();
+    }
+
+    /// Recompute masses after a radius change (radius expansion keeps final masses).
+    pub fn set_base_masses(&mut self, masses: Vec<f64>) {
+        self.base_masses = masses;
+        self.set_density_scale(self.density_scale);
+    }
+
+    /// Add a wall; returns its index.
+    pub fn add_wall(&mut self, wall: Wall) -> usize {
+        self.walls.push(wall);
+        self.rebuild();
+        self.walls.len() - 1
+    }
+
+    pub fn set_rod(&mut self, rod: Option<Rod>) {
+        self.rod = rod;
+        self.rebuild();
+    }
+
+    /// Rayleigh step πR_min√(ρ/G)/(0.1631ν + 0.8766) (with the scaled density).
+    pub fn rayleigh_dt(&self) -> f64 {
+        let r_min = self.radii.iter().cloned().fold(f64::INFINITY, f64::min);
+        std::f64::consts::PI * r_min * (self.particle_density * self.density_scale / self.particle_g).sqrt()
+            / (0.1631 * self.particle_nu + 0.8766)
+    }
+
+    /// Critical step: min(Rayleigh, 2√(m_min/k_max)).
+    pub fn critical_dt(&self) -> f64 {
+        let m_min = self
+            .base_masses
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min)
+            * self.density_scale;
+        let contact = if self.k_max > 0.0 {
+            2.0 * (m_min / self.k_max).sqrt()
+        } else {
+            f64::INFINITY
+        };
+        self.rayleigh_dt().min(contact)
+    }
+
+    fn next_dt(&self) -> f64 {
+        self.params.dt_fraction * self.critical_dt()
+    }
+
+    /// Turn the energy ledger on (zeroing it) or off.
+    pub fn set_ledger(&mut self, on: bool) {
+        let n = self.len();
+        self.pair_slip.iter_mut().for_each(|s| *s = 0.0);
+        self.ledger = LedgerAcc {
+            enabled: on,
+            damping: if on { vec![0.0; n] } else { Vec::new() },
+            body_slip: if on { vec![0.0; n] } else { Vec::new() },
+            damping_force: if on { vec![DVec3::ZERO; n] } else { Vec::new() },
+            ..Default::default()
+        };
+    }
+
+    /// Neighbour-list rebuild: pairs, wall and rod candidates; shear history carried over.
+    pub fn rebuild(&mut self) {
+        let skin = self.params.skin;
+        let new = neighbors::build(&self.positions, &self.radii, skin);
+        self.shear = neighbors::carry(&self.pairs.pairs, &self.shear, &new.pairs);
+        if self.ledger.enabled {
+            self.ledger.slip_retired += det_sum(&self.pair_slip);
+        }
+        self.pair_slip = vec![0.0; new.pairs.len()];
+        self.pair_force = vec![DVec3::ZERO; new.pairs.len()];
+        self.pairs = new;
+        let n = self.len();
+        for w in &mut self.walls {
+            w.candidates = (0..n as u32)
+                .filter(|&i| w.probe(self.positions[i as usize]).0 < self.radii[i as usize] + skin)
+                .collect();
+            if w.law.friction > 0.0 && w.shear.len() != n {
+                w.shear = vec![DVec3::ZERO; n];
+            }
+            w.moved = 0.0;
+        }
+        if let Some(rod) = &mut self.rod {
+            rod.candidates = (0..n as u32)
+                .filter(|&i| rod.probe(self.positions[i as usize]).0 < self.radii[i as usize] + skin)
+                .collect();
+            if rod.law.friction > 0.0 && rod.shear.len() != n {
+                rod.shear = vec![DVec3::ZERO; n];
+            }
+            rod.moved = 0.0;
+        }
+        self.build_positions.clone_from(&self.positions);
+        self.build_radii.clone_from(&self.radii);
+        self.rebuilds += 1;
+    }
+
+    /// Whether the pair list may have missed a contact.
+    fn needs_rebuild(&self) -> bool {
+        let skin = self.params.skin;
+        let (disp2, grow) = self
+            .positions
+            .par_chunks(CHUNK)
+            .zip(self.build_positions.par_chunks(CHUNK))
+            .zip(self.radii.par_chunks(CHUNK).zip(self.build_radii.par_chunks(CHUNK)))
+            .map(|((p, b), (r, rb))| {
+                let mut d: f64 = 0.0;
+                let mut g: f64 = 0.0;
+                for k in 0..p.len() {
+                    d = d.max((p[k] - b[k]).length_squared());
+                    g = g.max(r[k] - rb[k]);
+                }
+                (d, g)
+            })
+            .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        let particle = disp2.sqrt() + grow;
+        let body = self
+            .walls
+            .iter()
+            .map(|w| w.moved)
+            .chain(self.rod.iter().map(|r| r.moved))
+            .fold(0.0, f64::max);
+        2.0 * particle >= skin || particle + body >= skin
+    }
+
+    /// One step; see the module docs for the stage order.
+    pub fn step(&mut self) {
+        let dt = self.dt;
+        // 1. First half-kick and drift.
+        {
+            let ledger_on = self.ledger.enabled;
+            let df = &self.ledger.damping_force;
+            let damp = &mut self.ledger.damping;
+            let half = 0.5 * dt;
+            let (positions, velocities, forces, inv_m) = (
+                &mut self.positions,
+                &mut self.velocities,
+                &self.forces,
+                &self.inv_masses,
+            );
+            if ledger_on {
+                positions
+                    .par_chunks_mut(CHUNK)
+                    .zip(velocities.par_chunks_mut(CHUNK))
+                    .zip(forces.par_chunks(CHUNK))
+                    .zip(inv_m.par_chunks(CHUNK))
+                    .zip(damp.par_chunks_mut(CHUNK).zip(df.par_chunks(CHUNK)))
+                    .for_each(|((((x, v), f), im), (dmp, fd))| {
+                        for k in 0..x.len() {
+                            let v0 = v[k];
+                            v[k] += f[k] * (im[k] * half);
+                            dmp[k] -= fd[k].dot(v0 + v[k]) * 0.5 * half;
+                            x[k] += v[k] * dt;
+                        }
+                    });
+            } else {
+                positions
+                    .par_chunks_mut(CHUNK)
+                    .zip(velocities.par_chunks_mut(CHUNK))
+                    .zip(forces.par_chunks(CHUNK))
+                    .zip(inv_m.par_chunks(CHUNK))
+                    .for_each(|(((x, v), f), im)| {
+                        for k in 0..x.len() {
+                            v[k] += f[k] * (im[k] * half);
+                            x[k] += v[k] * dt;
+                        }
+                    });
+            }
+            for w in &mut self.walls {
+                let dx = w.speed * dt;
+                w.position += dx;
+                w.moved += dx.abs();
+            }
+            let time = self.time;
+            if let Some(rod) = &mut self.rod {
+                rod_half_kick(rod, &mut self.ledger, time, half, self.params.rod_gravity);
+                let dz = rod.velocity * dt;
+                rod.tip_z += dz;
+                rod.moved += dz.abs();
+            }
+            self.time += dt;
+        }
+        // 2. Rebuild if needed.
+        if self.needs_rebuild() {
+            self.rebuild();
+        }
+        // 3. Contact forces at the new positions.
+        let mut stats = self.pair_forces(dt);
+        let (body_k, body_sum, body_contacts) = self.body_forces(dt);
+        self.k_max = stats.k_max.max(body_k);
+        self.pair_contacts = stats.contacts;
+        if self.body_overlap.0 > stats.overlap_ratio {
+            stats.overlap_ratio = self.body_overlap.0;
+            stats.worst = self.body_overlap.1;
+        }
+        // 4. Gather, damping, second half-kick.
+        self.unbalanced = self.gather_and_kick(
+            dt,
+            stats.sum_force + body_sum,
+            stats.contacts + body_contacts,
+        );
+        if let Some(rod) = &mut self.rod {
+            let half = 0.5 * dt;
+            let t = self.time - half;
+            rod_half_kick(rod, &mut self.ledger, t, half, self.params.rod_gravity);
+        }
+        // 5. Servo, checks, next Δt.
+        let dt_next = self.next_dt();
+        for w in &mut self.walls {
+            if let Some(s) = w.servo {
+                let err = (w.stress() - s.target) * w.area;
+                let v = if w.stiffness > 0.0 {
+                    s.relaxation * err / (w.stiffness * dt_next)
+                } else {
+                    s.max_speed * err.signum()
+                };
+                w.speed = w.outward() * v.clamp(-s.max_speed, s.max_speed);
+            }
+        }
+        if stats.overlap_ratio > self.params.overlap_cap && self.divergence.is_none() {
+            self.divergence = Some(Divergence {
+                step: self.step_count,
+                particle: stats.worst,
+                what: format!(
+                    "contact overlap {:.3} of the smaller radius exceeds the cap {} (k_max {:.3e} N/m)",
+                    stats.overlap_ratio, self.params.overlap_cap, self.k_max
+                ),
+            });
+        }
+        self.dt = dt_next;
+        self.step_count += 1;
+    }
+
+    fn pair_forces(&mut self, dt: f64) -> PairStats {
+        let ledger_on = self.ledger.enabled;
+        let law = self.law;
+        let (pos, vel, rad) = (&self.positions, &self.velocities, &self.radii);
+        let pairs = &self.pairs.pairs;
+        if self.pair_slip.len() != pairs.len() {
+            self.pair_slip = vec![0.0; pairs.len()];
+        }
+        let parts: Vec<PairStats> = pairs
+            .par_chunks(CHUNK)
+            .zip(self.shear.par_chunks_mut(CHUNK))
+            .zip(self.pair_force.par_chunks_mut(CHUNK))
+            .zip(self.pair_slip.par_chunks_mut(CHUNK))
+            .map(|(((pp, sh), pf), slip)| {
+                let mut st = PairStats::default();
+                for k in 0..pp.len() {
+                    let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
+                    let d = pos[j] - pos[i];
+                    let (ri, rj) = (rad[i], rad[j]);
+                    let reach = ri + rj;
+                    let d2 = d.length_squared();
+                    if d2 >= reach * reach {
+                        sh[k] = DVec3::ZERO;
+                        pf[k] = DVec3::ZERO;
+                        continue;
+                    }
+                    let dist = d2.sqrt();
+                    let n = d / dist;
+                    let delta = reach - dist;
+                    let h = law.h_n(ri, rj);
+                    let out: ContactOut =
+                        contact::evaluate(&law, h, delta, n, vel[j] - vel[i], &mut sh[k], dt);
+                    pf[k] = -out.force; // force on i; j gets the opposite
+                    st.contacts += 1;
+                    st.k_max = st.k_max.max(out.k_n);
+                    st.sum_force += out.force.length();
+                    let ratio = delta / ri.min(rj);
+                    if ratio > st.overlap_ratio {
+                        st.overlap_ratio = ratio;
+                        st.worst = i;
+                    }
+                    if ledger_on {
+                        slip[k] += out.slip;
+                    }
+                }
+                st
+            })
+            .collect();
+        let mut total = PairStats::default();
+        for p in parts {
+            total.k_max = total.k_max.max(p.k_max);
+            total.contacts += p.contacts;
+            total.sum_force += p.sum_force;
+            if p.overlap_ratio > total.overlap_ratio {
+                total.overlap_ratio = p.overlap_ratio;
+                total.worst = p.worst;
+            }
+        }
+        total
+    }
+
+    /// Wall and rod contacts: one slot per candidate particle, summed in candidate order.
+    /// Returns the largest k_n. Forces go to `body_force`.
+    fn body_forces(&mut self, dt: f64) -> (f64, f64, usize) {
+        let ledger_on = self.ledger.enabled;
+        let (pos, vel, rad) = (&self.positions, &self.velocities, &self.radii);
+        let body_force = &mut self.body_force;
+        let body_slip = &mut self.ledger.body_slip;
+        let mut k_max: f64 = 0.0;
+        let mut sum_force = 0.0;
+        let mut contacts = 0;
+        let mut overlap: (f64, usize) = (0.0, 0);
+        let time_dt = dt;
+        let mut wall_work = 0.0;
+        for w in &mut self.walls {
+            let old_force = w.force;
+            let mut force = 0.0;
+            let mut stiff = 0.0;
+            let mut count = 0;
+            for &i in &w.candidates {
+                let i = i as usize;
+                let (gap, n) = w.probe(pos[i]);
+                let delta = rad[i] - gap;
+                let v_rel = vel[i] - w.velocity_at(pos[i]);
+                let mut none = DVec3::ZERO;
+                let shear = if w.law.friction > 0.0 { &mut w.shear[i] } else { &mut none };
+                if delta <= 0.0 {
+                    *shear = DVec3::ZERO;
+                    continue;
+                }
+                let h = w.law.h_n(rad[i], f64::INFINITY);
+                let out = contact::evaluate(&w.law, h, delta, n, v_rel, shear, time_dt);
+                body_force[i] += out.force;
+                force += out.force.dot(n);
+                stiff += out.k_n;
+                count += 1;
+                contacts += 1;
+                k_max = k_max.max(out.k_n);
+                sum_force += out.force.length();
+                if delta / rad[i] > overlap.0 {
+                    overlap = (delta / rad[i], i);
+                }
+                if ledger_on {
+                    body_slip[i] += out.slip;
+                }
+            }
+            if ledger_on {
+                // Work of the moving wall on the particles: mean force times the wall's move.
+                let dx = w.speed * dt;
+                let sign = match w.shape {
+                    Shape::Plane { .. } => 1.0,
+                    Shape::Cylinder => -1.0,
+                };
+                wall_work += 0.5 * (old_force + force) * dx * sign;
+            }
+            w.force = force;
+            w.stiffness = stiff;
+            w.contacts = count;
+        }
+        if let Some(rod) = &mut self.rod {
+            let mut fz = 0.0;
+            let mut stiff = 0.0;
+            let mut count = 0;
+            let rod_v = DVec3::new(0.0, 0.0, rod.velocity);
+            for &i in &rod.candidates {
+                let i = i as usize;
+                let (gap, n) = rod.probe(pos[i]);
+                let delta = rad[i] - gap;
+                let mut none = DVec3::ZERO;
+                let shear = if rod.law.friction > 0.0 { &mut rod.shear[i] } else { &mut none };
+                if delta <= 0.0 {
+                    *shear = DVec3::ZERO;
+                    continue;
+                }
+                let h = rod.law.h_n(rad[i], f64::INFINITY);
+                let out = contact::evaluate(&rod.law, h, delta, n, vel[i] - rod_v, shear, time_dt);
+                body_force[i] += out.force;
+                fz -= out.force.z;
+                stiff += out.k_n;
+                count += 1;
+                contacts += 1;
+                k_max = k_max.max(out.k_n);
+                sum_force += out.force.length();
+                if delta / rad[i] > overlap.0 {
+                    overlap = (delta / rad[i], i);
+                }
+                if ledger_on {
+                    body_slip[i] += out.slip;
+                }
+            }
+            rod.soil_force = fz;
+            rod.stiffness = stiff;
+            rod.contacts = count;
+        }
+        self.body_overlap = overlap;
+        self.ledger.wall_work += wall_work;
+        (k_max, sum_force, contacts)
+    }
+
+    /// Gather pair forces per particle in a fixed order, add walls, rod and gravity, apply
+    /// local damping and the second half-kick. Returns the unbalanced-force ratio.
+    fn gather_and_kick(&mut self, dt: f64, contact_force_sum: f64, contacts: usize) -> f64 {
+        let half = 0.5 * dt;
+        let alpha = self.params.damping;
+        let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
+        let gravity_on = self.params.particle_gravity > 0.0;
+        let ledger_on = self.ledger.enabled;
+        let (gs, gi) = (&self.pairs.gather_start, &self.pairs.gather);
+        let pf = &self.pair_force;
+        let inv_m = &self.inv_masses;
+        let base = &self.base_masses;
+        let scale = self.density_scale;
+        let body = &mut self.body_force;
+        let mut empty_d: Vec<f64> = Vec::new();
+        let mut empty_f: Vec<DVec3> = Vec::new();
+        let (damp, dforce) = if ledger_on {
+            (&mut self.ledger.damping, &mut self.ledger.damping_force)
+        } else {
+            (&mut empty_d, &mut empty_f)
+        };
+        let kick = |p0: usize,
+                    v: &mut [DVec3],
+                    f: &mut [DVec3],
+                    b: &mut [DVec3],
+                    mut led: Option<(&mut [f64], &mut [DVec3])>|
+         -> f64 {
+            let mut unb = 0.0;
+            for k in 0..v.len() {
+                let p = p0 + k;
+                let mut fc = b[k];
+                b[k] = DVec3::ZERO;
+                for &e in &gi[gs[p] as usize..gs[p + 1] as usize] {
+                    if e & J_FLAG == 0 {
+                        fc += pf[e as usize];
+                    } else {
+                        fc -= pf[(e & !J_FLAG) as usize];
+                    }
+                }
+                if gravity_on {
+                    fc += g * (base[p] * scale);
+                }
+                unb += fc.length();
+                let vh = v[k];
+                let fd = if alpha > 0.0 {
+                    DVec3::new(
+                        -alpha * fc.x.abs() * sgn(vh.x),
+                        -alpha * fc.y.abs() * sgn(vh.y),
+                        -alpha * fc.z.abs() * sgn(vh.z),
+                    )
+                } else {
+                    DVec3::ZERO
+                };
+                let ft = fc + fd;
+                v[k] = vh + ft * (inv_m[p] * half);
+                f[k] = ft;
+                if let Some((d, df)) = led.as_mut() {
+                    d[k] -= fd.dot(vh + v[k]) * 0.5 * half;
+                    df[k] = fd;
+                }
+            }
+            unb
+        };
+        let parts: Vec<f64> = if ledger_on {
+            self.velocities
+                .par_chunks_mut(CHUNK)
+                .zip(self.forces.par_chunks_mut(CHUNK))
+                .zip(body.par_chunks_mut(CHUNK))
+                .zip(damp.par_chunks_mut(CHUNK).zip(dforce.par_chunks_mut(CHUNK)))
+                .enumerate()
+                .map(|(c, (((v, f), b), (d, df)))| kick(c * CHUNK, v, f, b, Some((d, df))))
+                .collect()
+        } else {
+            self.velocities
+                .par_chunks_mut(CHUNK)
+                .zip(self.forces.par_chunks_mut(CHUNK))
+                .zip(body.par_chunks_mut(CHUNK))
+                .enumerate()
+                .map(|(c, ((v, f), b))| kick(c * CHUNK, v, f, b, None))
+                .collect()
+        };
+        let unbalanced: f64 = parts.iter().sum();
+        let n = self.len().max(1) as f64;
+        if contacts == 0 || contact_force_sum == 0.0 {
+            0.0
+        } else {
+            (unbalanced / n) / (contact_force_sum / contacts as f64)
+        }
+    }
+}
+
+/// The dynamic state of a world, for checkpoints. Everything else is rebuilt from the
+/// preset, so a restored world steps exactly as the saved one would have.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize, PartialEq)]
+pub struct WorldState {
+    pub positions: Vec<DVec3>,
+    pub velocities: Vec<DVec3>,
+    pub forces: Vec<DVec3>,
+    pub radii: Vec<f64>,
+    pub base_masses: Vec<f64>,
+    pub time: f64,
+    pub step_count: u64,
+    pub dt: f64,
+    pub pairs: Vec<(u32, u32)>,
+    pub shear: Vec<DVec3>,
+    /// Per wall: position, speed, force, stiffness, shear history.
+    pub walls: Vec<(f64, f64, f64, f64, Vec<DVec3>)>,
+    /// Rod: tip z, velocity, soil force, stiffness, shear history.
+    pub rod: Option<(f64, f64, f64, f64, Vec<DVec3>)>,
+    pub k_max: f64,
+}
+
+impl World {
+    /// Rebuild the lists (so that a restore reproduces them) and export the state.
+    pub fn export_state(&mut self) -> WorldState {
+        self.rebuild();
+        WorldState {
+            positions: self.positions.clone(),
+            velocities: self.velocities.clone(),
+            forces: self.forces.clone(),
+            radii: self.radii.clone(),
+            base_masses: self.base_masses.clone(),
+            time: self.time,
+            step_count: self.step_count,
+            dt: self.dt,
+            pairs: self.pairs.pairs.clone(),
+            shear: self.shear.clone(),
+            walls: self
+                .walls
+                .iter()
+                .map(|w| (w.position, w.speed, w.force, w.stiffness, w.shear.clone()))
+                .collect(),
+            rod: self
+                .rod
+                .as_ref()
+                .map(|r| (r.tip_z, r.velocity, r.soil_force, r.stiffness, r.shear.clone())),
+            k_max: self.k_max,
+        }
+    }
+
+    /// Restore a state saved from a world built the same way (same walls, rod or not).
+    pub fn import_state(&mut self, s: WorldState) -> Result<(), String> {
+        if s.positions.len() != s.radii.len() || s.walls.len() != self.walls.len() {
+            return Err("state does not match the scene (particles or walls)".into());
+        }
+        if s.rod.is_some() != self.rod.is_some() {
+            return Err("state does not match the scene (rod)".into());
+        }
+        self.positions = s.positions;
+        self.velocities = s.velocities;
+        self.forces = s.forces;
+        self.radii = s.radii;
+        self.base_masses = s.base_masses;
+        self.body_force = vec![DVec3::ZERO; self.positions.len()];
+        self.set_density_scale(self.density_scale);
+        self.time = s.time;
+        self.step_count = s.step_count;
+        for (w, (p, v, f, k, sh)) in self.walls.iter_mut().zip(s.walls) {
+            w.position = p;
+            w.speed = v;
+            w.force = f;
+            w.stiffness = k;
+            w.shear = sh;
+        }
+        if let (Some(r), Some((z, v, f, k, sh))) = (&mut self.rod, s.rod) {
+            r.tip_z = z;
+            r.velocity = v;
+            r.soil_force = f;
+            r.stiffness = k;
+            r.shear = sh;
+        }
+        // States are saved right after a rebuild (see `export_state`), so rebuilding here
+        // gives the same lists and stepping continues bit for bit.
+        self.pairs = PairList::default();
+        self.shear = Vec::new();
+        self.rebuild();
+        if self.pairs.pairs != s.pairs {
+            return Err("pair list differs from the saved one".into());
+        }
+        self.shear = s.shear;
+        self.k_max = s.k_max;
+        self.dt = s.dt;
+        Ok(())
+    }
+}
+
+/// Energies of the current state, J.
+impl World {
+    /// Kinetic energy of particles (scaled masses) and rod.
+    pub fn kinetic_energy(&self) -> f64 {
+        let parts: Vec<f64> = self
+            .velocities
+            .par_chunks(CHUNK)
+            .zip(self.inv_masses.par_chunks(CHUNK))
+            .map(|(v, im)| v.iter().zip(im).map(|(v, im)| 0.5 * v.length_squared() / im).sum::<f64>())
+            .collect();
+        let rod = self.rod.as_ref().map_or(0.0, |r| 0.5 * r.mass * r.velocity * r.velocity);
+        parts.iter().sum::<f64>() + rod
+    }
+
+    /// Elastic energy in all contacts (pairs, walls, rod).
+    pub fn strain_energy(&self) -> f64 {
+        let (pos, rad) = (&self.positions, &self.radii);
+        let law = self.law;
+        let parts: Vec<f64> = self
+            .pairs
+            .pairs
+            .par_chunks(CHUNK)
+            .zip(self.shear.par_chunks(CHUNK))
+            .map(|(pp, sh)| {
+                let mut e = 0.0;
+                for k in 0..pp.len() {
+                    let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
+                    let dist = (pos[j] - pos[i]).length();
+                    let delta = rad[i] + rad[j] - dist;
+                    if delta > 0.0 {
+                        let h = law.h_n(rad[i], rad[j]);
+                        let f_n = h * delta * delta.sqrt();
+                        let k_n = 1.5 * h * delta.sqrt();
+                        e += contact::strain_energy(&law, f_n, delta, k_n, sh[k]);
+                    }
+                }
+                e
+            })
+            .collect();
+        let mut total: f64 = parts.iter().sum();
+        for w in &self.walls {
+            for &i in &w.candidates {
+                let i = i as usize;
+                let delta = rad[i] - w.probe(pos[i]).0;
+                if delta > 0.0 {
+                    let sh = if w.law.friction > 0.0 { w.shear[i] } else { DVec3::ZERO };
+                    total += body_strain(&w.law, rad[i], delta, sh);
+                }
+            }
+        }
+        if let Some(rod) = &self.rod {
+            for &i in &rod.candidates {
+                let i = i as usize;
+                let delta = rad[i] - rod.probe(pos[i]).0;
+                if delta > 0.0 {
+                    let sh = if rod.law.friction > 0.0 { rod.shear[i] } else { DVec3::ZERO };
+                    total += body_strain(&rod.law, rad[i], delta, sh);
+                }
+            }
+        }
+        total
+    }
+
+    /// Slip dissipation since the ledger was enabled.
+    pub fn slip_energy(&self) -> f64 {
+        self.ledger.slip_retired + det_sum(&self.pair_slip) + det_sum(&self.ledger.body_slip)
+    }
+
+    /// Local-damping dissipation since the ledger was enabled.
+    pub fn damping_energy(&self) -> f64 {
+        det_sum(&self.ledger.damping)
+    }
+
+    /// Σ m z (scaled masses), for the work of gravity on particles.
+    pub fn mass_moment_z(&self) -> f64 {
+        let parts: Vec<f64> = self
+            .positions
+            .par_chunks(CHUNK)
+            .zip(self.inv_masses.par_chunks(CHUNK))
+            .map(|(x, im)| x.iter().zip(im).map(|(x, im)| x.z / im).sum::<f64>())
+            .collect();
+        parts.iter().sum()
+    }
+
+    /// Contacts of each particle with other particles (for coordination).
+    pub fn coordination(&self) -> f64 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        2.0 * self.pair_contacts as f64 / self.len() as f64
+    }
+
+    /// Non-finite position or velocity, if any: (particle, description).
+    pub fn check_finite(&self) -> Option<usize> {
+        self.positions
+            .iter()
+            .zip(&self.velocities)
+            .position(|(x, v)| !(x.is_finite() && v.is_finite()))
+    }
+}
+
+fn body_strain(law: &ContactLaw, r: f64, delta: f64, shear: DVec3) -> f64 {
+    let h = law.h_n(r, f64::INFINITY);
+    let f_n = h * delta * delta.sqrt();
+    let k_n = 1.5 * h * delta.sqrt();
+    contact::strain_energy(law, f_n, delta, k_n, shear)
+}
+
+#[inline(always)]
+fn sgn(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// Half-kick of the rod over [t, t + half] with exact driving impulse; kick-consistent
+/// work accounting so that W_H + U_R + W_soil = ΔKE of the rod exactly.
+fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half: f64, g: f64) {
+    match rod.drive {
+        RodDrive::Velocity(v) => {
+            rod.velocity = v;
+            rod.last_drive = 0.0;
+        }
+        RodDrive::Free { force, t0 } => {
+            let f_drv = force.map_or(0.0, |f| f.mean(t - t0, t - t0 + half));
+            rod.last_drive = f_drv;
+            let weight = rod.mass * g;
+            let v0 = rod.velocity;
+            let fz = -f_drv - weight + rod.soil_force;
+            rod.velocity += fz / rod.mass * half;
+            if ledger.enabled {
+                let down = -0.5 * (v0 + rod.velocity) * half;
+                ledger.w_h += f_drv * down;
+                ledger.u_r += weight * down;
+                ledger.w_soil -= rod.soil_force * down;
+            }
+        }
+    }
+}
+
+/// Sum in fixed chunks combined in order: the same bits for any thread count.
+pub fn det_sum(x: &[f64]) -> f64 {
+    let parts: Vec<f64> = x.par_chunks(CHUNK).map(|c| c.iter().sum::<f64>()).collect();
+    parts.iter().sum()
+}
