@@ -560,8 +560,13 @@ impl Preset {
                 errors,
             });
         }
-        let preset: Preset = Preset::deserialize(toml::Value::Table(table.clone()))
-            .map_err(|e| deserialize_error(&table, origin, e))?;
+        // Deserialize from text so errors carry a span, which names the offending key.
+        let canonical = toml::to_string(&table).map_err(|e| PresetError::Syntax {
+            path: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        let preset: Preset =
+            toml::from_str(&canonical).map_err(|e| deserialize_error(&table, &canonical, origin, e))?;
         preset.validated(origin)
     }
 
@@ -757,19 +762,15 @@ fn hex_sha256(bytes: &[u8]) -> String {
 }
 
 /// Turn a serde error into a field error with the dotted path where we can find it.
-fn deserialize_error(table: &toml::Table, origin: &str, e: toml::de::Error) -> PresetError {
+fn deserialize_error(table: &toml::Table, text: &str, origin: &str, e: toml::de::Error) -> PresetError {
     let message = e.message().trim().to_string();
     // toml reports unknown fields as "unknown field `x`, expected ..."; find its section.
     let field = if let Some(rest) = message.strip_prefix("unknown field `") {
         let name = rest.split('`').next().unwrap_or("");
         find_key_path(table, name).unwrap_or_else(|| name.to_string())
     } else {
-        // Type errors: toml puts the key path in the message ("... for key `sand.poisson`").
-        message
-            .split("for key `")
-            .nth(1)
-            .and_then(|s| s.split('`').next())
-            .map(str::to_string)
+        e.span()
+            .and_then(|sp| key_at(text, sp.start))
             .unwrap_or_else(|| "preset".to_string())
     };
     PresetError::Invalid {
@@ -779,6 +780,27 @@ fn deserialize_error(table: &toml::Table, origin: &str, e: toml::de::Error) -> P
             message: format!("is not accepted: {message}"),
         }],
     }
+}
+
+/// The dotted key whose value sits at `offset` in canonical TOML text (`[a.b]` headers,
+/// `key = value` lines).
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let before = &text[..offset.min(text.len())];
+    let line_start = before.rfind('\n').map_or(0, |k| k + 1);
+    let line = text[line_start..].lines().next().unwrap_or("");
+    let key = line.split('=').next()?.trim().trim_matches('"');
+    if key.is_empty() || key.starts_with('[') {
+        return None;
+    }
+    let section = before[..line_start]
+        .lines()
+        .rev()
+        .find_map(|l| l.trim().strip_prefix('[').and_then(|l| l.strip_suffix(']')))
+        .map(|s| s.trim_matches('[').trim_matches(']').to_string());
+    Some(match section {
+        Some(s) => format!("{s}.{key}"),
+        None => key.to_string(),
+    })
 }
 
 fn find_key_path(table: &toml::Table, key: &str) -> Option<String> {

@@ -153,28 +153,31 @@ mod tests {
     fn mixing_sand_rod_matches_hand_computation() {
         // Hand computation of model.md §2 for sand (9 GPa, 0.2) and rod (77 GPa, 0.3):
         // e_s = 1/(0.8/18e9 + 0.7/154e9) = 2.04124e10
-        // g_s = 1/(1.8/9e9 + 1.7/77e9)   = 4.50205e9
-        // ν   = (4 g_s − e_s)/(2 g_s − e_s) = (1.80082e10 − 2.04124e10)/(9.00410e9 − 2.04124e10)
-        //     = 0.210743;  G = 2 g_s (2 − ν) = 1.61122e10
+        // g_s = 1/(1.8/9e9 + 1.7/77e9)   = 4.50292e9
+        // ν   = (4 g_s − e_s)/(2 g_s − e_s) = (1.80117e10 − 2.04124e10)/(9.00585e9 − 2.04124e10)
+        //     = 0.210465;  G = 2 g_s (2 − ν) = 1.61163e10
         let m = mix(9e9, 0.2, 77e9, 0.3).unwrap();
-        let e_s = 1.0 / (0.8 / 18e9 + 0.7 / 154e9);
-        let g_s = 1.0 / (1.8 / 9e9 + 1.7 / 77e9);
+        let e_s: f64 = 1.0 / (0.8 / 18e9 + 0.7 / 154e9);
+        let g_s: f64 = 1.0 / (1.8 / 9e9 + 1.7 / 77e9);
         assert!((e_s / 2.04124e10 - 1.0).abs() < 1e-5);
-        assert!((g_s / 4.50205e9 - 1.0).abs() < 1e-5);
-        assert!((m.poisson - 0.210743).abs() < 1e-5, "{}", m.poisson);
-        assert!((m.shear_modulus / 1.61122e10 - 1.0).abs() < 1e-4, "{}", m.shear_modulus);
+        assert!((g_s / 4.50292e9 - 1.0).abs() < 1e-5);
+        assert!((m.poisson - 0.210465).abs() < 1e-5, "{}", m.poisson);
+        assert!((m.shear_modulus / 1.61163e10 - 1.0).abs() < 1e-4, "{}", m.shear_modulus);
     }
 
     #[test]
     fn mixing_refuses_impossible_poisson() {
-        // Two materials at the edge produce a mixed ν at 0.5 or beyond.
-        assert!(mix(9e9, 0.49999, 9e9, 0.5).is_err());
+        // The mix of valid materials stays valid; two impossible ones (ν = 0.6) mix to
+        // ν = 0.6, which is refused (the presets refuse ν ≥ 0.5 before this).
+        assert!(mix(9e9, 0.2, 77e9, 0.49).is_ok());
+        let nu = mix(9e9, 0.6, 77e9, 0.6).unwrap_err();
+        assert!((nu - 0.6).abs() < 1e-12, "{nu}");
     }
 
     #[test]
     fn hertz_form_equals_e_star_form() {
         // h_n δ^1.5 = (4/3) E* √R* δ^1.5 for two equal spheres.
-        let (g, nu, r) = (9e9, 0.2, 0.008);
+        let (g, nu, r): (f64, f64, f64) = (9e9, 0.2, 0.008);
         let law = ContactLaw::new(mix(g, nu, g, nu).unwrap(), 0.0);
         let e = 2.0 * g * (1.0 + nu);
         let e_star = e / (2.0 * (1.0 - nu * nu));

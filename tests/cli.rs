@@ -1,0 +1,159 @@
+//! The `run` command end to end on `tiny`: specimen quality, determinism across thread
+//! counts, checkpoint reuse and refusal, bad presets refused before any work.
+#![allow(clippy::unwrap_used)]
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn run_tiny(out: &Path, ckpt: &Path, threads: usize, extra: &[&str]) -> Value {
+    let st = bin()
+        .args(["run", "presets/tiny.toml", "--quiet", "--threads"])
+        .arg(threads.to_string())
+        .arg("--out")
+        .arg(out)
+        .arg("--checkpoints")
+        .arg(ckpt)
+        .args(extra)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+/// Drop wall-clock fields, which differ from run to run.
+fn strip_timings(v: &mut Value) {
+    match v {
+        Value::Object(m) => {
+            for k in ["wall_seconds", "particle_steps_per_second", "threads", "from_checkpoint"] {
+                m.remove(k);
+            }
+            m.values_mut().for_each(strip_timings);
+        }
+        Value::Array(a) => a.iter_mut().for_each(strip_timings),
+        _ => {}
+    }
+}
+
+#[test]
+fn tiny_specimen_meets_targets_and_threads_agree() {
+    let tmp = tempfile::tempdir().unwrap();
+    let one = run_tiny(&tmp.path().join("t1"), &tmp.path().join("c1"), 1, &[]);
+    let two = run_tiny(&tmp.path().join("t2"), &tmp.path().join("c2"), 2, &[]);
+    // Specimen quality (model.md §4 targets of presets/tiny.toml).
+    let sp = &one["specimen"];
+    let porosity = sp["porosity"].as_f64().unwrap();
+    assert!((porosity - 0.44).abs() < 0.005, "porosity {porosity}");
+    for k in ["stress_top", "stress_bottom", "stress_lateral"] {
+        let s = sp[k].as_f64().unwrap();
+        assert!((s / 100e3 - 1.0).abs() < 0.03, "{k} = {s} Pa");
+    }
+    assert!(sp["coordination"].as_f64().unwrap() > 2.0);
+    // The blow on tiny: finite, penetrates, ledger closes within 1 % of E_blow.
+    let b = &one["blows"][0];
+    let e_blow = b["e_blow"].as_f64().unwrap();
+    assert!(e_blow.is_finite() && e_blow > 0.0);
+    assert!(b["penetration"].as_f64().unwrap() > 0.0);
+    let resid = b["ledger"]["residual"].as_f64().unwrap();
+    assert!(resid.abs() < 0.01 * e_blow, "residual {resid} J of E_blow {e_blow} J");
+    // Same numbers on 1 and 2 threads, bit for bit (JSON prints shortest round-trip floats).
+    let (mut a, mut b) = (one.clone(), two.clone());
+    strip_timings(&mut a);
+    strip_timings(&mut b);
+    assert_eq!(a, b);
+    assert_eq!(two["threads"].as_u64(), Some(2));
+}
+
+#[test]
+fn checkpoint_is_reused_and_a_corrupt_one_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let first = run_tiny(&tmp.path().join("a"), &ck, 2, &[]);
+    assert_eq!(first["specimen"]["from_checkpoint"], Value::Bool(false));
+    // Same preset and seed, a blow-only change: both checkpoints are reused.
+    let second = run_tiny(&tmp.path().join("b"), &ck, 2, &["--set", "blow.eta_d=0.9"]);
+    assert_eq!(second["specimen"]["from_checkpoint"], Value::Bool(true));
+    assert_eq!(second["install"]["from_checkpoint"], Value::Bool(true));
+    assert_eq!(first["specimen"]["porosity"], second["specimen"]["porosity"]);
+    // Reusing must give exactly the numbers of a fresh run.
+    let again = run_tiny(&tmp.path().join("c"), &ck, 2, &[]);
+    assert_eq!(first["blows"][0]["penetration"], again["blows"][0]["penetration"]);
+    // Corrupt every checkpoint: refused with a reason, regenerated, same numbers.
+    for e in std::fs::read_dir(&ck).unwrap() {
+        let p = e.unwrap().path();
+        let mut bytes = std::fs::read(&p).unwrap();
+        let n = bytes.len();
+        bytes[n - 10] ^= 0xff;
+        std::fs::write(&p, bytes).unwrap();
+    }
+    let out = bin()
+        .args(["run", "presets/tiny.toml", "--threads", "2", "--out"])
+        .arg(tmp.path().join("d"))
+        .arg("--checkpoints")
+        .arg(&ck)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("refused: corrupt payload"), "{err}");
+    let d: Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("d/summary.json")).unwrap()).unwrap();
+    assert_eq!(d["specimen"]["from_checkpoint"], Value::Bool(false));
+    assert_eq!(first["blows"][0]["penetration"], d["blows"][0]["penetration"]);
+}
+
+#[test]
+fn bad_presets_are_refused_by_field_before_any_work() {
+    let dir = root().join("tests/invalid_presets");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let path = e.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap();
+        let expect = text
+            .lines()
+            .find_map(|l| l.strip_prefix("# expect: "))
+            .unwrap_or_else(|| panic!("{} has no '# expect:' line", path.display()));
+        let tmp = tempfile::tempdir().unwrap();
+        let out = tmp.path().join("out");
+        let o = bin()
+            .arg("run")
+            .arg(&path)
+            .arg("--out")
+            .arg(&out)
+            .arg("--checkpoints")
+            .arg(tmp.path().join("ck"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{} was accepted", path.display());
+        assert!(err.contains(expect), "{}: '{expect}' not in: {err}", path.display());
+        assert!(!out.exists() && !tmp.path().join("ck").exists(), "{} wrote files", path.display());
+        n += 1;
+    }
+    assert!(n >= 8);
+}
+
+#[test]
+fn set_override_is_validated_like_the_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = bin()
+        .args(["run", "presets/tiny.toml", "--set", "sand.poisson=0.52", "--out"])
+        .arg(tmp.path().join("o"))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("sand.poisson must lie in (-1, 0.5)") && err.contains("got 0.52"), "{err}");
+    assert!(!tmp.path().join("o").exists());
+}
