@@ -44,6 +44,30 @@ enum Cmd {
         #[arg(long)]
         quiet: bool,
     },
+    /// Time S steps of a settled packing; the last line is `particle_steps_per_second: X`.
+    Bench {
+        /// Prepare a specimen of about N particles (cached in results/checkpoints).
+        #[arg(long, conflicts_with = "packing")]
+        particles: Option<usize>,
+        /// Read a settled packing from an `x y z r` text file (peer-bench scene).
+        #[arg(long)]
+        packing: Option<PathBuf>,
+        /// Square box side for the packing (default: cylinder of --diameter).
+        #[arg(long = "box")]
+        box_side: Option<f64>,
+        /// Cylinder diameter for the packing, m.
+        #[arg(long, default_value_t = 0.76)]
+        diameter: f64,
+        /// Timed steps.
+        #[arg(long, default_value_t = 2000)]
+        steps: u64,
+        /// Untimed relaxation steps before timing.
+        #[arg(long, default_value_t = 1000)]
+        relax: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
 }
 
 fn main() {
@@ -95,5 +119,69 @@ fn real_main() -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Some(Cmd::Bench {
+            particles,
+            packing,
+            box_side,
+            diameter,
+            steps,
+            relax,
+            threads,
+        }) => bench(particles, packing, box_side, diameter, steps, relax, threads),
     }
+}
+
+fn bench(
+    particles: Option<usize>,
+    packing: Option<PathBuf>,
+    box_side: Option<f64>,
+    diameter: f64,
+    steps: u64,
+    relax: u64,
+    threads: usize,
+) -> anyhow::Result<()> {
+    use spt_vcc::bench::{self, Container};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let threads = pool.current_num_threads();
+    let (mut world, dt, what) = if let Some(file) = packing {
+        let (pos, rad) = bench::read_xyzr(&file)?;
+        let c = box_side.map_or(Container::Cylinder(diameter), Container::Box);
+        let w = pool.install(|| bench::peer_world(pos, rad, c));
+        (w, Some(1e-6), format!("packing {} ({c:?}, dt 1e-6 s)", file.display()))
+    } else {
+        let n = particles.unwrap_or(5000);
+        let p = bench::preset_for_particles(n);
+        eprintln!("preparing (or loading) a specimen of ≈{n} particles");
+        let opts = RunOptions {
+            threads,
+            checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
+        };
+        let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
+        runner::run(&p, &opts, &mut sinks, None)?;
+        let w = pool.install(|| -> anyhow::Result<_> {
+            let (mut w, ch, _) = spt_vcc::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
+            let ck = spt_vcc::checkpoint::path(std::path::Path::new("results/checkpoints"), &p.name, "specimen", &p.specimen_hash());
+            let payload = spt_vcc::checkpoint::load(&ck, "specimen", &p.specimen_hash(), p.seed)
+                .map_err(anyhow::Error::msg)?
+                .ok_or_else(|| anyhow::anyhow!("no specimen checkpoint at {}", ck.display()))?;
+            w.import_state(payload.state).map_err(anyhow::Error::msg)?;
+            w.set_density_scale(1.0);
+            w.params.damping = p.damping.blow;
+            w.law.friction = p.sand.friction;
+            ch.set_servo(&mut w, Some(p.specimen.confinement));
+            Ok(w)
+        })?;
+        let what = format!("prepared specimen, servo walls at 100 kPa, dt {:.2e} s", w.dt);
+        (w, None, what)
+    };
+    let t = pool.install(|| bench::time_steps(&mut world, dt, relax, steps));
+    let rate = t.particle_steps_per_second();
+    println!("scene: {what}");
+    println!("particles: {}", t.particles);
+    println!("threads: {threads}");
+    println!("steps: {} ({} neighbour rebuilds)", t.steps, t.rebuilds);
+    println!("seconds: {:.3}", t.seconds);
+    println!("ns_per_particle_step: {:.2}", 1e9 / rate);
+    println!("particle_steps_per_second: {rate:.0}");
+    Ok(())
 }

@@ -1,0 +1,127 @@
+//! Whole-scene throughput: time S steps of a settled packing, like the peer benchmark of
+//! `shared/anchors/peer-bench` (floor + cylinder or square box, open top, gravity, Δt = 1e-6 s,
+//! G = 9 GPa, ν = 0.2, μ = 0.28), or of a specimen prepared with N particles.
+
+use crate::preset::Preset;
+use crate::sim::contact::{mix, ContactLaw};
+use crate::sim::{Shape, Wall, World, WorldParams};
+use glam::DVec3;
+use std::path::Path;
+use std::time::Instant;
+
+/// Container of a packing file.
+#[derive(Debug, Clone, Copy)]
+pub enum Container {
+    /// Cylinder of this diameter centred on x = y = 0.
+    Cylinder(f64),
+    /// Square box [0, L]².
+    Box(f64),
+}
+
+/// Read `x y z r` lines.
+pub fn read_xyzr(path: &Path) -> anyhow::Result<(Vec<DVec3>, Vec<f64>)> {
+    let text = std::fs::read_to_string(path)?;
+    let mut pos = Vec::new();
+    let mut rad = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let v: Vec<f64> = line
+            .split_whitespace()
+            .map(str::parse)
+            .collect::<Result<_, _>>()
+            .map_err(|e| anyhow::anyhow!("{}:{}: {e}", path.display(), k + 1))?;
+        if v.is_empty() {
+            continue;
+        }
+        anyhow::ensure!(v.len() == 4, "{}:{}: expected 'x y z r'", path.display(), k + 1);
+        pos.push(DVec3::new(v[0], v[1], v[2]));
+        rad.push(v[3]);
+    }
+    Ok((pos, rad))
+}
+
+/// The peer-benchmark scene around a packing.
+pub fn peer_world(positions: Vec<DVec3>, radii: Vec<f64>, container: Container) -> World {
+    let (g, nu, mu) = (9e9, 0.2, 0.28);
+    let law = ContactLaw::new(mix(g, nu, g, nu).expect("valid sand"), mu);
+    let r_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
+    let params = WorldParams {
+        dt_fraction: 0.2,
+        skin: 1.66e-3,
+        damping: 0.05,
+        particle_gravity: 9.81,
+        rod_gravity: 9.81,
+        overlap_cap: 0.5,
+    };
+    let _ = r_min;
+    let mut w = World::new(positions, radii, 2650.0, g, nu, law, params);
+    let plane = |n: DVec3| Shape::Plane {
+        normal: n,
+        hole_radius: 0.0,
+    };
+    w.add_wall(Wall::new(plane(DVec3::Z), 0.0, law));
+    match container {
+        Container::Cylinder(d) => {
+            w.add_wall(Wall::new(Shape::Cylinder, d / 2.0, law));
+        }
+        Container::Box(l) => {
+            w.add_wall(Wall::new(plane(DVec3::X), 0.0, law));
+            w.add_wall(Wall::new(plane(-DVec3::X), -l, law));
+            w.add_wall(Wall::new(plane(DVec3::Y), 0.0, law));
+            w.add_wall(Wall::new(plane(-DVec3::Y), -l, law));
+        }
+    }
+    w
+}
+
+/// Result of a timed run.
+#[derive(Debug, Clone, Copy)]
+pub struct Timing {
+    pub particles: usize,
+    pub steps: u64,
+    pub seconds: f64,
+    pub rebuilds: u64,
+}
+
+impl Timing {
+    pub fn particle_steps_per_second(&self) -> f64 {
+        self.particles as f64 * self.steps as f64 / self.seconds
+    }
+}
+
+/// Relax `relax` steps untimed, then time `steps` steps at a fixed Δt.
+pub fn time_steps(w: &mut World, dt: Option<f64>, relax: u64, steps: u64) -> Timing {
+    let step = |w: &mut World| {
+        if let Some(dt) = dt {
+            w.dt = dt;
+        }
+        w.step();
+    };
+    for _ in 0..relax {
+        step(w);
+    }
+    let r0 = w.rebuilds;
+    let t = Instant::now();
+    for _ in 0..steps {
+        step(w);
+    }
+    Timing {
+        particles: w.len(),
+        steps,
+        seconds: t.elapsed().as_secs_f64(),
+        rebuilds: w.rebuilds - r0,
+    }
+}
+
+/// A preset whose chamber holds about `n` particles of the default grading, keeping the
+/// paper's height/diameter ratio.
+pub fn preset_for_particles(n: usize) -> Preset {
+    let mut p: Preset = Preset::from_toml_str("name = \"bench\"", "bench", &[]).expect("valid");
+    // ≈58,000 particles at full scale (D 0.76 m, H 0.5 m): scale the volume by n/58,000.
+    let s = (n as f64 / 58_000.0).cbrt();
+    p.name = format!("bench-{n}");
+    p.chamber.diameter = 0.76 * s;
+    p.chamber.height = 0.5 * s;
+    p.specimen.porosity = 0.40;
+    p.numerics.density_scale = 100.0;
+    p
+}
