@@ -10,3 +10,4 @@ pub mod events;
 pub mod preset;
 pub mod runner;
 pub mod summary;
+pub mod tui;

@@ -1,0 +1,770 @@
+//! UI state and its reactions to keys and engine events. Rendering is in `views`; nothing
+//! here blocks: runs are started through the [`Engine`] and heard through [`Event`]s.
+
+use super::engine::{Engine, Recording, RunRequest};
+use super::event::Event;
+use super::params::{self, Param};
+use super::stats::FrameStats;
+use crate::events::{BlowResult, BlowSample, Command, Frame, FrameRequest, Phase, Progress, SimEvent};
+use crate::preset::{ColorBy, Preset, Subset};
+use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::Sender;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// How long quitting waits for a cancelled run to send `Finished`.
+pub const QUIT_WAIT: Duration = Duration::from_secs(10);
+/// Samples kept per blow for the charts; beyond it every other one is dropped.
+const MAX_SAMPLES: usize = 4096;
+const MAX_LOG: usize = 1000;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Screen {
+    Presets,
+    Params,
+    Run,
+}
+
+impl Screen {
+    pub const ALL: [Screen; 3] = [Screen::Presets, Screen::Params, Screen::Run];
+    pub fn title(self) -> &'static str {
+        match self {
+            Screen::Presets => "Presets",
+            Screen::Params => "Parameters",
+            Screen::Run => "Run",
+        }
+    }
+    fn index(self) -> usize {
+        Screen::ALL.iter().position(|s| *s == self).unwrap_or(0)
+    }
+}
+
+/// Panes of the run screen (focus with ←/→, zoom with z or Enter).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Pane {
+    Charts,
+    Chamber,
+    Blows,
+    Log,
+}
+
+impl Pane {
+    pub const ALL: [Pane; 4] = [Pane::Charts, Pane::Chamber, Pane::Blows, Pane::Log];
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Overlay {
+    Help,
+    ConfirmQuit,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunState {
+    Running,
+    Paused,
+    /// Cancel sent, waiting for the engine to finish.
+    Cancelling,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Level {
+    Info,
+    Warn,
+    Error,
+}
+
+/// A `*.toml` in the presets folder, loaded or with its error.
+#[derive(Debug, Clone)]
+pub struct PresetEntry {
+    pub path: PathBuf,
+    pub preset: Result<Preset, String>,
+}
+
+impl PresetEntry {
+    pub fn load(path: PathBuf) -> Self {
+        let preset = Preset::load(&path, &[]).map_err(|e| e.to_string());
+        PresetEntry { path, preset }
+    }
+    pub fn file_name(&self) -> String {
+        self.path
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+    }
+    /// Name shown in the picker: the preset's name, or the file stem if it did not load.
+    pub fn name(&self) -> String {
+        match &self.preset {
+            Ok(p) => p.name.clone(),
+            Err(_) => self
+                .path
+                .file_stem()
+                .map_or_else(String::new, |n| n.to_string_lossy().into_owned()),
+        }
+    }
+}
+
+/// A finished blow with the run it came from.
+#[derive(Debug, Clone)]
+pub struct BlowRow {
+    pub run: u64,
+    pub result: BlowResult,
+}
+
+/// The active run.
+#[derive(Debug, Clone)]
+pub struct ActiveRun {
+    pub id: u64,
+    pub label: String,
+    pub state: RunState,
+    pub commands: Sender<Command>,
+    pub started: Instant,
+    pub finished: bool,
+}
+
+/// A text field being edited in the parameter editor.
+#[derive(Debug, Clone)]
+pub struct EditField {
+    pub param: Param,
+    pub buffer: String,
+}
+
+/// Live data of the latest run, kept after it ends.
+#[derive(Debug, Clone, Default)]
+pub struct Live {
+    pub phase: Option<Phase>,
+    pub progress: Option<Progress>,
+    /// Samples of the current (or last) blow, decimated by `stride`.
+    pub samples: Vec<BlowSample>,
+    stride: usize,
+    seen: usize,
+    pub frame: Option<Arc<Frame>>,
+}
+
+impl Live {
+    fn push_sample(&mut self, s: BlowSample) {
+        if self.samples.last().is_some_and(|l| l.blow != s.blow) {
+            self.samples.clear();
+            self.stride = 1;
+            self.seen = 0;
+        }
+        self.stride = self.stride.max(1);
+        if self.seen.is_multiple_of(self.stride) {
+            self.samples.push(s);
+            if self.samples.len() >= MAX_SAMPLES {
+                let mut k = 0;
+                self.samples.retain(|_| {
+                    k += 1;
+                    k % 2 == 1
+                });
+                self.stride *= 2;
+            }
+        }
+        self.seen += 1;
+    }
+}
+
+pub struct App {
+    pub screen: Screen,
+    pub overlay: Option<Overlay>,
+    pub presets_dir: PathBuf,
+    pub presets: Vec<PresetEntry>,
+    pub picker_index: usize,
+    /// `/` search prompt in the picker.
+    pub search: Option<String>,
+    /// The preset being edited and run, and where it came from.
+    pub current: Option<(Preset, PathBuf)>,
+    pub recording: Recording,
+    pub param_index: usize,
+    pub editing: Option<EditField>,
+    /// Last editor outcome: Ok(note) or Err(message).
+    pub param_message: Option<Result<String, String>>,
+    pub focus: Pane,
+    pub zoomed: bool,
+    pub log: VecDeque<(Level, String)>,
+    pub log_scroll: usize,
+    pub blows: Vec<BlowRow>,
+    pub blow_scroll: usize,
+    pub live: Live,
+    pub run: Option<ActiveRun>,
+    pub queue: VecDeque<(String, Preset)>,
+    pub runs_started: u64,
+    pub stats: FrameStats,
+    quit_at: Option<Instant>,
+    engine: Box<dyn Engine>,
+    tx: Sender<Event>,
+}
+
+impl App {
+    /// Scan `presets_dir`, optionally open `initial` (a path, or a name in the folder).
+    pub fn new(
+        presets_dir: &Path,
+        initial: Option<PathBuf>,
+        engine: Box<dyn Engine>,
+        tx: Sender<Event>,
+    ) -> App {
+        let mut app = App {
+            screen: Screen::Presets,
+            overlay: None,
+            presets_dir: presets_dir.to_path_buf(),
+            presets: Vec::new(),
+            picker_index: 0,
+            search: None,
+            current: None,
+            recording: Recording::Off,
+            param_index: 0,
+            editing: None,
+            param_message: None,
+            focus: Pane::Charts,
+            zoomed: false,
+            log: VecDeque::new(),
+            log_scroll: 0,
+            blows: Vec::new(),
+            blow_scroll: 0,
+            live: Live::default(),
+            run: None,
+            queue: VecDeque::new(),
+            runs_started: 0,
+            stats: FrameStats::default(),
+            quit_at: None,
+            engine,
+            tx,
+        };
+        app.scan_presets();
+        if let Some(initial) = initial {
+            app.open_initial(&initial);
+        }
+        app
+    }
+
+    /// (Re)read every `*.toml` in the presets folder, sorted by file name.
+    pub fn scan_presets(&mut self) {
+        let mut paths: Vec<PathBuf> = match std::fs::read_dir(&self.presets_dir) {
+            Ok(rd) => rd
+                .filter_map(Result::ok)
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+                .collect(),
+            Err(e) => {
+                self.push_log(
+                    Level::Error,
+                    format!("cannot read presets folder {}: {e}", self.presets_dir.display()),
+                );
+                Vec::new()
+            }
+        };
+        paths.sort();
+        self.presets = paths.into_iter().map(PresetEntry::load).collect();
+        self.picker_index = self.picker_index.min(self.presets.len().saturating_sub(1));
+        let bad = self.presets.iter().filter(|e| e.preset.is_err()).count();
+        self.push_log(
+            Level::Info,
+            format!(
+                "{} preset(s) in {}{}",
+                self.presets.len(),
+                self.presets_dir.display(),
+                if bad > 0 { format!(", {bad} with errors") } else { String::new() }
+            ),
+        );
+    }
+
+    fn open_initial(&mut self, initial: &Path) {
+        let candidates = [
+            initial.to_path_buf(),
+            self.presets_dir.join(initial),
+            self.presets_dir.join(initial).with_extension("toml"),
+        ];
+        let Some(path) = candidates.iter().find(|p| p.is_file()).cloned() else {
+            self.push_log(
+                Level::Error,
+                format!("preset '{}' not found (nor in {})", initial.display(), self.presets_dir.display()),
+            );
+            return;
+        };
+        if let Some(k) = self.presets.iter().position(|e| same_file(&e.path, &path)) {
+            self.picker_index = k;
+        }
+        match Preset::load(&path, &[]) {
+            Ok(p) => self.open(p, path),
+            Err(e) => self.push_log(Level::Error, e.to_string()),
+        }
+    }
+
+    fn open(&mut self, preset: Preset, path: PathBuf) {
+        self.push_log(Level::Info, format!("opened {} ({})", preset.name, path.display()));
+        self.current = Some((preset, path));
+        self.param_message = None;
+        self.editing = None;
+        self.screen = Screen::Params;
+    }
+
+    pub fn push_log(&mut self, level: Level, text: impl Into<String>) {
+        for line in text.into().lines() {
+            self.log.push_back((level, line.to_string()));
+        }
+        while self.log.len() > MAX_LOG {
+            self.log.pop_front();
+        }
+    }
+
+    pub fn is_running(&self) -> bool {
+        self.run.is_some()
+    }
+
+    /// True once the app should leave: quit asked and the run (if any) ended or timed out.
+    pub fn should_exit(&self) -> bool {
+        match self.quit_at {
+            Some(t) => self.run.is_none() || t.elapsed() > QUIT_WAIT,
+            None => false,
+        }
+    }
+
+    pub fn quitting(&self) -> bool {
+        self.quit_at.is_some()
+    }
+
+    /// Start leaving: cancel a run and wait for it (bounded).
+    pub fn request_quit(&mut self) {
+        if self.quit_at.is_none() {
+            self.quit_at = Some(Instant::now());
+            self.overlay = None;
+            if self.run.is_some() {
+                self.push_log(Level::Info, "quitting: cancelling the run…");
+                self.cancel_run(true);
+            }
+        }
+    }
+
+    /// React to one event.
+    pub fn handle_event(&mut self, ev: Event) {
+        match ev {
+            Event::Input(key) => self.handle_key(key),
+            Event::Tick | Event::Resize => {}
+            Event::Sim(sim) => self.handle_sim(sim),
+            Event::RunEnded { id, error } => self.run_ended(id, error),
+            Event::Terminate => {
+                self.push_log(Level::Warn, "terminated by a signal");
+                self.request_quit();
+            }
+        }
+    }
+
+    pub fn handle_key(&mut self, key: KeyEvent) {
+        let ctrl = key.modifiers.contains(KeyModifiers::CONTROL);
+        if ctrl && matches!(key.code, KeyCode::Char('c') | KeyCode::Char('q')) {
+            self.request_quit();
+            return;
+        }
+        if self.quitting() {
+            return;
+        }
+        if let Some(overlay) = self.overlay {
+            match (overlay, key.code) {
+                (Overlay::ConfirmQuit, KeyCode::Char('y' | 'Y' | 'q') | KeyCode::Enter) => {
+                    self.request_quit();
+                }
+                (Overlay::ConfirmQuit, _) => self.overlay = None,
+                (Overlay::Help, KeyCode::Esc | KeyCode::Char('?' | 'q') | KeyCode::Enter) => {
+                    self.overlay = None;
+                }
+                (Overlay::Help, _) => {}
+            }
+            return;
+        }
+        if self.editing.is_some() {
+            self.edit_key(key);
+            return;
+        }
+        if self.search.is_some() {
+            self.search_key(key);
+            return;
+        }
+        match key.code {
+            KeyCode::Char('q') => {
+                if self.is_running() {
+                    self.overlay = Some(Overlay::ConfirmQuit);
+                } else {
+                    self.request_quit();
+                }
+            }
+            KeyCode::Char('?') | KeyCode::F(1) => self.overlay = Some(Overlay::Help),
+            KeyCode::Tab => self.screen = Screen::ALL[(self.screen.index() + 1) % 3],
+            KeyCode::BackTab => self.screen = Screen::ALL[(self.screen.index() + 2) % 3],
+            KeyCode::Char('1') => self.screen = Screen::Presets,
+            KeyCode::Char('2') => self.screen = Screen::Params,
+            KeyCode::Char('3') => self.screen = Screen::Run,
+            KeyCode::Char('r') => self.run_current(),
+            KeyCode::Char(' ') => self.toggle_pause(),
+            KeyCode::Char('s') => self.queue_sweep(),
+            KeyCode::Esc => {
+                if self.zoomed {
+                    self.zoomed = false;
+                } else if self.is_running() {
+                    self.cancel_run(true);
+                }
+            }
+            _ => match self.screen {
+                Screen::Presets => self.picker_key(key),
+                Screen::Params => self.params_key(key),
+                Screen::Run => self.run_key(key),
+            },
+        }
+    }
+
+    fn picker_key(&mut self, key: KeyEvent) {
+        let n = self.presets.len();
+        match key.code {
+            KeyCode::Up | KeyCode::Char('k') => self.picker_index = self.picker_index.saturating_sub(1),
+            KeyCode::Down | KeyCode::Char('j') => {
+                self.picker_index = (self.picker_index + 1).min(n.saturating_sub(1));
+            }
+            KeyCode::Home | KeyCode::Char('g') => self.picker_index = 0,
+            KeyCode::End | KeyCode::Char('G') => self.picker_index = n.saturating_sub(1),
+            KeyCode::Char('/') => self.search = Some(String::new()),
+            KeyCode::F(5) | KeyCode::Char('u') => self.scan_presets(),
+            KeyCode::Enter => self.open_selected(),
+            _ => {}
+        }
+    }
+
+    /// Open the highlighted preset in the editor; a broken one stays put with its error.
+    pub fn open_selected(&mut self) {
+        let Some(entry) = self.presets.get(self.picker_index).cloned() else {
+            return;
+        };
+        let file = entry.file_name();
+        match entry.preset {
+            Ok(p) => self.open(p, entry.path),
+            Err(e) => self.push_log(Level::Error, format!("cannot open {file}: {e}")),
+        }
+    }
+
+    fn search_key(&mut self, key: KeyEvent) {
+        let Some(buf) = self.search.as_mut() else {
+            return;
+        };
+        match key.code {
+            KeyCode::Esc => self.search = None,
+            KeyCode::Enter => {
+                let needle = buf.to_lowercase();
+                self.search = None;
+                let hit = self.presets.iter().position(|e| e.name().to_lowercase().starts_with(&needle))
+                    .or_else(|| self.presets.iter().position(|e| e.name().to_lowercase().contains(&needle)));
+                match hit {
+                    Some(k) => self.picker_index = k,
+                    None => self.push_log(Level::Warn, format!("no preset matches '{needle}'")),
+                }
+            }
+            KeyCode::Backspace => {
+                buf.pop();
+            }
+            KeyCode::Char(c) => buf.push(c),
+            _ => {}
+        }
+    }
+
+    fn params_key(&mut self, key: KeyEvent) {
+        let n = Param::ALL.len();
+        match key.code {
+            KeyCode::Up | KeyCode::Char('k') => self.param_index = self.param_index.saturating_sub(1),
+            KeyCode::Down | KeyCode::Char('j') => self.param_index = (self.param_index + 1).min(n - 1),
+            KeyCode::Left | KeyCode::Char('h') => self.adjust(-1),
+            KeyCode::Right | KeyCode::Char('l') => self.adjust(1),
+            KeyCode::Enter | KeyCode::Char('e') => {
+                if self.current.is_some() {
+                    self.editing = Some(EditField {
+                        param: Param::ALL[self.param_index],
+                        buffer: String::new(),
+                    });
+                } else {
+                    self.param_message = Some(Err("open a preset first (Presets screen, Enter)".into()));
+                }
+            }
+            _ => {}
+        }
+    }
+
+    fn edit_key(&mut self, key: KeyEvent) {
+        let Some(field) = self.editing.as_mut() else {
+            return;
+        };
+        match key.code {
+            KeyCode::Esc => self.editing = None,
+            KeyCode::Enter => {
+                let field = field.clone();
+                self.editing = None;
+                if !field.buffer.trim().is_empty() || field.param == Param::Recording {
+                    self.apply_edit(field.param, |p, rec| params::apply_text(field.param, &field.buffer, p, rec));
+                }
+            }
+            KeyCode::Backspace => {
+                field.buffer.pop();
+            }
+            KeyCode::Char(c) => field.buffer.push(c),
+            _ => {}
+        }
+    }
+
+    fn adjust(&mut self, dir: i32) {
+        let param = Param::ALL[self.param_index];
+        self.apply_edit(param, |p, rec| params::adjust(param, dir, p, rec));
+    }
+
+    /// Apply an edit; a refused value leaves the preset untouched and shows why.
+    fn apply_edit(&mut self, param: Param, f: impl FnOnce(&Preset, &Recording) -> params::EditResult) {
+        let Some((preset, path)) = self.current.take() else {
+            self.param_message = Some(Err("open a preset first (Presets screen, Enter)".into()));
+            return;
+        };
+        match f(&preset, &self.recording) {
+            Ok((p, rec)) => {
+                let note = format!("{} = {} {}", param.label(), param.value_text(&p, &rec), param.unit());
+                self.current = Some((p, path));
+                self.recording = rec;
+                self.param_message = Some(Ok(note));
+            }
+            Err(msg) => {
+                self.current = Some((preset, path));
+                self.param_message = Some(Err(msg));
+            }
+        }
+    }
+
+    fn run_key(&mut self, key: KeyEvent) {
+        let k = Pane::ALL.iter().position(|p| *p == self.focus).unwrap_or(0);
+        match key.code {
+            KeyCode::Left | KeyCode::Char('h') => self.focus = Pane::ALL[(k + 3) % 4],
+            KeyCode::Right | KeyCode::Char('l') => self.focus = Pane::ALL[(k + 1) % 4],
+            KeyCode::Char('z') | KeyCode::Enter => self.zoomed = !self.zoomed,
+            KeyCode::Up | KeyCode::Char('k') => match self.focus {
+                Pane::Log => self.log_scroll = (self.log_scroll + 1).min(self.log.len().saturating_sub(1)),
+                Pane::Blows => self.blow_scroll = self.blow_scroll.saturating_sub(1),
+                _ => {}
+            },
+            KeyCode::Down | KeyCode::Char('j') => match self.focus {
+                Pane::Log => self.log_scroll = self.log_scroll.saturating_sub(1),
+                Pane::Blows => self.blow_scroll = (self.blow_scroll + 1).min(self.blows.len().saturating_sub(1)),
+                _ => {}
+            },
+            _ => {}
+        }
+    }
+
+    /// The preset `r` would run: the edited one, else the highlighted one in the picker.
+    fn preset_to_run(&mut self) -> Option<Preset> {
+        if let Some((p, _)) = &self.current {
+            return Some(p.clone());
+        }
+        self.open_selected();
+        self.current.as_ref().map(|(p, _)| p.clone())
+    }
+
+    /// `r`: run now, or (while a run goes) cancel it and run next.
+    pub fn run_current(&mut self) {
+        let Some(preset) = self.preset_to_run() else {
+            self.push_log(Level::Warn, "no preset to run: pick one first");
+            return;
+        };
+        self.screen = Screen::Run;
+        let label = preset.name.clone();
+        if self.is_running() {
+            self.push_log(Level::Info, "cancelling the current run to start the edited preset");
+            self.queue.push_front((label, preset));
+            self.cancel_run(false);
+        } else {
+            self.start(label, preset);
+        }
+    }
+
+    /// `s`: queue the preset's sweep (η_d values, then rod lengths), one run per value.
+    pub fn queue_sweep(&mut self) {
+        let Some(preset) = self.preset_to_run() else {
+            return;
+        };
+        let Some(sweep) = preset.sweep.clone().filter(|s| !s.eta_d.is_empty() || !s.rod_length.is_empty()) else {
+            self.push_log(Level::Warn, format!("{} has no [sweep] values to queue", preset.name));
+            return;
+        };
+        let mut added = 0;
+        let cases = sweep
+            .eta_d
+            .iter()
+            .map(|v| (Param::EtaD, *v))
+            .chain(sweep.rod_length.iter().map(|v| (Param::RodLength, *v)));
+        for (param, v) in cases {
+            match preset.with_override(param.key(), &format!("{v:?}")) {
+                Ok(p) => {
+                    self.queue.push_back((format!("{} {}={v}", preset.name, param.key()), p));
+                    added += 1;
+                }
+                Err(e) => self.push_log(Level::Error, params::describe(&e)),
+            }
+        }
+        self.push_log(Level::Info, format!("queued {added} sweep case(s)"));
+        self.screen = Screen::Run;
+        if !self.is_running() {
+            self.start_next();
+        }
+    }
+
+    fn start_next(&mut self) {
+        if let Some((label, preset)) = self.queue.pop_front() {
+            self.start(label, preset);
+        }
+    }
+
+    fn start(&mut self, label: String, preset: Preset) {
+        self.runs_started += 1;
+        let id = self.runs_started;
+        let frames = Some(FrameRequest {
+            every_steps: preset.record.every_steps.max(50),
+            every_sim_time: 0.0,
+            subset: Subset::Slice,
+            subset_width: preset.record.subset_width,
+            color_by: ColorBy::Speed,
+        });
+        let request = RunRequest {
+            id,
+            preset,
+            recording: self.recording.clone(),
+            frames,
+        };
+        match self.engine.start(request, self.tx.clone()) {
+            Ok(commands) => {
+                self.live = Live::default();
+                self.push_log(Level::Info, format!("run {id} started: {label}"));
+                self.run = Some(ActiveRun {
+                    id,
+                    label,
+                    state: RunState::Running,
+                    commands,
+                    started: Instant::now(),
+                    finished: false,
+                });
+            }
+            Err(e) => self.push_log(Level::Error, format!("cannot start run {id}: {e:#}")),
+        }
+    }
+
+    pub fn toggle_pause(&mut self) {
+        let Some(run) = self.run.as_mut() else {
+            return;
+        };
+        let (cmd, state) = match run.state {
+            RunState::Running => (Command::Pause, RunState::Paused),
+            RunState::Paused => (Command::Resume, RunState::Running),
+            RunState::Cancelling => return,
+        };
+        if run.commands.send(cmd).is_ok() {
+            run.state = state;
+        }
+    }
+
+    /// Send Cancel; `clear_queue` also drops the queued runs.
+    pub fn cancel_run(&mut self, clear_queue: bool) {
+        if clear_queue && !self.queue.is_empty() {
+            let n = self.queue.len();
+            self.queue.clear();
+            self.push_log(Level::Info, format!("queue cleared ({n} run(s))"));
+        }
+        let Some(run) = self.run.as_mut() else {
+            return;
+        };
+        if run.state != RunState::Cancelling {
+            let _ = run.commands.send(Command::Cancel);
+            run.state = RunState::Cancelling;
+            let id = run.id;
+            self.push_log(Level::Info, format!("run {id}: cancel sent"));
+        }
+    }
+
+    fn handle_sim(&mut self, ev: SimEvent) {
+        let run_id = self.run.as_ref().map_or(0, |r| r.id);
+        match ev {
+            SimEvent::PhaseStarted { phase, .. } => {
+                self.live.phase = Some(phase);
+                self.push_log(Level::Info, format!("{} started", phase.label()));
+            }
+            SimEvent::PhaseEnded { phase, note, .. } => {
+                self.push_log(Level::Info, format!("{} ended: {note}", phase.label()));
+            }
+            SimEvent::Progress(p) => {
+                self.live.phase = Some(p.phase);
+                self.live.progress = Some(p);
+            }
+            SimEvent::Sample(s) => self.live.push_sample(s),
+            SimEvent::Frame(f) => self.live.frame = Some(f),
+            SimEvent::BlowDone(b) => {
+                self.push_log(
+                    Level::Info,
+                    format!(
+                        "blow {} done: Δρ = {:.2} mm, N = {}, ER = {:.3}",
+                        b.blow,
+                        b.penetration * 1e3,
+                        b.n.map_or("—".into(), |n| format!("{n:.1}")),
+                        b.er
+                    ),
+                );
+                self.blows.push(BlowRow { run: run_id, result: b });
+                // Follow the newest row.
+                self.blow_scroll = self.blows.len().saturating_sub(1);
+            }
+            SimEvent::Log(line) => {
+                let lvl = if line.to_lowercase().contains("error") { Level::Error } else { Level::Info };
+                self.push_log(lvl, line);
+            }
+            SimEvent::Finished(summary) => {
+                if let Some(run) = self.run.as_mut() {
+                    run.finished = true;
+                }
+                let how = if let Some(f) = &summary.run.failure {
+                    format!("failed: {f}")
+                } else if summary.run.cancelled {
+                    "cancelled".into()
+                } else {
+                    "finished".into()
+                };
+                let lvl = if summary.run.failure.is_some() { Level::Error } else { Level::Info };
+                self.push_log(
+                    lvl,
+                    format!(
+                        "run {run_id} {how}: {} blow(s), {} steps, {:.1} s wall",
+                        summary.blows.len(),
+                        summary.run.steps,
+                        summary.run.wall_seconds
+                    ),
+                );
+            }
+        }
+    }
+
+    fn run_ended(&mut self, id: u64, error: Option<String>) {
+        if let Some(e) = error {
+            self.push_log(Level::Error, format!("run {id} error: {e}"));
+        }
+        if self.run.as_ref().is_some_and(|r| r.id == id) {
+            self.run = None;
+        }
+        if !self.quitting() && self.run.is_none() {
+            self.start_next();
+        }
+    }
+
+    /// Record a drawn frame (for the interval statistics).
+    pub fn note_draw(&mut self, now: Instant) {
+        let during = self.run.is_some();
+        self.stats.record(now, during);
+    }
+
+    /// The parameter the editor highlights.
+    pub fn selected_param(&self) -> Param {
+        Param::ALL[self.param_index]
+    }
+}
+
+fn same_file(a: &Path, b: &Path) -> bool {
+    match (a.canonicalize(), b.canonicalize()) {
+        (Ok(x), Ok(y)) => x == y,
+        _ => a == b,
+    }
+}

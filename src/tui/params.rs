@@ -1,0 +1,203 @@
+//! The editable parameters: how each is shown, stepped and validated. Every change goes
+//! through `Preset::with_override`, so the editor enforces exactly the preset's limits.
+
+use super::engine::Recording;
+use crate::preset::{Preset, PresetError};
+use std::path::PathBuf;
+
+/// One editable parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Param {
+    EtaD,
+    RodLength,
+    Confinement,
+    BlowCount,
+    Seed,
+    Recording,
+}
+
+impl Param {
+    pub const ALL: [Param; 6] = [
+        Param::EtaD,
+        Param::RodLength,
+        Param::Confinement,
+        Param::BlowCount,
+        Param::Seed,
+        Param::Recording,
+    ];
+
+    pub fn label(self) -> &'static str {
+        match self {
+            Param::EtaD => "η_d dynamic efficiency",
+            Param::RodLength => "l rod length",
+            Param::Confinement => "σ confinement",
+            Param::BlowCount => "blows",
+            Param::Seed => "seed",
+            Param::Recording => "recording",
+        }
+    }
+
+    /// Dotted preset key (empty for the recording, which is not part of the preset).
+    pub fn key(self) -> &'static str {
+        match self {
+            Param::EtaD => "blow.eta_d",
+            Param::RodLength => "rod.length",
+            Param::Confinement => "specimen.confinement",
+            Param::BlowCount => "blow.count",
+            Param::Seed => "seed",
+            Param::Recording => "",
+        }
+    }
+
+    /// Unit the user types and reads.
+    pub fn unit(self) -> &'static str {
+        match self {
+            Param::RodLength => "m",
+            Param::Confinement => "kPa",
+            _ => "",
+        }
+    }
+
+    pub fn limits(self) -> &'static str {
+        match self {
+            Param::EtaD => "(0, 10)",
+            Param::RodLength => "> 0",
+            Param::Confinement => "≥ 0",
+            Param::BlowCount => "1…1000",
+            Param::Seed => "integer ≥ 0",
+            Param::Recording => "off | FILE.rrd | connect [ADDR]",
+        }
+    }
+
+    /// Current value as shown (in display units); "—" if its section is absent.
+    pub fn value_text(self, p: &Preset, rec: &Recording) -> String {
+        let dash = || "—".to_string();
+        match self {
+            Param::EtaD => p.blow.as_ref().map_or_else(dash, |b| format!("{:.3}", b.eta_d)),
+            Param::RodLength => p.rod.as_ref().map_or_else(dash, |r| format!("{:.2}", r.length)),
+            Param::Confinement => format!("{:.1}", p.specimen.confinement / 1e3),
+            Param::BlowCount => p.blow.as_ref().map_or_else(dash, |b| b.count.to_string()),
+            Param::Seed => p.seed.to_string(),
+            Param::Recording => rec.label(),
+        }
+    }
+
+    /// Value in display units, for ←/→ stepping.
+    fn number(self, p: &Preset) -> Option<f64> {
+        match self {
+            Param::EtaD => p.blow.as_ref().map(|b| b.eta_d),
+            Param::RodLength => p.rod.as_ref().map(|r| r.length),
+            Param::Confinement => Some(p.specimen.confinement / 1e3),
+            Param::BlowCount => p.blow.as_ref().map(|b| f64::from(b.count)),
+            Param::Seed => Some(p.seed as f64),
+            Param::Recording => None,
+        }
+    }
+
+    fn step(self) -> f64 {
+        match self {
+            Param::EtaD => 0.05,
+            Param::RodLength => 1.0,
+            Param::Confinement => 10.0,
+            _ => 1.0,
+        }
+    }
+
+    fn integer(self) -> bool {
+        matches!(self, Param::BlowCount | Param::Seed)
+    }
+}
+
+/// Result of an edit: the new preset/recording, or the message to show (old value kept).
+pub type EditResult = Result<(Preset, Recording), String>;
+
+/// Apply typed text (display units) to `param`.
+pub fn apply_text(param: Param, text: &str, p: &Preset, rec: &Recording) -> EditResult {
+    let text = text.trim();
+    if param == Param::Recording {
+        return parse_recording(text).map(|r| (p.clone(), r));
+    }
+    let x: f64 = text
+        .parse()
+        .map_err(|_| format!("{} expects a number, got '{text}'", param.key()))?;
+    if param.integer() && (x.fract() != 0.0 || x < 0.0) {
+        return Err(format!("{} must be a whole number ≥ 0, got '{text}'", param.key()));
+    }
+    set_number(param, x, p).map(|p| (p, rec.clone()))
+}
+
+/// Step `param` by `dir` (±1) steps; the recording cycles through its three kinds.
+pub fn adjust(param: Param, dir: i32, p: &Preset, rec: &Recording) -> EditResult {
+    if param == Param::Recording {
+        let kinds = [
+            Recording::Off,
+            Recording::Save(PathBuf::from(format!("results/{}/run.rrd", p.name))),
+            Recording::Connect(Recording::DEFAULT_ADDR.into()),
+        ];
+        let k = match rec {
+            Recording::Off => 0,
+            Recording::Save(_) => 1,
+            Recording::Connect(_) => 2,
+        };
+        let next = (k as i32 + dir).rem_euclid(3) as usize;
+        return Ok((p.clone(), kinds[next].clone()));
+    }
+    let base = param.number(p).unwrap_or(0.0);
+    let mut x = base + f64::from(dir) * param.step();
+    // Keep stepped decimals clean (0.9500000001 → 0.95).
+    x = (x / param.step()).round() * param.step();
+    set_number(param, x, p).map(|p| (p, rec.clone()))
+}
+
+fn set_number(param: Param, x: f64, p: &Preset) -> Result<Preset, String> {
+    let value = match param {
+        Param::Confinement => fmt_f64(x * 1e3),
+        Param::BlowCount | Param::Seed => format!("{}", x as i64),
+        _ => fmt_f64(x),
+    };
+    p.with_override(param.key(), &value).map_err(|e| describe(&e))
+}
+
+/// A TOML float literal (always with a decimal point, so it is never read as a string).
+fn fmt_f64(x: f64) -> String {
+    if !x.is_finite() {
+        return if x.is_nan() { "nan".into() } else if x > 0.0 { "inf".into() } else { "-inf".into() };
+    }
+    let s = format!("{x}");
+    if s.contains(['.', 'e', 'E']) {
+        s
+    } else {
+        format!("{s}.0")
+    }
+}
+
+/// Field errors joined on one line (the editor has one line for them).
+pub fn describe(e: &PresetError) -> String {
+    match e {
+        PresetError::Invalid { errors, .. } => errors
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join("; "),
+        other => other.to_string(),
+    }
+}
+
+fn parse_recording(text: &str) -> Result<Recording, String> {
+    let lower = text.to_ascii_lowercase();
+    if lower.is_empty() || lower == "off" || lower == "none" {
+        Ok(Recording::Off)
+    } else if let Some(rest) = lower.strip_prefix("connect") {
+        let addr = text[text.len() - rest.len()..].trim();
+        Ok(Recording::Connect(if addr.is_empty() {
+            Recording::DEFAULT_ADDR.into()
+        } else {
+            addr.into()
+        }))
+    } else if lower.ends_with(".rrd") {
+        let path = text.strip_prefix("save ").unwrap_or(text).trim();
+        Ok(Recording::Save(PathBuf::from(path)))
+    } else {
+        Err(format!("recording must be 'off', a path ending in .rrd or 'connect [ADDR]', got '{text}'"))
+    }
+}
