@@ -717,6 +717,13 @@ impl App {
                 if let Some(run) = self.run.as_mut() {
                     run.finished = true;
                 }
+                // Progress comes at most ~10/s, so the last one may be short of the end.
+                if !summary.run.cancelled && summary.run.failure.is_none() {
+                    if let Some(p) = self.live.progress.as_mut() {
+                        p.fraction = 1.0;
+                        p.eta_seconds = Some(0.0);
+                    }
+                }
                 let how = if let Some(f) = &summary.run.failure {
                     format!("failed: {f}")
                 } else if summary.run.cancelled {

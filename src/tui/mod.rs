@@ -148,20 +148,23 @@ pub fn run_with_engine(
     result
 }
 
-/// Draw at least every [`MAX_FRAME`], handle events in between.
+/// Draw at least every [`MAX_FRAME`] (at once after a key), handle events in between.
 fn main_loop(
     terminal: &mut ratatui::DefaultTerminal,
     app: &mut App,
     rx: &Receiver<Event>,
 ) -> anyhow::Result<()> {
     let mut dirty = true;
+    let mut key = false;
     loop {
-        let now = Instant::now();
-        let since = app.stats.since_last(now);
-        if since >= MAX_FRAME || (dirty && since >= MIN_FRAME) {
+        let since = app.stats.since_last(Instant::now());
+        if key || since >= MAX_FRAME || (dirty && since >= MIN_FRAME) {
+            let t0 = Instant::now();
             terminal.draw(|f| app.render(f))?;
+            app.stats.record_draw_cost(t0.elapsed());
             app.note_draw(Instant::now());
             dirty = false;
+            key = false;
         }
         if app.should_exit() {
             return Ok(());
@@ -169,11 +172,13 @@ fn main_loop(
         let wait = MAX_FRAME.saturating_sub(app.stats.since_last(Instant::now()));
         match rx.recv_timeout(wait) {
             Ok(ev) => {
-                let start = Instant::now();
-                let mut key = matches!(ev, Event::Input(_) | Event::Resize);
+                key = matches!(ev, Event::Input(_) | Event::Resize);
                 app.handle_event(ev);
-                // Drain what is queued, within a budget, so one draw covers a burst.
-                while start.elapsed() < EVENT_BUDGET {
+                // Drain a burst, but never past the next frame's deadline.
+                let start = Instant::now();
+                while start.elapsed() < EVENT_BUDGET
+                    && app.stats.since_last(Instant::now()) < MAX_FRAME
+                {
                     match rx.try_recv() {
                         Ok(ev) => {
                             key |= matches!(ev, Event::Input(_) | Event::Resize);
@@ -183,12 +188,6 @@ fn main_loop(
                     }
                 }
                 dirty = true;
-                if key {
-                    // Answer keys at once rather than waiting for the frame cap.
-                    terminal.draw(|f| app.render(f))?;
-                    app.note_draw(Instant::now());
-                    dirty = false;
-                }
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => return Ok(()),

@@ -16,6 +16,8 @@ pub struct FrameStats {
     /// Histogram over [`BUCKETS_MS`] plus one overflow bucket.
     pub histogram: [u64; 7],
     pub frames: u64,
+    /// Longest single `terminal.draw`, ms.
+    pub draw_max_ms: f64,
 }
 
 impl FrameStats {
@@ -34,6 +36,11 @@ impl FrameStats {
         }
         self.frames += 1;
         self.last_draw = Some(now);
+    }
+
+    /// Record how long one draw took.
+    pub fn record_draw_cost(&mut self, d: Duration) {
+        self.draw_max_ms = self.draw_max_ms.max(d.as_secs_f64() * 1e3);
     }
 
     /// Time since the last draw.
@@ -63,6 +70,7 @@ impl FrameStats {
             "frames_drawn": self.frames,
             "run_intervals": self.intervals.len(),
             "max_ms": self.max_ms,
+            "draw_max_ms": self.draw_max_ms,
             "mean_ms": mean,
             "p50_ms": self.percentile(0.5),
             "p99_ms": self.percentile(0.99),

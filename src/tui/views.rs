@@ -128,7 +128,7 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                 Ok(p) if p.description.is_empty() => Line::styled("  (no description)", Style::new().fg(Color::DarkGray)),
                 Ok(p) => Line::raw(format!("  {}", p.description)),
                 Err(err) => Line::styled(
-                    format!("  ✗ {}", err.lines().last().unwrap_or("").trim()),
+                    format!("  ✗ {}", err.lines().last().unwrap_or("").trim().trim_start_matches("- ")),
                     Style::new().fg(Color::Red),
                 ),
             };
@@ -238,9 +238,9 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
         .collect();
     let mut widths = vec![
         Constraint::Length(23),
-        Constraint::Min(12),
-        Constraint::Length(4),
         Constraint::Length(16),
+        Constraint::Length(4),
+        Constraint::Min(18),
     ];
     if wide {
         widths.push(Constraint::Length(22));
@@ -508,7 +508,7 @@ fn render_chamber(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
     };
     let half_width = app.current.as_ref().map_or(f64::INFINITY, |(p, _)| p.record.subset_width);
     let title = format!(
-        " Chamber |x|<{} m · {} · t {} s ",
+        " Slice |x|<{} m · {} · t {} s ",
         fmt_sig(half_width, 2),
         frame.blow.map_or("prep".into(), |b| format!("blow {b}")),
         fmt_sig(frame.sim_time, 4)
@@ -531,8 +531,10 @@ fn draw_chamber(frame: &Frame, half_width: f64, title: String, focused: bool, ar
         let s = frame.scalars.get(i).copied().unwrap_or(0.0) / smax;
         ((s * SPEED_COLORS.len() as f32) as usize).min(SPEED_COLORS.len() - 1)
     };
-    // Circles cost 360 points each: above this count draw one dot per particle.
-    let circles = in_slice.len() <= 1500;
+    // Circles cost 360 points each: draw them only when a particle spans a few dots.
+    let dots_per_m = f64::from(area.width.saturating_sub(2)) * 2.0 / (2.0 * g.radius.max(1e-9));
+    let r_typ = frame.radii.first().map_or(0.0, |r| f64::from(*r));
+    let circles = r_typ * dots_per_m >= 1.5 && in_slice.len() <= 3000;
     let mut buckets: Vec<Vec<(f64, f64)>> = vec![Vec::new(); SPEED_COLORS.len()];
     if !circles {
         for &i in &in_slice {
