@@ -15,7 +15,10 @@ fn main() -> anyhow::Result<()> {
         match a.as_str() {
             "tui" => {}
             "--presets-dir" => {
-                dir = PathBuf::from(args.next().ok_or_else(|| anyhow::anyhow!("--presets-dir needs a folder"))?);
+                dir = PathBuf::from(
+                    args.next()
+                        .ok_or_else(|| anyhow::anyhow!("--presets-dir needs a folder"))?,
+                );
             }
             "--instant" => engine = FakeEngine::instant(),
             other if other.starts_with('-') => anyhow::bail!("unknown option {other}"),

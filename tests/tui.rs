@@ -33,7 +33,11 @@ fn screen(app: &App, w: u16, h: u16) -> Vec<String> {
     t.draw(|f| app.render(f)).unwrap();
     let buf = t.backend().buffer().clone();
     (0..h)
-        .map(|y| (0..w).map(|x| buf[(x, y)].symbol().to_string()).collect::<String>())
+        .map(|y| {
+            (0..w)
+                .map(|x| buf[(x, y)].symbol().to_string())
+                .collect::<String>()
+        })
         .collect()
 }
 
@@ -77,7 +81,9 @@ fn open_by_keys(app: &mut App, name: &str) {
 }
 
 fn col_of(line: &str, needle: &str) -> usize {
-    let byte = line.find(needle).unwrap_or_else(|| panic!("{needle:?} not in {line:?}"));
+    let byte = line
+        .find(needle)
+        .unwrap_or_else(|| panic!("{needle:?} not in {line:?}"));
     line[..byte].chars().count()
 }
 
@@ -87,15 +93,28 @@ fn picker_lists_presets_with_descriptions_and_inline_errors() {
     for (w, h) in [(80, 24), (160, 48)] {
         let lines = screen(&app, w, h);
         let all = text(&lines);
-        assert!(lines[0].contains("spt-vcc") && lines[0].contains("1 Presets") && lines[0].contains("3 Run"));
-        assert!(all.contains("tiny") && all.contains("Tiny fixture: one blow"), "{all}");
+        assert!(
+            lines[0].contains("spt-vcc")
+                && lines[0].contains("1 Presets")
+                && lines[0].contains("3 Run")
+        );
+        assert!(
+            all.contains("tiny") && all.contains("Tiny fixture: one blow"),
+            "{all}"
+        );
         assert!(all.contains("sweepy") && all.contains("Fixture with an eta_d sweep"));
         // The broken preset is listed with its error, not dropped.
-        assert!(all.contains("broken") && all.contains("✗ rod.poisson must lie in (-1, 0"), "{all}");
+        assert!(
+            all.contains("broken") && all.contains("✗ rod.poisson must lie in (-1, 0"),
+            "{all}"
+        );
         // Details pane on the right half, showing the selected (broken) preset's full error.
         assert!(col_of(&lines[1], "Details") >= usize::from(w) / 2);
         assert!(all.contains("Cannot load this preset"));
-        assert!(lines[usize::from(h) - 1].contains("idle") && lines[usize::from(h) - 1].contains("help"));
+        assert!(
+            lines[usize::from(h) - 1].contains("idle")
+                && lines[usize::from(h) - 1].contains("help")
+        );
         assert_eq!(lines.len(), usize::from(h));
     }
 }
@@ -119,7 +138,10 @@ fn opening_a_broken_preset_is_refused_with_its_error() {
     press(&mut app, KeyCode::Enter);
     assert_eq!(app.screen, Screen::Presets);
     assert!(app.current.is_none());
-    assert!(app.log.back().unwrap().1.contains("rod.poisson") || app.log.iter().any(|(_, l)| l.contains("rod.poisson")));
+    assert!(
+        app.log.back().unwrap().1.contains("rod.poisson")
+            || app.log.iter().any(|(_, l)| l.contains("rod.poisson"))
+    );
 }
 
 #[test]
@@ -130,13 +152,25 @@ fn editor_shows_values_units_and_limits() {
         let lines = screen(&app, w, h);
         let all = text(&lines);
         assert!(lines[0].contains("preset: tiny"));
-        let row = |needle: &str| lines.iter().find(|l| l.contains(needle)).unwrap_or_else(|| panic!("{needle}: {all}")).clone();
+        let row = |needle: &str| {
+            lines
+                .iter()
+                .find(|l| l.contains(needle))
+                .unwrap_or_else(|| panic!("{needle}: {all}"))
+                .clone()
+        };
         let eta = row("η_d dynamic efficiency");
-        assert!(eta.contains("1.000") && eta.contains("(0, 10)") && eta.contains('▶'), "{eta}");
+        assert!(
+            eta.contains("1.000") && eta.contains("(0, 10)") && eta.contains('▶'),
+            "{eta}"
+        );
         let rod = row("l rod length");
         assert!(rod.contains("3.00") && rod.contains(" m "), "{rod}");
         let sigma = row("σ confinement");
-        assert!(sigma.contains("100.0") && sigma.contains("kPa") && sigma.contains("≥ 0"), "{sigma}");
+        assert!(
+            sigma.contains("100.0") && sigma.contains("kPa") && sigma.contains("≥ 0"),
+            "{sigma}"
+        );
         assert!(row("blows").contains("1…1000"));
         assert!(row("seed").contains('7'));
         assert!(row("recording").contains("off"));
@@ -155,14 +189,23 @@ fn editor_refuses_invalid_value_and_keeps_old_one() {
     press(&mut app, KeyCode::Enter);
     type_str(&mut app, "-1");
     let typing = text(&screen(&app, 80, 24));
-    assert!(typing.contains("-1▏") && typing.contains("Enter apply"), "{typing}");
+    assert!(
+        typing.contains("-1▏") && typing.contains("Enter apply"),
+        "{typing}"
+    );
     press(&mut app, KeyCode::Enter);
     let blow = app.current.as_ref().unwrap().0.blow.clone().unwrap();
     assert_eq!(blow.eta_d, 1.0);
     for (w, h) in [(80, 24), (160, 48)] {
         let all = text(&screen(&app, w, h));
-        assert!(all.contains("✗ blow.eta_d must lie in (0, 10), got -1"), "{all}");
-        assert!(all.contains("refused; kept η_d dynamic efficiency = 1.000"), "{all}");
+        assert!(
+            all.contains("✗ blow.eta_d must lie in (0, 10), got -1"),
+            "{all}"
+        );
+        assert!(
+            all.contains("refused; kept η_d dynamic efficiency = 1.000"),
+            "{all}"
+        );
     }
     // Not a number at all.
     press(&mut app, KeyCode::Enter);
@@ -183,7 +226,10 @@ fn editor_converts_units_and_steps_values() {
     let (mut app, _rx) = app_with(FakeEngine::instant());
     open_by_keys(&mut app, "tiny");
     press(&mut app, KeyCode::Right);
-    assert_eq!(app.current.as_ref().unwrap().0.blow.as_ref().unwrap().eta_d, 1.05);
+    assert_eq!(
+        app.current.as_ref().unwrap().0.blow.as_ref().unwrap().eta_d,
+        1.05
+    );
     press(&mut app, KeyCode::Down);
     press(&mut app, KeyCode::Char('j'));
     press(&mut app, KeyCode::Enter);
@@ -197,7 +243,10 @@ fn editor_converts_units_and_steps_values() {
     press(&mut app, KeyCode::Enter);
     assert!(matches!(&app.param_message, Some(Err(m)) if m.contains("whole number")));
     press(&mut app, KeyCode::Right);
-    assert_eq!(app.current.as_ref().unwrap().0.blow.as_ref().unwrap().count, 2);
+    assert_eq!(
+        app.current.as_ref().unwrap().0.blow.as_ref().unwrap().count,
+        2
+    );
     press(&mut app, KeyCode::Down);
     press(&mut app, KeyCode::Down);
     press(&mut app, KeyCode::Right);
@@ -205,7 +254,10 @@ fn editor_converts_units_and_steps_values() {
     press(&mut app, KeyCode::Enter);
     type_str(&mut app, "connect");
     press(&mut app, KeyCode::Enter);
-    assert_eq!(app.recording, spt_vcc::tui::Recording::Connect(spt_vcc::tui::Recording::DEFAULT_ADDR.into()));
+    assert_eq!(
+        app.recording,
+        spt_vcc::tui::Recording::Connect(spt_vcc::tui::Recording::DEFAULT_ADDR.into())
+    );
 }
 
 #[test]
@@ -222,21 +274,38 @@ fn select_edit_run_and_blow_row_appears() {
     assert_eq!(app.blows.len(), 1);
     assert_eq!(app.blows[0].result.eta_d, 0.9);
     assert_eq!(app.blows[0].run, 1);
-    assert!(app.log.iter().any(|(_, l)| l.contains("run 1 finished")), "{:?}", app.log);
+    assert!(
+        app.log.iter().any(|(_, l)| l.contains("run 1 finished")),
+        "{:?}",
+        app.log
+    );
     for (w, h) in [(80, 24), (160, 48)] {
         let lines = screen(&app, w, h);
         let all = text(&lines);
-        let row = lines.iter().find(|l| l.contains("0.900")).unwrap_or_else(|| panic!("{all}"));
+        let row = lines
+            .iter()
+            .find(|l| l.contains("0.900"))
+            .unwrap_or_else(|| panic!("{all}"));
         // run, blow, η_d, l, σ, Δρ mm, N, ER, N60.
         for cell in ["1", "0.900", "3.0", "100", "9.00", "33.3", "52.5"] {
             assert!(row.contains(cell), "{cell} in {row}");
         }
         assert!(all.contains("Blows (1)") && all.contains("N60") && all.contains("resid J"));
-        assert!(all.contains("Blow 1 time series") && all.contains("F_drv kN") && all.contains("W_H U_R E_blow J"));
+        assert!(
+            all.contains("Blow 1 time series")
+                && all.contains("F_drv kN")
+                && all.contains("W_H U_R E_blow J")
+        );
         assert!(all.contains("penetration mm") && all.contains("v rod m/s"));
         // Charts left, chamber slice right, table below both.
-        let title_row = lines.iter().position(|l| l.contains("Blow 1 time series")).unwrap();
-        assert!(col_of(&lines[title_row], "Slice |x|<0.05") > col_of(&lines[title_row], "Blow 1 time series"));
+        let title_row = lines
+            .iter()
+            .position(|l| l.contains("Blow 1 time series"))
+            .unwrap();
+        assert!(
+            col_of(&lines[title_row], "Slice |x|<0.05")
+                > col_of(&lines[title_row], "Blow 1 time series")
+        );
         assert!(lines.iter().position(|l| l.contains("Blows (1)")).unwrap() > title_row);
         assert!(lines[1].contains("100.0%"), "{}", lines[1]);
         // The log pane shows beside the table only on big terminals.
@@ -256,7 +325,10 @@ fn zoomed_log_pane_fills_the_run_screen() {
     press(&mut app, KeyCode::Left); // Charts → Log
     press(&mut app, KeyCode::Char('z'));
     let all = text(&screen(&app, 80, 24));
-    assert!(all.contains("┌ Log") && all.contains("blow 1 done") && !all.contains("Blows ("), "{all}");
+    assert!(
+        all.contains("┌ Log") && all.contains("blow 1 done") && !all.contains("Blows ("),
+        "{all}"
+    );
     press(&mut app, KeyCode::Esc);
     assert!(!app.zoomed);
 }
@@ -283,11 +355,17 @@ fn pause_resume_and_cancel() {
     assert_eq!(app.live.progress.as_ref().unwrap().step, step);
     press(&mut app, KeyCode::Char(' '));
     assert_eq!(app.run.as_ref().unwrap().state, RunState::Running);
-    pump(&mut app, &rx, 20, |a| a.live.progress.as_ref().unwrap().step > step);
+    pump(&mut app, &rx, 20, |a| {
+        a.live.progress.as_ref().unwrap().step > step
+    });
     press(&mut app, KeyCode::Esc);
     assert_eq!(app.run.as_ref().unwrap().state, RunState::Cancelling);
     pump(&mut app, &rx, 20, |a| !a.is_running());
-    assert!(app.log.iter().any(|(_, l)| l.contains("run 1 cancelled")), "{:?}", app.log);
+    assert!(
+        app.log.iter().any(|(_, l)| l.contains("run 1 cancelled")),
+        "{:?}",
+        app.log
+    );
 }
 
 #[test]
@@ -300,7 +378,10 @@ fn quit_while_running_asks_then_cancels_and_keeps_results() {
     assert_eq!(app.overlay, Some(Overlay::ConfirmQuit));
     for (w, h) in [(80, 24), (160, 48)] {
         let all = text(&screen(&app, w, h));
-        assert!(all.contains("Quit?") && all.contains("A run is going"), "{all}");
+        assert!(
+            all.contains("Quit?") && all.contains("A run is going"),
+            "{all}"
+        );
     }
     press(&mut app, KeyCode::Char('n'));
     assert_eq!(app.overlay, None);
@@ -329,7 +410,10 @@ fn ctrl_c_and_signals_quit() {
     assert!(app.quitting());
     pump(&mut app, &rx, 20, App::should_exit);
     let (mut app, _rx) = app_with(FakeEngine::instant());
-    app.handle_event(Event::Input(KeyEvent::new(KeyCode::Char('c'), KeyModifiers::CONTROL)));
+    app.handle_event(Event::Input(KeyEvent::new(
+        KeyCode::Char('c'),
+        KeyModifiers::CONTROL,
+    )));
     assert!(app.should_exit());
 }
 
@@ -354,7 +438,9 @@ fn sweep_queue_runs_each_case_in_turn() {
     let (mut app, rx) = app_with(FakeEngine::instant());
     open_by_keys(&mut app, "sweepy");
     press(&mut app, KeyCode::Char('s'));
-    pump(&mut app, &rx, 30, |a| a.runs_started == 3 && !a.is_running());
+    pump(&mut app, &rx, 30, |a| {
+        a.runs_started == 3 && !a.is_running()
+    });
     let etas: Vec<f64> = app.blows.iter().map(|b| b.result.eta_d).collect();
     assert_eq!(etas, vec![0.6, 0.6, 0.8, 0.8, 1.0, 1.0]);
     let runs: Vec<u64> = app.blows.iter().map(|b| b.run).collect();
@@ -396,7 +482,12 @@ fn run_screen_before_any_run_says_how_to_start() {
 #[test]
 fn initial_preset_by_name_opens_the_editor() {
     let (tx, _rx) = mpsc::channel();
-    let app = App::new(&fixtures(), Some("tiny".into()), Box::new(FakeEngine::instant()), tx);
+    let app = App::new(
+        &fixtures(),
+        Some("tiny".into()),
+        Box::new(FakeEngine::instant()),
+        tx,
+    );
     assert_eq!(app.screen, Screen::Params);
     assert_eq!(app.current.as_ref().unwrap().0.name, "tiny");
     assert_eq!(app.presets[app.picker_index].name(), "tiny");

@@ -5,7 +5,9 @@ use super::engine::{Engine, Recording, RunRequest};
 use super::event::Event;
 use super::params::{self, Param};
 use super::stats::FrameStats;
-use crate::events::{BlowResult, BlowSample, Command, Frame, FrameRequest, Phase, Progress, SimEvent};
+use crate::events::{
+    BlowResult, BlowSample, Command, Frame, FrameRequest, Phase, Progress, SimEvent,
+};
 use crate::preset::{ColorBy, Preset, Subset};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::collections::VecDeque;
@@ -248,7 +250,10 @@ impl App {
             Err(e) => {
                 self.push_log(
                     Level::Error,
-                    format!("cannot read presets folder {}: {e}", self.presets_dir.display()),
+                    format!(
+                        "cannot read presets folder {}: {e}",
+                        self.presets_dir.display()
+                    ),
                 );
                 Vec::new()
             }
@@ -263,7 +268,11 @@ impl App {
                 "{} preset(s) in {}{}",
                 self.presets.len(),
                 self.presets_dir.display(),
-                if bad > 0 { format!(", {bad} with errors") } else { String::new() }
+                if bad > 0 {
+                    format!(", {bad} with errors")
+                } else {
+                    String::new()
+                }
             ),
         );
     }
@@ -277,7 +286,11 @@ impl App {
         let Some(path) = candidates.iter().find(|p| p.is_file()).cloned() else {
             self.push_log(
                 Level::Error,
-                format!("preset '{}' not found (nor in {})", initial.display(), self.presets_dir.display()),
+                format!(
+                    "preset '{}' not found (nor in {})",
+                    initial.display(),
+                    self.presets_dir.display()
+                ),
             );
             return;
         };
@@ -291,7 +304,10 @@ impl App {
     }
 
     fn open(&mut self, preset: Preset, path: PathBuf) {
-        self.push_log(Level::Info, format!("opened {} ({})", preset.name, path.display()));
+        self.push_log(
+            Level::Info,
+            format!("opened {} ({})", preset.name, path.display()),
+        );
         self.current = Some((preset, path));
         self.param_message = None;
         self.editing = None;
@@ -414,7 +430,9 @@ impl App {
     fn picker_key(&mut self, key: KeyEvent) {
         let n = self.presets.len();
         match key.code {
-            KeyCode::Up | KeyCode::Char('k') => self.picker_index = self.picker_index.saturating_sub(1),
+            KeyCode::Up | KeyCode::Char('k') => {
+                self.picker_index = self.picker_index.saturating_sub(1)
+            }
             KeyCode::Down | KeyCode::Char('j') => {
                 self.picker_index = (self.picker_index + 1).min(n.saturating_sub(1));
             }
@@ -448,8 +466,15 @@ impl App {
             KeyCode::Enter => {
                 let needle = buf.to_lowercase();
                 self.search = None;
-                let hit = self.presets.iter().position(|e| e.name().to_lowercase().starts_with(&needle))
-                    .or_else(|| self.presets.iter().position(|e| e.name().to_lowercase().contains(&needle)));
+                let hit = self
+                    .presets
+                    .iter()
+                    .position(|e| e.name().to_lowercase().starts_with(&needle))
+                    .or_else(|| {
+                        self.presets
+                            .iter()
+                            .position(|e| e.name().to_lowercase().contains(&needle))
+                    });
                 match hit {
                     Some(k) => self.picker_index = k,
                     None => self.push_log(Level::Warn, format!("no preset matches '{needle}'")),
@@ -466,8 +491,12 @@ impl App {
     fn params_key(&mut self, key: KeyEvent) {
         let n = Param::ALL.len();
         match key.code {
-            KeyCode::Up | KeyCode::Char('k') => self.param_index = self.param_index.saturating_sub(1),
-            KeyCode::Down | KeyCode::Char('j') => self.param_index = (self.param_index + 1).min(n - 1),
+            KeyCode::Up | KeyCode::Char('k') => {
+                self.param_index = self.param_index.saturating_sub(1)
+            }
+            KeyCode::Down | KeyCode::Char('j') => {
+                self.param_index = (self.param_index + 1).min(n - 1)
+            }
             KeyCode::Left | KeyCode::Char('h') => self.adjust(-1),
             KeyCode::Right | KeyCode::Char('l') => self.adjust(1),
             KeyCode::Enter | KeyCode::Char('e') => {
@@ -477,7 +506,8 @@ impl App {
                         buffer: String::new(),
                     });
                 } else {
-                    self.param_message = Some(Err("open a preset first (Presets screen, Enter)".into()));
+                    self.param_message =
+                        Some(Err("open a preset first (Presets screen, Enter)".into()));
                 }
             }
             _ => {}
@@ -494,7 +524,9 @@ impl App {
                 let field = field.clone();
                 self.editing = None;
                 if !field.buffer.trim().is_empty() || field.param == Param::Recording {
-                    self.apply_edit(field.param, |p, rec| params::apply_text(field.param, &field.buffer, p, rec));
+                    self.apply_edit(field.param, |p, rec| {
+                        params::apply_text(field.param, &field.buffer, p, rec)
+                    });
                 }
             }
             KeyCode::Backspace => {
@@ -511,14 +543,23 @@ impl App {
     }
 
     /// Apply an edit; a refused value leaves the preset untouched and shows why.
-    fn apply_edit(&mut self, param: Param, f: impl FnOnce(&Preset, &Recording) -> params::EditResult) {
+    fn apply_edit(
+        &mut self,
+        param: Param,
+        f: impl FnOnce(&Preset, &Recording) -> params::EditResult,
+    ) {
         let Some((preset, path)) = self.current.take() else {
             self.param_message = Some(Err("open a preset first (Presets screen, Enter)".into()));
             return;
         };
         match f(&preset, &self.recording) {
             Ok((p, rec)) => {
-                let note = format!("{} = {} {}", param.label(), param.value_text(&p, &rec), param.unit());
+                let note = format!(
+                    "{} = {} {}",
+                    param.label(),
+                    param.value_text(&p, &rec),
+                    param.unit()
+                );
                 self.current = Some((p, path));
                 self.recording = rec;
                 self.param_message = Some(Ok(note));
@@ -537,13 +578,18 @@ impl App {
             KeyCode::Right | KeyCode::Char('l') => self.focus = Pane::ALL[(k + 1) % 4],
             KeyCode::Char('z') | KeyCode::Enter => self.zoomed = !self.zoomed,
             KeyCode::Up | KeyCode::Char('k') => match self.focus {
-                Pane::Log => self.log_scroll = (self.log_scroll + 1).min(self.log.len().saturating_sub(1)),
+                Pane::Log => {
+                    self.log_scroll = (self.log_scroll + 1).min(self.log.len().saturating_sub(1))
+                }
                 Pane::Blows => self.blow_scroll = self.blow_scroll.saturating_sub(1),
                 _ => {}
             },
             KeyCode::Down | KeyCode::Char('j') => match self.focus {
                 Pane::Log => self.log_scroll = self.log_scroll.saturating_sub(1),
-                Pane::Blows => self.blow_scroll = (self.blow_scroll + 1).min(self.blows.len().saturating_sub(1)),
+                Pane::Blows => {
+                    self.blow_scroll =
+                        (self.blow_scroll + 1).min(self.blows.len().saturating_sub(1))
+                }
                 _ => {}
             },
             _ => {}
@@ -568,7 +614,10 @@ impl App {
         self.screen = Screen::Run;
         let label = preset.name.clone();
         if self.is_running() {
-            self.push_log(Level::Info, "cancelling the current run to start the edited preset");
+            self.push_log(
+                Level::Info,
+                "cancelling the current run to start the edited preset",
+            );
             self.queue.push_front((label, preset));
             self.cancel_run(false);
         } else {
@@ -581,8 +630,15 @@ impl App {
         let Some(preset) = self.preset_to_run() else {
             return;
         };
-        let Some(sweep) = preset.sweep.clone().filter(|s| !s.eta_d.is_empty() || !s.rod_length.is_empty()) else {
-            self.push_log(Level::Warn, format!("{} has no [sweep] values to queue", preset.name));
+        let Some(sweep) = preset
+            .sweep
+            .clone()
+            .filter(|s| !s.eta_d.is_empty() || !s.rod_length.is_empty())
+        else {
+            self.push_log(
+                Level::Warn,
+                format!("{} has no [sweep] values to queue", preset.name),
+            );
             return;
         };
         let mut added = 0;
@@ -594,7 +650,8 @@ impl App {
         for (param, v) in cases {
             match preset.with_override(param.key(), &format!("{v:?}")) {
                 Ok(p) => {
-                    self.queue.push_back((format!("{} {}={v}", preset.name, param.key()), p));
+                    self.queue
+                        .push_back((format!("{} {}={v}", preset.name, param.key()), p));
                     added += 1;
                 }
                 Err(e) => self.push_log(Level::Error, params::describe(&e)),
@@ -705,12 +762,19 @@ impl App {
                         b.er
                     ),
                 );
-                self.blows.push(BlowRow { run: run_id, result: b });
+                self.blows.push(BlowRow {
+                    run: run_id,
+                    result: b,
+                });
                 // Follow the newest row.
                 self.blow_scroll = self.blows.len().saturating_sub(1);
             }
             SimEvent::Log(line) => {
-                let lvl = if line.to_lowercase().contains("error") { Level::Error } else { Level::Info };
+                let lvl = if line.to_lowercase().contains("error") {
+                    Level::Error
+                } else {
+                    Level::Info
+                };
                 self.push_log(lvl, line);
             }
             SimEvent::Finished(summary) => {
@@ -731,7 +795,11 @@ impl App {
                 } else {
                     "finished".into()
                 };
-                let lvl = if summary.run.failure.is_some() { Level::Error } else { Level::Info };
+                let lvl = if summary.run.failure.is_some() {
+                    Level::Error
+                } else {
+                    Level::Info
+                };
                 self.push_log(
                     lvl,
                     format!(

@@ -8,8 +8,8 @@
 
 use super::event::Event;
 use crate::events::{
-    BlowEnd, BlowResult, BlowSample, ChannelSink, Command, EventSink, Frame,
-    FrameRequest, Geometry, Ledger, Phase, Progress, SimEvent,
+    BlowEnd, BlowResult, BlowSample, ChannelSink, Command, EventSink, Frame, FrameRequest,
+    Geometry, Ledger, Phase, Progress, SimEvent,
 };
 use crate::preset::Preset;
 use crate::runner::RunOptions;
@@ -66,14 +66,16 @@ pub struct RunRequest {
 pub trait Engine: Send {
     /// Start `request`; its events go to `events`, ending with [`Event::RunEnded`].
     /// Returns the sender for [`Command`]s to the run.
-    fn start(&mut self, request: RunRequest, events: Sender<Event>)
-        -> anyhow::Result<Sender<Command>>;
+    fn start(
+        &mut self,
+        request: RunRequest,
+        events: Sender<Event>,
+    ) -> anyhow::Result<Sender<Command>>;
 }
 
 /// What an engine thread runs: the preset, the sinks (the UI's first), the command channel.
 type Body = Box<
-    dyn FnOnce(&Preset, &mut [Box<dyn EventSink>], &Receiver<Command>) -> anyhow::Result<()>
-        + Send,
+    dyn FnOnce(&Preset, &mut [Box<dyn EventSink>], &Receiver<Command>) -> anyhow::Result<()> + Send,
 >;
 
 /// Spawn the engine and forwarder threads of one run.
@@ -262,7 +264,12 @@ fn fake_run(
     let mut cancelled = false;
 
     'run: {
-        for phase in [Phase::Expand, Phase::Compress, Phase::Confine, Phase::Install] {
+        for phase in [
+            Phase::Expand,
+            Phase::Compress,
+            Phase::Confine,
+            Phase::Install,
+        ] {
             if phase == Phase::Install && preset.rod.is_none() {
                 break;
             }
@@ -283,8 +290,10 @@ fn fake_run(
                     SimEvent::Progress(Progress {
                         phase,
                         fraction,
-                        eta_seconds: (fraction > 0.0).then(|| elapsed * (1.0 - fraction) / fraction),
-                        particle_steps_per_second: 600.0 * 100.0 / cfg.step_delay.as_secs_f64().max(1e-3),
+                        eta_seconds: (fraction > 0.0)
+                            .then(|| elapsed * (1.0 - fraction) / fraction),
+                        particle_steps_per_second: 600.0 * 100.0
+                            / cfg.step_delay.as_secs_f64().max(1e-3),
                         step,
                         sim_time,
                         dt: 1e-6,
@@ -302,7 +311,10 @@ fn fake_run(
                 },
             );
         }
-        emit(sinks, SimEvent::Log(format!("fake engine: {blows} blow(s), η_d = {eta_d}")));
+        emit(
+            sinks,
+            SimEvent::Log(format!("fake engine: {blows} blow(s), η_d = {eta_d}")),
+        );
         let w_h_total = 63.5 * 9.8 * 0.76 * eta_d;
         for k in 1..=blows {
             let phase = Phase::Blow(k);
@@ -320,7 +332,11 @@ fn fake_run(
                 let s = i as f64 / (n - 1) as f64;
                 let t = s * duration;
                 // A half-sine force pulse over the first 30 % and a smooth settling penetration.
-                let pulse = if s < 0.3 { (s / 0.3 * std::f64::consts::PI).sin() } else { 0.0 };
+                let pulse = if s < 0.3 {
+                    (s / 0.3 * std::f64::consts::PI).sin()
+                } else {
+                    0.0
+                };
                 let settle = 1.0 - (-s * 8.0).exp();
                 let w_h = w_h_total * settle;
                 let u_r = 0.05 * w_h_total * settle;

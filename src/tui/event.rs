@@ -17,7 +17,10 @@ pub enum Event {
     Resize,
     Sim(SimEvent),
     /// A run's engine thread ended (always after its last `Sim` event); `error` if it failed.
-    RunEnded { id: u64, error: Option<String> },
+    RunEnded {
+        id: u64,
+        error: Option<String>,
+    },
     /// SIGINT/SIGTERM/SIGHUP: leave as after Ctrl-C.
     Terminate,
 }
@@ -26,7 +29,10 @@ pub enum Event {
 pub const POLL: Duration = Duration::from_millis(50);
 
 /// Read crossterm events until `stop` is set or the UI hangs up.
-pub fn spawn_input_thread(tx: Sender<Event>, stop: Arc<AtomicBool>) -> std::io::Result<JoinHandle<()>> {
+pub fn spawn_input_thread(
+    tx: Sender<Event>,
+    stop: Arc<AtomicBool>,
+) -> std::io::Result<JoinHandle<()>> {
     std::thread::Builder::new()
         .name("spt-tui-input".into())
         .spawn(move || {

@@ -143,7 +143,10 @@ pub fn run_with_engine(
         }
     }
     if app.is_running() {
-        eprintln!("warning: the run did not finish within {:?} of quitting", app::QUIT_WAIT);
+        eprintln!(
+            "warning: the run did not finish within {:?} of quitting",
+            app::QUIT_WAIT
+        );
     }
     result
 }

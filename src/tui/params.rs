@@ -73,8 +73,14 @@ impl Param {
     pub fn value_text(self, p: &Preset, rec: &Recording) -> String {
         let dash = || "—".to_string();
         match self {
-            Param::EtaD => p.blow.as_ref().map_or_else(dash, |b| format!("{:.3}", b.eta_d)),
-            Param::RodLength => p.rod.as_ref().map_or_else(dash, |r| format!("{:.2}", r.length)),
+            Param::EtaD => p
+                .blow
+                .as_ref()
+                .map_or_else(dash, |b| format!("{:.3}", b.eta_d)),
+            Param::RodLength => p
+                .rod
+                .as_ref()
+                .map_or_else(dash, |r| format!("{:.2}", r.length)),
             Param::Confinement => format!("{:.1}", p.specimen.confinement / 1e3),
             Param::BlowCount => p.blow.as_ref().map_or_else(dash, |b| b.count.to_string()),
             Param::Seed => p.seed.to_string(),
@@ -121,7 +127,10 @@ pub fn apply_text(param: Param, text: &str, p: &Preset, rec: &Recording) -> Edit
         .parse()
         .map_err(|_| format!("{} expects a number, got '{text}'", param.key()))?;
     if param.integer() && (x.fract() != 0.0 || x < 0.0) {
-        return Err(format!("{} must be a whole number ≥ 0, got '{text}'", param.key()));
+        return Err(format!(
+            "{} must be a whole number ≥ 0, got '{text}'",
+            param.key()
+        ));
     }
     set_number(param, x, p).map(|p| (p, rec.clone()))
 }
@@ -134,12 +143,12 @@ pub fn adjust(param: Param, dir: i32, p: &Preset, rec: &Recording) -> EditResult
             Recording::Save(PathBuf::from(format!("results/{}/run.rrd", p.name))),
             Recording::Connect(Recording::DEFAULT_ADDR.into()),
         ];
-        let k = match rec {
+        let k: i32 = match rec {
             Recording::Off => 0,
             Recording::Save(_) => 1,
             Recording::Connect(_) => 2,
         };
-        let next = (k as i32 + dir).rem_euclid(3) as usize;
+        let next = (k + dir).rem_euclid(3) as usize;
         return Ok((p.clone(), kinds[next].clone()));
     }
     let base = param.number(p).unwrap_or(0.0);
@@ -155,13 +164,20 @@ fn set_number(param: Param, x: f64, p: &Preset) -> Result<Preset, String> {
         Param::BlowCount | Param::Seed => format!("{}", x as i64),
         _ => fmt_f64(x),
     };
-    p.with_override(param.key(), &value).map_err(|e| describe(&e))
+    p.with_override(param.key(), &value)
+        .map_err(|e| describe(&e))
 }
 
 /// A TOML float literal (always with a decimal point, so it is never read as a string).
 fn fmt_f64(x: f64) -> String {
     if !x.is_finite() {
-        return if x.is_nan() { "nan".into() } else if x > 0.0 { "inf".into() } else { "-inf".into() };
+        return if x.is_nan() {
+            "nan".into()
+        } else if x > 0.0 {
+            "inf".into()
+        } else {
+            "-inf".into()
+        };
     }
     let s = format!("{x}");
     if s.contains(['.', 'e', 'E']) {
@@ -198,6 +214,8 @@ fn parse_recording(text: &str) -> Result<Recording, String> {
         let path = text.strip_prefix("save ").unwrap_or(text).trim();
         Ok(Recording::Save(PathBuf::from(path)))
     } else {
-        Err(format!("recording must be 'off', a path ending in .rrd or 'connect [ADDR]', got '{text}'"))
+        Err(format!(
+            "recording must be 'off', a path ending in .rrd or 'connect [ADDR]', got '{text}'"
+        ))
     }
 }

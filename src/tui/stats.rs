@@ -27,7 +27,10 @@ impl FrameStats {
             if during_run {
                 let ms = now.duration_since(prev).as_secs_f64() * 1e3;
                 self.max_ms = self.max_ms.max(ms);
-                let k = BUCKETS_MS.iter().position(|b| ms <= *b).unwrap_or(BUCKETS_MS.len());
+                let k = BUCKETS_MS
+                    .iter()
+                    .position(|b| ms <= *b)
+                    .unwrap_or(BUCKETS_MS.len());
                 self.histogram[k] += 1;
                 if self.intervals.len() < 1_000_000 {
                     self.intervals.push(ms as f32);
@@ -45,7 +48,8 @@ impl FrameStats {
 
     /// Time since the last draw.
     pub fn since_last(&self, now: Instant) -> Duration {
-        self.last_draw.map_or(Duration::MAX, |t| now.duration_since(t))
+        self.last_draw
+            .map_or(Duration::MAX, |t| now.duration_since(t))
     }
 
     /// Percentile of the run intervals, ms.
@@ -64,7 +68,10 @@ impl FrameStats {
         let mean = if self.intervals.is_empty() {
             None
         } else {
-            Some(self.intervals.iter().map(|x| f64::from(*x)).sum::<f64>() / self.intervals.len() as f64)
+            Some(
+                self.intervals.iter().map(|x| f64::from(*x)).sum::<f64>()
+                    / self.intervals.len() as f64,
+            )
         };
         serde_json::json!({
             "frames_drawn": self.frames,

@@ -20,8 +20,12 @@ const WIDE: (u16, u16) = (120, 36);
 
 impl Widget for &App {
     fn render(self, area: Rect, buf: &mut Buffer) {
-        let [header, body, status] =
-            Layout::vertical([Constraint::Length(1), Constraint::Min(0), Constraint::Length(1)]).areas(area);
+        let [header, body, status] = Layout::vertical([
+            Constraint::Length(1),
+            Constraint::Min(0),
+            Constraint::Length(1),
+        ])
+        .areas(area);
         render_header(self, header, buf);
         match self.screen {
             Screen::Presets => render_picker(self, body, buf),
@@ -53,7 +57,10 @@ fn focus_style(on: bool) -> Style {
 }
 
 fn render_header(app: &App, area: Rect, buf: &mut Buffer) {
-    let mut spans = vec![Span::styled(" spt-vcc ", Style::new().bold().reversed()), Span::raw(" ")];
+    let mut spans = vec![
+        Span::styled(" spt-vcc ", Style::new().bold().reversed()),
+        Span::raw(" "),
+    ];
     for (k, s) in Screen::ALL.iter().enumerate() {
         let text = format!(" {} {} ", k + 1, s.title());
         let style = if *s == app.screen {
@@ -65,19 +72,29 @@ fn render_header(app: &App, area: Rect, buf: &mut Buffer) {
         spans.push(Span::raw(" "));
     }
     if let Some((p, _)) = &app.current {
-        spans.push(Span::styled(format!(" preset: {}", p.name), Style::new().fg(Color::Green)));
+        spans.push(Span::styled(
+            format!(" preset: {}", p.name),
+            Style::new().fg(Color::Green),
+        ));
     }
     Paragraph::new(Line::from(spans)).render(area, buf);
 }
 
 fn state_text(app: &App) -> (String, Color) {
     if app.quitting() {
-        return ("quitting: waiting for the run to end…".into(), Color::Yellow);
+        return (
+            "quitting: waiting for the run to end…".into(),
+            Color::Yellow,
+        );
     }
     match &app.run {
         None => ("idle".into(), Color::Gray),
         Some(run) => {
-            let phase = app.live.phase.map(|p| p.label()).unwrap_or_else(|| "starting".into());
+            let phase = app
+                .live
+                .phase
+                .map(|p| p.label())
+                .unwrap_or_else(|| "starting".into());
             match run.state {
                 RunState::Running => (format!("● run {} {}", run.id, phase), Color::Green),
                 RunState::Paused => (format!("⏸ run {} paused ({phase})", run.id), Color::Yellow),
@@ -93,14 +110,22 @@ fn render_status(app: &App, area: Rect, buf: &mut Buffer) {
         m if m > 0.0 => format!(" frame ≤{m:.0} ms │ ? help "),
         _ => " ? help │ q quit ".to_string(),
     };
-    let [left_area, right_area] =
-        Layout::horizontal([Constraint::Min(0), Constraint::Length(right.chars().count() as u16)]).areas(area);
-    let mut spans = vec![Span::styled(format!(" {state} "), Style::new().fg(Color::Black).bg(color))];
+    let [left_area, right_area] = Layout::horizontal([
+        Constraint::Min(0),
+        Constraint::Length(right.chars().count() as u16),
+    ])
+    .areas(area);
+    let mut spans = vec![Span::styled(
+        format!(" {state} "),
+        Style::new().fg(Color::Black).bg(color),
+    )];
     if let Some((lvl, line)) = app.log.back() {
         spans.push(Span::styled(format!(" {line}"), level_style(*lvl)));
     }
     Paragraph::new(Line::from(spans)).render(left_area, buf);
-    Paragraph::new(right).style(Style::new().fg(Color::Black).bg(Color::Gray)).render(right_area, buf);
+    Paragraph::new(right)
+        .style(Style::new().fg(Color::Black).bg(Color::Gray))
+        .render(right_area, buf);
 }
 
 fn level_style(l: Level) -> Style {
@@ -122,13 +147,25 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
         .map(|e| {
             let head = Line::from(vec![
                 Span::styled(e.name(), Style::new().bold()),
-                Span::styled(format!("  {}", e.file_name()), Style::new().fg(Color::DarkGray)),
+                Span::styled(
+                    format!("  {}", e.file_name()),
+                    Style::new().fg(Color::DarkGray),
+                ),
             ]);
             let second = match &e.preset {
-                Ok(p) if p.description.is_empty() => Line::styled("  (no description)", Style::new().fg(Color::DarkGray)),
+                Ok(p) if p.description.is_empty() => {
+                    Line::styled("  (no description)", Style::new().fg(Color::DarkGray))
+                }
                 Ok(p) => Line::raw(format!("  {}", p.description)),
                 Err(err) => Line::styled(
-                    format!("  ✗ {}", err.lines().last().unwrap_or("").trim().trim_start_matches("- ")),
+                    format!(
+                        "  ✗ {}",
+                        err.lines()
+                            .last()
+                            .unwrap_or("")
+                            .trim()
+                            .trim_start_matches("- ")
+                    ),
                     Style::new().fg(Color::Red),
                 ),
             };
@@ -144,10 +181,13 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
         .title_bottom(title_bottom)
         .border_style(focus_style(true));
     if items.is_empty() {
-        Paragraph::new(format!("no *.toml presets in {}", app.presets_dir.display()))
-            .wrap(Wrap { trim: true })
-            .block(block)
-            .render(list_area, buf);
+        Paragraph::new(format!(
+            "no *.toml presets in {}",
+            app.presets_dir.display()
+        ))
+        .wrap(Wrap { trim: true })
+        .block(block)
+        .render(list_area, buf);
     } else {
         let list = List::new(items)
             .block(block)
@@ -157,14 +197,22 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
         StatefulWidget::render(list, list_area, buf, &mut state);
     }
 
-    let block = Block::bordered().title(" Details ").border_style(focus_style(false));
+    let block = Block::bordered()
+        .title(" Details ")
+        .border_style(focus_style(false));
     let text = match app.presets.get(app.picker_index) {
         None => Text::raw(""),
         Some(e) => match &e.preset {
             Err(err) => Text::from(
-                std::iter::once(Line::styled("Cannot load this preset:", Style::new().fg(Color::Red).bold()))
-                    .chain(err.lines().map(|l| Line::styled(l.to_string(), Style::new().fg(Color::Red))))
-                    .collect::<Vec<_>>(),
+                std::iter::once(Line::styled(
+                    "Cannot load this preset:",
+                    Style::new().fg(Color::Red).bold(),
+                ))
+                .chain(
+                    err.lines()
+                        .map(|l| Line::styled(l.to_string(), Style::new().fg(Color::Red))),
+                )
+                .collect::<Vec<_>>(),
             ),
             Ok(p) => {
                 let rec = super::engine::Recording::Off;
@@ -175,7 +223,10 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                 ];
                 for param in &Param::ALL[..5] {
                     lines.push(Line::from(vec![
-                        Span::styled(format!("{:<24}", param.label()), Style::new().fg(Color::Gray)),
+                        Span::styled(
+                            format!("{:<24}", param.label()),
+                            Style::new().fg(Color::Gray),
+                        ),
                         Span::raw(format!("{} {}", param.value_text(p, &rec), param.unit())),
                     ]));
                 }
@@ -187,12 +238,18 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                         lines.push(Line::raw(format!("sweep l: {:?} m", sw.rod_length)));
                     }
                 }
-                lines.push(Line::styled(e.path.display().to_string(), Style::new().fg(Color::DarkGray)));
+                lines.push(Line::styled(
+                    e.path.display().to_string(),
+                    Style::new().fg(Color::DarkGray),
+                ));
                 Text::from(lines)
             }
         },
     };
-    Paragraph::new(text).wrap(Wrap { trim: false }).block(block).render(detail_area, buf);
+    Paragraph::new(text)
+        .wrap(Wrap { trim: false })
+        .block(block)
+        .render(detail_area, buf);
 }
 
 // ---------------------------------------------------------------- parameters
@@ -249,14 +306,23 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
         .header(Row::new(header).style(Style::new().bold().underlined()))
         .row_highlight_style(Style::new().bg(Color::DarkGray))
         .highlight_symbol("▶ ")
-        .block(Block::bordered().title(title).border_style(focus_style(true)));
+        .block(
+            Block::bordered()
+                .title(title)
+                .border_style(focus_style(true)),
+        );
     let mut state = TableState::default().with_selected(Some(app.param_index));
     StatefulWidget::render(table, table_area, buf, &mut state);
 
     let param = app.selected_param();
     let msg: Vec<Line<'_>> = if let Some(f) = &app.editing {
         vec![
-            Line::raw(format!("Type {} in {} {}", f.param.label(), f.param.unit(), f.param.limits())),
+            Line::raw(format!(
+                "Type {} in {} {}",
+                f.param.label(),
+                f.param.unit(),
+                f.param.limits()
+            )),
             Line::styled("Enter apply · Esc cancel", Style::new().fg(Color::DarkGray)),
         ]
     } else {
@@ -267,13 +333,18 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
                     format!(
                         "refused; kept {} = {} {}",
                         param.label(),
-                        app.current.as_ref().map_or("—".into(), |(p, _)| param.value_text(p, &app.recording)),
+                        app.current
+                            .as_ref()
+                            .map_or("—".into(), |(p, _)| param.value_text(p, &app.recording)),
                         param.unit()
                     ),
                     Style::new().fg(Color::Red),
                 ),
             ],
-            Some(Ok(note)) => vec![Line::styled(format!("✓ {note}"), Style::new().fg(Color::Green))],
+            Some(Ok(note)) => vec![Line::styled(
+                format!("✓ {note}"),
+                Style::new().fg(Color::Green),
+            )],
             None => vec![Line::styled(
                 "←/→ step · Enter type a value · r run with these values",
                 Style::new().fg(Color::DarkGray),
@@ -312,7 +383,11 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
         }
         Paragraph::new(lines)
             .wrap(Wrap { trim: true })
-            .block(Block::bordered().title(" Preset ").border_style(focus_style(false)))
+            .block(
+                Block::bordered()
+                    .title(" Preset ")
+                    .border_style(focus_style(false)),
+            )
             .render(info_area, buf);
     }
 }
@@ -320,8 +395,12 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
 // ---------------------------------------------------------------- run
 
 fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
-    let [gauge_area, info_area, main] =
-        Layout::vertical([Constraint::Length(1), Constraint::Length(1), Constraint::Min(0)]).areas(area);
+    let [gauge_area, info_area, main] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Length(1),
+        Constraint::Min(0),
+    ])
+    .areas(area);
     render_gauge(app, gauge_area, buf);
     render_info(app, info_area, buf);
     if app.zoomed {
@@ -329,14 +408,21 @@ fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
         return;
     }
     let wide = area.width >= WIDE.0 && area.height >= WIDE.1;
-    let bottom_h = if wide { main.height * 35 / 100 } else { 7.min(main.height / 2) };
-    let [middle, bottom] = Layout::vertical([Constraint::Min(0), Constraint::Length(bottom_h)]).areas(main);
+    let bottom_h = if wide {
+        main.height * 35 / 100
+    } else {
+        7.min(main.height / 2)
+    };
+    let [middle, bottom] =
+        Layout::vertical([Constraint::Min(0), Constraint::Length(bottom_h)]).areas(main);
     let [charts, chamber] =
         Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(middle);
     render_pane(app, Pane::Charts, charts, buf);
     render_pane(app, Pane::Chamber, chamber, buf);
     if wide {
-        let [table, log] = Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)]).areas(bottom);
+        let [table, log] =
+            Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)])
+                .areas(bottom);
         render_pane(app, Pane::Blows, table, buf);
         render_pane(app, Pane::Log, log, buf);
     } else {
@@ -357,8 +443,18 @@ fn render_pane(app: &App, pane: Pane, area: Rect, buf: &mut Buffer) {
 fn render_gauge(app: &App, area: Rect, buf: &mut Buffer) {
     let (ratio, label) = match (&app.run, &app.live.progress) {
         (_, Some(p)) => {
-            let eta = p.eta_seconds.map_or("ETA —".into(), |s| format!("ETA {}", fmt_duration(s)));
-            let paused = if app.run.as_ref().is_some_and(|r| r.state == RunState::Paused) { "PAUSED · " } else { "" };
+            let eta = p
+                .eta_seconds
+                .map_or("ETA —".into(), |s| format!("ETA {}", fmt_duration(s)));
+            let paused = if app
+                .run
+                .as_ref()
+                .is_some_and(|r| r.state == RunState::Paused)
+            {
+                "PAUSED · "
+            } else {
+                ""
+            };
             (
                 p.fraction.clamp(0.0, 1.0),
                 format!(
@@ -403,13 +499,18 @@ fn render_info(app: &App, area: Rect, buf: &mut Buffer) {
     if parts.is_empty() {
         parts.push("no run yet · r run · s queue sweep · ←/→ pane · z zoom".into());
     }
-    Paragraph::new(parts.join(" │ ")).style(Style::new().fg(Color::Gray)).render(area, buf);
+    Paragraph::new(parts.join(" │ "))
+        .style(Style::new().fg(Color::Gray))
+        .render(area, buf);
 }
 
-/// One small chart: datasets of (label, colour, points).
+/// A chart line: label, colour, points.
+type Series<'a> = (&'a str, Color, Vec<(f64, f64)>);
+
+/// One small chart of a few series.
 fn chart(
     title: &str,
-    series: &[(&str, Color, Vec<(f64, f64)>)],
+    series: &[Series<'_>],
     x_max: f64,
     focused: bool,
     area: Rect,
@@ -459,7 +560,11 @@ fn chart(
                 .labels([fmt_sig(lo, 3), fmt_sig(hi, 3)])
                 .style(Style::new().fg(Color::DarkGray)),
         )
-        .legend_position(if series.len() > 1 { Some(ratatui::widgets::LegendPosition::TopLeft) } else { None })
+        .legend_position(if series.len() > 1 {
+            Some(ratatui::widgets::LegendPosition::TopLeft)
+        } else {
+            None
+        })
         .hidden_legend_constraints((Constraint::Percentage(60), Constraint::Percentage(60)))
         .render(area, buf);
 }
@@ -474,14 +579,40 @@ fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Bu
         .border_style(focus_style(focused));
     let inner = outer.inner(area);
     outer.render(area, buf);
-    let series = |f: fn(&BlowSample) -> f64| -> Vec<(f64, f64)> { samples.iter().map(|s| (s.t * 1e3, f(s))).collect() };
+    let series = |f: fn(&BlowSample) -> f64| -> Vec<(f64, f64)> {
+        samples.iter().map(|s| (s.t * 1e3, f(s))).collect()
+    };
     let x_max = samples.last().map_or(1.0, |s| (s.t * 1e3).max(1e-6));
-    let [top, bot] = Layout::vertical([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(inner);
-    let [a, b] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(top);
-    let [c, d] = Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(bot);
-    chart("F_drv kN", &[("F_drv", Color::Red, series(|s| s.f_drv / 1e3))], x_max, focused, a, buf);
-    chart("v rod m/s", &[("v", Color::Cyan, series(|s| s.velocity))], x_max, focused, b, buf);
-    chart("penetration mm", &[("ρ", Color::Green, series(|s| s.penetration * 1e3))], x_max, focused, c, buf);
+    let [top, bot] =
+        Layout::vertical([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(inner);
+    let [a, b] =
+        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(top);
+    let [c, d] =
+        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(bot);
+    chart(
+        "F_drv kN",
+        &[("F_drv", Color::Red, series(|s| s.f_drv / 1e3))],
+        x_max,
+        focused,
+        a,
+        buf,
+    );
+    chart(
+        "v rod m/s",
+        &[("v", Color::Cyan, series(|s| s.velocity))],
+        x_max,
+        focused,
+        b,
+        buf,
+    );
+    chart(
+        "penetration mm",
+        &[("ρ", Color::Green, series(|s| s.penetration * 1e3))],
+        x_max,
+        focused,
+        c,
+        buf,
+    );
     chart(
         "W_H U_R E_blow J",
         &[
@@ -496,17 +627,30 @@ fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Bu
     );
 }
 
-const SPEED_COLORS: [Color; 5] = [Color::Blue, Color::Cyan, Color::Green, Color::Yellow, Color::Red];
+const SPEED_COLORS: [Color; 5] = [
+    Color::Blue,
+    Color::Cyan,
+    Color::Green,
+    Color::Yellow,
+    Color::Red,
+];
 
 fn render_chamber(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
     let Some(frame) = app.live.frame.as_deref() else {
         Paragraph::new("no particle frame yet")
             .alignment(Alignment::Center)
-            .block(Block::bordered().title(" Chamber x=0 slice ").border_style(focus_style(focused)))
+            .block(
+                Block::bordered()
+                    .title(" Chamber x=0 slice ")
+                    .border_style(focus_style(focused)),
+            )
             .render(area, buf);
         return;
     };
-    let half_width = app.current.as_ref().map_or(f64::INFINITY, |(p, _)| p.record.subset_width);
+    let half_width = app
+        .current
+        .as_ref()
+        .map_or(f64::INFINITY, |(p, _)| p.record.subset_width);
     let title = format!(
         " Slice |x|<{} m · {} · t {} s ",
         fmt_sig(half_width, 2),
@@ -517,7 +661,14 @@ fn render_chamber(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
 }
 
 /// Particles of the slice on the (y, z) plane, the walls and the rod.
-fn draw_chamber(frame: &Frame, half_width: f64, title: String, focused: bool, area: Rect, buf: &mut Buffer) {
+fn draw_chamber(
+    frame: &Frame,
+    half_width: f64,
+    title: String,
+    focused: bool,
+    area: Rect,
+    buf: &mut Buffer,
+) {
     let g = frame.geometry;
     let in_slice: Vec<usize> = (0..frame.positions.len())
         .filter(|&i| f64::from(frame.positions[i][0]).abs() < half_width)
@@ -544,7 +695,11 @@ fn draw_chamber(frame: &Frame, half_width: f64, title: String, focused: bool, ar
     }
     let top_extra = 0.1 * (g.z_top - g.z_bottom);
     Canvas::default()
-        .block(Block::bordered().title(title).border_style(focus_style(focused)))
+        .block(
+            Block::bordered()
+                .title(title)
+                .border_style(focus_style(focused)),
+        )
         .marker(Marker::Braille)
         .x_bounds([-g.radius * 1.02, g.radius * 1.02])
         .y_bounds([g.z_bottom - 0.01, g.z_top + top_extra])
@@ -561,32 +716,61 @@ fn draw_chamber(frame: &Frame, half_width: f64, title: String, focused: bool, ar
                 }
             } else {
                 for (k, pts) in buckets.iter().enumerate() {
-                    ctx.draw(&Points { coords: pts, color: SPEED_COLORS[k] });
+                    ctx.draw(&Points {
+                        coords: pts,
+                        color: SPEED_COLORS[k],
+                    });
                 }
             }
             ctx.layer();
             let wall = Color::White;
             for y in [-g.radius, g.radius] {
-                ctx.draw(&CLine { x1: y, y1: g.z_bottom, x2: y, y2: g.z_top, color: wall });
+                ctx.draw(&CLine {
+                    x1: y,
+                    y1: g.z_bottom,
+                    x2: y,
+                    y2: g.z_top,
+                    color: wall,
+                });
             }
             for z in [g.z_bottom, g.z_top] {
-                ctx.draw(&CLine { x1: -g.radius, y1: z, x2: g.radius, y2: z, color: wall });
+                ctx.draw(&CLine {
+                    x1: -g.radius,
+                    y1: z,
+                    x2: g.radius,
+                    y2: z,
+                    color: wall,
+                });
             }
             if let Some((tip, r)) = g.rod {
                 let rod = Color::LightMagenta;
                 let top = g.z_top + top_extra;
                 for y in [-r, r] {
-                    ctx.draw(&CLine { x1: y, y1: tip, x2: y, y2: top, color: rod });
+                    ctx.draw(&CLine {
+                        x1: y,
+                        y1: tip,
+                        x2: y,
+                        y2: top,
+                        color: rod,
+                    });
                 }
-                ctx.draw(&CLine { x1: -r, y1: tip, x2: r, y2: tip, color: rod });
+                ctx.draw(&CLine {
+                    x1: -r,
+                    y1: tip,
+                    x2: r,
+                    y2: tip,
+                    color: rod,
+                });
             }
         })
         .render(area, buf);
 }
 
 fn render_blows(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
-    let header = Row::new(["run", "#", "η_d", "l m", "σ kPa", "Δρ mm", "N", "ER", "N60", "resid J"])
-        .style(Style::new().bold().underlined());
+    let header = Row::new([
+        "run", "#", "η_d", "l m", "σ kPa", "Δρ mm", "N", "ER", "N60", "resid J",
+    ])
+    .style(Style::new().bold().underlined());
     let opt = |x: Option<f64>| x.map_or("—".into(), |v| format!("{v:.1}"));
     let rows: Vec<Row<'_>> = app
         .blows
@@ -621,13 +805,18 @@ fn render_blows(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
     ];
     let table = Table::new(rows, widths)
         .header(header)
-        .row_highlight_style(if focused { Style::new().bg(Color::DarkGray) } else { Style::new() })
+        .row_highlight_style(if focused {
+            Style::new().bg(Color::DarkGray)
+        } else {
+            Style::new()
+        })
         .block(
             Block::bordered()
                 .title(format!(" Blows ({}) ", app.blows.len()))
                 .border_style(focus_style(focused)),
         );
-    let mut state = TableState::default().with_selected((!app.blows.is_empty()).then_some(app.blow_scroll));
+    let mut state =
+        TableState::default().with_selected((!app.blows.is_empty()).then_some(app.blow_scroll));
     StatefulWidget::render(table, area, buf, &mut state);
 }
 
@@ -641,7 +830,11 @@ fn render_log(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
         .map(|(lvl, l)| Line::styled(l.as_str(), level_style(*lvl)))
         .collect();
     Paragraph::new(lines)
-        .block(Block::bordered().title(" Log ").border_style(focus_style(focused)))
+        .block(
+            Block::bordered()
+                .title(" Log ")
+                .border_style(focus_style(focused)),
+        )
         .render(area, buf);
 }
 
@@ -650,7 +843,12 @@ fn render_log(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
 fn popup(area: Rect, w: u16, h: u16) -> Rect {
     let w = w.min(area.width);
     let h = h.min(area.height);
-    Rect::new(area.x + (area.width - w) / 2, area.y + (area.height - h) / 2, w, h)
+    Rect::new(
+        area.x + (area.width - w) / 2,
+        area.y + (area.height - h) / 2,
+        w,
+        h,
+    )
 }
 
 /// Every key, in the order of the help overlay (also used by tests).
@@ -683,9 +881,16 @@ fn render_help(area: Rect, buf: &mut Buffer) {
             ])
         })
         .collect();
-    lines.push(Line::styled(" Esc/?/q close", Style::new().fg(Color::DarkGray)));
+    lines.push(Line::styled(
+        " Esc/?/q close",
+        Style::new().fg(Color::DarkGray),
+    ));
     Paragraph::new(lines)
-        .block(Block::bordered().title(" Keys ").border_style(Style::new().fg(Color::Yellow)))
+        .block(
+            Block::bordered()
+                .title(" Keys ")
+                .border_style(Style::new().fg(Color::Yellow)),
+        )
         .render(r, buf);
 }
 
@@ -694,10 +899,17 @@ fn render_confirm(area: Rect, buf: &mut Buffer) {
     Clear.render(r, buf);
     Paragraph::new(vec![
         Line::raw("A run is going. Quit and cancel it?"),
-        Line::styled("y / Enter: quit    n / Esc: stay", Style::new().add_modifier(Modifier::BOLD)),
+        Line::styled(
+            "y / Enter: quit    n / Esc: stay",
+            Style::new().add_modifier(Modifier::BOLD),
+        ),
     ])
     .alignment(Alignment::Center)
-    .block(Block::bordered().title(" Quit? ").border_style(Style::new().fg(Color::Red)))
+    .block(
+        Block::bordered()
+            .title(" Quit? ")
+            .border_style(Style::new().fg(Color::Red)),
+    )
     .render(r, buf);
 }
 
