@@ -5,8 +5,9 @@
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
+use spt_vcc::events::SimEvent;
 use spt_vcc::tui::app::{Overlay, RunState, Screen};
-use spt_vcc::tui::{App, Event, FakeEngine};
+use spt_vcc::tui::{App, Event, FakeEngine, FnEngine};
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver};
 use std::time::{Duration, Instant};
@@ -309,8 +310,8 @@ fn select_edit_run_and_blow_row_appears() {
         assert!(lines.iter().position(|l| l.contains("Blows (1)")).unwrap() > title_row);
         assert!(lines[1].contains("100.0%"), "{}", lines[1]);
         // The log pane shows beside the table only on big terminals.
-        assert_eq!(all.contains("┌ Log"), w >= 120, "{all}");
-        if w >= 120 {
+        assert_eq!(all.contains("┌ Log"), w >= 100, "{all}");
+        if w >= 100 {
             assert!(all.contains("blow 1 done: Δρ = 9.00 mm"));
         }
     }
@@ -491,4 +492,81 @@ fn initial_preset_by_name_opens_the_editor() {
     assert_eq!(app.screen, Screen::Params);
     assert_eq!(app.current.as_ref().unwrap().0.name, "tiny");
     assert_eq!(app.presets[app.picker_index].name(), "tiny");
+}
+
+#[test]
+fn engine_error_and_panic_are_reported_and_the_ui_stays_usable() {
+    let (tx, rx) = mpsc::channel();
+    let engine = FnEngine::new(|p, sinks, _commands| {
+        for s in sinks.iter_mut() {
+            s.event(&SimEvent::Log(format!("starting {}", p.name)));
+        }
+        if p.seed == 7 {
+            anyhow::bail!("the runner is not written yet")
+        }
+        panic!("boom in the engine")
+    });
+    let mut app = App::new(&fixtures(), Some("tiny".into()), Box::new(engine), tx);
+    press(&mut app, KeyCode::Char('r'));
+    pump(&mut app, &rx, 20, |a| !a.is_running());
+    assert!(app.log.iter().any(|(_, l)| l == "starting tiny"));
+    assert!(app
+        .log
+        .iter()
+        .any(|(_, l)| l.contains("run 1 error: the runner is not written yet")));
+    press(&mut app, KeyCode::Char('2'));
+    press(&mut app, KeyCode::Down);
+    press(&mut app, KeyCode::Down);
+    press(&mut app, KeyCode::Down);
+    press(&mut app, KeyCode::Down);
+    press(&mut app, KeyCode::Right);
+    assert_eq!(app.current.as_ref().unwrap().0.seed, 8);
+    press(&mut app, KeyCode::Char('r'));
+    pump(&mut app, &rx, 20, |a| !a.is_running());
+    assert!(
+        app.log
+            .iter()
+            .any(|(_, l)| l.contains("engine panicked: boom in the engine")),
+        "{:?}",
+        app.log
+    );
+    assert!(text(&screen(&app, 80, 24)).contains("engine panicked"));
+}
+
+#[test]
+fn frames_are_requested_as_a_slice_and_drawn() {
+    let (tx, rx) = mpsc::channel();
+    let seen = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let seen2 = seen.clone();
+    let engine = FnEngine::new(move |_p, sinks, _c| {
+        *seen2.lock().unwrap() = sinks[0].frames();
+        Ok(())
+    });
+    let mut app = App::new(&fixtures(), Some("tiny".into()), Box::new(engine), tx);
+    press(&mut app, KeyCode::Char('r'));
+    pump(&mut app, &rx, 20, |a| !a.is_running());
+    let req = seen.lock().unwrap().unwrap();
+    assert_eq!(req.subset, spt_vcc::preset::Subset::Slice);
+    assert!(req.every_steps >= 50 && req.subset_width > 0.0);
+
+    let (mut app, rx) = app_with(FakeEngine::instant());
+    open_by_keys(&mut app, "tiny");
+    press(&mut app, KeyCode::Char('r'));
+    pump(&mut app, &rx, 20, |a| !a.is_running());
+    let frame = app.live.frame.clone().unwrap();
+    assert!(frame.geometry.rod.is_some());
+    for (w, h) in [(80, 24), (160, 48)] {
+        let lines = screen(&app, w, h);
+        let title = lines
+            .iter()
+            .position(|l| l.contains("Slice |x|<0.05"))
+            .unwrap();
+        // Something was painted inside the canvas (braille dots of particles or walls).
+        let painted = lines[title + 1..title + 6]
+            .iter()
+            .flat_map(|l| l.chars())
+            .filter(|c| ('\u{2801}'..='\u{28FF}').contains(c))
+            .count();
+        assert!(painted > 20, "{}", lines.join("\n"));
+    }
 }

@@ -843,3 +843,30 @@ fn same_file(a: &Path, b: &Path) -> bool {
         _ => a == b,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn samples_are_decimated_and_reset_per_blow() {
+        let mut live = Live::default();
+        for i in 0..10_000 {
+            live.push_sample(BlowSample {
+                blow: 1,
+                t: f64::from(i),
+                ..BlowSample::default()
+            });
+        }
+        assert!(live.samples.len() < MAX_SAMPLES && live.samples.len() > MAX_SAMPLES / 4);
+        // Evenly spread over the whole blow, in order.
+        assert_eq!(live.samples[0].t, 0.0);
+        assert!(live.samples.last().is_some_and(|s| s.t > 9000.0));
+        assert!(live.samples.windows(2).all(|w| w[0].t < w[1].t));
+        live.push_sample(BlowSample {
+            blow: 2,
+            ..BlowSample::default()
+        });
+        assert_eq!(live.samples.len(), 1);
+    }
+}

@@ -152,6 +152,44 @@ impl Engine for RunnerEngine {
     }
 }
 
+/// An engine from a closure that plays the runner's part (tests, scripted demos): it gets
+/// the preset, the sinks (the UI's `ChannelSink` first) and the command receiver.
+pub struct FnEngine<F>(pub Arc<F>);
+
+impl<F> FnEngine<F>
+where
+    F: Fn(&Preset, &mut [Box<dyn EventSink>], &Receiver<Command>) -> anyhow::Result<()>
+        + Send
+        + Sync
+        + 'static,
+{
+    pub fn new(f: F) -> Self {
+        FnEngine(Arc::new(f))
+    }
+}
+
+impl<F> Engine for FnEngine<F>
+where
+    F: Fn(&Preset, &mut [Box<dyn EventSink>], &Receiver<Command>) -> anyhow::Result<()>
+        + Send
+        + Sync
+        + 'static,
+{
+    fn start(
+        &mut self,
+        request: RunRequest,
+        events: Sender<Event>,
+    ) -> anyhow::Result<Sender<Command>> {
+        let f = self.0.clone();
+        spawn_run(
+            request,
+            events,
+            None,
+            Box::new(move |preset, sinks, commands| f(preset, sinks, commands)),
+        )
+    }
+}
+
 /// A scripted engine: emits plausible phases, progress, samples, frames and blow results
 /// from the preset's values, obeying Pause/Resume/Cancel like the runner.
 #[derive(Debug, Clone)]

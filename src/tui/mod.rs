@@ -17,7 +17,7 @@ pub mod stats;
 pub mod views;
 
 pub use app::App;
-pub use engine::{Engine, FakeEngine, Recording, RunnerEngine, SinkFactory};
+pub use engine::{Engine, FakeEngine, FnEngine, Recording, RunRequest, RunnerEngine, SinkFactory};
 pub use event::Event;
 
 use crate::runner::RunOptions;

@@ -154,7 +154,7 @@ pub fn adjust(param: Param, dir: i32, p: &Preset, rec: &Recording) -> EditResult
     let base = param.number(p).unwrap_or(0.0);
     let mut x = base + f64::from(dir) * param.step();
     // Keep stepped decimals clean (0.9500000001 → 0.95).
-    x = (x / param.step()).round() * param.step();
+    x = ((x / param.step()).round() * param.step() * 1e6).round() / 1e6;
     set_number(param, x, p).map(|p| (p, rec.clone()))
 }
 
@@ -217,5 +217,68 @@ fn parse_recording(text: &str) -> Result<Recording, String> {
         Err(format!(
             "recording must be 'off', a path ending in .rrd or 'connect [ADDR]', got '{text}'"
         ))
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn tiny() -> Preset {
+        Preset::from_toml_str(
+            "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n",
+            "t",
+            &[],
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn recording_text_forms() {
+        assert_eq!(parse_recording("off").unwrap(), Recording::Off);
+        assert_eq!(parse_recording("").unwrap(), Recording::Off);
+        assert_eq!(
+            parse_recording("out/a.rrd").unwrap(),
+            Recording::Save("out/a.rrd".into())
+        );
+        assert_eq!(
+            parse_recording("save b.rrd").unwrap(),
+            Recording::Save("b.rrd".into())
+        );
+        assert_eq!(
+            parse_recording("connect rerun+http://h:1/proxy").unwrap(),
+            Recording::Connect("rerun+http://h:1/proxy".into())
+        );
+        assert!(parse_recording("video.mp4")
+            .unwrap_err()
+            .contains("'video.mp4'"));
+    }
+
+    #[test]
+    fn integers_are_sent_as_integers_and_floats_as_floats() {
+        let p = tiny();
+        let (q, _) = apply_text(Param::Seed, "42", &p, &Recording::Off).unwrap();
+        assert_eq!(q.seed, 42);
+        let (q, _) = apply_text(Param::RodLength, "5", &p, &Recording::Off).unwrap();
+        assert_eq!(q.rod.unwrap().length, 5.0);
+        assert!(apply_text(Param::RodLength, "0", &p, &Recording::Off)
+            .unwrap_err()
+            .contains("rod.length must be positive, got 0"));
+        assert!(apply_text(Param::BlowCount, "0", &p, &Recording::Off)
+            .unwrap_err()
+            .contains("blow.count must lie in [1, 1000], got 0"));
+    }
+
+    #[test]
+    fn stepping_rounds_to_the_step() {
+        let p = tiny();
+        let mut q = p.clone();
+        for _ in 0..3 {
+            q = adjust(Param::EtaD, -1, &q, &Recording::Off).unwrap().0;
+        }
+        assert_eq!(q.blow.unwrap().eta_d, 0.85);
+        let (_, r) = adjust(Param::Recording, -1, &p, &Recording::Off).unwrap();
+        assert!(matches!(r, Recording::Connect(_)));
     }
 }

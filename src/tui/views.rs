@@ -15,8 +15,9 @@ use ratatui::widgets::{
     Paragraph, Row, StatefulWidget, Table, TableState, Widget, Wrap,
 };
 
-/// Width and height from which the run screen shows the log beside the blows table.
-const WIDE: (u16, u16) = (120, 36);
+/// Width from which the run screen shows the log beside the blows table, and height from
+/// which the bottom row grows with the terminal.
+const WIDE: (u16, u16) = (100, 36);
 
 impl Widget for &App {
     fn render(self, area: Rect, buf: &mut Buffer) {
@@ -295,9 +296,9 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
         .collect();
     let mut widths = vec![
         Constraint::Length(23),
-        Constraint::Length(16),
+        Constraint::Min(16),
         Constraint::Length(4),
-        Constraint::Min(18),
+        Constraint::Length(25),
     ];
     if wide {
         widths.push(Constraint::Length(22));
@@ -407,8 +408,8 @@ fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
         render_pane(app, app.focus, main, buf);
         return;
     }
-    let wide = area.width >= WIDE.0 && area.height >= WIDE.1;
-    let bottom_h = if wide {
+    let tall = area.height >= WIDE.1;
+    let bottom_h = if tall {
         main.height * 35 / 100
     } else {
         7.min(main.height / 2)
@@ -419,10 +420,11 @@ fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
         Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(middle);
     render_pane(app, Pane::Charts, charts, buf);
     render_pane(app, Pane::Chamber, chamber, buf);
-    if wide {
+    if area.width >= WIDE.0 {
+        // The table needs ~64 columns; the log gets the rest.
+        let table_w = (bottom.width * 60 / 100).clamp(64, 96);
         let [table, log] =
-            Layout::horizontal([Constraint::Percentage(60), Constraint::Percentage(40)])
-                .areas(bottom);
+            Layout::horizontal([Constraint::Length(table_w), Constraint::Min(0)]).areas(bottom);
         render_pane(app, Pane::Blows, table, buf);
         render_pane(app, Pane::Log, log, buf);
     } else {
@@ -618,7 +620,7 @@ fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Bu
         &[
             ("W_H", Color::Yellow, series(|s| s.w_h)),
             ("U_R", Color::Magenta, series(|s| s.u_r)),
-            ("E", Color::White, series(|s| s.e_blow)),
+            ("E_blow", Color::White, series(|s| s.e_blow)),
         ],
         x_max,
         focused,

@@ -1,0 +1,67 @@
+#!/usr/bin/env bash
+# End-to-end TUI test in a real terminal (tmux, 100x30):
+#   tests/tmux_e2e.sh BINARY PRESETS_DIR
+# Starts `BINARY tui --presets-dir PRESETS_DIR`, picks the preset named `tiny`, sets η_d to
+# 0.9, runs it, waits (bounded) for its blow row, quits, and checks the exit status and
+# that the terminal is back in cooked mode. Override the arguments with TUI_ARGS.
+# Example: tests/tmux_e2e.sh target/release/examples/tui_fake tests/fixtures/presets
+set -euo pipefail
+
+BINARY=${1:?usage: $0 BINARY PRESETS_DIR}
+PRESETS_DIR=${2:?usage: $0 BINARY PRESETS_DIR}
+TIMEOUT=${TIMEOUT:-120}
+TUI_ARGS=${TUI_ARGS:-tui --presets-dir $(printf %q "$PRESETS_DIR")}
+SESSION="spt-e2e-$$"
+LOG=$(mktemp)
+
+command -v tmux >/dev/null || { echo "SKIP: tmux not installed"; exit 77; }
+[ -x "$BINARY" ] || { echo "FAIL: $BINARY is not executable"; exit 1; }
+
+cleanup() { tmux kill-session -t "$SESSION" 2>/dev/null || true; rm -f "$LOG"; }
+trap cleanup EXIT
+
+screen() { tmux capture-pane -p -t "$SESSION"; }
+fail() {
+    echo "FAIL: $*"
+    echo "---- screen ----"
+    screen || true
+    exit 1
+}
+# wait_for REGEX SECONDS: poll the screen until it matches.
+wait_for() {
+    local deadline=$((SECONDS + $2))
+    while ((SECONDS < deadline)); do
+        if screen | grep -Eq -- "$1"; then return 0; fi
+        sleep 0.2
+    done
+    return 1
+}
+
+# The pane stays alive after the TUI exits so we can read EXIT= and stty.
+tmux new-session -d -s "$SESSION" -x 100 -y 30 \
+    "sh -c '$(printf %q "$BINARY") $TUI_ARGS; echo EXIT=\$?; stty -a; sleep 600'"
+
+wait_for 'Presets' 20 || fail "picker did not appear"
+# Find `tiny` by name, then open it.
+tmux send-keys -t "$SESSION" / t i n y Enter
+wait_for '▶ tiny' 5 || fail "could not select tiny"
+tmux send-keys -t "$SESSION" Enter
+wait_for 'preset: tiny' 5 || fail "editor did not open tiny"
+# η_d is the first row: Enter, type, Enter.
+tmux send-keys -t "$SESSION" Enter 0 . 9 Enter
+wait_for 'η_d dynamic efficiency +0\.900' 5 || fail "η_d not set to 0.9"
+tmux send-keys -t "$SESSION" r
+# A blow row: run 1, blow 1, η_d 0.900.
+wait_for '│1 +1 +0\.900 ' "$TIMEOUT" || fail "no blow row within ${TIMEOUT}s"
+tmux send-keys -t "$SESSION" q
+sleep 0.5
+if screen | grep -q 'Quit?'; then tmux send-keys -t "$SESSION" y; fi
+wait_for '^EXIT=' 30 || fail "TUI did not exit"
+
+screen >"$LOG"
+status=$(grep -Eo '^EXIT=[0-9]+' "$LOG" | head -1 | cut -d= -f2)
+[ "$status" = 0 ] || fail "exit status $status"
+# Cooked mode: canonical input and echo on again (stty prints -icanon/-echo when off).
+grep -Eq '(^| )icanon( |$)' "$LOG" || fail "terminal left without icanon"
+grep -Eq '(^| )echo( |$)' "$LOG" || fail "terminal left without echo"
+echo "PASS: picked tiny, set η_d = 0.9, ran a blow, quit with status 0, terminal restored"
