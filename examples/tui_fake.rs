@@ -1,7 +1,8 @@
 //! The TUI with a scripted fake engine, for manual testing and `tests/tmux_e2e.sh`.
 //!
 //! Usage: `cargo run --release --example tui_fake -- [tui] [--presets-dir DIR] [PRESET]`
-//! (DIR defaults to `tests/fixtures/presets`). `--instant` makes runs finish at once.
+//! (DIR defaults to `tests/fixtures/presets`). `--instant` makes runs finish at once;
+//! `--flood` sends millions of events as fast as it can (UI stress test).
 
 use spt_vcc::tui::{self, FakeEngine, TuiOptions};
 use std::path::PathBuf;
@@ -21,6 +22,7 @@ fn main() -> anyhow::Result<()> {
                 );
             }
             "--instant" => engine = FakeEngine::instant(),
+            "--flood" => engine = FakeEngine::flood(),
             other if other.starts_with('-') => anyhow::bail!("unknown option {other}"),
             other => initial = Some(PathBuf::from(other)),
         }

@@ -211,6 +211,14 @@ impl FakeEngine {
             progress_per_phase: 3,
         }
     }
+    /// No delays and many samples: floods the UI channel (stress test).
+    pub fn flood() -> Self {
+        FakeEngine {
+            step_delay: Duration::ZERO,
+            samples_per_blow: 2_000_000,
+            progress_per_phase: 100_000,
+        }
+    }
     /// Roughly a second per phase and per blow (manual testing).
     pub fn realtime() -> Self {
         FakeEngine {
@@ -300,6 +308,7 @@ fn fake_run(
     let mut sim_time = 0.0;
     let mut tip_z = height - depth;
     let mut cancelled = false;
+    let mut last_frame: Option<Instant> = None;
 
     'run: {
         for phase in [
@@ -398,7 +407,11 @@ fn fake_run(
                 emit(sinks, SimEvent::Sample(last));
                 done_units += 1;
                 step += 10;
-                if want_frames && i % 20 == 0 {
+                // Frames at most 20/s of wall time, like a modest recording cadence.
+                if want_frames
+                    && last_frame.is_none_or(|t| t.elapsed() >= Duration::from_millis(50))
+                {
+                    last_frame = Some(Instant::now());
                     emit(
                         sinks,
                         SimEvent::Frame(Arc::new(fake_frame(

@@ -65,7 +65,7 @@ impl Param {
             Param::Confinement => "≥ 0",
             Param::BlowCount => "1…1000",
             Param::Seed => "integer ≥ 0",
-            Param::Recording => "off | FILE.rrd | connect",
+            Param::Recording => "off|FILE.rrd|connect",
         }
     }
 

@@ -298,7 +298,7 @@ fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
         Constraint::Length(23),
         Constraint::Min(16),
         Constraint::Length(4),
-        Constraint::Length(25),
+        Constraint::Length(20),
     ];
     if wide {
         widths.push(Constraint::Length(22));
@@ -878,7 +878,7 @@ fn render_help(area: Rect, buf: &mut Buffer) {
         .iter()
         .map(|(k, v)| {
             Line::from(vec![
-                Span::styled(format!(" {k:<16}"), Style::new().fg(Color::Yellow).bold()),
+                Span::styled(format!(" {k:<17}"), Style::new().fg(Color::Yellow).bold()),
                 Span::raw(*v),
             ])
         })
