@@ -8,6 +8,20 @@
 //!
 //! `tui::run(presets_dir, initial, opts)` opens it; `examples/tui_fake.rs` runs it with a
 //! scripted engine. Set `SPT_VCC_UI_STATS=path` to write frame-interval statistics on exit.
+//!
+//! Wiring from `main.rs` (the recorder stays outside this module):
+//! ```ignore
+//! let opts = TuiOptions {
+//!     run: RunOptions { threads, checkpoint_dir: Some("checkpoints".into()) },
+//!     sinks: Some(Arc::new(|preset, recording| match recording {
+//!         Recording::Off => Ok(vec![]),
+//!         Recording::Save(path) => Ok(vec![record::save_sink(preset, path)?]),
+//!         Recording::Connect(addr) => Ok(vec![record::connect_sink(preset, addr)?]),
+//!     })),
+//!     recording: Recording::Off,
+//! };
+//! spt_vcc::tui::run(Path::new("presets"), preset_arg, opts)?;
+//! ```
 
 pub mod app;
 pub mod engine;
