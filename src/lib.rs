@@ -18,3 +18,4 @@ pub mod runner;
 pub mod scene;
 pub mod sim;
 pub mod summary;
+pub mod tui;
