@@ -32,7 +32,12 @@ pub fn read_xyzr(path: &Path) -> anyhow::Result<(Vec<DVec3>, Vec<f64>)> {
         if v.is_empty() {
             continue;
         }
-        anyhow::ensure!(v.len() == 4, "{}:{}: expected 'x y z r'", path.display(), k + 1);
+        anyhow::ensure!(
+            v.len() == 4,
+            "{}:{}: expected 'x y z r'",
+            path.display(),
+            k + 1
+        );
         pos.push(DVec3::new(v[0], v[1], v[2]));
         rad.push(v[3]);
     }

@@ -33,15 +33,27 @@ pub struct Payload {
 
 /// Where a checkpoint of `kind` (e.g. "specimen", "installed") for `hash` lives.
 pub fn path(dir: &Path, name: &str, kind: &str, hash: &str) -> PathBuf {
-    dir.join(format!("{name}-{kind}-{}.ckpt", &hash[..16.min(hash.len())]))
+    dir.join(format!(
+        "{name}-{kind}-{}.ckpt",
+        &hash[..16.min(hash.len())]
+    ))
 }
 
 fn sha(bytes: &[u8]) -> String {
-    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Write atomically (temp file + rename) so an interrupted save leaves no half file.
-pub fn save(file: &Path, kind: &str, hash: &str, seed: u64, payload: &Payload) -> std::io::Result<()> {
+pub fn save(
+    file: &Path,
+    kind: &str,
+    hash: &str,
+    seed: u64,
+    payload: &Payload,
+) -> std::io::Result<()> {
     let body = bincode::serialize(payload).map_err(std::io::Error::other)?;
     let header = Header {
         version: VERSION,
@@ -78,13 +90,23 @@ pub fn load(file: &Path, kind: &str, hash: &str, seed: u64) -> Result<Option<Pay
     let rest = bytes
         .strip_prefix(MAGIC)
         .ok_or("not a spt-vcc checkpoint (bad magic)")?;
-    let nl = rest.iter().position(|&b| b == b'\n').ok_or("truncated header")?;
-    let header: Header = serde_json::from_slice(&rest[..nl]).map_err(|e| format!("corrupt header: {e}"))?;
+    let nl = rest
+        .iter()
+        .position(|&b| b == b'\n')
+        .ok_or("truncated header")?;
+    let header: Header =
+        serde_json::from_slice(&rest[..nl]).map_err(|e| format!("corrupt header: {e}"))?;
     if header.version != VERSION {
-        return Err(format!("format version {} (this build reads {VERSION})", header.version));
+        return Err(format!(
+            "format version {} (this build reads {VERSION})",
+            header.version
+        ));
     }
     if header.kind != kind {
-        return Err(format!("holds a '{}' state, expected '{kind}'", header.kind));
+        return Err(format!(
+            "holds a '{}' state, expected '{kind}'",
+            header.kind
+        ));
     }
     if header.hash != hash {
         return Err("made from a different preset (hash mismatch)".into());

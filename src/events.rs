@@ -194,9 +194,16 @@ pub struct FrameRequest {
 #[derive(Debug, Clone)]
 pub enum SimEvent {
     /// A phase starts.
-    PhaseStarted { phase: Phase, sim_time: f64 },
+    PhaseStarted {
+        phase: Phase,
+        sim_time: f64,
+    },
     /// A phase ends, with a one-line description of its outcome.
-    PhaseEnded { phase: Phase, sim_time: f64, note: String },
+    PhaseEnded {
+        phase: Phase,
+        sim_time: f64,
+        note: String,
+    },
     Progress(Progress),
     Sample(BlowSample),
     Frame(Arc<Frame>),

@@ -10,7 +10,11 @@ use std::path::PathBuf;
 use std::sync::mpsc;
 
 #[derive(Parser)]
-#[command(name = "spt-vcc", version, about = "SPT in a DEM virtual calibration chamber")]
+#[command(
+    name = "spt-vcc",
+    version,
+    about = "SPT in a DEM virtual calibration chamber"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Cmd>,
@@ -18,6 +22,17 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
+    /// The interactive terminal UI (also what a bare `spt-vcc` opens).
+    Tui {
+        /// Preset to open in the parameter editor (a path or a name in the presets folder).
+        preset: Option<PathBuf>,
+        /// Folder of presets for the picker.
+        #[arg(long, default_value = "presets")]
+        presets_dir: PathBuf,
+        /// Worker threads (default: all cores but one, for the UI).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+    },
     /// Run a preset non-interactively; progress on stderr, results in DIR/summary.json.
     Run {
         /// Preset file (TOML).
@@ -80,7 +95,12 @@ fn main() {
 fn real_main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     match cli.command {
-        None => bail!("no command given: try `spt-vcc run presets/quick.toml`"),
+        None => tui(None, PathBuf::from("presets"), 0),
+        Some(Cmd::Tui {
+            preset,
+            presets_dir,
+            threads,
+        }) => tui(preset, presets_dir, threads),
         Some(Cmd::Run {
             preset,
             mut set,
@@ -127,8 +147,34 @@ fn real_main() -> anyhow::Result<()> {
             steps,
             relax,
             threads,
-        }) => bench(particles, packing, box_side, diameter, steps, relax, threads),
+        }) => bench(
+            particles, packing, box_side, diameter, steps, relax, threads,
+        ),
     }
+}
+
+fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow::Result<()> {
+    use spt_vcc::tui::{Recording, TuiOptions};
+    use std::sync::Arc;
+    let threads = if threads == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1))
+    } else {
+        threads
+    };
+    let opts = TuiOptions {
+        run: RunOptions {
+            threads,
+            checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
+        },
+        // Every run keeps its summary in results/<name>/, so quitting loses nothing finished.
+        sinks: Some(Arc::new(|p: &Preset, _rec: &Recording| {
+            let dir = PathBuf::from("results").join(&p.name);
+            let w: Box<dyn EventSink> = Box::new(ResultsWriter::new(&dir, &p.name)?);
+            Ok(vec![w])
+        })),
+        recording: Recording::Off,
+    };
+    spt_vcc::tui::run(&presets_dir, preset, opts)
 }
 
 fn bench(
@@ -141,13 +187,19 @@ fn bench(
     threads: usize,
 ) -> anyhow::Result<()> {
     use spt_vcc::bench::{self, Container};
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     let threads = pool.current_num_threads();
     let (mut world, dt, what) = if let Some(file) = packing {
         let (pos, rad) = bench::read_xyzr(&file)?;
         let c = box_side.map_or(Container::Cylinder(diameter), Container::Box);
         let w = pool.install(|| bench::peer_world(pos, rad, c));
-        (w, Some(1e-6), format!("packing {} ({c:?}, dt 1e-6 s)", file.display()))
+        (
+            w,
+            Some(1e-6),
+            format!("packing {} ({c:?}, dt 1e-6 s)", file.display()),
+        )
     } else {
         let n = particles.unwrap_or(5000);
         let p = bench::preset_for_particles(n);
@@ -160,7 +212,12 @@ fn bench(
         runner::run(&p, &opts, &mut sinks, None)?;
         let w = pool.install(|| -> anyhow::Result<_> {
             let (mut w, ch, _) = spt_vcc::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
-            let ck = spt_vcc::checkpoint::path(std::path::Path::new("results/checkpoints"), &p.name, "specimen", &p.specimen_hash());
+            let ck = spt_vcc::checkpoint::path(
+                std::path::Path::new("results/checkpoints"),
+                &p.name,
+                "specimen",
+                &p.specimen_hash(),
+            );
             let payload = spt_vcc::checkpoint::load(&ck, "specimen", &p.specimen_hash(), p.seed)
                 .map_err(anyhow::Error::msg)?
                 .ok_or_else(|| anyhow::anyhow!("no specimen checkpoint at {}", ck.display()))?;
@@ -171,7 +228,10 @@ fn bench(
             ch.set_servo(&mut w, Some(p.specimen.confinement));
             Ok(w)
         })?;
-        let what = format!("prepared specimen, servo walls at 100 kPa, dt {:.2e} s", w.dt);
+        let what = format!(
+            "prepared specimen, servo walls at 100 kPa, dt {:.2e} s",
+            w.dt
+        );
         (w, None, what)
     };
     let t = pool.install(|| bench::time_steps(&mut world, dt, relax, steps));

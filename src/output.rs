@@ -39,10 +39,11 @@ impl EventSink for StderrProgress {
             SimEvent::Log(line) => {
                 let _ = writeln!(err, "  {line}");
             }
-            SimEvent::Progress(p) if !self.quiet => {
-                if self.last.is_none_or(|t| t.elapsed().as_secs_f64() >= 0.5) {
-                    self.last = Some(Instant::now());
-                    let _ = writeln!(
+            SimEvent::Progress(p)
+                if !self.quiet && self.last.is_none_or(|t| t.elapsed().as_secs_f64() >= 0.5) =>
+            {
+                self.last = Some(Instant::now());
+                let _ = writeln!(
                         err,
                         "  {:>5.1}%  ETA {}  {:<16} step {:>9}  dt {:.2e} s  σ {:.1}/{:.1}/{:.1} kPa  unbal {:.3}  {:.2} M p-steps/s",
                         p.fraction * 100.0,
@@ -56,7 +57,6 @@ impl EventSink for StderrProgress {
                         p.unbalanced,
                         p.particle_steps_per_second / 1e6
                     );
-                }
             }
             _ => {}
         }

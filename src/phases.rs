@@ -13,7 +13,8 @@ use crate::sim::{RodDrive, World};
 /// What phases report to.
 pub trait Monitor {
     /// Called every step (keep it cheap); return false to stop the run (cancel).
-    fn tick(&mut self, world: &World, chamber: &Chamber, phase: Phase, stage_fraction: f64) -> bool;
+    fn tick(&mut self, world: &World, chamber: &Chamber, phase: Phase, stage_fraction: f64)
+        -> bool;
     /// A blow time-series sample.
     fn sample(&mut self, world: &World, chamber: &Chamber, sample: &BlowSample);
     /// A line for the log.
@@ -37,7 +38,7 @@ fn check(w: &World) -> Result<(), Stop> {
         )));
     }
     // Non-finite values spread within a step or two; checking every 64 steps is cheap.
-    if w.step_count % 64 == 0 {
+    if w.step_count.is_multiple_of(64) {
         if let Some(i) = w.check_finite() {
             return Err(Stop::Failed(format!(
                 "step {}: particle {i}: non-finite position or velocity",
@@ -45,7 +46,10 @@ fn check(w: &World) -> Result<(), Stop> {
             )));
         }
         if !w.dt.is_finite() || w.dt <= 0.0 {
-            return Err(Stop::Failed(format!("step {}: time step {} is not usable", w.step_count, w.dt)));
+            return Err(Stop::Failed(format!(
+                "step {}: time step {} is not usable",
+                w.step_count, w.dt
+            )));
         }
     }
     Ok(())
@@ -73,6 +77,7 @@ impl Settled {
 /// Steps between convergence checks of quasi-static stages.
 const CHECK_EVERY: u64 = 50;
 
+#[allow(clippy::too_many_arguments)]
 /// Servo the chamber to `target` until the stresses are within tolerance and the packing
 /// is in equilibrium. Returns the steps used.
 fn hold_stress(
@@ -157,8 +162,21 @@ pub fn prepare(
     // 2. Isotropic compression to the initial stress at the reduced friction.
     // A frictionless packing at a few kPa keeps creeping; its balance is checked at the end
     // of the confinement stage, with the calibrated friction.
-    hold_stress(w, ch, p, mon, Phase::Compress, sp.initial_stress, f64::INFINITY, 0.05)?;
-    mon.log(format!("compressed to {:.0} Pa, porosity {:.4}", sp.initial_stress, ch.porosity(w)));
+    hold_stress(
+        w,
+        ch,
+        p,
+        mon,
+        Phase::Compress,
+        sp.initial_stress,
+        f64::INFINITY,
+        0.05,
+    )?;
+    mon.log(format!(
+        "compressed to {:.0} Pa, porosity {:.4}",
+        sp.initial_stress,
+        ch.porosity(w)
+    ));
     // 3. Friction reset, stress ramp, equilibrium.
     w.law.friction = p.sand.friction;
     let ramp = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
@@ -176,7 +194,16 @@ pub fn prepare(
             return Err(Stop::Cancelled);
         }
     }
-    hold_stress(w, ch, p, mon, Phase::Confine, sp.confinement, sp.unbalanced_ratio, sp.stress_tolerance)?;
+    hold_stress(
+        w,
+        ch,
+        p,
+        mon,
+        Phase::Confine,
+        sp.confinement,
+        sp.unbalanced_ratio,
+        sp.stress_tolerance,
+    )?;
     Ok(())
 }
 
@@ -214,7 +241,16 @@ pub fn install(w: &mut World, ch: &Chamber, p: &Preset, mon: &mut dyn Monitor) -
         }
     }
     set_drive(w, RodDrive::Velocity(0.0));
-    hold_stress(w, ch, p, mon, Phase::Install, p.specimen.confinement, p.specimen.unbalanced_ratio, p.specimen.stress_tolerance)?;
+    hold_stress(
+        w,
+        ch,
+        p,
+        mon,
+        Phase::Install,
+        p.specimen.confinement,
+        p.specimen.unbalanced_ratio,
+        p.specimen.stress_tolerance,
+    )?;
     Ok(())
 }
 
@@ -261,9 +297,12 @@ pub fn blow(
     p: &Preset,
     number: u32,
     mon: &mut dyn Monitor,
-) -> Result<BlowResult, (Stop, Option<BlowResult>)> {
+) -> Result<BlowResult, Box<(Stop, Option<BlowResult>)>> {
     let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
-        return Err((Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()), None));
+        return Err(Box::new((
+            Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()),
+            None,
+        )));
     };
     let g = p.gravity.acceleration;
     let wall_clock = std::time::Instant::now();
@@ -299,7 +338,10 @@ pub fn blow(
             break;
         }
         let t = w.time - t0;
-        let rod = w.rod.as_ref().map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
+        let rod = w
+            .rod
+            .as_ref()
+            .map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
         let (vz, tip, soil, drv) = rod.unwrap_or_default();
         if t >= next_sample {
             next_sample = t + sample_dt;
@@ -319,7 +361,12 @@ pub fn blow(
             };
             mon.sample(w, ch, &s);
         }
-        if !mon.tick(w, ch, Phase::Blow(number), (t / (force.t_max * 4.0)).min(0.99)) {
+        if !mon.tick(
+            w,
+            ch,
+            Phase::Blow(number),
+            (t / (force.t_max * 4.0)).min(0.99),
+        ) {
             stop = Some(Stop::Cancelled);
             end = BlowEnd::Cancelled;
             break;
@@ -374,7 +421,7 @@ pub fn blow(
     };
     w.set_ledger(false);
     match stop {
-        Some(s) => Err((s, Some(result))),
+        Some(s) => Err(Box::new((s, Some(result)))),
         None => Ok(result),
     }
 }

@@ -52,7 +52,9 @@ impl PresetError {
     /// The dotted names of the bad fields (empty for I/O and syntax errors).
     pub fn fields(&self) -> Vec<&str> {
         match self {
-            PresetError::Invalid { errors, .. } => errors.iter().map(|e| e.field.as_str()).collect(),
+            PresetError::Invalid { errors, .. } => {
+                errors.iter().map(|e| e.field.as_str()).collect()
+            }
             _ => Vec::new(),
         }
     }
@@ -461,10 +463,11 @@ impl Default for Record {
 
 /// Parse TOML text into a table, reporting syntax errors with line and column.
 fn parse_table(text: &str, origin: &str) -> Result<toml::Table, PresetError> {
-    text.parse::<toml::Table>().map_err(|e| PresetError::Syntax {
-        path: origin.to_string(),
-        message: describe_toml_error(text, &e),
-    })
+    text.parse::<toml::Table>()
+        .map_err(|e| PresetError::Syntax {
+            path: origin.to_string(),
+            message: describe_toml_error(text, &e),
+        })
 }
 
 fn describe_toml_error(text: &str, e: &toml::de::Error) -> String {
@@ -517,7 +520,9 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
 fn parse_value(raw: &str) -> toml::Value {
     let doc = format!("v = {raw}");
     match doc.parse::<toml::Table>() {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.to_string())),
+        Ok(mut t) => t
+            .remove("v")
+            .unwrap_or(toml::Value::String(raw.to_string())),
         Err(_) => toml::Value::String(raw.to_string()),
     }
 }
@@ -565,8 +570,8 @@ impl Preset {
             path: origin.to_string(),
             message: e.to_string(),
         })?;
-        let preset: Preset =
-            toml::from_str(&canonical).map_err(|e| deserialize_error(&table, &canonical, origin, e))?;
+        let preset: Preset = toml::from_str(&canonical)
+            .map_err(|e| deserialize_error(&table, &canonical, origin, e))?;
         preset.validated(origin)
     }
 
@@ -615,7 +620,12 @@ impl Preset {
         v.non_negative("specimen.confinement", sp.confinement);
         v.non_negative("specimen.initial_stress", sp.initial_stress);
         v.range_closed("specimen.prep_friction", sp.prep_friction, 0.0, 10.0);
-        v.range_open("specimen.initial_radius_factor", sp.initial_radius_factor, 0.0, 1.0);
+        v.range_open(
+            "specimen.initial_radius_factor",
+            sp.initial_radius_factor,
+            0.0,
+            1.0,
+        );
         v.range_open("specimen.stress_tolerance", sp.stress_tolerance, 0.0, 0.5);
         v.range_open("specimen.unbalanced_ratio", sp.unbalanced_ratio, 0.0, 1.0);
         let n = &self.numerics;
@@ -625,7 +635,10 @@ impl Preset {
         v.range_open("numerics.skin_fraction", n.skin_fraction, 0.0, 2.0);
         v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 1.0);
         if n.max_stage_steps == 0 {
-            v.err("numerics.max_stage_steps", "must be at least 1, got 0".into());
+            v.err(
+                "numerics.max_stage_steps",
+                "must be at least 1, got 0".into(),
+            );
         }
         v.range_closed_open("damping.prepare", self.damping.prepare, 0.0, 1.0);
         v.range_closed_open("damping.blow", self.damping.blow, 0.0, 1.0);
@@ -681,7 +694,10 @@ impl Preset {
             if i.pullback >= i.depth {
                 v.err(
                     "install.pullback",
-                    format!("must be less than install.depth ({}), got {}", i.depth, i.pullback),
+                    format!(
+                        "must be less than install.depth ({}), got {}",
+                        i.depth, i.pullback
+                    ),
                 );
             }
         }
@@ -702,7 +718,10 @@ impl Preset {
             }
             v.range_open("blow.eta_d", b.eta_d, 0.0, 10.0);
             if b.count == 0 || b.count > 1000 {
-                v.err("blow.count", format!("must lie in [1, 1000], got {}", b.count));
+                v.err(
+                    "blow.count",
+                    format!("must lie in [1, 1000], got {}", b.count),
+                );
             }
             v.positive("blow.rest_velocity", b.rest_velocity);
             v.non_negative("blow.rest_duration", b.rest_duration);
@@ -762,7 +781,12 @@ fn hex_sha256(bytes: &[u8]) -> String {
 }
 
 /// Turn a serde error into a field error with the dotted path where we can find it.
-fn deserialize_error(table: &toml::Table, text: &str, origin: &str, e: toml::de::Error) -> PresetError {
+fn deserialize_error(
+    table: &toml::Table,
+    text: &str,
+    origin: &str,
+    e: toml::de::Error,
+) -> PresetError {
     let message = e.message().trim().to_string();
     // toml reports unknown fields as "unknown field `x`, expected ..."; find its section.
     let field = if let Some(rest) = message.strip_prefix("unknown field `") {
@@ -874,16 +898,25 @@ impl Validator {
         if g.len() < 2 {
             self.err(
                 field,
-                format!("needs at least two (diameter, % passing) rows, got {}", g.len()),
+                format!(
+                    "needs at least two (diameter, % passing) rows, got {}",
+                    g.len()
+                ),
             );
             return;
         }
         for (k, [d, p]) in g.iter().enumerate() {
             if !(d.is_finite() && *d > 0.0) {
-                self.err(field, format!("row {k}: diameter must be positive, got {d}"));
+                self.err(
+                    field,
+                    format!("row {k}: diameter must be positive, got {d}"),
+                );
             }
             if !(p.is_finite() && (0.0..=100.0).contains(p)) {
-                self.err(field, format!("row {k}: % passing must lie in [0, 100], got {p}"));
+                self.err(
+                    field,
+                    format!("row {k}: % passing must lie in [0, 100], got {p}"),
+                );
             }
             if k > 0 && (g[k - 1][0] >= *d || g[k - 1][1] > *p) {
                 self.err(
@@ -902,6 +935,7 @@ impl Validator {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -917,8 +951,8 @@ mod tests {
 
     #[test]
     fn unknown_field_is_named_with_section() {
-        let e = Preset::from_toml_str("name=\"t\"\n[sand]\nshear_mod = 1.0\n", "x", &[])
-            .unwrap_err();
+        let e =
+            Preset::from_toml_str("name=\"t\"\n[sand]\nshear_mod = 1.0\n", "x", &[]).unwrap_err();
         assert_eq!(e.fields(), vec!["sand.shear_mod"]);
     }
 

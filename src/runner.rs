@@ -202,7 +202,7 @@ impl Monitor for Driver<'_> {
                 self.emit(SimEvent::Frame(Arc::new(f)));
             }
         }
-        if w.step_count % 32 != 0 {
+        if !w.step_count.is_multiple_of(32) {
             return true;
         }
         let now = Instant::now();
@@ -210,7 +210,11 @@ impl Monitor for Driver<'_> {
         if since >= 0.1 {
             let steps = w.step_count - self.last_steps;
             let inst = steps as f64 * w.len() as f64 / since;
-            self.rate = if self.rate > 0.0 { 0.7 * self.rate + 0.3 * inst } else { inst };
+            self.rate = if self.rate > 0.0 {
+                0.7 * self.rate + 0.3 * inst
+            } else {
+                inst
+            };
             self.last_steps = w.step_count;
             self.last_progress = now;
             let (a, b) = phase_span(phase, self.blows, self.has_rod);
@@ -268,11 +272,14 @@ fn run_in_pool(
     commands: Option<&Receiver<Command>>,
     threads: usize,
 ) -> anyhow::Result<Summary> {
-    let frames = sinks.iter().filter_map(|s| s.frames()).reduce(|a, b| FrameRequest {
-        every_steps: a.every_steps.min(b.every_steps),
-        every_sim_time: a.every_sim_time.min(b.every_sim_time),
-        ..a
-    });
+    let frames = sinks
+        .iter()
+        .filter_map(|s| s.frames())
+        .reduce(|a, b| FrameRequest {
+            every_steps: a.every_steps.min(b.every_steps),
+            every_sim_time: a.every_sim_time.min(b.every_sim_time),
+            ..a
+        });
     let blows = p.blow.as_ref().map_or(0, |b| b.count);
     let mut d = Driver {
         sinks,
@@ -318,7 +325,11 @@ fn run_in_pool(
         d.emit(SimEvent::PhaseEnded {
             phase,
             sim_time: 0.0,
-            note: if summary.run.cancelled { "cancelled".into() } else { String::new() },
+            note: if summary.run.cancelled {
+                "cancelled".into()
+            } else {
+                String::new()
+            },
         });
     }
     d.emit(SimEvent::Finished(Box::new(summary.clone())));
@@ -340,10 +351,20 @@ fn specimen_info(w: &World, ch: &Chamber) -> SpecimenSummary {
     }
 }
 
-fn run_phases(p: &Preset, opts: &RunOptions, d: &mut Driver, summary: &mut Summary) -> Result<(), Stop> {
+fn run_phases(
+    p: &Preset,
+    opts: &RunOptions,
+    d: &mut Driver,
+    summary: &mut Summary,
+) -> Result<(), Stop> {
     let (mut w, mut ch, final_radii) = scene::specimen_world(p).map_err(Stop::Failed)?;
     summary.particles = w.len();
-    d.log(format!("{} particles in a {:.3} m × {:.3} m chamber", w.len(), p.chamber.diameter, p.chamber.height));
+    d.log(format!(
+        "{} particles in a {:.3} m × {:.3} m chamber",
+        w.len(),
+        p.chamber.diameter,
+        p.chamber.height
+    ));
     let steps_at = |w: &World| w.step_count;
     let mut steps = 0u64;
 
@@ -361,10 +382,16 @@ fn run_phases(p: &Preset, opts: &RunOptions, d: &mut Driver, summary: &mut Summa
                     loaded = true;
                     d.log(format!("specimen loaded from {}", f.display()));
                 }
-                Err(e) => d.log(format!("checkpoint {} refused: {e}; preparing anew", f.display())),
+                Err(e) => d.log(format!(
+                    "checkpoint {} refused: {e}; preparing anew",
+                    f.display()
+                )),
             },
             Ok(None) => {}
-            Err(e) => d.log(format!("checkpoint {} refused: {e}; preparing anew", f.display())),
+            Err(e) => d.log(format!(
+                "checkpoint {} refused: {e}; preparing anew",
+                f.display()
+            )),
         }
     }
     let t = Instant::now();
@@ -420,10 +447,16 @@ fn run_phases(p: &Preset, opts: &RunOptions, d: &mut Driver, summary: &mut Summa
                     loaded = true;
                     d.log(format!("installed state loaded from {}", f.display()));
                 }
-                Err(e) => d.log(format!("checkpoint {} refused: {e}; installing anew", f.display())),
+                Err(e) => d.log(format!(
+                    "checkpoint {} refused: {e}; installing anew",
+                    f.display()
+                )),
             },
             Ok(None) => {}
-            Err(e) => d.log(format!("checkpoint {} refused: {e}; installing anew", f.display())),
+            Err(e) => d.log(format!(
+                "checkpoint {} refused: {e}; installing anew",
+                f.display()
+            )),
         }
     }
     let t = Instant::now();
@@ -476,7 +509,8 @@ fn run_phases(p: &Preset, opts: &RunOptions, d: &mut Driver, summary: &mut Summa
                 d.emit(SimEvent::BlowDone(res.clone()));
                 summary.blows.push(res);
             }
-            Err((stop, partial)) => {
+            Err(e) => {
+                let (stop, partial) = *e;
                 if let Some(res) = partial {
                     summary.blows.push(res);
                 }

@@ -110,7 +110,13 @@ pub fn laws(p: &Preset) -> Result<Laws, String> {
     );
     let c = &p.chamber;
     let wall = ContactLaw::new(
-        mix(s.shear_modulus, s.poisson, c.wall_shear_modulus, c.wall_poisson).map_err(|nu| {
+        mix(
+            s.shear_modulus,
+            s.poisson,
+            c.wall_shear_modulus,
+            c.wall_poisson,
+        )
+        .map_err(|nu| {
             format!("chamber.wall_poisson: sand–wall mixed Poisson ratio {nu} outside (-1, 0.5)")
         })?,
         c.wall_friction,
@@ -182,7 +188,12 @@ pub fn sample_radii(p: &Preset, rng: &mut ChaCha8Rng) -> Vec<f64> {
 }
 
 /// Place particles (radii × `factor`) at random without overlap inside the chamber.
-pub fn place(p: &Preset, radii: &[f64], factor: f64, rng: &mut ChaCha8Rng) -> Result<Vec<DVec3>, String> {
+pub fn place(
+    p: &Preset,
+    radii: &[f64],
+    factor: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<DVec3>, String> {
     let r_c = p.chamber.diameter / 2.0;
     let h = p.chamber.height;
     let r_max = radii.iter().cloned().fold(0.0, f64::max) * factor;
@@ -204,7 +215,11 @@ pub fn place(p: &Preset, radii: &[f64], factor: f64, rng: &mut ChaCha8Rng) -> Re
         for _ in 0..100_000 {
             let rho = (r_c - r) * rng.random::<f64>().sqrt();
             let th = rng.random::<f64>() * 2.0 * PI;
-            let x = DVec3::new(rho * th.cos(), rho * th.sin(), r + (h - 2.0 * r) * rng.random::<f64>());
+            let x = DVec3::new(
+                rho * th.cos(),
+                rho * th.sin(),
+                r + (h - 2.0 * r) * rng.random::<f64>(),
+            );
             let (cx, cy, cz) = idx(x);
             let mut ok = true;
             'outer: for z in cz.saturating_sub(1)..=(cz + 1).min(n_z - 1) {
@@ -257,7 +272,10 @@ pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> 
         laws.sand,
         world_params(p, r_min, p.damping.prepare),
     );
-    let final_masses = radii.iter().map(|r| s.density * 4.0 / 3.0 * PI * r * r * r).collect();
+    let final_masses = radii
+        .iter()
+        .map(|r| s.density * 4.0 / 3.0 * PI * r * r * r)
+        .collect();
     w.set_base_masses(final_masses);
     // The top plate's hole opens when the rod arrives (see `Chamber::open_hole`); during
     // preparation it is closed so the specimen does not depend on the rod.
@@ -278,7 +296,11 @@ pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> 
         -p.chamber.height,
         laws.wall,
     ));
-    let lateral = w.add_wall(Wall::new(Shape::Cylinder, p.chamber.diameter / 2.0, laws.wall));
+    let lateral = w.add_wall(Wall::new(
+        Shape::Cylinder,
+        p.chamber.diameter / 2.0,
+        laws.wall,
+    ));
     let chamber = Chamber {
         bottom,
         top,

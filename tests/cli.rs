@@ -26,7 +26,11 @@ fn run_tiny(out: &Path, ckpt: &Path, threads: usize, extra: &[&str]) -> Value {
         .current_dir(root())
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
@@ -34,7 +38,12 @@ fn run_tiny(out: &Path, ckpt: &Path, threads: usize, extra: &[&str]) -> Value {
 fn strip_timings(v: &mut Value) {
     match v {
         Value::Object(m) => {
-            for k in ["wall_seconds", "particle_steps_per_second", "threads", "from_checkpoint"] {
+            for k in [
+                "wall_seconds",
+                "particle_steps_per_second",
+                "threads",
+                "from_checkpoint",
+            ] {
                 m.remove(k);
             }
             m.values_mut().for_each(strip_timings);
@@ -64,7 +73,10 @@ fn tiny_specimen_meets_targets_and_threads_agree() {
     assert!(e_blow.is_finite() && e_blow > 0.0);
     assert!(b["penetration"].as_f64().unwrap() > 0.0);
     let resid = b["ledger"]["residual"].as_f64().unwrap();
-    assert!(resid.abs() < 0.01 * e_blow, "residual {resid} J of E_blow {e_blow} J");
+    assert!(
+        resid.abs() < 0.01 * e_blow,
+        "residual {resid} J of E_blow {e_blow} J"
+    );
     // Same numbers on 1 and 2 threads, bit for bit (JSON prints shortest round-trip floats).
     let (mut a, mut b) = (one.clone(), two.clone());
     strip_timings(&mut a);
@@ -83,10 +95,16 @@ fn checkpoint_is_reused_and_a_corrupt_one_refused() {
     let second = run_tiny(&tmp.path().join("b"), &ck, 2, &["--set", "blow.eta_d=0.9"]);
     assert_eq!(second["specimen"]["from_checkpoint"], Value::Bool(true));
     assert_eq!(second["install"]["from_checkpoint"], Value::Bool(true));
-    assert_eq!(first["specimen"]["porosity"], second["specimen"]["porosity"]);
+    assert_eq!(
+        first["specimen"]["porosity"],
+        second["specimen"]["porosity"]
+    );
     // Reusing must give exactly the numbers of a fresh run.
     let again = run_tiny(&tmp.path().join("c"), &ck, 2, &[]);
-    assert_eq!(first["blows"][0]["penetration"], again["blows"][0]["penetration"]);
+    assert_eq!(
+        first["blows"][0]["penetration"],
+        again["blows"][0]["penetration"]
+    );
     // Corrupt every checkpoint: refused with a reason, regenerated, same numbers.
     for e in std::fs::read_dir(&ck).unwrap() {
         let p = e.unwrap().path();
@@ -107,9 +125,13 @@ fn checkpoint_is_reused_and_a_corrupt_one_refused() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("refused: corrupt payload"), "{err}");
     let d: Value =
-        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("d/summary.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("d/summary.json")).unwrap())
+            .unwrap();
     assert_eq!(d["specimen"]["from_checkpoint"], Value::Bool(false));
-    assert_eq!(first["blows"][0]["penetration"], d["blows"][0]["penetration"]);
+    assert_eq!(
+        first["blows"][0]["penetration"],
+        d["blows"][0]["penetration"]
+    );
 }
 
 #[test]
@@ -136,8 +158,16 @@ fn bad_presets_are_refused_by_field_before_any_work() {
             .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert!(!o.status.success(), "{} was accepted", path.display());
-        assert!(err.contains(expect), "{}: '{expect}' not in: {err}", path.display());
-        assert!(!out.exists() && !tmp.path().join("ck").exists(), "{} wrote files", path.display());
+        assert!(
+            err.contains(expect),
+            "{}: '{expect}' not in: {err}",
+            path.display()
+        );
+        assert!(
+            !out.exists() && !tmp.path().join("ck").exists(),
+            "{} wrote files",
+            path.display()
+        );
         n += 1;
     }
     assert!(n >= 8);
@@ -147,13 +177,22 @@ fn bad_presets_are_refused_by_field_before_any_work() {
 fn set_override_is_validated_like_the_file() {
     let tmp = tempfile::tempdir().unwrap();
     let o = bin()
-        .args(["run", "presets/tiny.toml", "--set", "sand.poisson=0.52", "--out"])
+        .args([
+            "run",
+            "presets/tiny.toml",
+            "--set",
+            "sand.poisson=0.52",
+            "--out",
+        ])
         .arg(tmp.path().join("o"))
         .current_dir(root())
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("sand.poisson must lie in (-1, 0.5)") && err.contains("got 0.52"), "{err}");
+    assert!(
+        err.contains("sand.poisson must lie in (-1, 0.5)") && err.contains("got 0.52"),
+        "{err}"
+    );
     assert!(!tmp.path().join("o").exists());
 }

@@ -66,15 +66,32 @@ fn hertz_theory(m_star: f64, r_star: f64, e_star: f64, v: f64) -> (f64, f64) {
 }
 
 fn check(imp: &Impact, tc: f64, dmax: f64) {
-    assert!((imp.duration / tc - 1.0).abs() < 0.02, "duration {} vs {}", imp.duration, tc);
-    assert!((imp.restitution - 1.0).abs() < 0.002, "restitution {}", imp.restitution);
-    assert!((imp.peak_overlap / dmax - 1.0).abs() < 0.02, "peak {} vs {}", imp.peak_overlap, dmax);
+    assert!(
+        (imp.duration / tc - 1.0).abs() < 0.02,
+        "duration {} vs {}",
+        imp.duration,
+        tc
+    );
+    assert!(
+        (imp.restitution - 1.0).abs() < 0.002,
+        "restitution {}",
+        imp.restitution
+    );
+    assert!(
+        (imp.peak_overlap / dmax - 1.0).abs() < 0.02,
+        "peak {} vs {}",
+        imp.peak_overlap,
+        dmax
+    );
 }
 
 #[test]
 fn two_sphere_head_on_hertz() {
     let (r1, r2, v) = (0.008, 0.006, 1.0);
-    let pos = vec![DVec3::new(-r1 - 1e-5, 0.0, 0.0), DVec3::new(r2 + 1e-5, 0.0, 0.0)];
+    let pos = vec![
+        DVec3::new(-r1 - 1e-5, 0.0, 0.0),
+        DVec3::new(r2 + 1e-5, 0.0, 0.0),
+    ];
     let mut w = World::new(pos, vec![r1, r2], RHO, G, NU, sand_law(0.28), params(0.02));
     w.velocities[0] = DVec3::new(0.5 * v, 0.0, 0.0);
     w.velocities[1] = DVec3::new(-0.5 * v, 0.0, 0.0);
@@ -99,11 +116,30 @@ fn wall_law() -> (ContactLaw, f64) {
 #[test]
 fn sphere_on_plane_hertz() {
     let (r, v) = (0.008, 0.5);
-    let mut w = World::new(vec![DVec3::new(0.0, 0.0, r + 1e-5)], vec![r], RHO, G, NU, sand_law(0.28), params(0.02));
+    let mut w = World::new(
+        vec![DVec3::new(0.0, 0.0, r + 1e-5)],
+        vec![r],
+        RHO,
+        G,
+        NU,
+        sand_law(0.28),
+        params(0.02),
+    );
     let (law, e_star) = wall_law();
-    w.add_wall(Wall::new(Shape::Plane { normal: DVec3::Z, hole_radius: 0.0 }, 0.0, law));
+    w.add_wall(Wall::new(
+        Shape::Plane {
+            normal: DVec3::Z,
+            hole_radius: 0.0,
+        },
+        0.0,
+        law,
+    ));
     w.velocities[0] = DVec3::new(0.0, 0.0, -v);
-    let imp = impact(&mut w, |w| w.radii[0] - w.positions[0].z, |w| -w.velocities[0].z);
+    let imp = impact(
+        &mut w,
+        |w| w.radii[0] - w.positions[0].z,
+        |w| -w.velocities[0].z,
+    );
     let m = RHO * 4.0 / 3.0 * std::f64::consts::PI * r * r * r;
     let (tc, dmax) = hertz_theory(m, r, e_star, v);
     check(&imp, tc, dmax);
@@ -113,7 +149,15 @@ fn sphere_on_plane_hertz() {
 fn sphere_on_cylinder_wall_hertz() {
     let (r, v, big_r) = (0.008, 0.5, 0.2);
     let x0 = big_r - r - 1e-5;
-    let mut w = World::new(vec![DVec3::new(x0 * 0.6, x0 * 0.8, 0.1)], vec![r], RHO, G, NU, sand_law(0.28), params(0.02));
+    let mut w = World::new(
+        vec![DVec3::new(x0 * 0.6, x0 * 0.8, 0.1)],
+        vec![r],
+        RHO,
+        G,
+        NU,
+        sand_law(0.28),
+        params(0.02),
+    );
     let (law, e_star) = wall_law();
     w.add_wall(Wall::new(Shape::Cylinder, big_r, law));
     w.velocities[0] = DVec3::new(0.6 * v, 0.8 * v, 0.0);
@@ -136,8 +180,23 @@ fn sliding_sphere_decelerates_at_mu_g() {
     let m_law = mix(G, NU, 77e9, 0.3).unwrap();
     let mut p = params(0.1);
     p.particle_gravity = g;
-    let mut w = World::new(vec![DVec3::new(0.0, 0.0, r)], vec![r], RHO, G, NU, sand_law(0.28), p);
-    w.add_wall(Wall::new(Shape::Plane { normal: DVec3::Z, hole_radius: 0.0 }, 0.0, ContactLaw::new(m_law, mu)));
+    let mut w = World::new(
+        vec![DVec3::new(0.0, 0.0, r)],
+        vec![r],
+        RHO,
+        G,
+        NU,
+        sand_law(0.28),
+        p,
+    );
+    w.add_wall(Wall::new(
+        Shape::Plane {
+            normal: DVec3::Z,
+            hole_radius: 0.0,
+        },
+        0.0,
+        ContactLaw::new(m_law, mu),
+    ));
     // Settle onto the plane first (no sliding yet), with damping.
     w.params.damping = 0.7;
     for _ in 0..20_000 {
@@ -156,7 +215,11 @@ fn sliding_sphere_decelerates_at_mu_g() {
     let (ta, va) = samples[samples.len() / 4];
     let (tb, vb) = samples[3 * samples.len() / 4];
     let decel = (va - vb) / (tb - ta);
-    assert!((decel / (mu * g) - 1.0).abs() < 0.01, "deceleration {decel} vs {}", mu * g);
+    assert!(
+        (decel / (mu * g) - 1.0).abs() < 0.01,
+        "deceleration {decel} vs {}",
+        mu * g
+    );
 }
 
 /// Below the friction limit the sphere sticks: a tangential force under μF_n
@@ -168,8 +231,23 @@ fn sticks_below_friction_limit() {
     let mut p = params(0.1);
     p.particle_gravity = g;
     p.damping = 0.7;
-    let mut w = World::new(vec![DVec3::new(0.0, 0.0, r)], vec![r], RHO, G, NU, sand_law(0.28), p);
-    w.add_wall(Wall::new(Shape::Plane { normal: DVec3::Z, hole_radius: 0.0 }, 0.0, ContactLaw::new(m_law, mu)));
+    let mut w = World::new(
+        vec![DVec3::new(0.0, 0.0, r)],
+        vec![r],
+        RHO,
+        G,
+        NU,
+        sand_law(0.28),
+        p,
+    );
+    w.add_wall(Wall::new(
+        Shape::Plane {
+            normal: DVec3::Z,
+            hole_radius: 0.0,
+        },
+        0.0,
+        ContactLaw::new(m_law, mu),
+    ));
     for _ in 0..20_000 {
         w.step();
     }

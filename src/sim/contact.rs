@@ -139,6 +139,7 @@ pub fn strain_energy(law: &ContactLaw, f_n: f64, delta: f64, k_n: f64, shear: DV
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -162,7 +163,11 @@ mod tests {
         assert!((e_s / 2.04124e10 - 1.0).abs() < 1e-5);
         assert!((g_s / 4.50292e9 - 1.0).abs() < 1e-5);
         assert!((m.poisson - 0.210465).abs() < 1e-5, "{}", m.poisson);
-        assert!((m.shear_modulus / 1.61163e10 - 1.0).abs() < 1e-4, "{}", m.shear_modulus);
+        assert!(
+            (m.shear_modulus / 1.61163e10 - 1.0).abs() < 1e-4,
+            "{}",
+            m.shear_modulus
+        );
     }
 
     #[test]
@@ -194,7 +199,15 @@ mod tests {
         let n = DVec3::Z;
         let mut total_slip = 0.0;
         for _ in 0..1000 {
-            let out = evaluate(&law, h, 1e-5, n, DVec3::new(1.0, 0.0, 0.0), &mut shear, 1e-6);
+            let out = evaluate(
+                &law,
+                h,
+                1e-5,
+                n,
+                DVec3::new(1.0, 0.0, 0.0),
+                &mut shear,
+                1e-6,
+            );
             assert!(shear.length() <= 0.3 * out.f_n * (1.0 + 1e-12));
             total_slip += out.slip;
         }

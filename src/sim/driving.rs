@@ -18,10 +18,18 @@ pub struct Fairhurst {
 
 impl Fairhurst {
     /// F_max = η_d·a·√(2ghEρ_r)/(1 + a/A_h).
-    pub fn new(hammer: &Hammer, eta_d: f64, rod_area: f64, rod_density: f64, rod_length: f64, g: f64) -> Self {
+    pub fn new(
+        hammer: &Hammer,
+        eta_d: f64,
+        rod_area: f64,
+        rod_density: f64,
+        rod_length: f64,
+        g: f64,
+    ) -> Self {
         let r = rod_area / hammer.area;
-        let f_max = eta_d * rod_area * (2.0 * g * hammer.drop * hammer.modulus * rod_density).sqrt()
-            / (1.0 + r);
+        let f_max =
+            eta_d * rod_area * (2.0 * g * hammer.drop * hammer.modulus * rod_density).sqrt()
+                / (1.0 + r);
         Fairhurst {
             f_max,
             pulse: 2.0 * hammer.length / hammer.wave_speed,
@@ -74,6 +82,7 @@ impl Fairhurst {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -107,7 +116,13 @@ mod tests {
 
     #[test]
     fn t_max_for_rod_lengths() {
-        for (l, ms) in [(3.0, 1.204), (5.0, 2.006), (8.0, 3.210), (10.0, 4.013), (12.0, 4.815)] {
+        for (l, ms) in [
+            (3.0, 1.204),
+            (5.0, 2.006),
+            (8.0, 3.210),
+            (10.0, 4.013),
+            (12.0, 4.815),
+        ] {
             let t = table3(1.0, l).t_max * 1e3;
             assert!((t - ms).abs() < 1e-3, "l = {l}: {t} ms");
         }

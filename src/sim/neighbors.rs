@@ -156,6 +156,7 @@ pub fn brute_force(positions: &[DVec3], radii: &[f64], skin: f64) -> Vec<(u32, u
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
     use proptest::prelude::*;

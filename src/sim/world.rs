@@ -217,9 +217,8 @@ impl Rod {
         };
         let above = x.z - self.tip_z;
         if rho <= self.radius {
-            if above < 0.0 {
-                (-above, -DVec3::Z)
-            } else if above < self.radius - rho {
+            // Below the tip, or inside the solid nearer the tip face than the shaft: the tip.
+            if above < self.radius - rho {
                 (-above, -DVec3::Z)
             } else {
                 (rho - self.radius, radial)
@@ -427,7 +426,9 @@ impl World {
     /// Rayleigh step πR_min√(ρ/G)/(0.1631ν + 0.8766) (with the scaled density).
     pub fn rayleigh_dt(&self) -> f64 {
         let r_min = self.radii.iter().cloned().fold(f64::INFINITY, f64::min);
-        std::f64::consts::PI * r_min * (self.particle_density * self.density_scale / self.particle_g).sqrt()
+        std::f64::consts::PI
+            * r_min
+            * (self.particle_density * self.density_scale / self.particle_g).sqrt()
             / (0.1631 * self.particle_nu + 0.8766)
     }
 
@@ -487,7 +488,9 @@ impl World {
         }
         if let Some(rod) = &mut self.rod {
             rod.candidates = (0..n as u32)
-                .filter(|&i| rod.probe(self.positions[i as usize]).0 < self.radii[i as usize] + skin)
+                .filter(|&i| {
+                    rod.probe(self.positions[i as usize]).0 < self.radii[i as usize] + skin
+                })
                 .collect();
             if rod.law.friction > 0.0 && rod.shear.len() != n {
                 rod.shear = vec![DVec3::ZERO; n];
@@ -506,7 +509,11 @@ impl World {
             .positions
             .par_chunks(CHUNK)
             .zip(self.build_positions.par_chunks(CHUNK))
-            .zip(self.radii.par_chunks(CHUNK).zip(self.build_radii.par_chunks(CHUNK)))
+            .zip(
+                self.radii
+                    .par_chunks(CHUNK)
+                    .zip(self.build_radii.par_chunks(CHUNK)),
+            )
             .map(|((p, b), (r, rb))| {
                 let mut d: f64 = 0.0;
                 let mut g: f64 = 0.0;
@@ -720,7 +727,11 @@ impl World {
                 let delta = rad[i] - gap;
                 let v_rel = vel[i] - w.velocity_at(pos[i]);
                 let mut none = DVec3::ZERO;
-                let shear = if w.law.friction > 0.0 { &mut w.shear[i] } else { &mut none };
+                let shear = if w.law.friction > 0.0 {
+                    &mut w.shear[i]
+                } else {
+                    &mut none
+                };
                 if delta <= 0.0 {
                     *shear = DVec3::ZERO;
                     continue;
@@ -764,7 +775,11 @@ impl World {
                 let (gap, n) = rod.probe(pos[i]);
                 let delta = rad[i] - gap;
                 let mut none = DVec3::ZERO;
-                let shear = if rod.law.friction > 0.0 { &mut rod.shear[i] } else { &mut none };
+                let shear = if rod.law.friction > 0.0 {
+                    &mut rod.shear[i]
+                } else {
+                    &mut none
+                };
                 if delta <= 0.0 {
                     *shear = DVec3::ZERO;
                     continue;
@@ -926,10 +941,15 @@ impl World {
                 .iter()
                 .map(|w| (w.position, w.speed, w.force, w.stiffness, w.shear.clone()))
                 .collect(),
-            rod: self
-                .rod
-                .as_ref()
-                .map(|r| (r.tip_z, r.velocity, r.soil_force, r.stiffness, r.shear.clone())),
+            rod: self.rod.as_ref().map(|r| {
+                (
+                    r.tip_z,
+                    r.velocity,
+                    r.soil_force,
+                    r.stiffness,
+                    r.shear.clone(),
+                )
+            }),
             k_max: self.k_max,
         }
     }
@@ -988,9 +1008,17 @@ impl World {
             .velocities
             .par_chunks(CHUNK)
             .zip(self.inv_masses.par_chunks(CHUNK))
-            .map(|(v, im)| v.iter().zip(im).map(|(v, im)| 0.5 * v.length_squared() / im).sum::<f64>())
+            .map(|(v, im)| {
+                v.iter()
+                    .zip(im)
+                    .map(|(v, im)| 0.5 * v.length_squared() / im)
+                    .sum::<f64>()
+            })
             .collect();
-        let rod = self.rod.as_ref().map_or(0.0, |r| 0.5 * r.mass * r.velocity * r.velocity);
+        let rod = self
+            .rod
+            .as_ref()
+            .map_or(0.0, |r| 0.5 * r.mass * r.velocity * r.velocity);
         parts.iter().sum::<f64>() + rod
     }
 
@@ -1025,7 +1053,11 @@ impl World {
                 let i = i as usize;
                 let delta = rad[i] - w.probe(pos[i]).0;
                 if delta > 0.0 {
-                    let sh = if w.law.friction > 0.0 { w.shear[i] } else { DVec3::ZERO };
+                    let sh = if w.law.friction > 0.0 {
+                        w.shear[i]
+                    } else {
+                        DVec3::ZERO
+                    };
                     total += body_strain(&w.law, rad[i], delta, sh);
                 }
             }
@@ -1035,7 +1067,11 @@ impl World {
                 let i = i as usize;
                 let delta = rad[i] - rod.probe(pos[i]).0;
                 if delta > 0.0 {
-                    let sh = if rod.law.friction > 0.0 { rod.shear[i] } else { DVec3::ZERO };
+                    let sh = if rod.law.friction > 0.0 {
+                        rod.shear[i]
+                    } else {
+                        DVec3::ZERO
+                    };
                     total += body_strain(&rod.law, rad[i], delta, sh);
                 }
             }

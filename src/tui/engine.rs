@@ -75,7 +75,7 @@ pub trait Engine: Send {
 
 /// What an engine thread runs: the preset, the sinks (the UI's first), the command channel.
 type Body = Box<
-    dyn FnOnce(&Preset, &mut [Box<dyn EventSink>], &Receiver<Command>) -> anyhow::Result<()> + Send,
+    dyn FnOnce(&Preset, &mut [Box<dyn EventSink>], Receiver<Command>) -> anyhow::Result<()> + Send,
 >;
 
 /// Spawn the engine and forwarder threads of one run.
@@ -98,7 +98,7 @@ fn spawn_run(
             if let Some(factory) = extra_sinks {
                 sinks.extend(factory(&request.preset, &request.recording)?);
             }
-            body(&request.preset, &mut sinks, &cmd_rx)
+            body(&request.preset, &mut sinks, cmd_rx)
         })?;
     std::thread::Builder::new()
         .name(format!("{ENGINE_THREAD}-fwd"))
@@ -185,7 +185,7 @@ where
             request,
             events,
             None,
-            Box::new(move |preset, sinks, commands| f(preset, sinks, commands)),
+            Box::new(move |preset, sinks, commands| f(preset, sinks, &commands)),
         )
     }
 }
@@ -241,7 +241,7 @@ impl Engine for FakeEngine {
             events,
             None,
             Box::new(move |preset, sinks, commands| {
-                fake_run(&me, preset, sinks, commands);
+                fake_run(&me, preset, sinks, &commands);
                 Ok(())
             }),
         )
