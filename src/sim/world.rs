@@ -587,6 +587,10 @@ impl World {
                 rod_half_kick(rod, &mut self.ledger, time, half, self.params.rod_gravity);
                 let dz = rod.velocity * dt;
                 rod.tip_z += dz;
+                // U_R = m_r g ∫v dt, integrated exactly as the drift moves the rod: m_r g Δz.
+                if self.ledger.enabled && matches!(rod.drive, RodDrive::Free { .. }) {
+                    self.ledger.u_r -= rod.mass * self.params.rod_gravity * dz;
+                }
                 rod.moved += dz.abs();
             }
             self.time += dt;
@@ -1135,8 +1139,9 @@ fn sgn(x: f64) -> f64 {
     }
 }
 
-/// Half-kick of the rod over [t, t + half] with exact driving impulse; kick-consistent
-/// work accounting so that W_H + U_R + W_soil = ΔKE of the rod exactly.
+/// Half-kick of the rod over [t, t + half] with the exact driving impulse. W_H is
+/// accounted kick by kick, so W_H + (gravity and soil work) = ΔKE of the rod exactly;
+/// U_R is integrated in the drift (= m_r g Δz), which differs from the kick form by O(Δt²).
 fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half: f64, g: f64) {
     match rod.drive {
         RodDrive::Velocity(v) => {
@@ -1153,7 +1158,6 @@ fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half: f64, g: f6
             if ledger.enabled {
                 let down = -0.5 * (v0 + rod.velocity) * half;
                 ledger.w_h += f_drv * down;
-                ledger.u_r += weight * down;
                 ledger.w_soil -= rod.soil_force * down;
             }
         }
