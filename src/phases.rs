@@ -170,7 +170,7 @@ pub fn prepare(
         Phase::Compress,
         sp.initial_stress,
         f64::INFINITY,
-        0.05,
+        0.1,
     )?;
     mon.log(format!(
         "compressed to {:.0} Pa, porosity {:.4}",

@@ -25,7 +25,15 @@ fn rod_law() -> ContactLaw {
 
 #[test]
 fn rod_in_empty_space_energy_is_exact() {
-    let mut w = World::new(Vec::new(), Vec::new(), 2650.0, 9e9, 0.2, rod_law(), params());
+    let mut w = World::new(
+        Vec::new(),
+        Vec::new(),
+        2650.0,
+        9e9,
+        0.2,
+        rod_law(),
+        params(),
+    );
     let m = 161.0;
     let force = Fairhurst::new(&Hammer::default(), 1.0, 0.002, 8050.0, 10.0, 9.8);
     let mut rod = Rod::new(0.0254, 1.0, m, rod_law());
@@ -44,9 +52,17 @@ fn rod_in_empty_space_energy_is_exact() {
     let r = w.rod.as_ref().unwrap();
     let ke = 0.5 * m * r.velocity * r.velocity;
     let (w_h, u_r) = (w.ledger.w_h, w.ledger.u_r);
-    assert!(((w_h + u_r) / ke - 1.0).abs() < 1e-6, "W_H + U_R = {} vs ½mv² = {ke}", w_h + u_r);
+    assert!(
+        ((w_h + u_r) / ke - 1.0).abs() < 1e-6,
+        "W_H + U_R = {} vs ½mv² = {ke}",
+        w_h + u_r
+    );
     let dz = 1.0 - r.tip_z;
-    assert!((u_r / (m * 9.8 * dz) - 1.0).abs() < 1e-9, "U_R {u_r} vs m g Δz {}", m * 9.8 * dz);
+    assert!(
+        (u_r / (m * 9.8 * dz) - 1.0).abs() < 1e-9,
+        "U_R {u_r} vs m g Δz {}",
+        m * 9.8 * dz
+    );
     // The ledger: input (W_H + U_R) against the kinetic energy gained.
     let residual = w_h + u_r - w.kinetic_energy();
     assert!(residual.abs() < 1e-6 * w_h, "residual {residual} J");
@@ -61,7 +77,15 @@ fn rod_in_empty_space_energy_is_exact() {
 #[test]
 fn step_load_on_hertzian_foundation() {
     let r = 0.01;
-    let mut w = World::new(vec![DVec3::new(0.0, 0.0, 0.5)], vec![r], 2650.0, 9e9, 0.2, rod_law(), params());
+    let mut w = World::new(
+        vec![DVec3::new(0.0, 0.0, 0.5)],
+        vec![r],
+        2650.0,
+        9e9,
+        0.2,
+        rod_law(),
+        params(),
+    );
     w.set_base_masses(vec![1e15]); // immovable
     let m = 161.0;
     // A long hammer and rod: one pulse of 40 ms, much longer than the response.
@@ -94,6 +118,12 @@ fn step_load_on_hertzian_foundation() {
             peak_strain = w.strain_energy();
         }
     }
-    assert!((peak / expect - 1.0).abs() < 0.01, "δ_max {peak} vs {expect}");
-    assert!((peak_energy / peak_strain - 1.0).abs() < 0.01, "work {peak_energy} vs strain {peak_strain}");
+    assert!(
+        (peak / expect - 1.0).abs() < 0.01,
+        "δ_max {peak} vs {expect}"
+    );
+    assert!(
+        (peak_energy / peak_strain - 1.0).abs() < 0.01,
+        "work {peak_energy} vs strain {peak_strain}"
+    );
 }
