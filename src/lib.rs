@@ -8,5 +8,6 @@
 
 pub mod events;
 pub mod preset;
+pub mod record;
 pub mod runner;
 pub mod summary;
