@@ -104,7 +104,7 @@ pub struct RecordStats {
 }
 
 /// An in-memory recording (from [`RerunSink::memory`]), for tests.
-pub struct MemoryRecording(rerun::MemorySinkStorage);
+pub struct MemoryRecording(rerun::sink::MemorySinkStorage);
 
 impl MemoryRecording {
     /// The recording as `.rrd` bytes (call after [`RerunSink::finish`]).
