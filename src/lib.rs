@@ -14,6 +14,7 @@ pub mod events;
 pub mod output;
 pub mod phases;
 pub mod preset;
+pub mod record;
 pub mod runner;
 pub mod scene;
 pub mod sim;
