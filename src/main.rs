@@ -58,6 +58,12 @@ enum Cmd {
         /// Only progress lines of phases and results, no periodic progress.
         #[arg(long)]
         quiet: bool,
+        /// Save a rerun recording to this .rrd file.
+        #[arg(long)]
+        rrd: Option<PathBuf>,
+        /// Stream to a running rerun viewer (default address if none given).
+        #[arg(long, num_args = 0..=1, default_missing_value = "")]
+        connect: Option<String>,
     },
     /// Time S steps of a settled packing; the last line is `particle_steps_per_second: X`.
     Bench {
@@ -110,6 +116,8 @@ fn real_main() -> anyhow::Result<()> {
             checkpoints,
             no_checkpoints,
             quiet,
+            rrd,
+            connect,
         }) => {
             if let Some(s) = seed {
                 set.push(format!("seed={s}"));
@@ -123,6 +131,14 @@ fn real_main() -> anyhow::Result<()> {
                 .with_context(|| format!("cannot create {}", out.display()))?;
             let mut sinks: Vec<Box<dyn EventSink>> =
                 vec![Box::new(StderrProgress::new(quiet)), Box::new(writer)];
+            // Recording sinks exist only when asked for: no sink, no rerun cost.
+            if let Some(path) = &rrd {
+                sinks.push(Box::new(spt_vcc::record::RerunSink::save(path, &p.record)?));
+            }
+            if let Some(addr) = &connect {
+                let addr = (!addr.is_empty()).then_some(addr.as_str());
+                sinks.push(Box::new(spt_vcc::record::RerunSink::connect(addr, &p.record)?));
+            }
             let (tx, rx) = mpsc::channel();
             // Ctrl-C cancels cleanly: the run ends its phase, writes its summary and returns.
             let _ = ctrlc::set_handler(move || {
@@ -133,6 +149,8 @@ fn real_main() -> anyhow::Result<()> {
                 checkpoint_dir: ckpt,
             };
             let summary = runner::run(&p, &opts, &mut sinks, Some(rx))?;
+            // Dropping the sinks flushes and closes any recording.
+            drop(sinks);
             eprintln!("summary written to {}", out.join("summary.json").display());
             if let Some(f) = &summary.run.failure {
                 bail!("run stopped by a numerical failure: {f}");
@@ -167,10 +185,20 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
             checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
         },
         // Every run keeps its summary in results/<name>/, so quitting loses nothing finished.
-        sinks: Some(Arc::new(|p: &Preset, _rec: &Recording| {
+        sinks: Some(Arc::new(|p: &Preset, rec: &Recording| {
             let dir = PathBuf::from("results").join(&p.name);
-            let w: Box<dyn EventSink> = Box::new(ResultsWriter::new(&dir, &p.name)?);
-            Ok(vec![w])
+            let mut v: Vec<Box<dyn EventSink>> = vec![Box::new(ResultsWriter::new(&dir, &p.name)?)];
+            match rec {
+                Recording::Off => {}
+                Recording::Save(path) => {
+                    v.push(Box::new(spt_vcc::record::RerunSink::save(path, &p.record)?))
+                }
+                Recording::Connect(addr) => {
+                    let addr = (!addr.is_empty()).then_some(addr.as_str());
+                    v.push(Box::new(spt_vcc::record::RerunSink::connect(addr, &p.record)?))
+                }
+            }
+            Ok(v)
         })),
         recording: Recording::Off,
     };
