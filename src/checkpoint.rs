@@ -31,12 +31,11 @@ pub struct Payload {
     pub info: String,
 }
 
-/// Where a checkpoint of `kind` (e.g. "specimen", "installed") for `hash` lives.
-pub fn path(dir: &Path, name: &str, kind: &str, hash: &str) -> PathBuf {
-    dir.join(format!(
-        "{name}-{kind}-{}.ckpt",
-        &hash[..16.min(hash.len())]
-    ))
+/// Where a checkpoint of `kind` (e.g. "specimen", "installed") for `hash` lives. The name
+/// is the hash alone, so presets that differ only in their blows or sweep (`quick`,
+/// `quick-energy`, `quick-rod-length`) share one specimen and one installed state.
+pub fn path(dir: &Path, kind: &str, hash: &str) -> PathBuf {
+    dir.join(format!("{kind}-{}.ckpt", &hash[..24.min(hash.len())]))
 }
 
 fn sha(bytes: &[u8]) -> String {

@@ -18,5 +18,6 @@ pub mod record;
 pub mod runner;
 pub mod scene;
 pub mod sim;
+pub mod study;
 pub mod summary;
 pub mod tui;

@@ -65,6 +65,33 @@ enum Cmd {
         #[arg(long, num_args = 0..=1, default_missing_value = "")]
         connect: Option<String>,
     },
+    /// Run a preset's [sweep]: every case from the same installed checkpoint; results.csv,
+    /// summary.json and the paper's plots in DIR.
+    Study {
+        /// Preset file with a [sweep] section.
+        preset: PathBuf,
+        /// Override a preset field, e.g. --set numerics.dt_fraction=0.1.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output folder (default: results/<preset-name>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Worker threads (default: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Run only case K (0-based) into DIR/cases/case-K.json.
+        #[arg(long, conflicts_with = "collect")]
+        case: Option<usize>,
+        /// Merge the finished cases of DIR into results.csv, summary.json and plots.
+        #[arg(long, value_name = "DIR")]
+        collect: Option<PathBuf>,
+        /// Checkpoint folder (default: results/checkpoints).
+        #[arg(long)]
+        checkpoints: Option<PathBuf>,
+        /// Save a rerun recording of each case to DIR/case-K.rrd.
+        #[arg(long)]
+        rrd: bool,
+    },
     /// Time S steps of a settled packing; the last line is `particle_steps_per_second: X`.
     Bench {
         /// Prepare a specimen of about N particles (cached in results/checkpoints).
@@ -137,7 +164,9 @@ fn real_main() -> anyhow::Result<()> {
             }
             if let Some(addr) = &connect {
                 let addr = (!addr.is_empty()).then_some(addr.as_str());
-                sinks.push(Box::new(spt_vcc::record::RerunSink::connect(addr, &p.record)?));
+                sinks.push(Box::new(spt_vcc::record::RerunSink::connect(
+                    addr, &p.record,
+                )?));
             }
             let (tx, rx) = mpsc::channel();
             // Ctrl-C cancels cleanly: the run ends its phase, writes its summary and returns.
@@ -157,6 +186,16 @@ fn real_main() -> anyhow::Result<()> {
             }
             Ok(())
         }
+        Some(Cmd::Study {
+            preset,
+            set,
+            out,
+            threads,
+            case,
+            collect,
+            checkpoints,
+            rrd,
+        }) => study(preset, set, out, threads, case, collect, checkpoints, rrd),
         Some(Cmd::Bench {
             particles,
             packing,
@@ -169,6 +208,122 @@ fn real_main() -> anyhow::Result<()> {
             particles, packing, box_side, diameter, steps, relax, threads,
         ),
     }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn study(
+    preset: PathBuf,
+    set: Vec<String>,
+    out: Option<PathBuf>,
+    threads: usize,
+    case: Option<usize>,
+    collect: Option<PathBuf>,
+    checkpoints: Option<PathBuf>,
+    rrd: bool,
+) -> anyhow::Result<()> {
+    use spt_vcc::study;
+    let p = Preset::load(&preset, &set)?;
+    anyhow::ensure!(
+        p.blow.is_some(),
+        "{}: a study needs [blow], [rod] and [hammer]",
+        preset.display()
+    );
+    let out = out.unwrap_or_else(|| PathBuf::from("results").join(&p.name));
+    let hammer = p.hammer.clone().unwrap_or_default();
+    let hammer_energy = hammer.mass * p.gravity.acceleration * hammer.drop;
+    if let Some(dir) = collect {
+        for f in study::collect(&dir, &p.name, hammer_energy)? {
+            eprintln!("wrote {}", f.display());
+        }
+        return Ok(());
+    }
+    let cases = study::cases(&p);
+    let selected: Vec<study::Case> = match case {
+        Some(k) => vec![cases.get(k).cloned().ok_or_else(|| {
+            anyhow::anyhow!("--case {k}: the study has cases 0..{}", cases.len())
+        })?],
+        None => cases.clone(),
+    };
+    // Validate every case before any work.
+    let presets: Vec<Preset> = selected
+        .iter()
+        .map(|c| {
+            let mut o = set.clone();
+            o.extend(c.overrides());
+            Preset::load(&preset, &o)
+        })
+        .collect::<Result<_, _>>()?;
+    let ckpt = checkpoints.unwrap_or_else(|| PathBuf::from("results/checkpoints"));
+    // Ctrl-C cancels the case that is running.
+    let current: std::sync::Arc<std::sync::Mutex<Option<mpsc::Sender<SimCommand>>>> =
+        Default::default();
+    let handler_current = current.clone();
+    let _ = ctrlc::set_handler(move || {
+        if let Ok(guard) = handler_current.lock() {
+            if let Some(tx) = guard.as_ref() {
+                let _ = tx.send(SimCommand::Cancel);
+            }
+        }
+    });
+    let start = std::time::Instant::now();
+    for (k, (c, cp)) in selected.iter().zip(&presets).enumerate() {
+        let elapsed = start.elapsed().as_secs_f64();
+        let eta = if k > 0 {
+            format!("{:.0} s", elapsed / k as f64 * (selected.len() - k) as f64)
+        } else {
+            "--".into()
+        };
+        eprintln!(
+            "case {} ({}/{}): η_d = {}, l = {} m   study ETA {eta}",
+            c.index,
+            k + 1,
+            selected.len(),
+            c.eta_d,
+            c.rod_length
+        );
+        let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
+        if rrd {
+            std::fs::create_dir_all(&out)?;
+            let path = out.join(format!("case-{}.rrd", c.index));
+            sinks.push(Box::new(spt_vcc::record::RerunSink::save(
+                path, &cp.record,
+            )?));
+        }
+        let (ctx, crx) = mpsc::channel();
+        if let Ok(mut guard) = current.lock() {
+            *guard = Some(ctx);
+        }
+        let opts = RunOptions {
+            threads,
+            checkpoint_dir: Some(ckpt.clone()),
+        };
+        let summary = runner::run(cp, &opts, &mut sinks, Some(crx))?;
+        drop(sinks);
+        if summary.run.cancelled {
+            bail!("study cancelled during case {}", c.index);
+        }
+        if let Some(f) = &summary.run.failure {
+            bail!("case {}: numerical failure: {f}", c.index);
+        }
+        study::write_case(
+            &out,
+            &study::CaseResult {
+                case: c.clone(),
+                summary,
+            },
+        )?;
+    }
+    if case.is_none() {
+        for f in study::collect(&out, &p.name, hammer_energy)? {
+            eprintln!("wrote {}", f.display());
+        }
+    } else {
+        eprintln!(
+            "case written to {}",
+            study::case_file(&out, selected[0].index).display()
+        );
+    }
+    Ok(())
 }
 
 fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow::Result<()> {
@@ -195,7 +350,9 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
                 }
                 Recording::Connect(addr) => {
                     let addr = (!addr.is_empty()).then_some(addr.as_str());
-                    v.push(Box::new(spt_vcc::record::RerunSink::connect(addr, &p.record)?))
+                    v.push(Box::new(spt_vcc::record::RerunSink::connect(
+                        addr, &p.record,
+                    )?))
                 }
             }
             Ok(v)
@@ -242,7 +399,6 @@ fn bench(
             let (mut w, ch, _) = spt_vcc::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
             let ck = spt_vcc::checkpoint::path(
                 std::path::Path::new("results/checkpoints"),
-                &p.name,
                 "specimen",
                 &p.specimen_hash(),
             );

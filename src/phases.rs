@@ -210,10 +210,25 @@ pub fn prepare(
 /// Install the rod: push at `install.speed` until the tip is `install.depth` below the top
 /// wall, pull back `install.pullback`, hold and let the packing equilibrate. The world
 /// must already have the rod, tip just above the top wall.
-pub fn install(w: &mut World, ch: &Chamber, p: &Preset, mon: &mut dyn Monitor) -> Result<(), Stop> {
+/// Soil resistance met while pushing, N.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct PushForce {
+    pub max: f64,
+    /// Mean over the last quarter of the push.
+    pub final_mean: f64,
+}
+
+pub fn install(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<PushForce, Stop> {
     let Some(inst) = &p.install else {
-        return Ok(());
+        return Ok(PushForce::default());
     };
+    let mut push = PushForce::default();
+    let (mut sum, mut count) = (0.0, 0u64);
     w.set_density_scale(p.numerics.density_scale);
     w.params.damping = p.damping.prepare;
     ch.set_servo(w, Some(p.specimen.confinement));
@@ -228,6 +243,12 @@ pub fn install(w: &mut World, ch: &Chamber, p: &Preset, mon: &mut dyn Monitor) -
         if !mon.tick(w, ch, Phase::Install, 0.8 * frac) {
             return Err(Stop::Cancelled);
         }
+        let soil = w.rod.as_ref().map_or(0.0, |r| r.soil_force);
+        push.max = push.max.max(soil);
+        if depth >= 0.75 * inst.depth {
+            sum += soil;
+            count += 1;
+        }
         if depth >= inst.depth {
             break;
         }
@@ -240,6 +261,7 @@ pub fn install(w: &mut World, ch: &Chamber, p: &Preset, mon: &mut dyn Monitor) -
             return Err(Stop::Cancelled);
         }
     }
+    push.final_mean = sum / count.max(1) as f64;
     set_drive(w, RodDrive::Velocity(0.0));
     hold_stress(
         w,
@@ -251,7 +273,7 @@ pub fn install(w: &mut World, ch: &Chamber, p: &Preset, mon: &mut dyn Monitor) -
         p.specimen.unbalanced_ratio,
         p.specimen.stress_tolerance,
     )?;
-    Ok(())
+    Ok(push)
 }
 
 fn set_drive(w: &mut World, d: RodDrive) {

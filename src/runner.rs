@@ -60,6 +60,7 @@ struct Driver<'a> {
     frame_radii: Option<Arc<Vec<f32>>>,
     blow_start: Vec<DVec3>,
     cancelled: bool,
+    frames_sent: u64,
 }
 
 impl Driver<'_> {
@@ -199,6 +200,7 @@ impl Monitor for Driver<'_> {
                 self.last_frame_step = w.step_count;
                 self.last_frame_time = w.time;
                 let f = self.frame(w, ch, req);
+                self.frames_sent += 1;
                 self.emit(SimEvent::Frame(Arc::new(f)));
             }
         }
@@ -298,6 +300,7 @@ fn run_in_pool(
         frame_radii: None,
         blow_start: Vec::new(),
         cancelled: false,
+        frames_sent: 0,
     };
     let mut summary = Summary {
         preset: p.name.clone(),
@@ -308,6 +311,7 @@ fn run_in_pool(
     let run_start = Instant::now();
     let result = run_phases(p, opts, &mut d, &mut summary);
     summary.run.wall_seconds = run_start.elapsed().as_secs_f64();
+    summary.run.frames = d.frames_sent;
     summary.run.particle_steps_per_second = if summary.run.wall_seconds > 0.0 {
         summary.run.steps as f64 * summary.particles as f64 / summary.run.wall_seconds
     } else {
@@ -373,7 +377,7 @@ fn run_phases(
     let spec_file = opts
         .checkpoint_dir
         .as_ref()
-        .map(|dir| checkpoint::path(dir, &p.name, "specimen", &spec_hash));
+        .map(|dir| checkpoint::path(dir, "specimen", &spec_hash));
     let mut loaded = false;
     if let Some(f) = &spec_file {
         match checkpoint::load(f, "specimen", &spec_hash, p.seed) {
@@ -438,7 +442,7 @@ fn run_phases(
     let inst_file = opts
         .checkpoint_dir
         .as_ref()
-        .map(|dir| checkpoint::path(dir, &p.name, "installed", &inst_hash));
+        .map(|dir| checkpoint::path(dir, "installed", &inst_hash));
     let mut loaded = false;
     if let Some(f) = &inst_file {
         match checkpoint::load(f, "installed", &inst_hash, p.seed) {
@@ -460,9 +464,17 @@ fn run_phases(
         }
     }
     let t = Instant::now();
+    let mut push = phases::PushForce::default();
     if !loaded {
         let s0 = w.step_count;
-        phases::install(&mut w, &ch, p, d)?;
+        push = phases::install(&mut w, &ch, p, d)?;
+        d.log(format!(
+            "push resistance: max {:.0} N, last quarter {:.0} N (rod weight at l = {} m: {:.0} N)",
+            push.max,
+            push.final_mean,
+            rod_preset.length,
+            rod_preset.mass() * p.gravity.acceleration
+        ));
         steps += w.step_count - s0;
         if let Some(f) = &inst_file {
             let payload = Payload {
@@ -481,6 +493,8 @@ fn run_phases(
         tip_z,
         depth: ch.z_top(&w) - tip_z,
         soil_force: soil,
+        push_force_max: push.max,
+        push_force_final: push.final_mean,
         density_scale: p.numerics.density_scale,
         from_checkpoint: loaded,
         wall_seconds: t.elapsed().as_secs_f64(),

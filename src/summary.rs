@@ -33,6 +33,10 @@ pub struct InstallSummary {
     pub depth: f64,
     /// Soil force on the rod at equilibrium, N.
     pub soil_force: f64,
+    /// Soil resistance while pushing: largest, and mean over the last quarter, N (0 when
+    /// loaded from a checkpoint). Below the rod's weight m_r g, the rod sinks under it.
+    pub push_force_max: f64,
+    pub push_force_final: f64,
     /// Density scaling used in this quasi-static phase.
     pub density_scale: f64,
     pub from_checkpoint: bool,
@@ -47,6 +51,8 @@ pub struct RunStats {
     pub particle_steps_per_second: f64,
     /// Time step of the last blow (or of the last phase), s.
     pub dt: f64,
+    /// Particle frames handed to sinks (0 without a sink that wants them).
+    pub frames: u64,
     /// Whether the user cancelled.
     pub cancelled: bool,
     /// A numerical failure (non-finite value, overlap beyond the cap), if any.

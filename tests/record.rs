@@ -217,7 +217,11 @@ fn sigint_midway_leaves_a_readable_recording() {
     };
     line.clear();
     out.read_line(&mut line).unwrap();
-    assert_eq!(status.code(), Some(130), "exit status {status}; said {line:?}");
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "exit status {status}; said {line:?}"
+    );
 
     // "frames F samples S e_blow_last E"
     let words: Vec<&str> = line.split_whitespace().collect();
@@ -225,7 +229,10 @@ fn sigint_midway_leaves_a_readable_recording() {
     let frames: usize = words[1].parse().unwrap();
     let e_blow_last: f64 = words[5].parse().unwrap();
     assert!(frames > 10, "only {frames} frames in ~1 s");
-    eprintln!("SIGINT after {frames} frames, file {} bytes", path.metadata().unwrap().len());
+    eprintln!(
+        "SIGINT after {frames} frames, file {} bytes",
+        path.metadata().unwrap().len()
+    );
 
     if rerun_tools() {
         check(
@@ -238,4 +245,53 @@ fn sigint_midway_leaves_a_readable_recording() {
             }),
         );
     }
+}
+
+/// A real `tiny` run: the recording verifies, holds every entity path, one particle frame
+/// per frame the run reports, and its last E_blow equals the summary's (relative 1e-9).
+#[test]
+fn tiny_run_recording_matches_summary() {
+    if !rerun_tools() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = tmp.path().join("tiny.rrd");
+    let out = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+        .args([
+            "run",
+            "presets/tiny.toml",
+            "--quiet",
+            "--set",
+            "record.every_steps=500",
+            "--out",
+        ])
+        .arg(tmp.path().join("out"))
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .arg("--rrd")
+        .arg(&rrd)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("out/summary.json")).unwrap(),
+    )
+    .unwrap();
+    let frames = summary["run"]["frames"].as_u64().unwrap();
+    assert!(frames > 10, "{frames} frames");
+    let e_blow = summary["blows"][0]["e_blow"].as_f64().unwrap();
+    check(
+        &rrd,
+        serde_json::json!({
+            "entity_paths": entity_paths(),
+            "particle_frames": frames,
+            "e_blow_last": e_blow,
+            "rel_tol": 1e-9,
+        }),
+    );
 }
