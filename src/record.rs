@@ -45,8 +45,8 @@ const SERIES: [(&str, &str, [u8; 3]); 14] = [
     ("plots/rod/penetration", "penetration (m)", [49, 163, 84]),
     ("plots/energy/W_H", "W_H (J)", [230, 85, 13]),
     ("plots/energy/U_R", "U_R (J)", [49, 130, 189]),
-    ("plots/energy/E_blow", "E_blow (J)", [20, 20, 20]),
-    ("plots/ledger/input", "input (J)", [20, 20, 20]),
+    ("plots/energy/E_blow", "E_blow (J)", [255, 200, 0]),
+    ("plots/ledger/input", "input (J)", [200, 200, 200]),
     ("plots/ledger/kinetic", "kinetic (J)", [230, 85, 13]),
     ("plots/ledger/strain", "strain (J)", [49, 130, 189]),
     ("plots/ledger/slip", "slip (J)", [49, 163, 84]),
@@ -144,7 +144,11 @@ impl RerunSink {
                 message: e.to_string(),
             })?;
         // A viewer that went away must not hang the end of a run.
-        Ok(Self::start(rec, record, Flush::Timeout(Duration::from_secs(10))))
+        Ok(Self::start(
+            rec,
+            record,
+            Flush::Timeout(Duration::from_secs(10)),
+        ))
     }
 
     /// Record into memory (tests).
@@ -228,7 +232,10 @@ fn builder() -> rerun::RecordingStreamBuilder {
 
 fn grpc_url(addr: Option<&str>) -> String {
     match addr {
-        None => format!("rerun+http://127.0.0.1:{}/proxy", rerun::DEFAULT_SERVER_PORT),
+        None => format!(
+            "rerun+http://127.0.0.1:{}/proxy",
+            rerun::DEFAULT_SERVER_PORT
+        ),
         Some(a) if a.contains("://") => a.to_string(),
         Some(a) => format!("rerun+http://{a}/proxy"),
     }
@@ -236,8 +243,10 @@ fn grpc_url(addr: Option<&str>) -> String {
 
 /// 3-D view of `world` beside stacked plots and the text log.
 fn blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::components::PanelState;
     use rerun::blueprint::{
-        Blueprint, Horizontal, Spatial3DView, TextLogView, TimePanel, TimeSeriesView, Vertical,
+        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView, TextLogView,
+        TimePanel, TimeSeriesView, Vertical,
     };
     let plots = Vertical::new([
         TimeSeriesView::new("forces")
@@ -252,10 +261,16 @@ fn blueprint() -> rerun::blueprint::Blueprint {
             .into(),
         TextLogView::new("log").with_origin(PATH_LOG).into(),
     ]);
-    Blueprint::new(Horizontal::new([
-        Spatial3DView::new("chamber").with_origin(PATH_WORLD).into(),
-        plots.into(),
-    ]))
+    Blueprint::new(
+        Horizontal::new([
+            Spatial3DView::new("chamber").with_origin(PATH_WORLD).into(),
+            plots.into(),
+        ])
+        .with_column_shares([3.0, 2.0]),
+    )
+    // The side panels start collapsed: the views get the room, one click brings them back.
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
     .with_time_panel(TimePanel::new().with_timeline(TIMELINE_SIM_TIME))
 }
 
@@ -380,7 +395,10 @@ impl Recorder {
                     self.blow = Some(*k);
                 }
                 self.set_time(*sim_time, self.blow);
-                self.text(rerun::TextLogLevel::INFO, format!("{} started", phase.label()))
+                self.text(
+                    rerun::TextLogLevel::INFO,
+                    format!("{} started", phase.label()),
+                )
             }
             SimEvent::PhaseEnded {
                 phase,
@@ -498,7 +516,8 @@ impl Recorder {
         let mut points = rerun::Points3D::update_fields()
             .with_positions(frame.positions.iter())
             .with_colors(colors);
-        let same = |a: &Option<Arc<Vec<f32>>>| a.as_ref().is_some_and(|a| Arc::ptr_eq(a, &frame.radii));
+        let same =
+            |a: &Option<Arc<Vec<f32>>>| a.as_ref().is_some_and(|a| Arc::ptr_eq(a, &frame.radii));
         let same_ids = self
             .ids
             .as_ref()
@@ -557,10 +576,7 @@ impl Recorder {
                     )
                     .map_err(err)
             }
-            None => self
-                .rec
-                .log(PATH_ROD, &rerun::Clear::flat())
-                .map_err(err),
+            None => self.rec.log(PATH_ROD, &rerun::Clear::flat()).map_err(err),
         }
     }
 }
@@ -609,7 +625,11 @@ pub fn colormap(t: f32) -> [u8; 3] {
         [122.0, 209.0, 81.0],
         [253.0, 231.0, 37.0],
     ];
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     let x = t * (STOPS.len() - 1) as f32;
     let i = (x.floor() as usize).min(STOPS.len() - 2);
     let f = x - i as f32;
@@ -642,8 +662,14 @@ mod tests {
 
     #[test]
     fn grpc_urls() {
-        assert_eq!(grpc_url(Some("1.2.3.4:9000")), "rerun+http://1.2.3.4:9000/proxy");
-        assert_eq!(grpc_url(Some("rerun+http://h:1/proxy")), "rerun+http://h:1/proxy");
+        assert_eq!(
+            grpc_url(Some("1.2.3.4:9000")),
+            "rerun+http://1.2.3.4:9000/proxy"
+        );
+        assert_eq!(
+            grpc_url(Some("rerun+http://h:1/proxy")),
+            "rerun+http://h:1/proxy"
+        );
         assert!(grpc_url(None).starts_with("rerun+http://127.0.0.1:"));
     }
 

@@ -217,7 +217,11 @@ fn sigint_midway_leaves_a_readable_recording() {
     };
     line.clear();
     out.read_line(&mut line).unwrap();
-    assert_eq!(status.code(), Some(130), "exit status {status}; said {line:?}");
+    assert_eq!(
+        status.code(),
+        Some(130),
+        "exit status {status}; said {line:?}"
+    );
 
     // "frames F samples S e_blow_last E"
     let words: Vec<&str> = line.split_whitespace().collect();
@@ -225,7 +229,10 @@ fn sigint_midway_leaves_a_readable_recording() {
     let frames: usize = words[1].parse().unwrap();
     let e_blow_last: f64 = words[5].parse().unwrap();
     assert!(frames > 10, "only {frames} frames in ~1 s");
-    eprintln!("SIGINT after {frames} frames, file {} bytes", path.metadata().unwrap().len());
+    eprintln!(
+        "SIGINT after {frames} frames, file {} bytes",
+        path.metadata().unwrap().len()
+    );
 
     if rerun_tools() {
         check(

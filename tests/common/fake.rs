@@ -3,9 +3,7 @@
 
 #![allow(dead_code)]
 
-use spt_vcc::events::{
-    BlowEnd, BlowResult, BlowSample, Frame, Geometry, Ledger, Phase, SimEvent,
-};
+use spt_vcc::events::{BlowEnd, BlowResult, BlowSample, Frame, Geometry, Ledger, Phase, SimEvent};
 use spt_vcc::summary::Summary;
 use std::sync::Arc;
 
@@ -214,7 +212,12 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
             t += dt / 4.0;
         }
         let tip = HEIGHT - 0.15 - 0.02 * (1.0 - (-(t - t0) / 3e-3).exp());
-        events.push(SimEvent::Frame(Arc::new(p.frame(step, t, Some(1), Some(tip)))));
+        events.push(SimEvent::Frame(Arc::new(p.frame(
+            step,
+            t,
+            Some(1),
+            Some(tip),
+        ))));
         frames += 1;
         step += 10;
     }
