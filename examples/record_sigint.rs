@@ -1,8 +1,9 @@
 //! Streams fake frames and samples to an `.rrd` forever until Ctrl-C (SIGINT) or SIGTERM;
 //! the handler finishes the recording so the file stays readable.
 //!
-//! Usage: `cargo run --release --example record_sigint -- OUT.rrd [PARTICLES]`
+//! Usage: `cargo run --release --example record_sigint -- OUT.rrd [PARTICLES] [--scripted]`
 //! Prints `recording` once streaming, and at exit `frames F samples S e_blow_last E`.
+//! With `--scripted` it writes one fake installation and blow instead, and exits.
 
 #[path = "../tests/common/fake.rs"]
 mod fake;
@@ -25,6 +26,19 @@ fn main() -> anyhow::Result<()> {
         .next()
         .ok_or_else(|| anyhow::anyhow!("usage: record_sigint OUT.rrd [PARTICLES]"))?;
     let n: usize = args.next().map_or(Ok(500), |s| s.parse())?;
+    if args.next().as_deref() == Some("--scripted") {
+        let sent = fake::scripted_run(n, 20, 40);
+        let mut sink = RerunSink::save(&path, &Record::default())?;
+        for e in &sent.events {
+            sink.event(e);
+        }
+        let stats = sink.finish()?;
+        println!(
+            "frames {} samples {} e_blow_last {:e}",
+            stats.frames, stats.samples, sent.e_blow_last
+        );
+        return Ok(());
+    }
 
     let sink = RerunSink::save(&path, &Record::default())?;
     let shared = Arc::new(Mutex::new(Shared {

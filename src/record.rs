@@ -260,7 +260,8 @@ fn blueprint() -> rerun::blueprint::Blueprint {
             .with_origin("plots/ledger")
             .into(),
         TextLogView::new("log").with_origin(PATH_LOG).into(),
-    ]);
+    ])
+    .with_row_shares([1.0, 1.0, 1.0, 1.0, 1.5]);
     Blueprint::new(
         Horizontal::new([
             Spatial3DView::new("chamber").with_origin(PATH_WORLD).into(),

@@ -246,3 +246,36 @@ fn sigint_midway_leaves_a_readable_recording() {
         );
     }
 }
+
+#[test]
+fn connect_without_a_viewer_does_not_hang() {
+    // Port 9 (discard) on localhost: nobody listens, the flush times out or fails.
+    let sent = fake::scripted_run(50, 1, 1);
+    let start = Instant::now();
+    let mut sink = RerunSink::connect(Some("127.0.0.1:9"), &Record::default()).unwrap();
+    for e in &sent.events {
+        sink.event(e);
+    }
+    let stats = sink.finish().unwrap();
+    assert_eq!(stats.frames as usize, sent.frames);
+    assert!(
+        start.elapsed() < Duration::from_secs(30),
+        "{:?}",
+        start.elapsed()
+    );
+    eprintln!("no viewer: {stats:?} after {:?}", start.elapsed());
+}
+
+/// Needs a viewer: `rerun --headless --bind 127.0.0.1 --port 9877 --renderer vulkan`.
+#[test]
+#[ignore]
+fn connect_to_a_running_viewer() {
+    let sent = fake::scripted_run(500, 5, 10);
+    let addr = std::env::var("SPT_VCC_VIEWER").unwrap_or("127.0.0.1:9877".into());
+    let mut sink = RerunSink::connect(Some(&addr), &Record::default()).unwrap();
+    for e in &sent.events {
+        sink.event(e);
+    }
+    let stats = sink.finish().unwrap();
+    assert_eq!(stats.errors, 0, "{:?}", stats.first_error);
+}
