@@ -45,8 +45,8 @@ const SERIES: [(&str, &str, [u8; 3]); 14] = [
     ("plots/rod/penetration", "penetration (m)", [49, 163, 84]),
     ("plots/energy/W_H", "W_H (J)", [230, 85, 13]),
     ("plots/energy/U_R", "U_R (J)", [49, 130, 189]),
-    ("plots/energy/E_blow", "E_blow (J)", [20, 20, 20]),
-    ("plots/ledger/input", "input (J)", [20, 20, 20]),
+    ("plots/energy/E_blow", "E_blow (J)", [255, 200, 0]),
+    ("plots/ledger/input", "input (J)", [200, 200, 200]),
     ("plots/ledger/kinetic", "kinetic (J)", [230, 85, 13]),
     ("plots/ledger/strain", "strain (J)", [49, 130, 189]),
     ("plots/ledger/slip", "slip (J)", [49, 163, 84]),
@@ -243,8 +243,10 @@ fn grpc_url(addr: Option<&str>) -> String {
 
 /// 3-D view of `world` beside stacked plots and the text log.
 fn blueprint() -> rerun::blueprint::Blueprint {
+    use rerun::blueprint::components::PanelState;
     use rerun::blueprint::{
-        Blueprint, Horizontal, Spatial3DView, TextLogView, TimePanel, TimeSeriesView, Vertical,
+        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView, TextLogView,
+        TimePanel, TimeSeriesView, Vertical,
     };
     let plots = Vertical::new([
         TimeSeriesView::new("forces")
@@ -258,11 +260,18 @@ fn blueprint() -> rerun::blueprint::Blueprint {
             .with_origin("plots/ledger")
             .into(),
         TextLogView::new("log").with_origin(PATH_LOG).into(),
-    ]);
-    Blueprint::new(Horizontal::new([
-        Spatial3DView::new("chamber").with_origin(PATH_WORLD).into(),
-        plots.into(),
-    ]))
+    ])
+    .with_row_shares([1.0, 1.0, 1.0, 1.0, 1.5]);
+    Blueprint::new(
+        Horizontal::new([
+            Spatial3DView::new("chamber").with_origin(PATH_WORLD).into(),
+            plots.into(),
+        ])
+        .with_column_shares([3.0, 2.0]),
+    )
+    // The side panels start collapsed: the views get the room, one click brings them back.
+    .with_blueprint_panel(BlueprintPanel::new().with_state(PanelState::Collapsed))
+    .with_selection_panel(SelectionPanel::new().with_state(PanelState::Collapsed))
     .with_time_panel(TimePanel::new().with_timeline(TIMELINE_SIM_TIME))
 }
 

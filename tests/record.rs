@@ -247,6 +247,7 @@ fn sigint_midway_leaves_a_readable_recording() {
     }
 }
 
+<<<<<<< HEAD
 /// A real `tiny` run: the recording verifies, holds every entity path, one particle frame
 /// per frame the run reports, and its last E_blow equals the summary's (relative 1e-9).
 #[test]
@@ -294,4 +295,37 @@ fn tiny_run_recording_matches_summary() {
             "rel_tol": 1e-9,
         }),
     );
+=======
+#[test]
+fn connect_without_a_viewer_does_not_hang() {
+    // Port 9 (discard) on localhost: nobody listens, the flush times out or fails.
+    let sent = fake::scripted_run(50, 1, 1);
+    let start = Instant::now();
+    let mut sink = RerunSink::connect(Some("127.0.0.1:9"), &Record::default()).unwrap();
+    for e in &sent.events {
+        sink.event(e);
+    }
+    let stats = sink.finish().unwrap();
+    assert_eq!(stats.frames as usize, sent.frames);
+    assert!(
+        start.elapsed() < Duration::from_secs(30),
+        "{:?}",
+        start.elapsed()
+    );
+    eprintln!("no viewer: {stats:?} after {:?}", start.elapsed());
+}
+
+/// Needs a viewer: `rerun --headless --bind 127.0.0.1 --port 9877 --renderer vulkan`.
+#[test]
+#[ignore]
+fn connect_to_a_running_viewer() {
+    let sent = fake::scripted_run(500, 5, 10);
+    let addr = std::env::var("SPT_VCC_VIEWER").unwrap_or("127.0.0.1:9877".into());
+    let mut sink = RerunSink::connect(Some(&addr), &Record::default()).unwrap();
+    for e in &sent.events {
+        sink.event(e);
+    }
+    let stats = sink.finish().unwrap();
+    assert_eq!(stats.errors, 0, "{:?}", stats.first_error);
+>>>>>>> rec
 }

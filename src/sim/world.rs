@@ -1109,7 +1109,17 @@ impl World {
         if self.is_empty() {
             return 0.0;
         }
-        2.0 * self.pair_contacts as f64 / self.len() as f64
+        let (pos, rad) = (&self.positions, &self.radii);
+        let touching = self
+            .pairs
+            .pairs
+            .iter()
+            .filter(|&&(i, j)| {
+                let (i, j) = (i as usize, j as usize);
+                (pos[j] - pos[i]).length_squared() < (rad[i] + rad[j]).powi(2)
+            })
+            .count();
+        2.0 * touching as f64 / self.len() as f64
     }
 
     /// Non-finite position or velocity, if any: (particle, description).
