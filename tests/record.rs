@@ -247,7 +247,6 @@ fn sigint_midway_leaves_a_readable_recording() {
     }
 }
 
-<<<<<<< HEAD
 /// A real `tiny` run: the recording verifies, holds every entity path, one particle frame
 /// per frame the run reports, and its last E_blow equals the summary's (relative 1e-9).
 #[test]
@@ -295,7 +294,8 @@ fn tiny_run_recording_matches_summary() {
             "rel_tol": 1e-9,
         }),
     );
-=======
+}
+
 #[test]
 fn connect_without_a_viewer_does_not_hang() {
     // Port 9 (discard) on localhost: nobody listens, the flush times out or fails.
@@ -327,5 +327,4 @@ fn connect_to_a_running_viewer() {
     }
     let stats = sink.finish().unwrap();
     assert_eq!(stats.errors, 0, "{:?}", stats.first_error);
->>>>>>> rec
 }
