@@ -127,17 +127,42 @@ pub fn prepare(
     w.params.damping = p.damping.prepare;
     w.law.friction = sp.prep_friction;
     ch.set_servo(w, None);
-    // 1. Radius expansion: radii grow from the placed factor to 1, at fixed walls.
+    // 1. Radius expansion at fixed walls. Growth slows as the wall stress approaches a
+    // limit (4× the initial stress) and pauses above it, so the packing rearranges instead
+    // of being crushed; a target the packing cannot reach at this friction jams it, and is
+    // reported rather than forced.
     let expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
+    let limit = 4.0 * sp.initial_stress.max(1e3);
     let start: Vec<f64> = w.radii.clone();
-    for k in 0..expand_steps {
-        let s = (k + 1) as f64 / expand_steps as f64;
+    let mut s = 0.0f64;
+    let mut k = 0u64;
+    while s < 1.0 {
+        let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
+        let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
+        s = (s + rate / expand_steps as f64).min(1.0);
         for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
         if !mon.tick(w, ch, Phase::Expand, s * 0.5) {
             return Err(Stop::Cancelled);
+        }
+        k += 1;
+        if k > p.numerics.max_stage_steps {
+            let solid: f64 = w
+                .radii
+                .iter()
+                .map(|r| 4.0 / 3.0 * std::f64::consts::PI * r.powi(3))
+                .sum();
+            return Err(Stop::Failed(format!(
+                "specimen.porosity {} is not reachable at specimen.prep_friction {}: the packing jammed at porosity {:.4} (radius factor {:.4}, wall stress {:.0} Pa) within numerics.max_stage_steps = {}; raise specimen.porosity",
+                sp.porosity,
+                sp.prep_friction,
+                1.0 - solid / ch.volume(w),
+                start[0] / final_radii[0] + (1.0 - start[0] / final_radii[0]) * s,
+                mean,
+                p.numerics.max_stage_steps
+            )));
         }
     }
     w.radii.copy_from_slice(final_radii);
