@@ -254,7 +254,7 @@ pub fn install(
     };
     let mut push = PushForce::default();
     let (mut sum, mut count) = (0.0, 0u64);
-    w.set_density_scale(p.numerics.density_scale);
+    w.set_density_scale(p.numerics.install_density_scale);
     w.params.damping = p.damping.prepare;
     ch.set_servo(w, Some(p.specimen.confinement));
     let total = inst.depth + inst.pullback;

@@ -217,8 +217,11 @@ impl Default for Specimen {
 pub struct Numerics {
     /// f in Δt = f·Δt_crit (default: 0.2).
     pub dt_fraction: f64,
-    /// Density scaling factor for quasi-static phases (preparation, installation) (default: 1).
+    /// Density scaling factor for specimen preparation (default: 1).
     pub density_scale: f64,
+    /// Density scaling factor for the rod installation (default: 1). Pushing at 0.4 m/s into
+    /// particles k times heavier resists like a k-times-denser sand: keep it small.
+    pub install_density_scale: f64,
     /// Neighbour-list skin as a fraction of the smallest radius (default: 0.4).
     pub skin_fraction: f64,
     /// Overlap cap: a contact overlap beyond this fraction of the smaller radius stops the run (default: 0.1).
@@ -232,6 +235,7 @@ impl Default for Numerics {
         Numerics {
             dt_fraction: 0.2,
             density_scale: 1.0,
+            install_density_scale: 1.0,
             skin_fraction: 0.4,
             overlap_cap: 0.1,
             max_stage_steps: 400_000,
@@ -632,6 +636,12 @@ impl Preset {
         // Δt at or above the critical step of the stiffest contact is unstable for any contact.
         v.range_open("numerics.dt_fraction", n.dt_fraction, 0.0, 1.0);
         v.range_closed("numerics.density_scale", n.density_scale, 1.0, 1e6);
+        v.range_closed(
+            "numerics.install_density_scale",
+            n.install_density_scale,
+            1.0,
+            1e6,
+        );
         v.range_open("numerics.skin_fraction", n.skin_fraction, 0.0, 2.0);
         v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 1.0);
         if n.max_stage_steps == 0 {
@@ -751,9 +761,14 @@ impl Preset {
     /// Hash of the parts that decide the prepared specimen (not the rod, blow or recording),
     /// so a blow-only change reuses the specimen checkpoint.
     pub fn specimen_hash(&self) -> String {
+        // The installation's density scaling does not touch the specimen.
+        let numerics = Numerics {
+            install_density_scale: 1.0,
+            ..self.numerics.clone()
+        };
         let key = serde_json::json!({
             "seed": self.seed, "sand": self.sand, "chamber": self.chamber,
-            "specimen": self.specimen, "numerics": self.numerics,
+            "specimen": self.specimen, "numerics": numerics,
             "damping_prepare": self.damping.prepare, "gravity": self.gravity,
         });
         hex_sha256(key.to_string().as_bytes())
@@ -770,6 +785,7 @@ impl Preset {
         });
         let key = serde_json::json!({
             "specimen": self.specimen_hash(), "rod": rod, "install": self.install,
+            "install_density_scale": self.numerics.install_density_scale,
         });
         hex_sha256(key.to_string().as_bytes())
     }

@@ -495,7 +495,7 @@ fn run_phases(
         soil_force: soil,
         push_force_max: push.max,
         push_force_final: push.final_mean,
-        density_scale: p.numerics.density_scale,
+        density_scale: p.numerics.install_density_scale,
         from_checkpoint: loaded,
         wall_seconds: t.elapsed().as_secs_f64(),
     });

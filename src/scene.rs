@@ -63,14 +63,18 @@ impl Chamber {
         ]
     }
 
-    /// Servo every wall to `target` (None: fix the walls).
+    /// Servo every wall to `target` (None: fix the walls). The speed cap keeps a wall's
+    /// move per step below 2e-4 of the smallest radius, so that a wall closing on a loose
+    /// packing cannot ram heavy (density-scaled) particles into deep overlaps.
     pub fn set_servo(&self, w: &mut World, target: Option<f64>) {
+        let r_min = w.radii.iter().cloned().fold(f64::INFINITY, f64::min);
+        let max_speed = (2e-4 * r_min / w.dt).min(0.2);
         for k in [self.bottom, self.top, self.lateral] {
             let wall = &mut w.walls[k];
             wall.servo = target.map(|t| Servo {
                 target: t,
                 relaxation: 0.2,
-                max_speed: 0.2,
+                max_speed,
             });
             if target.is_none() {
                 wall.speed = 0.0;

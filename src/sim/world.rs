@@ -637,8 +637,14 @@ impl World {
                 step: self.step_count,
                 particle: stats.worst,
                 what: format!(
-                    "contact overlap {:.3} of the smaller radius exceeds the cap {} (k_max {:.3e} N/m)",
-                    stats.overlap_ratio, self.params.overlap_cap, self.k_max
+                    "contact overlap {:.3} of the smaller radius exceeds the cap {} (at {:.4?} m, radius {:.4} m, force {:.3e} N, k_max {:.3e} N/m{})",
+                    stats.overlap_ratio,
+                    self.params.overlap_cap,
+                    self.positions[stats.worst].to_array(),
+                    self.radii[stats.worst],
+                    self.forces[stats.worst].length(),
+                    self.k_max,
+                    self.rod.as_ref().map_or(String::new(), |r| format!(", rod tip at z = {:.4} m", r.tip_z))
                 ),
             });
         }
