@@ -61,6 +61,8 @@ struct Driver<'a> {
     blow_start: Vec<DVec3>,
     cancelled: bool,
     frames_sent: u64,
+    /// A phase just started: its first state gets a frame whatever the cadence.
+    frame_due: bool,
 }
 
 impl Driver<'_> {
@@ -109,6 +111,7 @@ impl Driver<'_> {
             if let Phase::Blow(_) = phase {
                 self.blow_start = w.positions.clone();
             }
+            self.frame_due = true;
         }
     }
 
@@ -191,11 +194,12 @@ impl Monitor for Driver<'_> {
     fn tick(&mut self, w: &World, ch: &Chamber, phase: Phase, stage_fraction: f64) -> bool {
         self.enter(phase, w);
         if let Some(req) = self.frames {
-            let due = if req.every_sim_time > 0.0 {
-                w.time - self.last_frame_time >= req.every_sim_time
-            } else {
-                w.step_count - self.last_frame_step >= req.every_steps
-            };
+            let due = std::mem::take(&mut self.frame_due)
+                || if req.every_sim_time > 0.0 {
+                    w.time - self.last_frame_time >= req.every_sim_time
+                } else {
+                    w.step_count - self.last_frame_step >= req.every_steps
+                };
             if due {
                 self.last_frame_step = w.step_count;
                 self.last_frame_time = w.time;
@@ -301,6 +305,7 @@ fn run_in_pool(
         blow_start: Vec::new(),
         cancelled: false,
         frames_sent: 0,
+        frame_due: false,
     };
     let mut summary = Summary {
         preset: p.name.clone(),
