@@ -10,6 +10,7 @@
 
 pub mod bench;
 pub mod checkpoint;
+pub mod convergence;
 pub mod events;
 pub mod output;
 pub mod phases;

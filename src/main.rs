@@ -92,6 +92,31 @@ enum Cmd {
         #[arg(long)]
         rrd: bool,
     },
+    /// Error against run time: the preset's blow at a ladder of Δt fractions (from the
+    /// shared installed checkpoint) and the finest repeated over seeds for the noise floor;
+    /// DIR/convergence.csv and DIR/convergence.svg.
+    Convergence {
+        /// Preset file with a blow.
+        preset: PathBuf,
+        /// Override a preset field, e.g. --set blow.eta_d=0.9.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Output folder (default: results/<preset-name>-convergence/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Blow Δt fractions f of the ladder; the smallest is the reference.
+        #[arg(long, value_delimiter = ',', default_value = "0.025,0.05,0.1,0.2,0.4")]
+        fractions: Vec<f64>,
+        /// Seeds in all at the reference f, for the noise floor (at least 3).
+        #[arg(long, default_value_t = 3)]
+        seeds: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Checkpoint folder (default: results/checkpoints).
+        #[arg(long)]
+        checkpoints: Option<PathBuf>,
+    },
     /// Time S steps of a settled packing; the last line is `particle_steps_per_second: X`.
     Bench {
         /// Prepare a specimen of about N particles (cached in results/checkpoints).
@@ -196,6 +221,15 @@ fn real_main() -> anyhow::Result<()> {
             checkpoints,
             rrd,
         }) => study(preset, set, out, threads, case, collect, checkpoints, rrd),
+        Some(Cmd::Convergence {
+            preset,
+            set,
+            out,
+            fractions,
+            seeds,
+            threads,
+            checkpoints,
+        }) => convergence(preset, set, out, fractions, seeds, threads, checkpoints),
         Some(Cmd::Bench {
             particles,
             packing,
@@ -322,6 +356,42 @@ fn study(
             "case written to {}",
             study::case_file(&out, selected[0].index).display()
         );
+    }
+    Ok(())
+}
+
+fn convergence(
+    preset: PathBuf,
+    set: Vec<String>,
+    out: Option<PathBuf>,
+    fractions: Vec<f64>,
+    seeds: usize,
+    threads: usize,
+    checkpoints: Option<PathBuf>,
+) -> anyhow::Result<()> {
+    use spt_vcc::convergence as cv;
+    let p = Preset::load(&preset, &set)?;
+    let out =
+        out.unwrap_or_else(|| PathBuf::from("results").join(format!("{}-convergence", p.name)));
+    let o = cv::Options {
+        fractions,
+        seeds,
+        threads,
+        checkpoint_dir: checkpoints.unwrap_or_else(|| PathBuf::from("results/checkpoints")),
+    };
+    let r = cv::run(&p, &o, &mut |line| eprintln!("{line}"))?;
+    for f in cv::write(&out, &r)? {
+        eprintln!("wrote {}", f.display());
+    }
+    let reference = &r.rows[r.reference];
+    println!(
+        "reference: f = {} at seed {} (the finest of the ladder)",
+        reference.fraction, reference.seed
+    );
+    print!("{}", cv::markdown(&r));
+    match r.recommended {
+        Some(f) => println!("cheapest f with every error under the seed noise floor: {f}"),
+        None => println!("no f of the ladder has every error under the seed noise floor"),
     }
     Ok(())
 }

@@ -33,16 +33,16 @@ pub enum Stop {
 fn check(w: &World) -> Result<(), Stop> {
     if let Some(d) = &w.divergence {
         return Err(Stop::Failed(format!(
-            "step {}: particle {}: {}",
-            d.step, d.particle, d.what
+            "step {}: particle {}: {}; resultant force {:.3e} N",
+            d.step, d.particle, d.what, d.force
         )));
     }
     // Non-finite values spread within a step or two; checking every 64 steps is cheap.
     if w.step_count.is_multiple_of(64) {
         if let Some(i) = w.check_finite() {
             return Err(Stop::Failed(format!(
-                "step {}: particle {i}: non-finite position or velocity",
-                w.step_count
+                "step {}: particle {i}: non-finite position or velocity (position {:?}, velocity {:?}, resultant force {:.3e} N)",
+                w.step_count, w.positions[i], w.velocities[i], w.forces[i].length()
             )));
         }
         if !w.dt.is_finite() || w.dt <= 0.0 {
@@ -328,6 +328,8 @@ pub fn blow(
     };
     let g = p.gravity.acceleration;
     let wall_clock = std::time::Instant::now();
+    // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
+    w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
     w.params.damping = p.damping.blow;
     ch.set_servo(w, Some(p.specimen.confinement));

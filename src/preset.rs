@@ -225,6 +225,17 @@ pub struct Numerics {
     pub overlap_cap: f64,
     /// Step budget of each quasi-static stage before it is declared stalled (default: 400000).
     pub max_stage_steps: u64,
+    /// f used during blows only (default: `dt_fraction`). Left out of the checkpoint hashes,
+    /// so a time-step ladder (`spt-vcc convergence`) reuses one prepared and installed state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blow_dt_fraction: Option<f64>,
+}
+
+impl Numerics {
+    /// The fraction f a blow runs at.
+    pub fn blow_fraction(&self) -> f64 {
+        self.blow_dt_fraction.unwrap_or(self.dt_fraction)
+    }
 }
 
 impl Default for Numerics {
@@ -235,6 +246,7 @@ impl Default for Numerics {
             skin_fraction: 0.4,
             overlap_cap: 0.1,
             max_stage_steps: 400_000,
+            blow_dt_fraction: None,
         }
     }
 }
@@ -631,6 +643,9 @@ impl Preset {
         let n = &self.numerics;
         // Δt at or above the critical step of the stiffest contact is unstable for any contact.
         v.range_open("numerics.dt_fraction", n.dt_fraction, 0.0, 1.0);
+        if let Some(f) = n.blow_dt_fraction {
+            v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
+        }
         v.range_closed("numerics.density_scale", n.density_scale, 1.0, 1e6);
         v.range_open("numerics.skin_fraction", n.skin_fraction, 0.0, 2.0);
         v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 1.0);
@@ -751,9 +766,15 @@ impl Preset {
     /// Hash of the parts that decide the prepared specimen (not the rod, blow or recording),
     /// so a blow-only change reuses the specimen checkpoint.
     pub fn specimen_hash(&self) -> String {
+        // The blow's own Δt does not touch the specimen; with it unset the key is unchanged,
+        // so existing checkpoints stay valid.
+        let numerics = Numerics {
+            blow_dt_fraction: None,
+            ..self.numerics.clone()
+        };
         let key = serde_json::json!({
             "seed": self.seed, "sand": self.sand, "chamber": self.chamber,
-            "specimen": self.specimen, "numerics": self.numerics,
+            "specimen": self.specimen, "numerics": numerics,
             "damping_prepare": self.damping.prepare, "gravity": self.gravity,
         });
         hex_sha256(key.to_string().as_bytes())

@@ -263,6 +263,8 @@ pub struct LedgerAcc {
 pub struct Divergence {
     pub step: u64,
     pub particle: usize,
+    /// Magnitude of the resultant force on the particle at that step, N.
+    pub force: f64,
     pub what: String,
 }
 
@@ -636,6 +638,7 @@ impl World {
             self.divergence = Some(Divergence {
                 step: self.step_count,
                 particle: stats.worst,
+                force: self.forces.get(stats.worst).map_or(f64::NAN, |f| f.length()),
                 what: format!(
                     "contact overlap {:.3} of the smaller radius exceeds the cap {} (k_max {:.3e} N/m)",
                     stats.overlap_ratio, self.params.overlap_cap, self.k_max
