@@ -12,6 +12,7 @@ pub mod bench;
 pub mod checkpoint;
 pub mod convergence;
 pub mod events;
+pub mod explain;
 pub mod output;
 pub mod phases;
 pub mod preset;

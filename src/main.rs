@@ -64,6 +64,9 @@ enum Cmd {
         /// Stream to a running rerun viewer (default address if none given).
         #[arg(long, num_args = 0..=1, default_missing_value = "")]
         connect: Option<String>,
+        /// Print the parts of the scene that would run and those left out; run nothing.
+        #[arg(long)]
+        explain: bool,
     },
     /// Run a preset's [sweep]: every case from the same installed checkpoint; results.csv,
     /// summary.json and the paper's plots in DIR.
@@ -170,12 +173,21 @@ fn real_main() -> anyhow::Result<()> {
             quiet,
             rrd,
             connect,
+            explain,
         }) => {
             if let Some(s) = seed {
                 set.push(format!("seed={s}"));
             }
             // Validate everything before any work or any file is written.
             let p = Preset::load(&preset, &set)?;
+            if explain {
+                let ckpt = (!no_checkpoints).then(|| {
+                    checkpoints
+                        .clone()
+                        .unwrap_or_else(|| PathBuf::from("results/checkpoints"))
+                });
+                return explain_run(&p, rrd.is_some(), connect.is_some(), ckpt);
+            }
             let out = out.unwrap_or_else(|| PathBuf::from("results").join(&p.name));
             let ckpt = (!no_checkpoints)
                 .then(|| checkpoints.unwrap_or_else(|| PathBuf::from("results/checkpoints")));
@@ -357,6 +369,14 @@ fn study(
             study::case_file(&out, selected[0].index).display()
         );
     }
+    Ok(())
+}
+
+/// `run --explain`: the scene's parts, without building a world or writing a file.
+fn explain_run(p: &Preset, rrd: bool, connect: bool, ckpt: Option<PathBuf>) -> anyhow::Result<()> {
+    use spt_vcc::explain;
+    let e = explain::explain(p, explain::Sinks { rrd, connect }, ckpt.as_deref());
+    print!("{}", explain::render(p, &e));
     Ok(())
 }
 

@@ -1,0 +1,244 @@
+//! `spt-vcc run --explain`: which parts of the scene a preset will run and which it leaves
+//! out, read from the preset alone. No world is built and nothing is written; the only
+//! look at the disk is whether the checkpoints exist.
+
+use crate::checkpoint;
+use crate::preset::Preset;
+use crate::scene;
+use crate::sim::driving::Fairhurst;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// One part of the scene and why it runs or is left out.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Part {
+    pub name: &'static str,
+    pub why: String,
+}
+
+/// The scene's parts, split.
+#[derive(Debug, Clone, Default)]
+pub struct Explanation {
+    pub runs: Vec<Part>,
+    pub left_out: Vec<Part>,
+}
+
+/// Sinks the run would have (they decide whether frames are built).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Sinks {
+    pub rrd: bool,
+    pub connect: bool,
+}
+
+impl Explanation {
+    fn on(&mut self, name: &'static str, why: String) {
+        self.runs.push(Part { name, why });
+    }
+    fn off(&mut self, name: &'static str, why: String) {
+        self.left_out.push(Part { name, why });
+    }
+    /// Whether a part of this name runs.
+    pub fn runs(&self, name: &str) -> bool {
+        self.runs.iter().any(|p| p.name == name)
+    }
+    /// Whether a part of this name is left out.
+    pub fn leaves_out(&self, name: &str) -> bool {
+        self.left_out.iter().any(|p| p.name == name)
+    }
+}
+
+/// What a run of `p` would do. `checkpoints`: the checkpoint folder, if used.
+pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanation {
+    let mut e = Explanation::default();
+    // Sampling the radii is the only arithmetic: it names the particle count and r_min.
+    let radii = scene::sample_radii(p, &mut ChaCha8Rng::seed_from_u64(p.seed));
+    let r_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
+    let s = &p.sand;
+    let rayleigh = std::f64::consts::PI * r_min * (s.density / s.shear_modulus).sqrt()
+        / (0.1631 * s.poisson + 0.8766);
+    e.on(
+        "particles",
+        format!(
+            "{} spheres (seed {}), translation only; Hertz–Mindlin contacts, μ = {}",
+            radii.len(),
+            p.seed,
+            s.friction
+        ),
+    );
+    e.off(
+        "rotation",
+        "blocked: no angular velocity, torque or rolling state exists in the engine".into(),
+    );
+    if s.friction == 0.0 && p.specimen.prep_friction == 0.0 {
+        e.off(
+            "particle shear history",
+            "μ = 0: the tangential (shear) update is skipped".into(),
+        );
+    }
+    if p.chamber.wall_friction == 0.0 {
+        e.off(
+            "wall shear history",
+            "walls frictionless (chamber.wall_friction = 0)".into(),
+        );
+    }
+    e.on(
+        "servo walls",
+        format!(
+            "bottom, top and lateral wall servo-controlled (BC1) to {} Pa",
+            p.specimen.confinement
+        ),
+    );
+    let specimen = checkpoints.map(|d| checkpoint::path(d, "specimen", &p.specimen_hash()));
+    match &specimen {
+        Some(f) if f.exists() => e.on(
+            "specimen from checkpoint",
+            format!(
+                "{} exists: preparation is skipped if it verifies",
+                f.display()
+            ),
+        ),
+        _ => e.on(
+            "specimen preparation",
+            format!(
+                "radius expansion, compression to {} Pa, ramp to {} Pa; damping α = {}, density scale {}",
+                p.specimen.initial_stress,
+                p.specimen.confinement,
+                p.damping.prepare,
+                p.numerics.density_scale
+            ),
+        ),
+    }
+    let g = p.gravity.acceleration;
+    if p.gravity.on_particles {
+        e.on("gravity on particles", format!("g = {g} m/s²"));
+    } else {
+        e.off(
+            "gravity on particles",
+            "gravity.on_particles = false (ρgH ≪ confinement)".into(),
+        );
+    }
+    if p.numerics.density_scale > 1.0 {
+        e.on(
+            "density scaling",
+            format!(
+                "×{} in preparation and installation only",
+                p.numerics.density_scale
+            ),
+        );
+    } else {
+        e.off("density scaling", "numerics.density_scale = 1".into());
+    }
+    match (&p.rod, &p.install) {
+        (Some(r), Some(i)) => {
+            e.on(
+                "rod",
+                format!(
+                    "rigid, z only: l = {} m, m_r = {:.1} kg, d = {} m; gravity on the rod g = {g} m/s²",
+                    r.length,
+                    r.mass(),
+                    r.diameter
+                ),
+            );
+            let installed =
+                checkpoints.map(|d| checkpoint::path(d, "installed", &p.install_hash()));
+            match &installed {
+                Some(f) if f.exists() => e.on(
+                    "installed state from checkpoint",
+                    format!("{} exists: installation is skipped if it verifies", f.display()),
+                ),
+                _ => e.on(
+                    "installation",
+                    format!(
+                        "push at {} m/s to {} m below the top, pull back {} m, equilibrate; damping α = {}",
+                        i.speed, i.depth, i.pullback, p.damping.prepare
+                    ),
+                ),
+            }
+        }
+        _ => {
+            e.off("rod", "no [rod] section".into());
+            e.off("installation", "no rod".into());
+        }
+    }
+    match (&p.blow, &p.hammer, &p.rod) {
+        (Some(b), Some(h), Some(r)) => {
+            let f = Fairhurst::new(h, b.eta_d, r.area, r.density, r.length, g);
+            e.on(
+                "hammer (Fairhurst force)",
+                format!(
+                    "η_d = {}: F_max = {:.1} kN, t_max = {:.3} ms",
+                    b.eta_d,
+                    f.f_max / 1e3,
+                    f.t_max * 1e3
+                ),
+            );
+            e.on(
+                "blows",
+                format!(
+                    "{} blow(s), damping α = {}, no density scaling, Δt = {}·min(Δt_R ≈ {:.3e} s, 2√(m_min/k_max)) recomputed every step",
+                    b.count,
+                    p.damping.blow,
+                    p.numerics.blow_fraction(),
+                    rayleigh
+                ),
+            );
+            e.on(
+                "energy ledger",
+                "during blows only (W_H, U_R, wall work, kinetic, strain, slip, damping)".into(),
+            );
+            if p.damping.blow == 0.0 {
+                e.off("blow damping", "damping.blow = 0".into());
+            }
+        }
+        _ => {
+            e.off(
+                "hammer (Fairhurst force)",
+                "no [blow] with [hammer] and [rod]".into(),
+            );
+            e.off("blows", "no [blow] section".into());
+            e.off(
+                "energy ledger",
+                "kept only during blows; there are none".into(),
+            );
+        }
+    }
+    if p.damping.prepare == 0.0 {
+        e.off("preparation damping", "damping.prepare = 0".into());
+    }
+    if sinks.rrd || sinks.connect {
+        let rc = &p.record;
+        let every = if rc.every_sim_time > 0.0 {
+            format!("every {} s of sim time", rc.every_sim_time)
+        } else {
+            format!("every {} steps", rc.every_steps)
+        };
+        e.on(
+            "recording (particle frames)",
+            format!(
+                "{every}, subset {:?}, colour by {:?}",
+                rc.subset, rc.color_by
+            ),
+        );
+    } else {
+        e.off(
+            "recording (particle frames)",
+            "no recording sink (--rrd/--connect): no frames are built".into(),
+        );
+    }
+    e
+}
+
+/// The explanation as text for the terminal.
+pub fn render(p: &Preset, e: &Explanation) -> String {
+    let mut s = format!("{}: {}\n\nwill run:\n", p.name, p.description);
+    for part in &e.runs {
+        let _ = writeln!(s, "  + {:<32} {}", part.name, part.why);
+    }
+    s += "\nleft out:\n";
+    for part in &e.left_out {
+        let _ = writeln!(s, "  - {:<32} {}", part.name, part.why);
+    }
+    s
+}
