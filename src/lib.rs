@@ -13,6 +13,7 @@ pub mod checkpoint;
 pub mod convergence;
 pub mod events;
 pub mod explain;
+pub mod extreme;
 pub mod output;
 pub mod phases;
 pub mod preset;

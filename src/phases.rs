@@ -128,7 +128,21 @@ pub fn prepare(
     w.law.friction = sp.prep_friction;
     ch.set_servo(w, None);
     // 1. Radius expansion: radii grow from the placed factor to 1, at fixed walls.
-    let expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
+    let mut expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
+    // Keep the largest radius growing no faster than EXPAND_SPEED: a stiffer material or a
+    // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
+    // than the packing can relax (contacts overrun the overlap cap). Inactive for the
+    // shipped presets, whose step count already gives a slower growth.
+    const EXPAND_SPEED: f64 = 0.1;
+    let growth = final_radii
+        .iter()
+        .zip(&w.radii)
+        .map(|(r1, r0)| r1 - r0)
+        .fold(0.0, f64::max);
+    if w.dt > 0.0 && growth > 0.0 {
+        let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
+        expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
+    }
     let start: Vec<f64> = w.radii.clone();
     for k in 0..expand_steps {
         let s = (k + 1) as f64 / expand_steps as f64;
@@ -155,7 +169,7 @@ pub fn prepare(
         }
     }
     mon.log(format!(
-        "expanded to porosity {:.4}, stresses {:?} Pa",
+        "expanded over {expand_steps} steps to porosity {:.4}, stresses {:?} Pa",
         ch.porosity(w),
         ch.stresses(w).map(|s| s.round())
     ));

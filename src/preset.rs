@@ -629,7 +629,18 @@ impl Preset {
         v.range_closed("chamber.wall_friction", c.wall_friction, 0.0, 10.0);
         let sp = &self.specimen;
         v.range_open("specimen.porosity", sp.porosity, 0.25, 0.6);
-        v.non_negative("specimen.confinement", sp.confinement);
+        // Zero confinement: without gravity a packing at zero stress has no contacts, and
+        // with it the servo can never meet a zero target on the bottom wall, so the
+        // specimen cannot be "prepared to a stress". Refused before any work.
+        if v.finite("specimen.confinement", sp.confinement) && sp.confinement <= 0.0 {
+            v.err(
+                "specimen.confinement",
+                format!(
+                    "must be positive: a specimen cannot be prepared to a servo target of {} Pa (no contacts without gravity, an unreachable target with it), got {}",
+                    sp.confinement, sp.confinement
+                ),
+            );
+        }
         v.non_negative("specimen.initial_stress", sp.initial_stress);
         v.range_closed("specimen.prep_friction", sp.prep_friction, 0.0, 10.0);
         v.range_open(

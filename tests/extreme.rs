@@ -1,0 +1,110 @@
+//! Every preset of `presets/extreme/` at tiny scale: it either runs stably (no non-finite
+//! value, no overlap beyond the cap, Δt within f·min(Δt_R, 2√(m_min/k_max)) at every step,
+//! ledger residual below 1 % of E_blow) or is refused before any work with the expected
+//! field named. The expectation is the file's `# expect:` line; `diagnostic` marks an open
+//! case that still stops on the overlap cap, checked to stop with a full diagnostic. Each test prints its table
+//! row (`cargo test --release --test extreme -- --nocapture`).
+#![allow(clippy::unwrap_used)]
+
+use spt_vcc::extreme::{row, run_case, Outcome};
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// One checkpoint folder for the whole file: blow-only cases share tiny's specimen.
+fn checkpoints() -> &'static Path {
+    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
+    DIR.get_or_init(|| tempfile::tempdir().unwrap()).path()
+}
+
+fn expectation(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .find_map(|l| l.strip_prefix("# expect: "))
+        .unwrap_or_else(|| panic!("{} has no '# expect:' line", path.display()))
+        .to_string()
+}
+
+fn case(name: &str) {
+    let path = root().join("presets/extreme").join(format!("{name}.toml"));
+    let expect = expectation(&path);
+    let r = run_case(&path, checkpoints(), 1);
+    eprintln!("{}", row(name, &r));
+    match expect.split_once(' ') {
+        Some(("refused", field)) => {
+            assert_eq!(
+                r.outcome,
+                Outcome::Refused(vec![field.to_string()]),
+                "{}",
+                r.message
+            );
+            assert!(r.message.contains(field), "{}", r.message);
+        }
+        None if expect == "stable" => {
+            assert_eq!(r.outcome, Outcome::Stable, "{name}: {}", r.message);
+            let b = r.blow.as_ref().unwrap();
+            assert!(r.residual_rel.abs() < 0.01, "residual {}", r.residual_rel);
+            assert!(r.dt_min > 0.0 && r.dt_max.is_finite());
+            // The hammer did work on the rod (at 2 MPa the soil may push it back up).
+            assert!(b.e_blow > 0.0 && b.penetration.is_finite(), "{b:?}");
+        }
+        // Open cases: not stable yet, but never silent; the stop names where and why.
+        Some(("diagnostic", _)) => match &r.outcome {
+            Outcome::Failed(m) => {
+                for part in ["step ", "particle ", "overlap", "resultant force"] {
+                    assert!(m.contains(part), "{name}: '{part}' missing in: {m}");
+                }
+            }
+            o => {
+                panic!("{name}: expected a stop with a diagnostic, got {o:?}; update its # expect")
+            }
+        },
+        _ => panic!("{}: bad expectation '{expect}'", path.display()),
+    }
+}
+
+macro_rules! cases {
+    ($($test:ident => $name:literal),* $(,)?) => {
+        $( #[test] fn $test() { case($name); } )*
+        const NAMES: &[&str] = &[$($name),*];
+    };
+}
+
+cases! {
+    particle_g_x10 => "particle-g-x10",
+    particle_g_x100 => "particle-g-x100",
+    rod_stiff => "rod-stiff",
+    rod_soft => "rod-soft",
+    eta_2 => "eta-2",
+    eta_0_2 => "eta-0.2",
+    rod_1m => "rod-1m",
+    rod_30m => "rod-30m",
+    confinement_0 => "confinement-0",
+    confinement_10k => "confinement-10k",
+    confinement_2m => "confinement-2M",
+    loose_0_47 => "loose-0.47",
+    mu_0 => "mu-0",
+    mu_1 => "mu-1",
+    dt_small => "dt-small",
+    dt_large => "dt-large",
+    dt_critical => "dt-critical",
+    cell_few => "cell-few",
+    cell_many => "cell-many",
+}
+
+#[test]
+fn every_extreme_preset_has_a_test() {
+    let mut files: Vec<String> = std::fs::read_dir(root().join("presets/extreme"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .map(|p| p.file_stem().unwrap().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    let mut names: Vec<String> = NAMES.iter().map(|s| s.to_string()).collect();
+    names.sort();
+    assert_eq!(files, names);
+}
