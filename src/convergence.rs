@@ -165,8 +165,8 @@ pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
     let reference = 0;
     let r = rows[reference].values;
     for row in rows.iter_mut().filter(|r| r.kind == "ladder") {
-        for q in 0..5 {
-            row.errors[q] = ((row.values[q] - r[q]) / r[q]).abs();
+        for (e, (v, r)) in row.errors.iter_mut().zip(row.values.iter().zip(&r)) {
+            *e = ((v - r) / r).abs();
         }
     }
     let f_ref = rows[reference].fraction;
@@ -290,6 +290,7 @@ pub fn csv(r: &Report) -> String {
 
 /// Work-precision plot: relative error (x, log) against blow wall seconds (y, log), one
 /// line per quantity over the ladder, the noise floor of each as a dashed vertical line.
+#[allow(clippy::needless_range_loop)] // q indexes errors, noise and names together
 fn plot(path: &Path, r: &Report) -> anyhow::Result<()> {
     let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow::anyhow!("{e}");
     let mut ladder: Vec<&RunRow> = r
