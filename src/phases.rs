@@ -33,16 +33,16 @@ pub enum Stop {
 fn check(w: &World) -> Result<(), Stop> {
     if let Some(d) = &w.divergence {
         return Err(Stop::Failed(format!(
-            "step {}: particle {}: {}",
-            d.step, d.particle, d.what
+            "step {}: particle {}: {}; resultant force {:.3e} N",
+            d.step, d.particle, d.what, d.force
         )));
     }
     // Non-finite values spread within a step or two; checking every 64 steps is cheap.
     if w.step_count.is_multiple_of(64) {
         if let Some(i) = w.check_finite() {
             return Err(Stop::Failed(format!(
-                "step {}: particle {i}: non-finite position or velocity",
-                w.step_count
+                "step {}: particle {i}: non-finite position or velocity (position {:?}, velocity {:?}, resultant force {:.3e} N)",
+                w.step_count, w.positions[i], w.velocities[i], w.forces[i].length()
             )));
         }
         if !w.dt.is_finite() || w.dt <= 0.0 {
@@ -131,8 +131,21 @@ pub fn prepare(
     // limit (4× the initial stress) and pauses above it, so the packing rearranges instead
     // of being crushed; a target the packing cannot reach at this friction jams it, and is
     // reported rather than forced.
-    let expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
+    let mut expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
     let limit = 4.0 * sp.initial_stress.max(1e3);
+    // Keep the largest radius growing no faster than EXPAND_SPEED: a stiffer material or a
+    // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
+    // than the packing can relax (contacts overrun the overlap cap).
+    const EXPAND_SPEED: f64 = 0.1;
+    let growth = final_radii
+        .iter()
+        .zip(&w.radii)
+        .map(|(r1, r0)| r1 - r0)
+        .fold(0.0, f64::max);
+    if w.dt > 0.0 && growth > 0.0 {
+        let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
+        expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
+    }
     let start: Vec<f64> = w.radii.clone();
     let mut s = 0.0f64;
     let mut k = 0u64;
@@ -180,7 +193,7 @@ pub fn prepare(
         }
     }
     mon.log(format!(
-        "expanded to porosity {:.4}, stresses {:?} Pa",
+        "expanded over {expand_steps} steps to porosity {:.4}, stresses {:?} Pa",
         ch.porosity(w),
         ch.stresses(w).map(|s| s.round())
     ));
@@ -353,6 +366,8 @@ pub fn blow(
     };
     let g = p.gravity.acceleration;
     let wall_clock = std::time::Instant::now();
+    // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
+    w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
     w.params.damping = p.damping.blow;
     ch.set_servo(w, Some(p.specimen.confinement));

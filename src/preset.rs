@@ -228,6 +228,17 @@ pub struct Numerics {
     pub overlap_cap: f64,
     /// Step budget of each quasi-static stage before it is declared stalled (default: 400000).
     pub max_stage_steps: u64,
+    /// f used during blows only (default: `dt_fraction`). Left out of the checkpoint hashes,
+    /// so a time-step ladder (`spt-vcc convergence`) reuses one prepared and installed state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blow_dt_fraction: Option<f64>,
+}
+
+impl Numerics {
+    /// The fraction f a blow runs at.
+    pub fn blow_fraction(&self) -> f64 {
+        self.blow_dt_fraction.unwrap_or(self.dt_fraction)
+    }
 }
 
 impl Default for Numerics {
@@ -239,6 +250,7 @@ impl Default for Numerics {
             skin_fraction: 0.4,
             overlap_cap: 0.1,
             max_stage_steps: 400_000,
+            blow_dt_fraction: None,
         }
     }
 }
@@ -621,7 +633,18 @@ impl Preset {
         v.range_closed("chamber.wall_friction", c.wall_friction, 0.0, 10.0);
         let sp = &self.specimen;
         v.range_open("specimen.porosity", sp.porosity, 0.25, 0.6);
-        v.non_negative("specimen.confinement", sp.confinement);
+        // Zero confinement: without gravity a packing at zero stress has no contacts, and
+        // with it the servo can never meet a zero target on the bottom wall, so the
+        // specimen cannot be "prepared to a stress". Refused before any work.
+        if v.finite("specimen.confinement", sp.confinement) && sp.confinement <= 0.0 {
+            v.err(
+                "specimen.confinement",
+                format!(
+                    "must be positive: a specimen cannot be prepared to a servo target of {} Pa (no contacts without gravity, an unreachable target with it), got {}",
+                    sp.confinement, sp.confinement
+                ),
+            );
+        }
         v.non_negative("specimen.initial_stress", sp.initial_stress);
         v.range_closed("specimen.prep_friction", sp.prep_friction, 0.0, 10.0);
         v.range_open(
@@ -635,6 +658,9 @@ impl Preset {
         let n = &self.numerics;
         // Δt at or above the critical step of the stiffest contact is unstable for any contact.
         v.range_open("numerics.dt_fraction", n.dt_fraction, 0.0, 1.0);
+        if let Some(f) = n.blow_dt_fraction {
+            v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
+        }
         v.range_closed("numerics.density_scale", n.density_scale, 1.0, 1e6);
         v.range_closed(
             "numerics.install_density_scale",
@@ -761,9 +787,11 @@ impl Preset {
     /// Hash of the parts that decide the prepared specimen (not the rod, blow or recording),
     /// so a blow-only change reuses the specimen checkpoint.
     pub fn specimen_hash(&self) -> String {
-        // The installation's density scaling does not touch the specimen.
+        // Neither the installation's density scaling nor the blow's own Δt touches the
+        // specimen.
         let numerics = Numerics {
             install_density_scale: 1.0,
+            blow_dt_fraction: None,
             ..self.numerics.clone()
         };
         let key = serde_json::json!({
