@@ -128,11 +128,11 @@ pub fn prepare(
     w.law.friction = sp.prep_friction;
     ch.set_servo(w, None);
     // 1. Radius expansion at fixed walls. Growth slows as the wall stress approaches a
-    // limit (4× the initial stress) and pauses above it, so the packing rearranges instead
+    // limit (the confinement, at least 4× the initial stress) and pauses above it, so the packing rearranges instead
     // of being crushed; a target the packing cannot reach at this friction jams it, and is
     // reported rather than forced.
     let mut expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
-    let limit = 4.0 * sp.initial_stress.max(1e3);
+    let limit = (4.0 * sp.initial_stress).max(sp.confinement).max(1e3);
     // Keep the largest radius growing no faster than EXPAND_SPEED: a stiffer material or a
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).

@@ -51,6 +51,22 @@ fn case(name: &str) {
             // The hammer did work on the rod (at 2 MPa the soil may push it back up).
             assert!(b.e_blow > 0.0 && b.penetration.is_finite(), "{b:?}");
         }
+        // Refused during preparation: the target is unreachable; the stop names the field
+        // and where the packing jammed.
+        Some(("unreachable", rest)) => match &r.outcome {
+            Outcome::Failed(m) => {
+                let field = rest.split_whitespace().next().unwrap_or(rest);
+                assert!(
+                    m.contains(field)
+                        && m.contains("not reachable")
+                        && m.contains("jammed at porosity"),
+                    "{name}: {m}"
+                );
+            }
+            o => panic!(
+                "{name}: expected an unreachable-target stop, got {o:?}; update its # expect"
+            ),
+        },
         // Open cases: not stable yet, but never silent; the stop names where and why.
         Some(("diagnostic", _)) => match &r.outcome {
             Outcome::Failed(m) => {
