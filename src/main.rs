@@ -94,6 +94,9 @@ enum Cmd {
         /// Save a rerun recording of each case to DIR/case-K.rrd.
         #[arg(long)]
         rrd: bool,
+        /// Stream every case to a running rerun viewer (default address if none given).
+        #[arg(long, num_args = 0..=1, default_missing_value = "")]
+        connect: Option<String>,
     },
     /// Error against run time: the preset's blow at a ladder of Δt fractions (from the
     /// shared installed checkpoint) and the finest repeated over seeds for the noise floor;
@@ -232,7 +235,18 @@ fn real_main() -> anyhow::Result<()> {
             collect,
             checkpoints,
             rrd,
-        }) => study(preset, set, out, threads, case, collect, checkpoints, rrd),
+            connect,
+        }) => study(
+            preset,
+            set,
+            out,
+            threads,
+            case,
+            collect,
+            checkpoints,
+            rrd,
+            connect,
+        ),
         Some(Cmd::Convergence {
             preset,
             set,
@@ -266,6 +280,7 @@ fn study(
     collect: Option<PathBuf>,
     checkpoints: Option<PathBuf>,
     rrd: bool,
+    connect: Option<String>,
 ) -> anyhow::Result<()> {
     use spt_vcc::study;
     let p = Preset::load(&preset, &set)?;
@@ -333,6 +348,12 @@ fn study(
             let path = out.join(format!("case-{}.rrd", c.index));
             sinks.push(Box::new(spt_vcc::record::RerunSink::save(
                 path, &cp.record,
+            )?));
+        }
+        if let Some(addr) = &connect {
+            let addr = (!addr.is_empty()).then_some(addr.as_str());
+            sinks.push(Box::new(spt_vcc::record::RerunSink::connect(
+                addr, &cp.record,
             )?));
         }
         let (ctx, crx) = mpsc::channel();

@@ -83,6 +83,15 @@ fn tiny_specimen_meets_targets_and_threads_agree() {
     strip_timings(&mut b);
     assert_eq!(a, b);
     assert_eq!(two["threads"].as_u64(), Some(2));
+    // No recording sink: no particle frame was built and no recording written.
+    assert_eq!(one["run"]["frames"].as_u64(), Some(0));
+    for d in ["t1", "t2"] {
+        let files: Vec<_> = std::fs::read_dir(tmp.path().join(d))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(files, vec![std::ffi::OsString::from("summary.json")], "{d}");
+    }
 }
 
 #[test]

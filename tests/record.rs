@@ -328,3 +328,60 @@ fn connect_to_a_running_viewer() {
     let stats = sink.finish().unwrap();
     assert_eq!(stats.errors, 0, "{:?}", stats.first_error);
 }
+
+/// `spt-vcc run` cut by SIGINT midway: the run cancels, the summary says so, and the
+/// recording is closed and readable by the stock tools.
+#[test]
+fn sigint_during_a_real_run_leaves_recording_and_summary_readable() {
+    if !rerun_tools() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = tmp.path().join("cut.rrd");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+        .args([
+            "run",
+            "presets/quick.toml",
+            "--quiet",
+            "--set",
+            "record.every_steps=100",
+            "--out",
+        ])
+        .arg(tmp.path().join("out"))
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .arg("--rrd")
+        .arg(&rrd)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the run is under way (the first phase has started), then interrupt it.
+    let stderr = child.stderr.take().unwrap();
+    let mut lines = BufReader::new(stderr).lines();
+    let start = Instant::now();
+    for line in lines.by_ref() {
+        if line.unwrap().contains("radius expansion started") {
+            break;
+        }
+        assert!(start.elapsed() < Duration::from_secs(60));
+    }
+    std::thread::sleep(Duration::from_secs(2));
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-INT", &pid])
+        .status()
+        .unwrap()
+        .success());
+    for _ in lines {}
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{status:?}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(tmp.path().join("out/summary.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(summary["run"]["cancelled"], serde_json::Value::Bool(true));
+    let frames = summary["run"]["frames"].as_u64().unwrap();
+    assert!(frames > 0);
+    check(&rrd, serde_json::json!({ "particle_frames": frames }));
+}
