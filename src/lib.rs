@@ -11,6 +11,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod convergence;
+pub mod embedded;
 pub mod events;
 pub mod explain;
 pub mod extreme;

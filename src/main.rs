@@ -182,7 +182,7 @@ fn real_main() -> anyhow::Result<()> {
                 set.push(format!("seed={s}"));
             }
             // Validate everything before any work or any file is written.
-            let p = Preset::load(&preset, &set)?;
+            let p = spt_vcc::embedded::load(&preset, &set)?;
             if explain {
                 let ckpt = (!no_checkpoints).then(|| {
                     checkpoints
@@ -283,7 +283,7 @@ fn study(
     connect: Option<String>,
 ) -> anyhow::Result<()> {
     use spt_vcc::study;
-    let p = Preset::load(&preset, &set)?;
+    let p = spt_vcc::embedded::load(&preset, &set)?;
     anyhow::ensure!(
         p.blow.is_some(),
         "{}: a study needs [blow], [rod] and [hammer]",
@@ -311,7 +311,7 @@ fn study(
         .map(|c| {
             let mut o = set.clone();
             o.extend(c.overrides());
-            Preset::load(&preset, &o)
+            spt_vcc::embedded::load(&preset, &o)
         })
         .collect::<Result<_, _>>()?;
     let ckpt = checkpoints.unwrap_or_else(|| PathBuf::from("results/checkpoints"));
@@ -411,7 +411,7 @@ fn convergence(
     checkpoints: Option<PathBuf>,
 ) -> anyhow::Result<()> {
     use spt_vcc::convergence as cv;
-    let p = Preset::load(&preset, &set)?;
+    let p = spt_vcc::embedded::load(&preset, &set)?;
     let out =
         out.unwrap_or_else(|| PathBuf::from("results").join(format!("{}-convergence", p.name)));
     let o = cv::Options {
@@ -470,6 +470,7 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
         })),
         recording: Recording::Off,
     };
+    let presets_dir = spt_vcc::embedded::presets_dir(&presets_dir)?;
     spt_vcc::tui::run(&presets_dir, preset, opts)
 }
 
