@@ -123,6 +123,7 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
     let opts = RunOptions {
         threads: o.threads,
         checkpoint_dir: Some(o.checkpoint_dir.clone()),
+        ..Default::default()
     };
     let mut rows = Vec::new();
     for (&(kind, f, seed), cp) in cases.iter().zip(&presets) {

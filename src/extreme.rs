@@ -131,6 +131,7 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
     let opts = RunOptions {
         threads,
         checkpoint_dir: Some(checkpoints.to_path_buf()),
+        ..Default::default()
     };
     let s = runner::run(&setup, &opts, &mut [], None)?;
     if let Some(why) = s.run.failure {

@@ -216,6 +216,7 @@ fn real_main() -> anyhow::Result<()> {
             let opts = RunOptions {
                 threads,
                 checkpoint_dir: ckpt,
+                ..Default::default()
             };
             let summary = runner::run(&p, &opts, &mut sinks, Some(rx))?;
             // Dropping the sinks flushes and closes any recording.
@@ -363,6 +364,7 @@ fn study(
         let opts = RunOptions {
             threads,
             checkpoint_dir: Some(ckpt.clone()),
+            ..Default::default()
         };
         let summary = runner::run(cp, &opts, &mut sinks, Some(crx))?;
         drop(sinks);
@@ -449,6 +451,7 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
         run: RunOptions {
             threads,
             checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
+            low_priority: true,
         },
         // Every run keeps its summary in results/<name>/, so quitting loses nothing finished.
         sinks: Some(Arc::new(|p: &Preset, rec: &Recording| {
@@ -504,6 +507,7 @@ fn bench(
         let opts = RunOptions {
             threads,
             checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
+            ..Default::default()
         };
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
         runner::run(&p, &opts, &mut sinks, None)?;

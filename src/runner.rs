@@ -23,6 +23,19 @@ pub struct RunOptions {
     pub threads: usize,
     /// Where specimen/installed checkpoints live (None: no checkpoints).
     pub checkpoint_dir: Option<PathBuf>,
+    /// Run the workers at a lower scheduling priority (nice 10), so an interactive front end
+    /// on the same cores keeps drawing and handling keys while the physics runs.
+    pub low_priority: bool,
+}
+
+/// Lower the calling thread's priority (Linux: per thread).
+fn lower_priority() {
+    #[cfg(target_os = "linux")]
+    // SAFETY: gettid and setpriority take no pointers; failure only leaves the priority as is.
+    unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, 10);
+    }
 }
 
 /// Rough share of the run's wall time per phase, for the ETA.
@@ -264,8 +277,14 @@ pub fn run(
     sinks: &mut [Box<dyn EventSink>],
     commands: Option<Receiver<Command>>,
 ) -> anyhow::Result<Summary> {
+    let low = opts.low_priority;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads)
+        .start_handler(move |_| {
+            if low {
+                lower_priority();
+            }
+        })
         .build()?;
     let threads = pool.current_num_threads();
     pool.install(move || run_in_pool(preset, opts, sinks, commands.as_ref(), threads))
