@@ -127,6 +127,235 @@ pub fn evaluate(
     }
 }
 
+/// Summary of a chunk of pair contacts.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct PairStats {
+    /// Largest k_n, N/m.
+    pub k_max: f64,
+    pub contacts: usize,
+    /// Largest overlap / smaller radius, and the pair's i.
+    pub overlap_ratio: f64,
+    pub worst: usize,
+    /// Σ |force| over contacts, in pair order.
+    pub sum_force: f64,
+}
+
+/// The particle data a pair chunk reads.
+#[derive(Clone, Copy)]
+pub struct Bodies<'a> {
+    pub pos: &'a [DVec3],
+    pub vel: &'a [DVec3],
+    pub rad: &'a [f64],
+}
+
+/// Per-pair arrays of a chunk: pairs, √(2R̄) per pair, shear history, force on i, slip.
+pub struct PairSlots<'a> {
+    pub pairs: &'a [(u32, u32)],
+    pub rs: &'a [f64],
+    pub shear: &'a mut [DVec3],
+    pub force: &'a mut [DVec3],
+    pub slip: &'a mut [f64],
+}
+
+/// Lanes per block: one AVX2 register of f64.
+const LANES: usize = 4;
+
+/// All pair contacts of a chunk: the same arithmetic as [`evaluate`], operation for
+/// operation (so the bits match), but on blocks of pairs with the branches turned into
+/// selects, so that the compiler can use SIMD for the square roots and divisions that
+/// dominate a contact. Stats are folded in pair order.
+pub fn pair_chunk(law: &ContactLaw, dt: f64, b: Bodies, s: PairSlots, ledger: bool) -> PairStats {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { pair_chunk_avx2(law, dt, b, s, ledger) };
+        }
+    }
+    pair_chunk_generic(law, dt, b, s, ledger)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn pair_chunk_avx2(law: &ContactLaw, dt: f64, b: Bodies, s: PairSlots, ledger: bool) -> PairStats {
+    pair_chunk_generic(law, dt, b, s, ledger)
+}
+
+#[inline(always)]
+fn pair_chunk_generic(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: PairSlots,
+    ledger: bool,
+) -> PairStats {
+    match (law.friction > 0.0, ledger) {
+        (true, true) => chunk::<true, true>(law, dt, b, s),
+        (true, false) => chunk::<true, false>(law, dt, b, s),
+        (false, true) => chunk::<false, true>(law, dt, b, s),
+        (false, false) => chunk::<false, false>(law, dt, b, s),
+    }
+}
+
+#[inline(always)]
+fn chunk<const FRIC: bool, const LEDGER: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: PairSlots,
+) -> PairStats {
+    let mut st = PairStats::default();
+    let n = s.pairs.len();
+    assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
+    let full = n - n % LANES;
+    let mut k = 0;
+    while k < full {
+        let r = k..k + LANES;
+        block::<LANES, FRIC, LEDGER>(
+            law,
+            dt,
+            b,
+            &s.pairs[r.clone()],
+            &s.rs[r.clone()],
+            &mut s.shear[r.clone()],
+            &mut s.force[r.clone()],
+            &mut s.slip[r],
+            &mut st,
+        );
+        k += LANES;
+    }
+    for k in full..n {
+        let r = k..k + 1;
+        block::<1, FRIC, LEDGER>(
+            law,
+            dt,
+            b,
+            &s.pairs[r.clone()],
+            &s.rs[r.clone()],
+            &mut s.shear[r.clone()],
+            &mut s.force[r.clone()],
+            &mut s.slip[r],
+            &mut st,
+        );
+    }
+    st
+}
+
+/// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    pp: &[(u32, u32)],
+    rs: &[f64],
+    sh: &mut [DVec3],
+    pf: &mut [DVec3],
+    slip: &mut [f64],
+    st: &mut PairStats,
+) {
+    let z = [0.0f64; L];
+    let (mut dx, mut dy, mut dz) = (z, z, z);
+    let (mut vx, mut vy, mut vz) = (z, z, z);
+    let (mut ox, mut oy, mut oz) = (z, z, z);
+    let (mut reach, mut rmin, mut h) = (z, z, z);
+    for l in 0..L {
+        let (i, j) = (pp[l].0 as usize, pp[l].1 as usize);
+        let d = b.pos[j] - b.pos[i];
+        let v = b.vel[j] - b.vel[i];
+        let (ri, rj) = (b.rad[i], b.rad[j]);
+        (dx[l], dy[l], dz[l]) = (d.x, d.y, d.z);
+        (vx[l], vy[l], vz[l]) = (v.x, v.y, v.z);
+        (ox[l], oy[l], oz[l]) = (sh[l].x, sh[l].y, sh[l].z);
+        reach[l] = ri + rj;
+        rmin[l] = ri.min(rj);
+        h[l] = law.c_n * rs[l];
+    }
+    let mut touch = [false; L];
+    let (mut fx, mut fy, mut fz) = (z, z, z);
+    let (mut sx, mut sy, mut sz) = (z, z, z);
+    let (mut kn, mut flen, mut ratio, mut slp) = (z, z, z, z);
+    for l in 0..L {
+        let d2 = (dx[l] * dx[l] + dy[l] * dy[l]) + dz[l] * dz[l];
+        touch[l] = d2 < reach[l] * reach[l];
+        let dist = d2.sqrt();
+        let (nx, ny, nz) = (dx[l] / dist, dy[l] / dist, dz[l] / dist);
+        let delta = reach[l] - dist;
+        let sqrt_d = delta.sqrt();
+        let f_n = h[l] * delta * sqrt_d;
+        let k_n = 1.5 * h[l] * sqrt_d;
+        let (mut tx, mut ty, mut tz) = (ox[l], oy[l], oz[l]);
+        if FRIC {
+            let k_s = law.shear_ratio * k_n;
+            // Rotate the stored force into the contact plane, keeping its magnitude.
+            let on = (tx * nx + ty * ny) + tz * nz;
+            let m_old2 = (tx * tx + ty * ty) + tz * tz;
+            (tx, ty, tz) = (tx - on * nx, ty - on * ny, tz - on * nz);
+            let m_new2 = (tx * tx + ty * ty) + tz * tz;
+            let sc = if m_new2 > 0.0 {
+                (m_old2 / m_new2).sqrt()
+            } else {
+                1.0
+            };
+            (tx, ty, tz) = (tx * sc, ty * sc, tz * sc);
+            let (rx, ry, rz) = (tx, ty, tz);
+            let vn = (vx[l] * nx + vy[l] * ny) + vz[l] * nz;
+            let (ux, uy, uz) = (
+                (vx[l] - vn * nx) * dt,
+                (vy[l] - vn * ny) * dt,
+                (vz[l] - vn * nz) * dt,
+            );
+            (tx, ty, tz) = (tx - k_s * ux, ty - k_s * uy, tz - k_s * uz);
+            let cap = law.friction * f_n;
+            let m2 = (tx * tx + ty * ty) + tz * tz;
+            let slide = m2 > cap * cap;
+            let c = cap / m2.sqrt();
+            let (cx, cy, cz) = (tx * c, ty * c, tz * c);
+            if LEDGER {
+                let (ex, ey, ez) = (
+                    ux + (cx - rx) / k_s,
+                    uy + (cy - ry) / k_s,
+                    uz + (cz - rz) / k_s,
+                );
+                let e = -0.5 * (((rx + cx) * ex + (ry + cy) * ey) + (rz + cz) * ez);
+                slp[l] = if slide { e } else { 0.0 };
+            }
+            if slide {
+                (tx, ty, tz) = (cx, cy, cz);
+            }
+        }
+        (sx[l], sy[l], sz[l]) = (tx, ty, tz);
+        let (gx, gy, gz) = (f_n * nx + tx, f_n * ny + ty, f_n * nz + tz);
+        (fx[l], fy[l], fz[l]) = (gx, gy, gz);
+        kn[l] = k_n;
+        flen[l] = ((gx * gx + gy * gy) + gz * gz).sqrt();
+        ratio[l] = delta / rmin[l];
+    }
+    for l in 0..L {
+        if !touch[l] {
+            sh[l] = DVec3::ZERO;
+            pf[l] = DVec3::ZERO;
+            continue;
+        }
+        if FRIC {
+            sh[l] = DVec3::new(sx[l], sy[l], sz[l]);
+        }
+        // Force on i; j gets the opposite.
+        pf[l] = DVec3::new(-fx[l], -fy[l], -fz[l]);
+        st.contacts += 1;
+        st.k_max = st.k_max.max(kn[l]);
+        st.sum_force += flen[l];
+        if ratio[l] > st.overlap_ratio {
+            st.overlap_ratio = ratio[l];
+            st.worst = pp[l].0 as usize;
+        }
+        if LEDGER {
+            slip[l] += slp[l];
+        }
+    }
+}
+
 /// Elastic energy stored in a contact: 0.4·F_n·δ + |F_s|²/(2k_s), J.
 #[inline(always)]
 pub fn strain_energy(law: &ContactLaw, f_n: f64, delta: f64, k_n: f64, shear: DVec3) -> f64 {

@@ -14,22 +14,32 @@ pub const CHUNK: usize = 1024;
 pub struct PairList {
     /// Pairs (i, j), i < j, sorted.
     pub pairs: Vec<(u32, u32)>,
-    /// For particle p, `gather[gather_start[p]..gather_start[p+1]]` lists the pairs that
-    /// touch it; the high bit set means p is the pair's j (the force enters with a minus).
-    pub gather_start: Vec<u32>,
-    pub gather: Vec<u32>,
+    /// Pairs whose i is p: `pairs[i_start[p]..i_start[p+1]]` (contiguous, as the list is
+    /// sorted), so the gather needs no index for that side.
+    pub i_start: Vec<u32>,
+    /// Pairs whose j is p: `j_pairs[j_start[p]..j_start[p+1]]`, increasing. These come
+    /// before p's own pairs in pair order, so "j side, then i side" sums in pair order.
+    pub j_start: Vec<u32>,
+    pub j_pairs: Vec<u32>,
 }
 
-pub const J_FLAG: u32 = 1 << 31;
+impl PairList {
+    /// An empty list over `n` particles.
+    pub fn empty(n: usize) -> Self {
+        PairList {
+            pairs: Vec::new(),
+            i_start: vec![0; n + 1],
+            j_start: vec![0; n + 1],
+            j_pairs: Vec::new(),
+        }
+    }
+}
 
 /// All pairs with gap < `skin` by a cell grid.
 pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
     let n = positions.len();
     if n == 0 {
-        return PairList {
-            gather_start: vec![0],
-            ..Default::default()
-        };
+        return PairList::empty(0);
     }
     let r_max = radii.iter().cloned().fold(0.0, f64::max);
     let cell = (2.0 * r_max + skin).max(1e-12);
@@ -98,32 +108,33 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
         })
         .collect();
     let pairs: Vec<(u32, u32)> = per_chunk.into_iter().flatten().collect();
-    let (gather_start, gather) = gather_index(n, &pairs);
-    PairList {
-        pairs,
-        gather_start,
-        gather,
-    }
+    with_index(n, pairs)
 }
 
-fn gather_index(n: usize, pairs: &[(u32, u32)]) -> (Vec<u32>, Vec<u32>) {
-    let mut start = vec![0u32; n + 1];
-    for &(i, j) in pairs {
-        start[i as usize + 1] += 1;
-        start[j as usize + 1] += 1;
+/// The gather index of a sorted pair list.
+pub fn with_index(n: usize, pairs: Vec<(u32, u32)>) -> PairList {
+    let mut i_start = vec![0u32; n + 1];
+    let mut j_start = vec![0u32; n + 1];
+    for &(i, j) in &pairs {
+        i_start[i as usize + 1] += 1;
+        j_start[j as usize + 1] += 1;
     }
     for k in 0..n {
-        start[k + 1] += start[k];
+        i_start[k + 1] += i_start[k];
+        j_start[k + 1] += j_start[k];
     }
-    let mut fill = start.clone();
-    let mut gather = vec![0u32; pairs.len() * 2];
-    for (k, &(i, j)) in pairs.iter().enumerate() {
-        gather[fill[i as usize] as usize] = k as u32;
-        fill[i as usize] += 1;
-        gather[fill[j as usize] as usize] = k as u32 | J_FLAG;
+    let mut fill = j_start.clone();
+    let mut j_pairs = vec![0u32; pairs.len()];
+    for (k, &(_, j)) in pairs.iter().enumerate() {
+        j_pairs[fill[j as usize] as usize] = k as u32;
         fill[j as usize] += 1;
     }
-    (start, gather)
+    PairList {
+        pairs,
+        i_start,
+        j_start,
+        j_pairs,
+    }
 }
 
 /// Carry per-pair state from an old sorted pair list to a new one (merge join).
@@ -173,7 +184,15 @@ mod tests {
             let grid = build(&positions, &radii, skin);
             prop_assert_eq!(&grid.pairs, &brute_force(&positions, &radii, skin));
             // Every pair appears once from each end in the gather index.
-            prop_assert_eq!(grid.gather.len(), 2 * grid.pairs.len());
+            prop_assert_eq!(grid.j_pairs.len(), grid.pairs.len());
+            for p in 0..positions.len() {
+                for k in grid.i_start[p]..grid.i_start[p + 1] {
+                    prop_assert_eq!(grid.pairs[k as usize].0 as usize, p);
+                }
+                for &k in &grid.j_pairs[grid.j_start[p] as usize..grid.j_start[p + 1] as usize] {
+                    prop_assert_eq!(grid.pairs[k as usize].1 as usize, p);
+                }
+            }
         }
     }
 

@@ -13,9 +13,9 @@
 //! Every reduction runs over fixed-size chunks combined in order, so the result is
 //! bit-identical for any thread count.
 
-use super::contact::{self, ContactLaw, ContactOut};
+use super::contact::{self, ContactLaw, PairStats};
 use super::driving::Fairhurst;
-use super::neighbors::{self, PairList, CHUNK, J_FLAG};
+use super::neighbors::{self, PairList, CHUNK};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -315,6 +315,17 @@ pub struct World {
     body_overlap: (f64, usize),
     build_positions: Vec<DVec3>,
     build_radii: Vec<f64>,
+    /// √(2R̄) of each pair (h_n = c_n·√(2R̄)), valid for the radii in `cache_radii`.
+    pair_rs: Vec<f64>,
+    /// Radii the pair cache was computed for; radii change outside the step (expansion).
+    cache_radii: Vec<f64>,
+    /// Largest radius growth since the last rebuild, as of `cache_radii`.
+    grow: f64,
+    /// Largest squared displacement since the last rebuild, found by the drift.
+    disp2: f64,
+    /// Per-chunk partial results, reused every step (no allocation in the step loop).
+    pair_parts: Vec<PairStats>,
+    kick_parts: Vec<f64>,
     pub rebuilds: u64,
     pub ledger: LedgerAcc,
     /// Largest k_n of the last step, N/m.
@@ -324,15 +335,6 @@ pub struct World {
     /// Mean unbalanced-force ratio of the last step.
     pub unbalanced: f64,
     pub divergence: Option<Divergence>,
-}
-
-#[derive(Clone, Copy, Default)]
-struct PairStats {
-    k_max: f64,
-    contacts: usize,
-    overlap_ratio: f64,
-    worst: usize,
-    sum_force: f64,
 }
 
 impl World {
@@ -357,6 +359,12 @@ impl World {
             forces: vec![DVec3::ZERO; n],
             build_positions: positions.clone(),
             build_radii: radii.clone(),
+            pair_rs: Vec::new(),
+            cache_radii: Vec::new(),
+            grow: 0.0,
+            disp2: 0.0,
+            pair_parts: Vec::new(),
+            kick_parts: Vec::new(),
             positions,
             radii,
             base_masses,
@@ -372,7 +380,7 @@ impl World {
             time: 0.0,
             step_count: 0,
             dt: 0.0,
-            pairs: PairList::default(),
+            pairs: PairList::empty(n),
             shear: Vec::new(),
             pair_force: Vec::new(),
             pair_slip: Vec::new(),
@@ -499,31 +507,39 @@ impl World {
         }
         self.build_positions.clone_from(&self.positions);
         self.build_radii.clone_from(&self.radii);
+        self.disp2 = 0.0;
+        self.refresh_pair_cache();
+        self.pair_parts
+            .resize(self.pairs.pairs.len().div_ceil(CHUNK), PairStats::default());
+        self.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
         self.rebuilds += 1;
     }
 
-    /// Whether the pair list may have missed a contact.
+    /// Recompute the per-pair radius terms and the radius growth for the current radii.
+    fn refresh_pair_cache(&mut self) {
+        let rad = &self.radii;
+        self.pair_rs.resize(self.pairs.pairs.len(), 0.0);
+        self.pairs
+            .pairs
+            .par_chunks(CHUNK)
+            .zip(self.pair_rs.par_chunks_mut(CHUNK))
+            .for_each(|(pp, rs)| {
+                for (r, &(i, j)) in rs.iter_mut().zip(pp) {
+                    *r = (2.0 * contact::r_bar(rad[i as usize], rad[j as usize])).sqrt();
+                }
+            });
+        self.grow = rad
+            .par_chunks(CHUNK)
+            .zip(self.build_radii.par_chunks(CHUNK))
+            .map(|(r, rb)| r.iter().zip(rb).fold(0.0, |g: f64, (r, rb)| g.max(r - rb)))
+            .reduce(|| 0.0, f64::max);
+        self.cache_radii.clone_from(&self.radii);
+    }
+
+    /// Whether the pair list may have missed a contact (displacements from the drift).
     fn needs_rebuild(&self) -> bool {
         let skin = self.params.skin;
-        let (disp2, grow) = self
-            .positions
-            .par_chunks(CHUNK)
-            .zip(self.build_positions.par_chunks(CHUNK))
-            .zip(
-                self.radii
-                    .par_chunks(CHUNK)
-                    .zip(self.build_radii.par_chunks(CHUNK)),
-            )
-            .map(|((p, b), (r, rb))| {
-                let mut d: f64 = 0.0;
-                let mut g: f64 = 0.0;
-                for k in 0..p.len() {
-                    d = d.max((p[k] - b[k]).length_squared());
-                    g = g.max(r[k] - rb[k]);
-                }
-                (d, g)
-            })
-            .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        let (disp2, grow) = (self.disp2, self.grow);
         let particle = disp2.sqrt() + grow;
         let body = self
             .walls
@@ -549,34 +565,47 @@ impl World {
                 &self.forces,
                 &self.inv_masses,
             );
-            if ledger_on {
+            let build = &self.build_positions;
+            // The largest displacement since the rebuild comes out of the drift (max is
+            // exact, so any reduction order gives the same value).
+            self.disp2 = if ledger_on {
                 positions
                     .par_chunks_mut(CHUNK)
                     .zip(velocities.par_chunks_mut(CHUNK))
                     .zip(forces.par_chunks(CHUNK))
                     .zip(inv_m.par_chunks(CHUNK))
                     .zip(damp.par_chunks_mut(CHUNK).zip(df.par_chunks(CHUNK)))
-                    .for_each(|((((x, v), f), im), (dmp, fd))| {
+                    .zip(build.par_chunks(CHUNK))
+                    .map(|(((((x, v), f), im), (dmp, fd)), xb)| {
+                        let mut d2: f64 = 0.0;
                         for k in 0..x.len() {
                             let v0 = v[k];
                             v[k] += f[k] * (im[k] * half);
                             dmp[k] -= fd[k].dot(v0 + v[k]) * 0.5 * half;
                             x[k] += v[k] * dt;
+                            d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                    });
+                        d2
+                    })
+                    .reduce(|| 0.0, f64::max)
             } else {
                 positions
                     .par_chunks_mut(CHUNK)
                     .zip(velocities.par_chunks_mut(CHUNK))
                     .zip(forces.par_chunks(CHUNK))
                     .zip(inv_m.par_chunks(CHUNK))
-                    .for_each(|(((x, v), f), im)| {
+                    .zip(build.par_chunks(CHUNK))
+                    .map(|((((x, v), f), im), xb)| {
+                        let mut d2: f64 = 0.0;
                         for k in 0..x.len() {
                             v[k] += f[k] * (im[k] * half);
                             x[k] += v[k] * dt;
+                            d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                    });
-            }
+                        d2
+                    })
+                    .reduce(|| 0.0, f64::max)
+            };
             for w in &mut self.walls {
                 let dx = w.speed * dt;
                 w.position += dx;
@@ -595,7 +624,10 @@ impl World {
             }
             self.time += dt;
         }
-        // 2. Rebuild if needed.
+        // 2. Rebuild if needed (radii may have been changed between steps).
+        if self.radii != self.cache_radii {
+            self.refresh_pair_cache();
+        }
         if self.needs_rebuild() {
             self.rebuild();
         }
@@ -649,53 +681,34 @@ impl World {
     fn pair_forces(&mut self, dt: f64) -> PairStats {
         let ledger_on = self.ledger.enabled;
         let law = self.law;
-        let (pos, vel, rad) = (&self.positions, &self.velocities, &self.radii);
+        let bodies = contact::Bodies {
+            pos: &self.positions,
+            vel: &self.velocities,
+            rad: &self.radii,
+        };
         let pairs = &self.pairs.pairs;
         if self.pair_slip.len() != pairs.len() {
             self.pair_slip = vec![0.0; pairs.len()];
         }
-        let parts: Vec<PairStats> = pairs
+        pairs
             .par_chunks(CHUNK)
+            .zip(self.pair_rs.par_chunks(CHUNK))
             .zip(self.shear.par_chunks_mut(CHUNK))
             .zip(self.pair_force.par_chunks_mut(CHUNK))
             .zip(self.pair_slip.par_chunks_mut(CHUNK))
-            .map(|(((pp, sh), pf), slip)| {
-                let mut st = PairStats::default();
-                for k in 0..pp.len() {
-                    let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
-                    let d = pos[j] - pos[i];
-                    let (ri, rj) = (rad[i], rad[j]);
-                    let reach = ri + rj;
-                    let d2 = d.length_squared();
-                    if d2 >= reach * reach {
-                        sh[k] = DVec3::ZERO;
-                        pf[k] = DVec3::ZERO;
-                        continue;
-                    }
-                    let dist = d2.sqrt();
-                    let n = d / dist;
-                    let delta = reach - dist;
-                    let h = law.h_n(ri, rj);
-                    let out: ContactOut =
-                        contact::evaluate(&law, h, delta, n, vel[j] - vel[i], &mut sh[k], dt);
-                    pf[k] = -out.force; // force on i; j gets the opposite
-                    st.contacts += 1;
-                    st.k_max = st.k_max.max(out.k_n);
-                    st.sum_force += out.force.length();
-                    let ratio = delta / ri.min(rj);
-                    if ratio > st.overlap_ratio {
-                        st.overlap_ratio = ratio;
-                        st.worst = i;
-                    }
-                    if ledger_on {
-                        slip[k] += out.slip;
-                    }
-                }
-                st
-            })
-            .collect();
+            .zip(self.pair_parts.par_iter_mut())
+            .for_each(|(((((pp, rs), sh), pf), slip), out_st)| {
+                let slots = contact::PairSlots {
+                    pairs: pp,
+                    rs,
+                    shear: sh,
+                    force: pf,
+                    slip,
+                };
+                *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
+            });
         let mut total = PairStats::default();
-        for p in parts {
+        for p in &self.pair_parts {
             total.k_max = total.k_max.max(p.k_max);
             total.contacts += p.contacts;
             total.sum_force += p.sum_force;
@@ -821,7 +834,11 @@ impl World {
         let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
         let gravity_on = self.params.particle_gravity > 0.0;
         let ledger_on = self.ledger.enabled;
-        let (gs, gi) = (&self.pairs.gather_start, &self.pairs.gather);
+        let (is, js, jp) = (
+            &self.pairs.i_start,
+            &self.pairs.j_start,
+            &self.pairs.j_pairs,
+        );
         let pf = &self.pair_force;
         let inv_m = &self.inv_masses;
         let base = &self.base_masses;
@@ -845,12 +862,12 @@ impl World {
                 let p = p0 + k;
                 let mut fc = b[k];
                 b[k] = DVec3::ZERO;
-                for &e in &gi[gs[p] as usize..gs[p + 1] as usize] {
-                    if e & J_FLAG == 0 {
-                        fc += pf[e as usize];
-                    } else {
-                        fc -= pf[(e & !J_FLAG) as usize];
-                    }
+                // Pair order: pairs (i, p) come before (p, j).
+                for &e in &jp[js[p] as usize..js[p + 1] as usize] {
+                    fc -= pf[e as usize];
+                }
+                for f in &pf[is[p] as usize..is[p + 1] as usize] {
+                    fc += *f;
                 }
                 if gravity_on {
                     fc += g * (base[p] * scale);
@@ -876,24 +893,27 @@ impl World {
             }
             unb
         };
-        let parts: Vec<f64> = if ledger_on {
+        let parts = &mut self.kick_parts;
+        if ledger_on {
             self.velocities
                 .par_chunks_mut(CHUNK)
                 .zip(self.forces.par_chunks_mut(CHUNK))
                 .zip(body.par_chunks_mut(CHUNK))
                 .zip(damp.par_chunks_mut(CHUNK).zip(dforce.par_chunks_mut(CHUNK)))
+                .zip(parts.par_iter_mut())
                 .enumerate()
-                .map(|(c, (((v, f), b), (d, df)))| kick(c * CHUNK, v, f, b, Some((d, df))))
-                .collect()
+                .for_each(|(c, ((((v, f), b), (d, df)), u))| {
+                    *u = kick(c * CHUNK, v, f, b, Some((d, df)))
+                });
         } else {
             self.velocities
                 .par_chunks_mut(CHUNK)
                 .zip(self.forces.par_chunks_mut(CHUNK))
                 .zip(body.par_chunks_mut(CHUNK))
+                .zip(parts.par_iter_mut())
                 .enumerate()
-                .map(|(c, ((v, f), b))| kick(c * CHUNK, v, f, b, None))
-                .collect()
-        };
+                .for_each(|(c, (((v, f), b), u))| *u = kick(c * CHUNK, v, f, b, None));
+        }
         let unbalanced: f64 = parts.iter().sum();
         let n = self.len().max(1) as f64;
         if contacts == 0 || contact_force_sum == 0.0 {
@@ -991,7 +1011,7 @@ impl World {
         }
         // States are saved right after a rebuild (see `export_state`), so rebuilding here
         // gives the same lists and stepping continues bit for bit.
-        self.pairs = PairList::default();
+        self.pairs = PairList::empty(self.positions.len());
         self.shear = Vec::new();
         self.rebuild();
         if self.pairs.pairs != s.pairs {
