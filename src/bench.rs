@@ -16,6 +16,75 @@ pub enum Container {
     Cylinder(f64),
     /// Square box [0, L]².
     Box(f64),
+    /// Box [0, Lx] × [0, Ly] (a tiled box packing).
+    Rect(f64, f64),
+}
+
+/// How a packing is laid out for the bench (flattened into the `bench` subcommand).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct Layout {
+    /// Tile a box packing NX×NY times side by side (e.g. 5x2) for large N cheaply: the
+    /// settled packing is replicated, no preparation or settling is run.
+    #[arg(long, value_parser = parse_tile)]
+    pub tile: Option<(usize, usize)>,
+    /// Scramble the particle order (fixed seed) before the run, to measure locality.
+    #[arg(long)]
+    pub shuffle: bool,
+    /// Keep the file's particle order instead of renumbering in Morton order at rebuilds.
+    #[arg(long)]
+    pub no_sort: bool,
+}
+
+fn parse_tile(s: &str) -> Result<(usize, usize), String> {
+    let (a, b) = s.split_once('x').ok_or("expected NXxNY, e.g. 5x2")?;
+    let p = |t: &str| t.trim().parse::<usize>().map_err(|e| e.to_string());
+    Ok((p(a)?, p(b)?))
+}
+
+/// Apply tiling and shuffling to a packing; returns the container to use.
+pub fn lay_out(
+    pos: &mut Vec<DVec3>,
+    rad: &mut Vec<f64>,
+    c: Container,
+    layout: &Layout,
+) -> anyhow::Result<Container> {
+    let mut c = c;
+    if let Some((nx, ny)) = layout.tile {
+        let Container::Box(l) = c else {
+            anyhow::bail!("--tile needs a box packing (--box L)");
+        };
+        anyhow::ensure!(nx >= 1 && ny >= 1, "--tile needs NX, NY >= 1");
+        let (p0, r0) = (pos.clone(), rad.clone());
+        pos.clear();
+        rad.clear();
+        // Tile by tile: a tile's wall layer touches the next tile's wall layer at most, so
+        // the seams start without overlaps.
+        for b in 0..ny {
+            for a in 0..nx {
+                let off = DVec3::new(a as f64 * l, b as f64 * l, 0.0);
+                pos.extend(p0.iter().map(|p| *p + off));
+                rad.extend_from_slice(&r0);
+            }
+        }
+        c = Container::Rect(nx as f64 * l, ny as f64 * l);
+    }
+    if layout.shuffle {
+        use rand::seq::SliceRandom;
+        use rand::SeedableRng;
+        let mut idx: Vec<usize> = (0..pos.len()).collect();
+        idx.shuffle(&mut rand_chacha::ChaCha8Rng::seed_from_u64(7));
+        *pos = idx.iter().map(|&i| pos[i]).collect();
+        *rad = idx.iter().map(|&i| rad[i]).collect();
+    }
+    Ok(c)
+}
+
+/// Peak resident memory of this process (VmHWM), bytes, where /proc is available.
+pub fn peak_rss_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
 }
 
 /// Read `x y z r` lines.
@@ -68,11 +137,15 @@ pub fn peer_world(positions: Vec<DVec3>, radii: Vec<f64>, container: Container) 
         Container::Cylinder(d) => {
             w.add_wall(Wall::new(Shape::Cylinder, d / 2.0, law));
         }
-        Container::Box(l) => {
+        Container::Box(l) | Container::Rect(l, _) => {
+            let ly = match container {
+                Container::Rect(_, ly) => ly,
+                _ => l,
+            };
             w.add_wall(Wall::new(plane(DVec3::X), 0.0, law));
             w.add_wall(Wall::new(plane(-DVec3::X), -l, law));
             w.add_wall(Wall::new(plane(DVec3::Y), 0.0, law));
-            w.add_wall(Wall::new(plane(-DVec3::Y), -l, law));
+            w.add_wall(Wall::new(plane(-DVec3::Y), -ly, law));
         }
     }
     w

@@ -115,6 +115,8 @@ enum Cmd {
         /// Worker threads (default: all cores).
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        #[command(flatten)]
+        layout: spt_vcc::bench::Layout,
     },
 }
 
@@ -204,8 +206,9 @@ fn real_main() -> anyhow::Result<()> {
             steps,
             relax,
             threads,
+            layout,
         }) => bench(
-            particles, packing, box_side, diameter, steps, relax, threads,
+            particles, packing, box_side, diameter, steps, relax, threads, layout,
         ),
     }
 }
@@ -362,6 +365,7 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
     spt_vcc::tui::run(&presets_dir, preset, opts)
 }
 
+#[allow(clippy::too_many_arguments)]
 fn bench(
     particles: Option<usize>,
     packing: Option<PathBuf>,
@@ -370,6 +374,7 @@ fn bench(
     steps: u64,
     relax: u64,
     threads: usize,
+    layout: spt_vcc::bench::Layout,
 ) -> anyhow::Result<()> {
     use spt_vcc::bench::{self, Container};
     let pool = rayon::ThreadPoolBuilder::new()
@@ -377,9 +382,14 @@ fn bench(
         .build()?;
     let threads = pool.current_num_threads();
     let (mut world, dt, what) = if let Some(file) = packing {
-        let (pos, rad) = bench::read_xyzr(&file)?;
+        let (mut pos, mut rad) = bench::read_xyzr(&file)?;
         let c = box_side.map_or(Container::Cylinder(diameter), Container::Box);
-        let w = pool.install(|| bench::peer_world(pos, rad, c));
+        let c = bench::lay_out(&mut pos, &mut rad, c, &layout)?;
+        let w = pool.install(|| {
+            let mut w = bench::peer_world(pos, rad, c);
+            w.set_spatial_sort(!layout.no_sort);
+            w
+        });
         (
             w,
             Some(1e-6),
@@ -426,6 +436,9 @@ fn bench(
     println!("steps: {} ({} neighbour rebuilds)", t.steps, t.rebuilds);
     println!("seconds: {:.3}", t.seconds);
     println!("ns_per_particle_step: {:.2}", 1e9 / rate);
+    if let Some(b) = bench::peak_rss_bytes() {
+        println!("peak_rss_mib: {:.0}", b as f64 / (1 << 20) as f64);
+    }
     println!("particle_steps_per_second: {rate:.0}");
     Ok(())
 }

@@ -137,6 +137,40 @@ pub fn with_index(n: usize, pairs: Vec<(u32, u32)>) -> PairList {
     }
 }
 
+/// A memory order for the particles: by Morton (Z-order) key of their grid cell, ties in
+/// index order. Depends on positions only, so it is the same for any thread count; nearby
+/// particles end up near in memory, which keeps the pair pass in cache at large N.
+pub fn morton_order(positions: &[DVec3], cell: f64) -> Vec<u32> {
+    let Some(&first) = positions.first() else {
+        return Vec::new();
+    };
+    let lo = positions.iter().fold(first, |a, p| a.min(*p));
+    let cell = cell.max(1e-12);
+    let mut keyed: Vec<(u64, u32)> = positions
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let c = ((*p - lo) / cell).floor();
+            // 21 bits per axis: 2M cells per axis is far beyond any chamber.
+            let m = |x: f64| spread((x.max(0.0) as u64).min((1 << 21) - 1));
+            ((m(c.x) | m(c.y) << 1 | m(c.z) << 2), i as u32)
+        })
+        .collect();
+    keyed.par_sort_unstable();
+    keyed.into_iter().map(|(_, i)| i).collect()
+}
+
+/// Spread the low 21 bits of x to every third bit.
+fn spread(mut x: u64) -> u64 {
+    x &= 0x1f_ffff;
+    x = (x | x << 32) & 0x1f00000000ffff;
+    x = (x | x << 16) & 0x1f0000ff0000ff;
+    x = (x | x << 8) & 0x100f00f00f00f00f;
+    x = (x | x << 4) & 0x10c30c30c30c30c3;
+    x = (x | x << 2) & 0x1249249249249249;
+    x
+}
+
 /// Carry per-pair state from an old sorted pair list to a new one (merge join).
 pub fn carry<T: Copy + Default>(old: &[(u32, u32)], old_state: &[T], new: &[(u32, u32)]) -> Vec<T> {
     let mut out = vec![T::default(); new.len()];
@@ -194,6 +228,29 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn morton_order_is_a_permutation_and_local() {
+        let mut pts = Vec::new();
+        for k in 0..1000u32 {
+            // A scrambled 10×10×10 lattice.
+            let q = (k * 389) % 1000;
+            pts.push(DVec3::new(
+                (q % 10) as f64,
+                (q / 10 % 10) as f64,
+                (q / 100) as f64,
+            ));
+        }
+        let order = morton_order(&pts, 1.0);
+        let mut seen = order.clone();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..1000).collect::<Vec<u32>>());
+        // The first 8 particles in the new order fill one 2×2×2 block.
+        for &i in &order[..8] {
+            assert!(pts[i as usize].max_element() <= 1.0);
+        }
+        assert_eq!(spread(0b111), 0b1001001);
     }
 
     #[test]

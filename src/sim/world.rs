@@ -327,6 +327,10 @@ pub struct World {
     pair_parts: Vec<PairStats>,
     kick_parts: Vec<f64>,
     pub rebuilds: u64,
+    /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
+    spatial_sort: bool,
+    /// Index each particle had when the world was made (identity unless sorted).
+    ids: Vec<u32>,
     pub ledger: LedgerAcc,
     /// Largest k_n of the last step, N/m.
     pub k_max: f64,
@@ -387,6 +391,8 @@ impl World {
             body_force: vec![DVec3::ZERO; n],
             body_overlap: (0.0, 0),
             rebuilds: 0,
+            spatial_sort: false,
+            ids: (0..n as u32).collect(),
             ledger: LedgerAcc::default(),
             k_max: 0.0,
             pair_contacts: 0,
@@ -476,6 +482,11 @@ impl World {
     /// Neighbour-list rebuild: pairs, wall and rod candidates; shear history carried over.
     pub fn rebuild(&mut self) {
         let skin = self.params.skin;
+        if self.spatial_sort {
+            let r_max = self.radii.iter().cloned().fold(0.0, f64::max);
+            let order = neighbors::morton_order(&self.positions, 2.0 * r_max + skin);
+            self.permute(&order);
+        }
         let new = neighbors::build(&self.positions, &self.radii, skin);
         self.shear = neighbors::carry(&self.pairs.pairs, &self.shear, &new.pairs);
         if self.ledger.enabled {
@@ -513,6 +524,79 @@ impl World {
             .resize(self.pairs.pairs.len().div_ceil(CHUNK), PairStats::default());
         self.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
         self.rebuilds += 1;
+    }
+
+    /// Renumber particles in Morton order at every rebuild, for memory locality at large N
+    /// (the order depends on positions only, so it is the same for any thread count).
+    /// Off by default: code that keeps its own per-particle arrays across steps (radius
+    /// expansion targets, frame subsets) must then map them through [`World::ids`].
+    pub fn set_spatial_sort(&mut self, on: bool) {
+        self.spatial_sort = on;
+        if on {
+            self.rebuild();
+        }
+    }
+
+    /// For each particle slot, the index the particle had when the world was made.
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
+    }
+
+    /// Move particle `order[s]` to slot s, carrying every per-particle array, the wall and
+    /// rod shear histories and the pair shear histories (pairs renamed and re-sorted).
+    fn permute(&mut self, order: &[u32]) {
+        let n = self.len();
+        assert_eq!(order.len(), n);
+        if order.iter().enumerate().all(|(s, &o)| s as u32 == o) {
+            return;
+        }
+        fn apply<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
+            if v.len() == order.len() {
+                *v = order.par_iter().map(|&o| v[o as usize]).collect();
+            }
+        }
+        apply(&mut self.positions, order);
+        apply(&mut self.velocities, order);
+        apply(&mut self.forces, order);
+        apply(&mut self.radii, order);
+        apply(&mut self.base_masses, order);
+        apply(&mut self.inv_masses, order);
+        apply(&mut self.body_force, order);
+        apply(&mut self.ids, order);
+        apply(&mut self.ledger.damping, order);
+        apply(&mut self.ledger.body_slip, order);
+        apply(&mut self.ledger.damping_force, order);
+        for w in &mut self.walls {
+            apply(&mut w.shear, order);
+        }
+        if let Some(rod) = &mut self.rod {
+            apply(&mut rod.shear, order);
+        }
+        // Rename the pairs (keeping i < j) and re-sort them with their shear, so that the
+        // merge join in `rebuild` carries the histories. Slip was retired at the rebuild.
+        let mut slot = vec![0u32; n];
+        for (s, &o) in order.iter().enumerate() {
+            slot[o as usize] = s as u32;
+        }
+        let mut renamed: Vec<((u32, u32), DVec3)> = self
+            .pairs
+            .pairs
+            .par_iter()
+            .zip(self.shear.par_iter())
+            .map(|(&(i, j), &sh)| {
+                let (a, b) = (slot[i as usize], slot[j as usize]);
+                // The shear is the force on j; swapping the ends flips it.
+                if a < b {
+                    ((a, b), sh)
+                } else {
+                    ((b, a), -sh)
+                }
+            })
+            .collect();
+        renamed.par_sort_unstable_by_key(|e| e.0);
+        let (pairs, shear): (Vec<_>, Vec<_>) = renamed.into_iter().unzip();
+        self.pairs = neighbors::with_index(n, pairs);
+        self.shear = shear;
     }
 
     /// Recompute the per-pair radius terms and the radius growth for the current radii.
@@ -667,7 +751,7 @@ impl World {
         if stats.overlap_ratio > self.params.overlap_cap && self.divergence.is_none() {
             self.divergence = Some(Divergence {
                 step: self.step_count,
-                particle: stats.worst,
+                particle: self.ids[stats.worst] as usize,
                 what: format!(
                     "contact overlap {:.3} of the smaller radius exceeds the cap {} (k_max {:.3e} N/m)",
                     stats.overlap_ratio, self.params.overlap_cap, self.k_max
@@ -857,20 +941,24 @@ impl World {
                     b: &mut [DVec3],
                     mut led: Option<(&mut [f64], &mut [DVec3])>|
          -> f64 {
+            let m = v.len();
+            // Slice everything to the chunk first, so the loop indexes without checks.
+            let (is, js) = (&is[p0..p0 + m + 1], &js[p0..p0 + m + 1]);
+            let (inv_m, base) = (&inv_m[p0..p0 + m], &base[p0..p0 + m]);
+            let (f, b) = (&mut f[..m], &mut b[..m]);
             let mut unb = 0.0;
-            for k in 0..v.len() {
-                let p = p0 + k;
+            for k in 0..m {
                 let mut fc = b[k];
                 b[k] = DVec3::ZERO;
                 // Pair order: pairs (i, p) come before (p, j).
-                for &e in &jp[js[p] as usize..js[p + 1] as usize] {
+                for &e in &jp[js[k] as usize..js[k + 1] as usize] {
                     fc -= pf[e as usize];
                 }
-                for f in &pf[is[p] as usize..is[p + 1] as usize] {
+                for f in &pf[is[k] as usize..is[k + 1] as usize] {
                     fc += *f;
                 }
                 if gravity_on {
-                    fc += g * (base[p] * scale);
+                    fc += g * (base[k] * scale);
                 }
                 unb += fc.length();
                 let vh = v[k];
@@ -884,7 +972,7 @@ impl World {
                     DVec3::ZERO
                 };
                 let ft = fc + fd;
-                v[k] = vh + ft * (inv_m[p] * half);
+                v[k] = vh + ft * (inv_m[k] * half);
                 f[k] = ft;
                 if let Some((d, df)) = led.as_mut() {
                     d[k] -= fd.dot(vh + v[k]) * 0.5 * half;
@@ -1158,15 +1246,10 @@ fn body_strain(law: &ContactLaw, r: f64, delta: f64, shear: DVec3) -> f64 {
     contact::strain_energy(law, f_n, delta, k_n, shear)
 }
 
+/// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).
 #[inline(always)]
 fn sgn(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
+    ((x > 0.0) as i32 - (x < 0.0) as i32) as f64
 }
 
 /// Half-kick of the rod over [t, t + half] with the exact driving impulse. W_H is
@@ -1198,4 +1281,88 @@ fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half: f64, g: f6
 pub fn det_sum(x: &[f64]) -> f64 {
     let parts: Vec<f64> = x.par_chunks(CHUNK).map(|c| c.iter().sum::<f64>()).collect();
     parts.iter().sum()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::bench::{peer_world, Container};
+
+    /// A jittered cubic lattice, stored in a scrambled order, with random velocities.
+    fn scrambled_bed() -> World {
+        let n = 7;
+        let mut pos = Vec::new();
+        let mut rad = Vec::new();
+        let mut seed = 99u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..n * n * n {
+            let q = (k * 101) % (n * n * n);
+            let c = DVec3::new((q % n) as f64, (q / n % n) as f64, (q / n / n) as f64);
+            pos.push(c * 0.0164 + 0.01 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 4e-4);
+            rad.push(0.0075 + 0.0016 * rnd());
+        }
+        let mut w = peer_world(pos, rad, Container::Box(n as f64 * 0.0164 + 0.02));
+        for v in w.velocities.iter_mut() {
+            *v = DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * 0.2;
+        }
+        w
+    }
+
+    fn run(threads: usize, sort_at: Option<u64>) -> World {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut w = scrambled_bed();
+            w.set_ledger(true);
+            for s in 0..600 {
+                if Some(s) == sort_at {
+                    w.set_spatial_sort(true);
+                }
+                if s % 100 == 50 {
+                    w.rebuild();
+                }
+                w.dt = 1e-6;
+                w.step();
+            }
+            w
+        })
+    }
+
+    #[test]
+    fn spatial_sort_keeps_the_physics_and_is_thread_independent() {
+        let plain = run(1, None);
+        let sorted = run(1, Some(200));
+        let sorted2 = run(2, Some(200));
+        // Bit for bit across thread counts.
+        assert_eq!(sorted.positions, sorted2.positions);
+        assert_eq!(sorted.velocities, sorted2.velocities);
+        assert_eq!(sorted.ids(), sorted2.ids());
+        // It did renumber, and each particle follows the same path as without sorting
+        // (only the order of force sums differs).
+        assert!(sorted.ids().iter().enumerate().any(|(s, &i)| s as u32 != i));
+        assert!(plain.pair_contacts > 20, "{}", plain.pair_contacts);
+        assert_eq!(sorted.pair_contacts, plain.pair_contacts);
+        for (s, &i) in sorted.ids().iter().enumerate() {
+            let i = i as usize;
+            assert_eq!(sorted.radii[s], plain.radii[i]);
+            let dx = (sorted.positions[s] - plain.positions[i]).length();
+            let dv = (sorted.velocities[s] - plain.velocities[i]).length();
+            assert!(dx < 1e-12 && dv < 1e-8, "particle {i}: dx {dx:e} dv {dv:e}");
+        }
+        let (es, ep) = (sorted.strain_energy(), plain.strain_energy());
+        assert!((es / ep - 1.0).abs() < 1e-9, "{es} vs {ep}");
+        let (ss, sp) = (sorted.slip_energy(), plain.slip_energy());
+        assert!(
+            (ss - sp).abs() <= 1e-9 * sp.abs().max(1e-12),
+            "{ss} vs {sp}"
+        );
+    }
 }
