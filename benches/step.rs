@@ -39,9 +39,11 @@ fn lattice(n: usize) -> (Vec<DVec3>, Vec<f64>) {
     (pos, rad)
 }
 
-/// The pair kernel alone on a chunk of 1024 lattice pairs (neighbours along x, y, z).
-#[divan::bench(args = [false, true])]
-fn pair_kernel(bencher: divan::Bencher, ledger: bool) {
+/// The pair kernel alone on a chunk of 1024 lattice pairs (neighbours along x, y, z):
+/// as stepped, with the energy ledger on, and with the rotation-cost terms.
+#[divan::bench(args = ["plain", "ledger", "rotation"])]
+fn pair_kernel(bencher: divan::Bencher, variant: &str) {
+    let ledger = variant == "ledger";
     let (pos, rad) = lattice(12);
     let n = 12;
     let mut pairs = Vec::new();
@@ -65,6 +67,9 @@ fn pair_kernel(bencher: divan::Bencher, ledger: bool) {
     let mut shear = vec![DVec3::ZERO; m];
     let mut force = vec![DVec3::ZERO; m];
     let mut slip = vec![0.0; m];
+    let rot = variant == "rotation";
+    let omega = vec![DVec3::new(0.3, -0.2, 0.1); if rot { pos.len() } else { 0 }];
+    let mut torque = vec![DVec3::ZERO; if rot { m } else { 0 }];
     bencher
         .counter(divan::counter::ItemsCount::new(m))
         .bench_local(|| {
@@ -72,6 +77,7 @@ fn pair_kernel(bencher: divan::Bencher, ledger: bool) {
                 pos: &pos,
                 vel: &vel,
                 rad: &rad,
+                omega: &omega,
             };
             let s = PairSlots {
                 pairs: &pairs,
@@ -79,6 +85,7 @@ fn pair_kernel(bencher: divan::Bencher, ledger: bool) {
                 shear: &mut shear,
                 force: &mut force,
                 slip: &mut slip,
+                torque: &mut torque,
             };
             divan::black_box(contact::pair_chunk(&law, 1e-6, b, s, ledger))
         });

@@ -33,6 +33,10 @@ pub struct Layout {
     /// Keep the file's particle order instead of renumbering in Morton order at rebuilds.
     #[arg(long)]
     pub no_sort: bool,
+    /// Cost experiment: also integrate angular velocities and pair torques (the model
+    /// blocks rotation), to measure what a rotating-sphere code pays for it.
+    #[arg(long)]
+    pub rotation: bool,
 }
 
 fn parse_tile(s: &str) -> Result<(usize, usize), String> {

@@ -388,6 +388,7 @@ fn bench(
         let w = pool.install(|| {
             let mut w = bench::peer_world(pos, rad, c);
             w.set_spatial_sort(!layout.no_sort);
+            w.set_rotation_experiment(layout.rotation);
             w
         });
         (

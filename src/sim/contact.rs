@@ -146,6 +146,9 @@ pub struct Bodies<'a> {
     pub pos: &'a [DVec3],
     pub vel: &'a [DVec3],
     pub rad: &'a [f64],
+    /// Angular velocities: empty in the model (rotation blocked); filled only by the
+    /// rotation-cost experiment of the bench.
+    pub omega: &'a [DVec3],
 }
 
 /// Per-pair arrays of a chunk: pairs, √(2R̄) per pair, shear history, force on i, slip.
@@ -155,6 +158,8 @@ pub struct PairSlots<'a> {
     pub shear: &'a mut [DVec3],
     pub force: &'a mut [DVec3],
     pub slip: &'a mut [f64],
+    /// n × F_s per pair, for the torques of the rotation-cost experiment (else empty).
+    pub torque: &'a mut [DVec3],
 }
 
 /// Lanes per block: one AVX2 register of f64.
@@ -189,16 +194,17 @@ fn pair_chunk_generic(
     s: PairSlots,
     ledger: bool,
 ) -> PairStats {
-    match (law.friction > 0.0, ledger) {
-        (true, true) => chunk::<true, true>(law, dt, b, s),
-        (true, false) => chunk::<true, false>(law, dt, b, s),
-        (false, true) => chunk::<false, true>(law, dt, b, s),
-        (false, false) => chunk::<false, false>(law, dt, b, s),
+    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
+        (true, false, true) => chunk::<true, false, true>(law, dt, b, s),
+        (true, true, _) => chunk::<true, true, false>(law, dt, b, s),
+        (true, false, false) => chunk::<true, false, false>(law, dt, b, s),
+        (false, true, _) => chunk::<false, true, false>(law, dt, b, s),
+        (false, false, _) => chunk::<false, false, false>(law, dt, b, s),
     }
 }
 
 #[inline(always)]
-fn chunk<const FRIC: bool, const LEDGER: bool>(
+fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
@@ -207,11 +213,17 @@ fn chunk<const FRIC: bool, const LEDGER: bool>(
     let mut st = PairStats::default();
     let n = s.pairs.len();
     assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
+    assert!(!ROT || (s.torque.len() == n && b.omega.len() == b.pos.len()));
     let full = n - n % LANES;
     let mut k = 0;
     while k < full {
         let r = k..k + LANES;
-        block::<LANES, FRIC, LEDGER>(
+        let tq = if ROT {
+            &mut s.torque[r.clone()]
+        } else {
+            &mut []
+        };
+        block::<LANES, FRIC, LEDGER, ROT>(
             law,
             dt,
             b,
@@ -220,13 +232,19 @@ fn chunk<const FRIC: bool, const LEDGER: bool>(
             &mut s.shear[r.clone()],
             &mut s.force[r.clone()],
             &mut s.slip[r],
+            tq,
             &mut st,
         );
         k += LANES;
     }
     for k in full..n {
         let r = k..k + 1;
-        block::<1, FRIC, LEDGER>(
+        let tq = if ROT {
+            &mut s.torque[r.clone()]
+        } else {
+            &mut []
+        };
+        block::<1, FRIC, LEDGER, ROT>(
             law,
             dt,
             b,
@@ -235,6 +253,7 @@ fn chunk<const FRIC: bool, const LEDGER: bool>(
             &mut s.shear[r.clone()],
             &mut s.force[r.clone()],
             &mut s.slip[r],
+            tq,
             &mut st,
         );
     }
@@ -244,7 +263,7 @@ fn chunk<const FRIC: bool, const LEDGER: bool>(
 /// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
+fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
@@ -253,6 +272,7 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
     sh: &mut [DVec3],
     pf: &mut [DVec3],
     slip: &mut [f64],
+    tq: &mut [DVec3],
     st: &mut PairStats,
 ) {
     let z = [0.0f64; L];
@@ -260,6 +280,7 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
     let (mut vx, mut vy, mut vz) = (z, z, z);
     let (mut ox, mut oy, mut oz) = (z, z, z);
     let (mut reach, mut rmin, mut h) = (z, z, z);
+    let (mut wx, mut wy, mut wz) = (z, z, z);
     for l in 0..L {
         let (i, j) = (pp[l].0 as usize, pp[l].1 as usize);
         let d = b.pos[j] - b.pos[i];
@@ -271,7 +292,12 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
         reach[l] = ri + rj;
         rmin[l] = ri.min(rj);
         h[l] = law.c_n * rs[l];
+        if ROT {
+            let w = b.omega[i] * ri + b.omega[j] * rj;
+            (wx[l], wy[l], wz[l]) = (w.x, w.y, w.z);
+        }
     }
+    let (mut cx_, mut cy_, mut cz_) = (z, z, z);
     let mut touch = [false; L];
     let (mut fx, mut fy, mut fz) = (z, z, z);
     let (mut sx, mut sy, mut sz) = (z, z, z);
@@ -300,11 +326,18 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
             };
             (tx, ty, tz) = (tx * sc, ty * sc, tz * sc);
             let (rx, ry, rz) = (tx, ty, tz);
-            let vn = (vx[l] * nx + vy[l] * ny) + vz[l] * nz;
+            let (mut ax, mut ay, mut az) = (vx[l], vy[l], vz[l]);
+            if ROT {
+                // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
+                ax -= wy[l] * nz - wz[l] * ny;
+                ay -= wz[l] * nx - wx[l] * nz;
+                az -= wx[l] * ny - wy[l] * nx;
+            }
+            let vn = (ax * nx + ay * ny) + az * nz;
             let (ux, uy, uz) = (
-                (vx[l] - vn * nx) * dt,
-                (vy[l] - vn * ny) * dt,
-                (vz[l] - vn * nz) * dt,
+                (ax - vn * nx) * dt,
+                (ay - vn * ny) * dt,
+                (az - vn * nz) * dt,
             );
             (tx, ty, tz) = (tx - k_s * ux, ty - k_s * uy, tz - k_s * uz);
             let cap = law.friction * f_n;
@@ -326,6 +359,10 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
             }
         }
         (sx[l], sy[l], sz[l]) = (tx, ty, tz);
+        if ROT {
+            // Torque on either end is −r·(n × F_s).
+            (cx_[l], cy_[l], cz_[l]) = (ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx);
+        }
         let (gx, gy, gz) = (f_n * nx + tx, f_n * ny + ty, f_n * nz + tz);
         (fx[l], fy[l], fz[l]) = (gx, gy, gz);
         kn[l] = k_n;
@@ -336,7 +373,13 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool>(
         if !touch[l] {
             sh[l] = DVec3::ZERO;
             pf[l] = DVec3::ZERO;
+            if ROT {
+                tq[l] = DVec3::ZERO;
+            }
             continue;
+        }
+        if ROT {
+            tq[l] = DVec3::new(cx_[l], cy_[l], cz_[l]);
         }
         if FRIC {
             sh[l] = DVec3::new(sx[l], sy[l], sz[l]);

@@ -283,6 +283,16 @@ pub struct WorldParams {
     pub overlap_cap: f64,
 }
 
+/// The rotation-cost experiment (bench only, see [`World::set_rotation_experiment`]).
+#[derive(Debug, Clone, Default)]
+struct Spin {
+    omega: Vec<DVec3>,
+    torque: Vec<DVec3>,
+    inv_inertia: Vec<f64>,
+    /// n × F_s per pair.
+    pair: Vec<DVec3>,
+}
+
 /// The DEM world.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -331,6 +341,7 @@ pub struct World {
     spatial_sort: bool,
     /// Index each particle had when the world was made (identity unless sorted).
     ids: Vec<u32>,
+    spin: Option<Spin>,
     pub ledger: LedgerAcc,
     /// Largest k_n of the last step, N/m.
     pub k_max: f64,
@@ -393,6 +404,7 @@ impl World {
             rebuilds: 0,
             spatial_sort: false,
             ids: (0..n as u32).collect(),
+            spin: None,
             ledger: LedgerAcc::default(),
             k_max: 0.0,
             pair_contacts: 0,
@@ -496,6 +508,9 @@ impl World {
         self.pair_force = vec![DVec3::ZERO; new.pairs.len()];
         self.pairs = new;
         let n = self.len();
+        if let Some(sp) = &mut self.spin {
+            sp.pair.resize(self.pairs.pairs.len(), DVec3::ZERO);
+        }
         for w in &mut self.walls {
             w.candidates = (0..n as u32)
                 .filter(|&i| w.probe(self.positions[i as usize]).0 < self.radii[i as usize] + skin)
@@ -537,6 +552,61 @@ impl World {
         }
     }
 
+    /// Cost experiment, not the model: give the spheres angular velocity and integrate the
+    /// torques of the pair shear forces, as a rotating-sphere code (LIGGGHTS' nve/sphere)
+    /// does, to measure what blocking rotation saves. Pair contacts only (walls give no
+    /// torque here); needs friction and the ledger off. The bench's `--rotation` uses it.
+    pub fn set_rotation_experiment(&mut self, on: bool) {
+        self.spin = on.then(|| {
+            let inv_inertia = self
+                .base_masses
+                .iter()
+                .zip(&self.radii)
+                .map(|(m, r)| 1.0 / (0.4 * m * self.density_scale * r * r))
+                .collect();
+            Spin {
+                omega: vec![DVec3::ZERO; self.len()],
+                torque: vec![DVec3::ZERO; self.len()],
+                inv_inertia,
+                pair: vec![DVec3::ZERO; self.pairs.pairs.len()],
+            }
+        });
+    }
+
+    /// Half-kick of the angular velocities with the torques of the last step; with
+    /// `gather`, first sum the torques from the pair terms (−r·Σ n × F_s).
+    fn spin_kick(&mut self, half: f64, gather: bool) {
+        let Some(sp) = &mut self.spin else { return };
+        let (is, js, jp) = (
+            &self.pairs.i_start,
+            &self.pairs.j_start,
+            &self.pairs.j_pairs,
+        );
+        let (pair, rad) = (&sp.pair, &self.radii);
+        sp.omega
+            .par_chunks_mut(CHUNK)
+            .zip(sp.torque.par_chunks_mut(CHUNK))
+            .zip(sp.inv_inertia.par_chunks(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((om, tq), ii))| {
+                let p0 = c * CHUNK;
+                for k in 0..om.len() {
+                    let p = p0 + k;
+                    if gather {
+                        let mut t = DVec3::ZERO;
+                        for &e in &jp[js[p] as usize..js[p + 1] as usize] {
+                            t += pair[e as usize];
+                        }
+                        for c in &pair[is[p] as usize..is[p + 1] as usize] {
+                            t += *c;
+                        }
+                        tq[k] = -rad[p] * t;
+                    }
+                    om[k] += tq[k] * (ii[k] * half);
+                }
+            });
+    }
+
     /// For each particle slot, the index the particle had when the world was made.
     pub fn ids(&self) -> &[u32] {
         &self.ids
@@ -568,6 +638,11 @@ impl World {
         apply(&mut self.ledger.damping_force, order);
         for w in &mut self.walls {
             apply(&mut w.shear, order);
+        }
+        if let Some(sp) = &mut self.spin {
+            apply(&mut sp.omega, order);
+            apply(&mut sp.torque, order);
+            apply(&mut sp.inv_inertia, order);
         }
         if let Some(rod) = &mut self.rod {
             apply(&mut rod.shear, order);
@@ -708,6 +783,7 @@ impl World {
             }
             self.time += dt;
         }
+        self.spin_kick(0.5 * dt, false);
         // 2. Rebuild if needed (radii may have been changed between steps).
         if self.radii != self.cache_radii {
             self.refresh_pair_cache();
@@ -730,6 +806,7 @@ impl World {
             stats.sum_force + body_sum,
             stats.contacts + body_contacts,
         );
+        self.spin_kick(0.5 * dt, true);
         if let Some(rod) = &mut self.rod {
             let half = 0.5 * dt;
             let t = self.time - half;
@@ -765,32 +842,45 @@ impl World {
     fn pair_forces(&mut self, dt: f64) -> PairStats {
         let ledger_on = self.ledger.enabled;
         let law = self.law;
+        let (omega, spin_pair) = match &mut self.spin {
+            Some(sp) => (&sp.omega[..], Some(&mut sp.pair)),
+            None => (&[][..], None),
+        };
         let bodies = contact::Bodies {
             pos: &self.positions,
             vel: &self.velocities,
             rad: &self.radii,
+            omega,
         };
         let pairs = &self.pairs.pairs;
         if self.pair_slip.len() != pairs.len() {
             self.pair_slip = vec![0.0; pairs.len()];
         }
-        pairs
+        let chunks = pairs
             .par_chunks(CHUNK)
             .zip(self.pair_rs.par_chunks(CHUNK))
             .zip(self.shear.par_chunks_mut(CHUNK))
             .zip(self.pair_force.par_chunks_mut(CHUNK))
             .zip(self.pair_slip.par_chunks_mut(CHUNK))
-            .zip(self.pair_parts.par_iter_mut())
-            .for_each(|(((((pp, rs), sh), pf), slip), out_st)| {
-                let slots = contact::PairSlots {
-                    pairs: pp,
-                    rs,
-                    shear: sh,
-                    force: pf,
-                    slip,
-                };
-                *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
-            });
+            .zip(self.pair_parts.par_iter_mut());
+        let run = |(((((pp, rs), sh), pf), slip), out_st): (_, &mut PairStats),
+                   torque: &mut [DVec3]| {
+            let slots = contact::PairSlots {
+                pairs: pp,
+                rs,
+                shear: sh,
+                force: pf,
+                slip,
+                torque,
+            };
+            *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
+        };
+        match spin_pair {
+            None => chunks.for_each(|c| run(c, &mut [])),
+            Some(sp) => chunks
+                .zip(sp.par_chunks_mut(CHUNK))
+                .for_each(|(c, t)| run(c, t)),
+        }
         let mut total = PairStats::default();
         for p in &self.pair_parts {
             total.k_max = total.k_max.max(p.k_max);
