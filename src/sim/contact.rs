@@ -214,6 +214,9 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let n = s.pairs.len();
     assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
     assert!(!ROT || (s.torque.len() == n && b.omega.len() == b.pos.len()));
+    // One check for the whole chunk lets `block` gather without bounds checks.
+    let top = s.pairs.iter().fold(0, |m, &(i, j)| m.max(i).max(j)) as usize;
+    assert!(n == 0 || (top < b.pos.len() && top < b.vel.len() && top < b.rad.len()));
     let full = n - n % LANES;
     let mut k = 0;
     while k < full {
@@ -283,9 +286,16 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let (mut wx, mut wy, mut wz) = (z, z, z);
     for l in 0..L {
         let (i, j) = (pp[l].0 as usize, pp[l].1 as usize);
-        let d = b.pos[j] - b.pos[i];
-        let v = b.vel[j] - b.vel[i];
-        let (ri, rj) = (b.rad[i], b.rad[j]);
+        // SAFETY: `chunk` checked that every index of the chunk is below the length of
+        // pos, vel and rad (the gathers are most of the kernel's bounds checks).
+        let (d, v, ri, rj) = unsafe {
+            (
+                *b.pos.get_unchecked(j) - *b.pos.get_unchecked(i),
+                *b.vel.get_unchecked(j) - *b.vel.get_unchecked(i),
+                *b.rad.get_unchecked(i),
+                *b.rad.get_unchecked(j),
+            )
+        };
         (dx[l], dy[l], dz[l]) = (d.x, d.y, d.z);
         (vx[l], vy[l], vz[l]) = (v.x, v.y, v.z);
         (ox[l], oy[l], oz[l]) = (sh[l].x, sh[l].y, sh[l].z);
