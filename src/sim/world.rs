@@ -60,6 +60,30 @@ pub struct Wall {
     candidates: Vec<u32>,
     shear: Vec<DVec3>,
     moved: f64,
+    /// Per-candidate results of the parallel contact pass, reused every step.
+    slots: Vec<Slot>,
+    parts: Vec<BodyStats>,
+}
+
+/// One wall candidate's contact result, scattered to the particle after the parallel pass.
+#[derive(Debug, Clone, Copy, Default)]
+struct Slot {
+    touch: bool,
+    force: DVec3,
+    shear: DVec3,
+    slip: f64,
+}
+
+/// Sums of a chunk of wall candidates (combined in chunk order: thread-count independent).
+#[derive(Debug, Clone, Copy, Default)]
+struct BodyStats {
+    force: f64,
+    stiff: f64,
+    count: usize,
+    k_max: f64,
+    sum_force: f64,
+    overlap: f64,
+    worst: usize,
 }
 
 impl Wall {
@@ -77,6 +101,8 @@ impl Wall {
             candidates: Vec::new(),
             shear: Vec::new(),
             moved: 0.0,
+            slots: Vec::new(),
+            parts: Vec::new(),
         }
     }
 
@@ -785,7 +811,13 @@ impl World {
         }
         self.spin_kick(0.5 * dt, false);
         // 2. Rebuild if needed (radii may have been changed between steps).
-        if self.radii != self.cache_radii {
+        let changed = self.radii.len() != self.cache_radii.len()
+            || self
+                .radii
+                .par_chunks(CHUNK)
+                .zip(self.cache_radii.par_chunks(CHUNK))
+                .any(|(a, b)| a != b);
+        if changed {
             self.refresh_pair_cache();
         }
         if self.needs_rebuild() {
@@ -909,40 +941,80 @@ impl World {
         let mut wall_work = 0.0;
         for w in &mut self.walls {
             let old_force = w.force;
-            let mut force = 0.0;
-            let mut stiff = 0.0;
-            let mut count = 0;
-            for &i in &w.candidates {
+            // Contacts in parallel over fixed chunks of candidates into per-candidate slots,
+            // then a cheap serial scatter in candidate order (the same sums as a serial loop
+            // per particle; chunk partials combined in order).
+            let m = w.candidates.len();
+            let (mut slots, mut parts) =
+                (std::mem::take(&mut w.slots), std::mem::take(&mut w.parts));
+            slots.resize(m, Slot::default());
+            parts.resize(m.div_ceil(CHUNK), BodyStats::default());
+            let fric = w.law.friction > 0.0;
+            {
+                let wall = &*w;
+                let (law, shear) = (&wall.law, &wall.shear);
+                wall.candidates
+                    .par_chunks(CHUNK)
+                    .zip(slots.par_chunks_mut(CHUNK))
+                    .zip(parts.par_iter_mut())
+                    .for_each(|((cs, sl), st)| {
+                        let mut b = BodyStats::default();
+                        for (&i, slot) in cs.iter().zip(sl.iter_mut()) {
+                            let i = i as usize;
+                            let (gap, n) = wall.probe(pos[i]);
+                            let delta = rad[i] - gap;
+                            let v_rel = vel[i] - wall.velocity_at(pos[i]);
+                            let mut sh = if fric { shear[i] } else { DVec3::ZERO };
+                            if delta <= 0.0 {
+                                *slot = Slot::default();
+                                continue;
+                            }
+                            let h = law.h_n(rad[i], f64::INFINITY);
+                            let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, time_dt);
+                            *slot = Slot {
+                                touch: true,
+                                force: out.force,
+                                shear: sh,
+                                slip: out.slip,
+                            };
+                            b.force += out.force.dot(n);
+                            b.stiff += out.k_n;
+                            b.count += 1;
+                            b.k_max = b.k_max.max(out.k_n);
+                            b.sum_force += out.force.length();
+                            if delta / rad[i] > b.overlap {
+                                b.overlap = delta / rad[i];
+                                b.worst = i;
+                            }
+                        }
+                        *st = b;
+                    });
+            }
+            for (&i, slot) in w.candidates.iter().zip(&slots) {
                 let i = i as usize;
-                let (gap, n) = w.probe(pos[i]);
-                let delta = rad[i] - gap;
-                let v_rel = vel[i] - w.velocity_at(pos[i]);
-                let mut none = DVec3::ZERO;
-                let shear = if w.law.friction > 0.0 {
-                    &mut w.shear[i]
-                } else {
-                    &mut none
-                };
-                if delta <= 0.0 {
-                    *shear = DVec3::ZERO;
-                    continue;
+                if fric {
+                    w.shear[i] = slot.shear;
                 }
-                let h = w.law.h_n(rad[i], f64::INFINITY);
-                let out = contact::evaluate(&w.law, h, delta, n, v_rel, shear, time_dt);
-                body_force[i] += out.force;
-                force += out.force.dot(n);
-                stiff += out.k_n;
-                count += 1;
-                contacts += 1;
-                k_max = k_max.max(out.k_n);
-                sum_force += out.force.length();
-                if delta / rad[i] > overlap.0 {
-                    overlap = (delta / rad[i], i);
-                }
-                if ledger_on {
-                    body_slip[i] += out.slip;
+                if slot.touch {
+                    body_force[i] += slot.force;
+                    if ledger_on {
+                        body_slip[i] += slot.slip;
+                    }
                 }
             }
+            let (mut force, mut stiff, mut count) = (0.0, 0.0, 0);
+            for b in &parts {
+                force += b.force;
+                stiff += b.stiff;
+                count += b.count;
+                contacts += b.count;
+                k_max = k_max.max(b.k_max);
+                sum_force += b.sum_force;
+                if b.overlap > overlap.0 {
+                    overlap = (b.overlap, b.worst);
+                }
+            }
+            (w.slots, w.parts) = (slots, parts);
             if ledger_on {
                 // Work of the moving wall on the particles: mean force times the wall's move.
                 let dx = w.speed * dt;
