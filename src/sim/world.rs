@@ -13,9 +13,9 @@
 //! Every reduction runs over fixed-size chunks combined in order, so the result is
 //! bit-identical for any thread count.
 
-use super::contact::{self, ContactLaw, ContactOut};
+use super::contact::{self, ContactLaw, PairStats};
 use super::driving::Fairhurst;
-use super::neighbors::{self, PairList, CHUNK, J_FLAG};
+use super::neighbors::{self, PairList, CHUNK};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -60,6 +60,30 @@ pub struct Wall {
     candidates: Vec<u32>,
     shear: Vec<DVec3>,
     moved: f64,
+    /// Per-candidate results of the parallel contact pass, reused every step.
+    slots: Vec<Slot>,
+    parts: Vec<BodyStats>,
+}
+
+/// One wall candidate's contact result, scattered to the particle after the parallel pass.
+#[derive(Debug, Clone, Copy, Default)]
+struct Slot {
+    touch: bool,
+    force: DVec3,
+    shear: DVec3,
+    slip: f64,
+}
+
+/// Sums of a chunk of wall candidates (combined in chunk order: thread-count independent).
+#[derive(Debug, Clone, Copy, Default)]
+struct BodyStats {
+    force: f64,
+    stiff: f64,
+    count: usize,
+    k_max: f64,
+    sum_force: f64,
+    overlap: f64,
+    worst: usize,
 }
 
 impl Wall {
@@ -77,6 +101,8 @@ impl Wall {
             candidates: Vec::new(),
             shear: Vec::new(),
             moved: 0.0,
+            slots: Vec::new(),
+            parts: Vec::new(),
         }
     }
 
@@ -285,6 +311,16 @@ pub struct WorldParams {
     pub overlap_cap: f64,
 }
 
+/// The rotation-cost experiment (bench only, see [`World::set_rotation_experiment`]).
+#[derive(Debug, Clone, Default)]
+struct Spin {
+    omega: Vec<DVec3>,
+    torque: Vec<DVec3>,
+    inv_inertia: Vec<f64>,
+    /// n × F_s per pair.
+    pair: Vec<DVec3>,
+}
+
 /// The DEM world.
 #[derive(Debug, Clone)]
 pub struct World {
@@ -317,7 +353,23 @@ pub struct World {
     body_overlap: (f64, usize),
     build_positions: Vec<DVec3>,
     build_radii: Vec<f64>,
+    /// √(2R̄) of each pair (h_n = c_n·√(2R̄)), valid for the radii in `cache_radii`.
+    pair_rs: Vec<f64>,
+    /// Radii the pair cache was computed for; radii change outside the step (expansion).
+    cache_radii: Vec<f64>,
+    /// Largest radius growth since the last rebuild, as of `cache_radii`.
+    grow: f64,
+    /// Largest squared displacement since the last rebuild, found by the drift.
+    disp2: f64,
+    /// Per-chunk partial results, reused every step (no allocation in the step loop).
+    pair_parts: Vec<PairStats>,
+    kick_parts: Vec<f64>,
     pub rebuilds: u64,
+    /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
+    spatial_sort: bool,
+    /// Index each particle had when the world was made (identity unless sorted).
+    ids: Vec<u32>,
+    spin: Option<Spin>,
     pub ledger: LedgerAcc,
     /// Largest k_n of the last step, N/m.
     pub k_max: f64,
@@ -326,15 +378,6 @@ pub struct World {
     /// Mean unbalanced-force ratio of the last step.
     pub unbalanced: f64,
     pub divergence: Option<Divergence>,
-}
-
-#[derive(Clone, Copy, Default)]
-struct PairStats {
-    k_max: f64,
-    contacts: usize,
-    overlap_ratio: f64,
-    worst: usize,
-    sum_force: f64,
 }
 
 impl World {
@@ -359,6 +402,12 @@ impl World {
             forces: vec![DVec3::ZERO; n],
             build_positions: positions.clone(),
             build_radii: radii.clone(),
+            pair_rs: Vec::new(),
+            cache_radii: Vec::new(),
+            grow: 0.0,
+            disp2: 0.0,
+            pair_parts: Vec::new(),
+            kick_parts: Vec::new(),
             positions,
             radii,
             base_masses,
@@ -374,13 +423,16 @@ impl World {
             time: 0.0,
             step_count: 0,
             dt: 0.0,
-            pairs: PairList::default(),
+            pairs: PairList::empty(n),
             shear: Vec::new(),
             pair_force: Vec::new(),
             pair_slip: Vec::new(),
             body_force: vec![DVec3::ZERO; n],
             body_overlap: (0.0, 0),
             rebuilds: 0,
+            spatial_sort: false,
+            ids: (0..n as u32).collect(),
+            spin: None,
             ledger: LedgerAcc::default(),
             k_max: 0.0,
             pair_contacts: 0,
@@ -470,6 +522,11 @@ impl World {
     /// Neighbour-list rebuild: pairs, wall and rod candidates; shear history carried over.
     pub fn rebuild(&mut self) {
         let skin = self.params.skin;
+        if self.spatial_sort {
+            let r_max = self.radii.iter().cloned().fold(0.0, f64::max);
+            let order = neighbors::morton_order(&self.positions, 2.0 * r_max + skin);
+            self.permute(&order);
+        }
         let new = neighbors::build(&self.positions, &self.radii, skin);
         self.shear = neighbors::carry(&self.pairs.pairs, &self.shear, &new.pairs);
         if self.ledger.enabled {
@@ -479,6 +536,9 @@ impl World {
         self.pair_force = vec![DVec3::ZERO; new.pairs.len()];
         self.pairs = new;
         let n = self.len();
+        if let Some(sp) = &mut self.spin {
+            sp.pair.resize(self.pairs.pairs.len(), DVec3::ZERO);
+        }
         for w in &mut self.walls {
             w.candidates = (0..n as u32)
                 .filter(|&i| w.probe(self.positions[i as usize]).0 < self.radii[i as usize] + skin)
@@ -501,31 +561,172 @@ impl World {
         }
         self.build_positions.clone_from(&self.positions);
         self.build_radii.clone_from(&self.radii);
+        self.disp2 = 0.0;
+        self.refresh_pair_cache();
+        self.pair_parts
+            .resize(self.pairs.pairs.len().div_ceil(CHUNK), PairStats::default());
+        self.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
         self.rebuilds += 1;
     }
 
-    /// Whether the pair list may have missed a contact.
+    /// Renumber particles in Morton order at every rebuild, for memory locality at large N
+    /// (the order depends on positions only, so it is the same for any thread count).
+    /// Off by default: code that keeps its own per-particle arrays across steps (radius
+    /// expansion targets, frame subsets) must then map them through [`World::ids`].
+    pub fn set_spatial_sort(&mut self, on: bool) {
+        self.spatial_sort = on;
+        if on {
+            self.rebuild();
+        }
+    }
+
+    /// Cost experiment, not the model: give the spheres angular velocity and integrate the
+    /// torques of the pair shear forces, as a rotating-sphere code (LIGGGHTS' nve/sphere)
+    /// does, to measure what blocking rotation saves. Pair contacts only (walls give no
+    /// torque here); needs friction and the ledger off. The bench's `--rotation` uses it.
+    pub fn set_rotation_experiment(&mut self, on: bool) {
+        self.spin = on.then(|| {
+            let inv_inertia = self
+                .base_masses
+                .iter()
+                .zip(&self.radii)
+                .map(|(m, r)| 1.0 / (0.4 * m * self.density_scale * r * r))
+                .collect();
+            Spin {
+                omega: vec![DVec3::ZERO; self.len()],
+                torque: vec![DVec3::ZERO; self.len()],
+                inv_inertia,
+                pair: vec![DVec3::ZERO; self.pairs.pairs.len()],
+            }
+        });
+    }
+
+    /// Half-kick of the angular velocities with the torques of the last step; with
+    /// `gather`, first sum the torques from the pair terms (−r·Σ n × F_s).
+    fn spin_kick(&mut self, half: f64, gather: bool) {
+        let Some(sp) = &mut self.spin else { return };
+        let (is, js, jp) = (
+            &self.pairs.i_start,
+            &self.pairs.j_start,
+            &self.pairs.j_pairs,
+        );
+        let (pair, rad) = (&sp.pair, &self.radii);
+        sp.omega
+            .par_chunks_mut(CHUNK)
+            .zip(sp.torque.par_chunks_mut(CHUNK))
+            .zip(sp.inv_inertia.par_chunks(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((om, tq), ii))| {
+                let p0 = c * CHUNK;
+                for k in 0..om.len() {
+                    let p = p0 + k;
+                    if gather {
+                        let mut t = DVec3::ZERO;
+                        for &e in &jp[js[p] as usize..js[p + 1] as usize] {
+                            t += pair[e as usize];
+                        }
+                        for c in &pair[is[p] as usize..is[p + 1] as usize] {
+                            t += *c;
+                        }
+                        tq[k] = -rad[p] * t;
+                    }
+                    om[k] += tq[k] * (ii[k] * half);
+                }
+            });
+    }
+
+    /// For each particle slot, the index the particle had when the world was made.
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
+    }
+
+    /// Move particle `order[s]` to slot s, carrying every per-particle array, the wall and
+    /// rod shear histories and the pair shear histories (pairs renamed and re-sorted).
+    fn permute(&mut self, order: &[u32]) {
+        let n = self.len();
+        assert_eq!(order.len(), n);
+        if order.iter().enumerate().all(|(s, &o)| s as u32 == o) {
+            return;
+        }
+        fn apply<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
+            if v.len() == order.len() {
+                *v = order.par_iter().map(|&o| v[o as usize]).collect();
+            }
+        }
+        apply(&mut self.positions, order);
+        apply(&mut self.velocities, order);
+        apply(&mut self.forces, order);
+        apply(&mut self.radii, order);
+        apply(&mut self.base_masses, order);
+        apply(&mut self.inv_masses, order);
+        apply(&mut self.body_force, order);
+        apply(&mut self.ids, order);
+        apply(&mut self.ledger.damping, order);
+        apply(&mut self.ledger.body_slip, order);
+        apply(&mut self.ledger.damping_force, order);
+        for w in &mut self.walls {
+            apply(&mut w.shear, order);
+        }
+        if let Some(sp) = &mut self.spin {
+            apply(&mut sp.omega, order);
+            apply(&mut sp.torque, order);
+            apply(&mut sp.inv_inertia, order);
+        }
+        if let Some(rod) = &mut self.rod {
+            apply(&mut rod.shear, order);
+        }
+        // Rename the pairs (keeping i < j) and re-sort them with their shear, so that the
+        // merge join in `rebuild` carries the histories. Slip was retired at the rebuild.
+        let mut slot = vec![0u32; n];
+        for (s, &o) in order.iter().enumerate() {
+            slot[o as usize] = s as u32;
+        }
+        let mut renamed: Vec<((u32, u32), DVec3)> = self
+            .pairs
+            .pairs
+            .par_iter()
+            .zip(self.shear.par_iter())
+            .map(|(&(i, j), &sh)| {
+                let (a, b) = (slot[i as usize], slot[j as usize]);
+                // The shear is the force on j; swapping the ends flips it.
+                if a < b {
+                    ((a, b), sh)
+                } else {
+                    ((b, a), -sh)
+                }
+            })
+            .collect();
+        renamed.par_sort_unstable_by_key(|e| e.0);
+        let (pairs, shear): (Vec<_>, Vec<_>) = renamed.into_iter().unzip();
+        self.pairs = neighbors::with_index(n, pairs);
+        self.shear = shear;
+    }
+
+    /// Recompute the per-pair radius terms and the radius growth for the current radii.
+    fn refresh_pair_cache(&mut self) {
+        let rad = &self.radii;
+        self.pair_rs.resize(self.pairs.pairs.len(), 0.0);
+        self.pairs
+            .pairs
+            .par_chunks(CHUNK)
+            .zip(self.pair_rs.par_chunks_mut(CHUNK))
+            .for_each(|(pp, rs)| {
+                for (r, &(i, j)) in rs.iter_mut().zip(pp) {
+                    *r = (2.0 * contact::r_bar(rad[i as usize], rad[j as usize])).sqrt();
+                }
+            });
+        self.grow = rad
+            .par_chunks(CHUNK)
+            .zip(self.build_radii.par_chunks(CHUNK))
+            .map(|(r, rb)| r.iter().zip(rb).fold(0.0, |g: f64, (r, rb)| g.max(r - rb)))
+            .reduce(|| 0.0, f64::max);
+        self.cache_radii.clone_from(&self.radii);
+    }
+
+    /// Whether the pair list may have missed a contact (displacements from the drift).
     fn needs_rebuild(&self) -> bool {
         let skin = self.params.skin;
-        let (disp2, grow) = self
-            .positions
-            .par_chunks(CHUNK)
-            .zip(self.build_positions.par_chunks(CHUNK))
-            .zip(
-                self.radii
-                    .par_chunks(CHUNK)
-                    .zip(self.build_radii.par_chunks(CHUNK)),
-            )
-            .map(|((p, b), (r, rb))| {
-                let mut d: f64 = 0.0;
-                let mut g: f64 = 0.0;
-                for k in 0..p.len() {
-                    d = d.max((p[k] - b[k]).length_squared());
-                    g = g.max(r[k] - rb[k]);
-                }
-                (d, g)
-            })
-            .reduce(|| (0.0, 0.0), |a, b| (a.0.max(b.0), a.1.max(b.1)));
+        let (disp2, grow) = (self.disp2, self.grow);
         let particle = disp2.sqrt() + grow;
         let body = self
             .walls
@@ -551,34 +752,47 @@ impl World {
                 &self.forces,
                 &self.inv_masses,
             );
-            if ledger_on {
+            let build = &self.build_positions;
+            // The largest displacement since the rebuild comes out of the drift (max is
+            // exact, so any reduction order gives the same value).
+            self.disp2 = if ledger_on {
                 positions
                     .par_chunks_mut(CHUNK)
                     .zip(velocities.par_chunks_mut(CHUNK))
                     .zip(forces.par_chunks(CHUNK))
                     .zip(inv_m.par_chunks(CHUNK))
                     .zip(damp.par_chunks_mut(CHUNK).zip(df.par_chunks(CHUNK)))
-                    .for_each(|((((x, v), f), im), (dmp, fd))| {
+                    .zip(build.par_chunks(CHUNK))
+                    .map(|(((((x, v), f), im), (dmp, fd)), xb)| {
+                        let mut d2: f64 = 0.0;
                         for k in 0..x.len() {
                             let v0 = v[k];
                             v[k] += f[k] * (im[k] * half);
                             dmp[k] -= fd[k].dot(v0 + v[k]) * 0.5 * half;
                             x[k] += v[k] * dt;
+                            d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                    });
+                        d2
+                    })
+                    .reduce(|| 0.0, f64::max)
             } else {
                 positions
                     .par_chunks_mut(CHUNK)
                     .zip(velocities.par_chunks_mut(CHUNK))
                     .zip(forces.par_chunks(CHUNK))
                     .zip(inv_m.par_chunks(CHUNK))
-                    .for_each(|(((x, v), f), im)| {
+                    .zip(build.par_chunks(CHUNK))
+                    .map(|((((x, v), f), im), xb)| {
+                        let mut d2: f64 = 0.0;
                         for k in 0..x.len() {
                             v[k] += f[k] * (im[k] * half);
                             x[k] += v[k] * dt;
+                            d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                    });
-            }
+                        d2
+                    })
+                    .reduce(|| 0.0, f64::max)
+            };
             for w in &mut self.walls {
                 let dx = w.speed * dt;
                 w.position += dx;
@@ -597,7 +811,17 @@ impl World {
             }
             self.time += dt;
         }
-        // 2. Rebuild if needed.
+        self.spin_kick(0.5 * dt, false);
+        // 2. Rebuild if needed (radii may have been changed between steps).
+        let changed = self.radii.len() != self.cache_radii.len()
+            || self
+                .radii
+                .par_chunks(CHUNK)
+                .zip(self.cache_radii.par_chunks(CHUNK))
+                .any(|(a, b)| a != b);
+        if changed {
+            self.refresh_pair_cache();
+        }
         if self.needs_rebuild() {
             self.rebuild();
         }
@@ -616,6 +840,7 @@ impl World {
             stats.sum_force + body_sum,
             stats.contacts + body_contacts,
         );
+        self.spin_kick(0.5 * dt, true);
         if let Some(rod) = &mut self.rod {
             let half = 0.5 * dt;
             let t = self.time - half;
@@ -637,7 +862,7 @@ impl World {
         if stats.overlap_ratio > self.params.overlap_cap && self.divergence.is_none() {
             self.divergence = Some(Divergence {
                 step: self.step_count,
-                particle: stats.worst,
+                particle: self.ids[stats.worst] as usize,
                 force: self.forces.get(stats.worst).map_or(f64::NAN, |f| f.length()),
                 what: format!(
                     "contact overlap {:.3} of the smaller radius exceeds the cap {} (at {:.4?} m, radius {:.4} m, force {:.3e} N, k_max {:.3e} N/m{})",
@@ -658,53 +883,47 @@ impl World {
     fn pair_forces(&mut self, dt: f64) -> PairStats {
         let ledger_on = self.ledger.enabled;
         let law = self.law;
-        let (pos, vel, rad) = (&self.positions, &self.velocities, &self.radii);
+        let (omega, spin_pair) = match &mut self.spin {
+            Some(sp) => (&sp.omega[..], Some(&mut sp.pair)),
+            None => (&[][..], None),
+        };
+        let bodies = contact::Bodies {
+            pos: &self.positions,
+            vel: &self.velocities,
+            rad: &self.radii,
+            omega,
+        };
         let pairs = &self.pairs.pairs;
         if self.pair_slip.len() != pairs.len() {
             self.pair_slip = vec![0.0; pairs.len()];
         }
-        let parts: Vec<PairStats> = pairs
+        let chunks = pairs
             .par_chunks(CHUNK)
+            .zip(self.pair_rs.par_chunks(CHUNK))
             .zip(self.shear.par_chunks_mut(CHUNK))
             .zip(self.pair_force.par_chunks_mut(CHUNK))
             .zip(self.pair_slip.par_chunks_mut(CHUNK))
-            .map(|(((pp, sh), pf), slip)| {
-                let mut st = PairStats::default();
-                for k in 0..pp.len() {
-                    let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
-                    let d = pos[j] - pos[i];
-                    let (ri, rj) = (rad[i], rad[j]);
-                    let reach = ri + rj;
-                    let d2 = d.length_squared();
-                    if d2 >= reach * reach {
-                        sh[k] = DVec3::ZERO;
-                        pf[k] = DVec3::ZERO;
-                        continue;
-                    }
-                    let dist = d2.sqrt();
-                    let n = d / dist;
-                    let delta = reach - dist;
-                    let h = law.h_n(ri, rj);
-                    let out: ContactOut =
-                        contact::evaluate(&law, h, delta, n, vel[j] - vel[i], &mut sh[k], dt);
-                    pf[k] = -out.force; // force on i; j gets the opposite
-                    st.contacts += 1;
-                    st.k_max = st.k_max.max(out.k_n);
-                    st.sum_force += out.force.length();
-                    let ratio = delta / ri.min(rj);
-                    if ratio > st.overlap_ratio {
-                        st.overlap_ratio = ratio;
-                        st.worst = i;
-                    }
-                    if ledger_on {
-                        slip[k] += out.slip;
-                    }
-                }
-                st
-            })
-            .collect();
+            .zip(self.pair_parts.par_iter_mut());
+        let run = |(((((pp, rs), sh), pf), slip), out_st): (_, &mut PairStats),
+                   torque: &mut [DVec3]| {
+            let slots = contact::PairSlots {
+                pairs: pp,
+                rs,
+                shear: sh,
+                force: pf,
+                slip,
+                torque,
+            };
+            *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
+        };
+        match spin_pair {
+            None => chunks.for_each(|c| run(c, &mut [])),
+            Some(sp) => chunks
+                .zip(sp.par_chunks_mut(CHUNK))
+                .for_each(|(c, t)| run(c, t)),
+        }
         let mut total = PairStats::default();
-        for p in parts {
+        for p in &self.pair_parts {
             total.k_max = total.k_max.max(p.k_max);
             total.contacts += p.contacts;
             total.sum_force += p.sum_force;
@@ -731,40 +950,80 @@ impl World {
         let mut wall_work = 0.0;
         for w in &mut self.walls {
             let old_force = w.force;
-            let mut force = 0.0;
-            let mut stiff = 0.0;
-            let mut count = 0;
-            for &i in &w.candidates {
+            // Contacts in parallel over fixed chunks of candidates into per-candidate slots,
+            // then a cheap serial scatter in candidate order (the same sums as a serial loop
+            // per particle; chunk partials combined in order).
+            let m = w.candidates.len();
+            let (mut slots, mut parts) =
+                (std::mem::take(&mut w.slots), std::mem::take(&mut w.parts));
+            slots.resize(m, Slot::default());
+            parts.resize(m.div_ceil(CHUNK), BodyStats::default());
+            let fric = w.law.friction > 0.0;
+            {
+                let wall = &*w;
+                let (law, shear) = (&wall.law, &wall.shear);
+                wall.candidates
+                    .par_chunks(CHUNK)
+                    .zip(slots.par_chunks_mut(CHUNK))
+                    .zip(parts.par_iter_mut())
+                    .for_each(|((cs, sl), st)| {
+                        let mut b = BodyStats::default();
+                        for (&i, slot) in cs.iter().zip(sl.iter_mut()) {
+                            let i = i as usize;
+                            let (gap, n) = wall.probe(pos[i]);
+                            let delta = rad[i] - gap;
+                            let v_rel = vel[i] - wall.velocity_at(pos[i]);
+                            let mut sh = if fric { shear[i] } else { DVec3::ZERO };
+                            if delta <= 0.0 {
+                                *slot = Slot::default();
+                                continue;
+                            }
+                            let h = law.h_n(rad[i], f64::INFINITY);
+                            let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, time_dt);
+                            *slot = Slot {
+                                touch: true,
+                                force: out.force,
+                                shear: sh,
+                                slip: out.slip,
+                            };
+                            b.force += out.force.dot(n);
+                            b.stiff += out.k_n;
+                            b.count += 1;
+                            b.k_max = b.k_max.max(out.k_n);
+                            b.sum_force += out.force.length();
+                            if delta / rad[i] > b.overlap {
+                                b.overlap = delta / rad[i];
+                                b.worst = i;
+                            }
+                        }
+                        *st = b;
+                    });
+            }
+            for (&i, slot) in w.candidates.iter().zip(&slots) {
                 let i = i as usize;
-                let (gap, n) = w.probe(pos[i]);
-                let delta = rad[i] - gap;
-                let v_rel = vel[i] - w.velocity_at(pos[i]);
-                let mut none = DVec3::ZERO;
-                let shear = if w.law.friction > 0.0 {
-                    &mut w.shear[i]
-                } else {
-                    &mut none
-                };
-                if delta <= 0.0 {
-                    *shear = DVec3::ZERO;
-                    continue;
+                if fric {
+                    w.shear[i] = slot.shear;
                 }
-                let h = w.law.h_n(rad[i], f64::INFINITY);
-                let out = contact::evaluate(&w.law, h, delta, n, v_rel, shear, time_dt);
-                body_force[i] += out.force;
-                force += out.force.dot(n);
-                stiff += out.k_n;
-                count += 1;
-                contacts += 1;
-                k_max = k_max.max(out.k_n);
-                sum_force += out.force.length();
-                if delta / rad[i] > overlap.0 {
-                    overlap = (delta / rad[i], i);
-                }
-                if ledger_on {
-                    body_slip[i] += out.slip;
+                if slot.touch {
+                    body_force[i] += slot.force;
+                    if ledger_on {
+                        body_slip[i] += slot.slip;
+                    }
                 }
             }
+            let (mut force, mut stiff, mut count) = (0.0, 0.0, 0);
+            for b in &parts {
+                force += b.force;
+                stiff += b.stiff;
+                count += b.count;
+                contacts += b.count;
+                k_max = k_max.max(b.k_max);
+                sum_force += b.sum_force;
+                if b.overlap > overlap.0 {
+                    overlap = (b.overlap, b.worst);
+                }
+            }
+            (w.slots, w.parts) = (slots, parts);
             if ledger_on {
                 // Work of the moving wall on the particles: mean force times the wall's move.
                 let dx = w.speed * dt;
@@ -830,7 +1089,11 @@ impl World {
         let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
         let gravity_on = self.params.particle_gravity > 0.0;
         let ledger_on = self.ledger.enabled;
-        let (gs, gi) = (&self.pairs.gather_start, &self.pairs.gather);
+        let (is, js, jp) = (
+            &self.pairs.i_start,
+            &self.pairs.j_start,
+            &self.pairs.j_pairs,
+        );
         let pf = &self.pair_force;
         let inv_m = &self.inv_masses;
         let base = &self.base_masses;
@@ -849,20 +1112,24 @@ impl World {
                     b: &mut [DVec3],
                     mut led: Option<(&mut [f64], &mut [DVec3])>|
          -> f64 {
+            let m = v.len();
+            // Slice everything to the chunk first, so the loop indexes without checks.
+            let (is, js) = (&is[p0..p0 + m + 1], &js[p0..p0 + m + 1]);
+            let (inv_m, base) = (&inv_m[p0..p0 + m], &base[p0..p0 + m]);
+            let (f, b) = (&mut f[..m], &mut b[..m]);
             let mut unb = 0.0;
-            for k in 0..v.len() {
-                let p = p0 + k;
+            for k in 0..m {
                 let mut fc = b[k];
                 b[k] = DVec3::ZERO;
-                for &e in &gi[gs[p] as usize..gs[p + 1] as usize] {
-                    if e & J_FLAG == 0 {
-                        fc += pf[e as usize];
-                    } else {
-                        fc -= pf[(e & !J_FLAG) as usize];
-                    }
+                // Pair order: pairs (i, p) come before (p, j).
+                for &e in &jp[js[k] as usize..js[k + 1] as usize] {
+                    fc -= pf[e as usize];
+                }
+                for f in &pf[is[k] as usize..is[k + 1] as usize] {
+                    fc += *f;
                 }
                 if gravity_on {
-                    fc += g * (base[p] * scale);
+                    fc += g * (base[k] * scale);
                 }
                 unb += fc.length();
                 let vh = v[k];
@@ -876,7 +1143,7 @@ impl World {
                     DVec3::ZERO
                 };
                 let ft = fc + fd;
-                v[k] = vh + ft * (inv_m[p] * half);
+                v[k] = vh + ft * (inv_m[k] * half);
                 f[k] = ft;
                 if let Some((d, df)) = led.as_mut() {
                     d[k] -= fd.dot(vh + v[k]) * 0.5 * half;
@@ -885,24 +1152,27 @@ impl World {
             }
             unb
         };
-        let parts: Vec<f64> = if ledger_on {
+        let parts = &mut self.kick_parts;
+        if ledger_on {
             self.velocities
                 .par_chunks_mut(CHUNK)
                 .zip(self.forces.par_chunks_mut(CHUNK))
                 .zip(body.par_chunks_mut(CHUNK))
                 .zip(damp.par_chunks_mut(CHUNK).zip(dforce.par_chunks_mut(CHUNK)))
+                .zip(parts.par_iter_mut())
                 .enumerate()
-                .map(|(c, (((v, f), b), (d, df)))| kick(c * CHUNK, v, f, b, Some((d, df))))
-                .collect()
+                .for_each(|(c, ((((v, f), b), (d, df)), u))| {
+                    *u = kick(c * CHUNK, v, f, b, Some((d, df)))
+                });
         } else {
             self.velocities
                 .par_chunks_mut(CHUNK)
                 .zip(self.forces.par_chunks_mut(CHUNK))
                 .zip(body.par_chunks_mut(CHUNK))
+                .zip(parts.par_iter_mut())
                 .enumerate()
-                .map(|(c, ((v, f), b))| kick(c * CHUNK, v, f, b, None))
-                .collect()
-        };
+                .for_each(|(c, (((v, f), b), u))| *u = kick(c * CHUNK, v, f, b, None));
+        }
         let unbalanced: f64 = parts.iter().sum();
         let n = self.len().max(1) as f64;
         if contacts == 0 || contact_force_sum == 0.0 {
@@ -1000,7 +1270,7 @@ impl World {
         }
         // States are saved right after a rebuild (see `export_state`), so rebuilding here
         // gives the same lists and stepping continues bit for bit.
-        self.pairs = PairList::default();
+        self.pairs = PairList::empty(self.positions.len());
         self.shear = Vec::new();
         self.rebuild();
         if self.pairs.pairs != s.pairs {
@@ -1147,15 +1417,10 @@ fn body_strain(law: &ContactLaw, r: f64, delta: f64, shear: DVec3) -> f64 {
     contact::strain_energy(law, f_n, delta, k_n, shear)
 }
 
+/// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).
 #[inline(always)]
 fn sgn(x: f64) -> f64 {
-    if x > 0.0 {
-        1.0
-    } else if x < 0.0 {
-        -1.0
-    } else {
-        0.0
-    }
+    ((x > 0.0) as i32 - (x < 0.0) as i32) as f64
 }
 
 /// Half-kick of the rod over [t, t + half] with the exact driving impulse. W_H is
@@ -1187,4 +1452,88 @@ fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half: f64, g: f6
 pub fn det_sum(x: &[f64]) -> f64 {
     let parts: Vec<f64> = x.par_chunks(CHUNK).map(|c| c.iter().sum::<f64>()).collect();
     parts.iter().sum()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::bench::{peer_world, Container};
+
+    /// A jittered cubic lattice, stored in a scrambled order, with random velocities.
+    fn scrambled_bed() -> World {
+        let n = 7;
+        let mut pos = Vec::new();
+        let mut rad = Vec::new();
+        let mut seed = 99u64;
+        let mut rnd = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for k in 0..n * n * n {
+            let q = (k * 101) % (n * n * n);
+            let c = DVec3::new((q % n) as f64, (q / n % n) as f64, (q / n / n) as f64);
+            pos.push(c * 0.0164 + 0.01 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 4e-4);
+            rad.push(0.0075 + 0.0016 * rnd());
+        }
+        let mut w = peer_world(pos, rad, Container::Box(n as f64 * 0.0164 + 0.02));
+        for v in w.velocities.iter_mut() {
+            *v = DVec3::new(rnd() - 0.5, rnd() - 0.5, rnd() - 0.5) * 0.2;
+        }
+        w
+    }
+
+    fn run(threads: usize, sort_at: Option<u64>) -> World {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut w = scrambled_bed();
+            w.set_ledger(true);
+            for s in 0..600 {
+                if Some(s) == sort_at {
+                    w.set_spatial_sort(true);
+                }
+                if s % 100 == 50 {
+                    w.rebuild();
+                }
+                w.dt = 1e-6;
+                w.step();
+            }
+            w
+        })
+    }
+
+    #[test]
+    fn spatial_sort_keeps_the_physics_and_is_thread_independent() {
+        let plain = run(1, None);
+        let sorted = run(1, Some(200));
+        let sorted2 = run(2, Some(200));
+        // Bit for bit across thread counts.
+        assert_eq!(sorted.positions, sorted2.positions);
+        assert_eq!(sorted.velocities, sorted2.velocities);
+        assert_eq!(sorted.ids(), sorted2.ids());
+        // It did renumber, and each particle follows the same path as without sorting
+        // (only the order of force sums differs).
+        assert!(sorted.ids().iter().enumerate().any(|(s, &i)| s as u32 != i));
+        assert!(plain.pair_contacts > 20, "{}", plain.pair_contacts);
+        assert_eq!(sorted.pair_contacts, plain.pair_contacts);
+        for (s, &i) in sorted.ids().iter().enumerate() {
+            let i = i as usize;
+            assert_eq!(sorted.radii[s], plain.radii[i]);
+            let dx = (sorted.positions[s] - plain.positions[i]).length();
+            let dv = (sorted.velocities[s] - plain.velocities[i]).length();
+            assert!(dx < 1e-12 && dv < 1e-8, "particle {i}: dx {dx:e} dv {dv:e}");
+        }
+        let (es, ep) = (sorted.strain_energy(), plain.strain_energy());
+        assert!((es / ep - 1.0).abs() < 1e-9, "{es} vs {ep}");
+        let (ss, sp) = (sorted.slip_energy(), plain.slip_energy());
+        assert!(
+            (ss - sp).abs() <= 1e-9 * sp.abs().max(1e-12),
+            "{ss} vs {sp}"
+        );
+    }
 }
