@@ -364,6 +364,59 @@ fn run_in_pool(
     Ok(summary)
 }
 
+/// Restore `kind` from its checkpoint if there is a valid one; a refused one is logged with
+/// the reason (and the caller regenerates it).
+fn try_restore(
+    w: &mut World,
+    d: &mut Driver,
+    file: Option<&std::path::Path>,
+    kind: &str,
+    hash: &str,
+    seed: u64,
+) -> bool {
+    let Some(f) = file else {
+        return false;
+    };
+    let refused = match checkpoint::load(f, kind, hash, seed) {
+        Ok(Some(payload)) => match w.import_state(payload.state) {
+            Ok(()) => {
+                d.log(format!("{kind} state loaded from {}", f.display()));
+                return true;
+            }
+            Err(e) => e,
+        },
+        Ok(None) => return false,
+        Err(e) => e,
+    };
+    d.log(format!(
+        "checkpoint {} refused: {refused}; making the {kind} state anew",
+        f.display()
+    ));
+    false
+}
+
+/// Save `kind` to its checkpoint (a failure is logged, not fatal: the run goes on).
+fn store(
+    w: &mut World,
+    d: &mut Driver,
+    file: Option<&std::path::Path>,
+    kind: &str,
+    hash: &str,
+    seed: u64,
+) {
+    let Some(f) = file else {
+        return;
+    };
+    let payload = Payload {
+        state: w.export_state(),
+        info: String::new(),
+    };
+    match checkpoint::save(f, kind, hash, seed, &payload) {
+        Ok(()) => d.log(format!("{kind} state saved to {}", f.display())),
+        Err(e) => d.log(format!("could not save checkpoint {}: {e}", f.display())),
+    }
+}
+
 fn specimen_info(w: &World, ch: &Chamber) -> SpecimenSummary {
     let [top, bottom, lateral] = ch.stresses(w);
     SpecimenSummary {
@@ -402,42 +455,28 @@ fn run_phases(
         .checkpoint_dir
         .as_ref()
         .map(|dir| checkpoint::path(dir, "specimen", &spec_hash));
-    let mut loaded = false;
-    if let Some(f) = &spec_file {
-        match checkpoint::load(f, "specimen", &spec_hash, p.seed) {
-            Ok(Some(payload)) => match w.import_state(payload.state) {
-                Ok(()) => {
-                    loaded = true;
-                    d.log(format!("specimen loaded from {}", f.display()));
-                }
-                Err(e) => d.log(format!(
-                    "checkpoint {} refused: {e}; preparing anew",
-                    f.display()
-                )),
-            },
-            Ok(None) => {}
-            Err(e) => d.log(format!(
-                "checkpoint {} refused: {e}; preparing anew",
-                f.display()
-            )),
-        }
-    }
+    let loaded = try_restore(
+        &mut w,
+        d,
+        spec_file.as_deref(),
+        "specimen",
+        &spec_hash,
+        p.seed,
+    );
     let t = Instant::now();
     if !loaded {
         w.law.friction = p.specimen.prep_friction;
         let s0 = steps_at(&w);
         phases::prepare(&mut w, &ch, &final_radii, p, d)?;
         steps += w.step_count - s0;
-        if let Some(f) = &spec_file {
-            let payload = Payload {
-                state: w.export_state(),
-                info: String::new(),
-            };
-            match checkpoint::save(f, "specimen", &spec_hash, p.seed, &payload) {
-                Ok(()) => d.log(format!("specimen saved to {}", f.display())),
-                Err(e) => d.log(format!("could not save checkpoint {}: {e}", f.display())),
-            }
-        }
+        store(
+            &mut w,
+            d,
+            spec_file.as_deref(),
+            "specimen",
+            &spec_hash,
+            p.seed,
+        );
     }
     w.law.friction = p.sand.friction;
     ch.update_areas(&mut w);
@@ -467,26 +506,14 @@ fn run_phases(
         .checkpoint_dir
         .as_ref()
         .map(|dir| checkpoint::path(dir, "installed", &inst_hash));
-    let mut loaded = false;
-    if let Some(f) = &inst_file {
-        match checkpoint::load(f, "installed", &inst_hash, p.seed) {
-            Ok(Some(payload)) => match w.import_state(payload.state) {
-                Ok(()) => {
-                    loaded = true;
-                    d.log(format!("installed state loaded from {}", f.display()));
-                }
-                Err(e) => d.log(format!(
-                    "checkpoint {} refused: {e}; installing anew",
-                    f.display()
-                )),
-            },
-            Ok(None) => {}
-            Err(e) => d.log(format!(
-                "checkpoint {} refused: {e}; installing anew",
-                f.display()
-            )),
-        }
-    }
+    let loaded = try_restore(
+        &mut w,
+        d,
+        inst_file.as_deref(),
+        "installed",
+        &inst_hash,
+        p.seed,
+    );
     let t = Instant::now();
     let mut push = phases::PushForce::default();
     if !loaded {
@@ -500,16 +527,14 @@ fn run_phases(
             rod_preset.mass() * p.gravity.acceleration
         ));
         steps += w.step_count - s0;
-        if let Some(f) = &inst_file {
-            let payload = Payload {
-                state: w.export_state(),
-                info: String::new(),
-            };
-            match checkpoint::save(f, "installed", &inst_hash, p.seed, &payload) {
-                Ok(()) => d.log(format!("installed state saved to {}", f.display())),
-                Err(e) => d.log(format!("could not save checkpoint {}: {e}", f.display())),
-            }
-        }
+        store(
+            &mut w,
+            d,
+            inst_file.as_deref(),
+            "installed",
+            &inst_hash,
+            p.seed,
+        );
     }
     let rod = w.rod.as_ref().map(|r| (r.tip_z, r.soil_force));
     let (tip_z, soil) = rod.unwrap_or_default();
