@@ -173,13 +173,12 @@ fn sphere_on_cylinder_wall_hertz() {
     check(&imp, tc, dmax);
 }
 
-/// A sphere pressed on a frictional plane by gravity slides with deceleration μg.
-#[test]
-fn sliding_sphere_decelerates_at_mu_g() {
-    let (r, mu, g) = (0.008, 0.3, 9.81);
+/// A sphere of radius r resting on a plane of friction μ under gravity g (damping α).
+fn sphere_on_frictional_plane(r: f64, mu: f64, g: f64, damping: f64) -> World {
     let m_law = mix(G, NU, 77e9, 0.3).unwrap();
     let mut p = params(0.1);
     p.particle_gravity = g;
+    p.damping = damping;
     let mut w = World::new(
         vec![DVec3::new(0.0, 0.0, r)],
         vec![r],
@@ -197,6 +196,14 @@ fn sliding_sphere_decelerates_at_mu_g() {
         0.0,
         ContactLaw::new(m_law, mu),
     ));
+    w
+}
+
+/// A sphere pressed on a frictional plane by gravity slides with deceleration μg.
+#[test]
+fn sliding_sphere_decelerates_at_mu_g() {
+    let (r, mu, g) = (0.008, 0.3, 9.81);
+    let mut w = sphere_on_frictional_plane(r, mu, g, 0.0);
     // Settle onto the plane first (no sliding yet), with damping.
     w.params.damping = 0.7;
     for _ in 0..20_000 {
@@ -227,27 +234,7 @@ fn sliding_sphere_decelerates_at_mu_g() {
 #[test]
 fn sticks_below_friction_limit() {
     let (r, mu, g) = (0.008, 0.3, 9.81);
-    let m_law = mix(G, NU, 77e9, 0.3).unwrap();
-    let mut p = params(0.1);
-    p.particle_gravity = g;
-    p.damping = 0.7;
-    let mut w = World::new(
-        vec![DVec3::new(0.0, 0.0, r)],
-        vec![r],
-        RHO,
-        G,
-        NU,
-        sand_law(0.28),
-        p,
-    );
-    w.add_wall(Wall::new(
-        Shape::Plane {
-            normal: DVec3::Z,
-            hole_radius: 0.0,
-        },
-        0.0,
-        ContactLaw::new(m_law, mu),
-    ));
+    let mut w = sphere_on_frictional_plane(r, mu, g, 0.7);
     for _ in 0..20_000 {
         w.step();
     }

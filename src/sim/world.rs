@@ -1332,32 +1332,12 @@ impl World {
             .collect();
         let mut total: f64 = parts.iter().sum();
         for w in &self.walls {
-            for &i in &w.candidates {
-                let i = i as usize;
-                let delta = rad[i] - w.probe(pos[i]).0;
-                if delta > 0.0 {
-                    let sh = if w.law.friction > 0.0 {
-                        w.shear[i]
-                    } else {
-                        DVec3::ZERO
-                    };
-                    total += body_strain(&w.law, rad[i], delta, sh);
-                }
-            }
+            total += candidate_strain(&w.candidates, &w.law, &w.shear, pos, rad, |x| w.probe(x).0);
         }
         if let Some(rod) = &self.rod {
-            for &i in &rod.candidates {
-                let i = i as usize;
-                let delta = rad[i] - rod.probe(pos[i]).0;
-                if delta > 0.0 {
-                    let sh = if rod.law.friction > 0.0 {
-                        rod.shear[i]
-                    } else {
-                        DVec3::ZERO
-                    };
-                    total += body_strain(&rod.law, rad[i], delta, sh);
-                }
-            }
+            total += candidate_strain(&rod.candidates, &rod.law, &rod.shear, pos, rad, |x| {
+                rod.probe(x).0
+            });
         }
         total
     }
@@ -1408,6 +1388,32 @@ impl World {
             .zip(&self.velocities)
             .position(|(x, v)| !(x.is_finite() && v.is_finite()))
     }
+}
+
+/// Strain energy of a wall's or the rod's contacts, summed in candidate order. `shear` is
+/// empty for a frictionless body.
+fn candidate_strain(
+    candidates: &[u32],
+    law: &ContactLaw,
+    shear: &[DVec3],
+    pos: &[DVec3],
+    rad: &[f64],
+    gap: impl Fn(DVec3) -> f64,
+) -> f64 {
+    let mut total = 0.0;
+    for &i in candidates {
+        let i = i as usize;
+        let delta = rad[i] - gap(pos[i]);
+        if delta > 0.0 {
+            let sh = if law.friction > 0.0 {
+                shear[i]
+            } else {
+                DVec3::ZERO
+            };
+            total += body_strain(law, rad[i], delta, sh);
+        }
+    }
+    total
 }
 
 fn body_strain(law: &ContactLaw, r: f64, delta: f64, shear: DVec3) -> f64 {
