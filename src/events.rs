@@ -81,6 +81,8 @@ pub struct BlowSample {
     pub u_r: f64,
     pub e_blow: f64,
     pub ledger: Ledger,
+    /// Mean unbalanced-force ratio of the packing (the rest criterion's second half).
+    pub unbalanced: f64,
 }
 
 /// Energy ledger of a blow, J. `residual = input − (kinetic + strain + slip + damping)`,

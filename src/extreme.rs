@@ -39,6 +39,9 @@ pub struct CaseReport {
     pub contact_limited: f64,
     /// Ledger residual / E_blow.
     pub residual_rel: f64,
+    /// Largest contact overlap of the blow over the smaller radius, and the case's cap.
+    pub max_overlap: f64,
+    pub overlap_cap: f64,
     pub blow: Option<BlowResult>,
     pub particles: usize,
     /// Wall seconds: preparation + installation (0 when from checkpoints) + blow.
@@ -54,6 +57,8 @@ impl CaseReport {
             dt_max: f64::NAN,
             contact_limited: f64::NAN,
             residual_rel: f64::NAN,
+            max_overlap: f64::NAN,
+            overlap_cap: f64::NAN,
             blow: None,
             particles: 0,
             wall_seconds: 0.0,
@@ -69,6 +74,7 @@ struct Watch {
     dt_max: f64,
     steps: u64,
     contact_steps: u64,
+    max_overlap: f64,
     problem: Option<String>,
 }
 
@@ -97,6 +103,7 @@ impl Monitor for Watch {
         self.dt_min = self.dt_min.min(dt);
         self.dt_max = self.dt_max.max(dt);
         self.steps += 1;
+        self.max_overlap = self.max_overlap.max(w.overlap_ratio);
         if contact < rayleigh {
             self.contact_steps += 1;
         }
@@ -108,7 +115,17 @@ impl Monitor for Watch {
 
 /// Run one extreme preset. `checkpoints` may be shared between cases (saves are atomic).
 pub fn run_case(path: &Path, checkpoints: &Path, threads: usize) -> CaseReport {
-    let p = match Preset::load(path, &[]) {
+    run_case_with(path, &[], checkpoints, threads)
+}
+
+/// As [`run_case`], with `--set`-style overrides (`field=value`).
+pub fn run_case_with(
+    path: &Path,
+    overrides: &[String],
+    checkpoints: &Path,
+    threads: usize,
+) -> CaseReport {
+    let p = match Preset::load(path, overrides) {
         Ok(p) => p,
         Err(e) => {
             let fields = e.fields().iter().map(|s| s.to_string()).collect();
@@ -163,6 +180,7 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
             dt_max: 0.0,
             steps: 0,
             contact_steps: 0,
+            max_overlap: 0.0,
             problem: None,
         };
         let result = phases::blow(&mut w, &ch, p, 1, &mut watch);
@@ -171,6 +189,8 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
         report.dt_min = watch.dt_min;
         report.dt_max = watch.dt_max;
         report.contact_limited = watch.contact_steps as f64 / watch.steps.max(1) as f64;
+        report.max_overlap = watch.max_overlap;
+        report.overlap_cap = p.numerics.overlap_cap;
         report.wall_seconds = start.elapsed().as_secs_f64();
         let blow = match result {
             Ok(b) => b,
@@ -223,11 +243,13 @@ pub fn row(name: &str, r: &CaseReport) -> String {
     if r.outcome == Outcome::Stable {
         let b = r.blow.as_ref();
         format!(
-            "| {name} | {outcome} | {} | {:.2e} – {:.2e} | {:.0} % | {:.1e} | {} | {:.1} |",
+            "| {name} | {outcome} | {} | {:.2e} – {:.2e} | {:.0} % | {:.3} / {} | {:.1e} | {} | {:.1} |",
             r.particles,
             r.dt_min,
             r.dt_max,
             100.0 * r.contact_limited,
+            r.max_overlap,
+            r.overlap_cap,
             r.residual_rel,
             b.map_or("–".into(), |b| format!(
                 "{:.2} mm, {:?}",
@@ -238,7 +260,7 @@ pub fn row(name: &str, r: &CaseReport) -> String {
         )
     } else {
         format!(
-            "| {name} | {outcome} | – | – | – | – | – | {:.1} |",
+            "| {name} | {outcome} | – | – | – | – | – | – | {:.1} |",
             r.wall_seconds
         )
     }

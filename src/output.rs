@@ -63,21 +63,66 @@ impl EventSink for StderrProgress {
     }
 }
 
-/// Writes `summary.json` (atomically) after every blow and at the end.
+/// Writes `summary.json` (atomically) after every blow and at the end, and every blow's
+/// time series to `blows.csv` (flushed at each blow's end, so an interrupted run keeps the
+/// finished blows whole).
 pub struct ResultsWriter {
     path: PathBuf,
+    series_path: PathBuf,
+    series: Option<std::io::BufWriter<std::fs::File>>,
     blows: Vec<crate::events::BlowResult>,
     preset: String,
 }
+
+/// Header of `blows.csv`: SI units, downwards positive for force, velocity and penetration.
+pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced";
 
 impl ResultsWriter {
     pub fn new(dir: &Path, preset: &str) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir)?;
         Ok(ResultsWriter {
             path: dir.join("summary.json"),
+            series_path: dir.join("blows.csv"),
+            series: None,
             blows: Vec::new(),
             preset: preset.into(),
         })
+    }
+
+    fn sample(&mut self, s: &crate::events::BlowSample) -> std::io::Result<()> {
+        if self.series.is_none() {
+            let mut f = std::io::BufWriter::new(std::fs::File::create(&self.series_path)?);
+            writeln!(f, "{SERIES_HEADER}")?;
+            self.series = Some(f);
+        }
+        let Some(f) = self.series.as_mut() else {
+            return Ok(());
+        };
+        let l = &s.ledger;
+        writeln!(
+            f,
+            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+            s.blow,
+            s.t,
+            s.f_drv,
+            s.f_soil,
+            s.velocity,
+            s.penetration,
+            s.w_h,
+            s.u_r,
+            s.e_blow,
+            l.kinetic,
+            l.strain,
+            l.slip,
+            l.damping,
+            l.wall_work,
+            l.residual,
+            s.unbalanced
+        )
+    }
+
+    fn flush_series(&mut self) -> std::io::Result<()> {
+        self.series.as_mut().map_or(Ok(()), |f| f.flush())
     }
 }
 
@@ -92,8 +137,10 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result
 impl EventSink for ResultsWriter {
     fn event(&mut self, e: &SimEvent) {
         let r = match e {
+            SimEvent::Sample(s) => self.sample(s),
             SimEvent::BlowDone(b) => {
                 self.blows.push(b.clone());
+                let _ = self.flush_series();
                 let partial = Summary {
                     preset: self.preset.clone(),
                     blows: self.blows.clone(),
@@ -101,7 +148,10 @@ impl EventSink for ResultsWriter {
                 };
                 write_json(&self.path, &partial)
             }
-            SimEvent::Finished(s) => write_json(&self.path, s.as_ref()),
+            SimEvent::Finished(s) => {
+                let _ = self.flush_series();
+                write_json(&self.path, s.as_ref())
+            }
             _ => Ok(()),
         };
         if let Err(err) = r {

@@ -420,6 +420,7 @@ pub fn blow(
                 u_r: w.ledger.u_r,
                 e_blow: w.ledger.w_h + w.ledger.u_r,
                 ledger: l,
+                unbalanced: w.unbalanced,
             };
             mon.sample(w, ch, &s);
         }
@@ -427,7 +428,8 @@ pub fn blow(
             w,
             ch,
             Phase::Blow(number),
-            (t / (force.t_max * 4.0)).min(0.99),
+            // Against the hard stop: the ETA is then an upper bound (most blows end there).
+            (t / b.max_duration).min(0.99),
         ) {
             stop = Some(Stop::Cancelled);
             end = BlowEnd::Cancelled;

@@ -669,7 +669,8 @@ impl Preset {
             1e6,
         );
         v.range_open("numerics.skin_fraction", n.skin_fraction, 0.0, 2.0);
-        v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 1.0);
+        // At half a radius a grain is halfway into a wall or a neighbour: no contact law holds there.
+        v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 0.5);
         if n.max_stage_steps == 0 {
             v.err(
                 "numerics.max_stage_steps",

@@ -6,7 +6,7 @@
 //! row (`cargo test --release --test extreme -- --nocapture`).
 #![allow(clippy::unwrap_used)]
 
-use spt_vcc::extreme::{row, run_case, Outcome};
+use spt_vcc::extreme::{row, run_case, run_case_with, Outcome};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -48,6 +48,12 @@ fn case(name: &str) {
             let b = r.blow.as_ref().unwrap();
             assert!(r.residual_rel.abs() < 0.01, "residual {}", r.residual_rel);
             assert!(r.dt_min > 0.0 && r.dt_max.is_finite());
+            assert!(
+                r.max_overlap <= r.overlap_cap,
+                "overlap {} over cap {}",
+                r.max_overlap,
+                r.overlap_cap
+            );
             // The hammer did work on the rod (at 2 MPa the soil may push it back up).
             assert!(b.e_blow > 0.0 && b.penetration.is_finite(), "{b:?}");
         }
@@ -109,6 +115,23 @@ cases! {
     dt_critical => "dt-critical",
     cell_few => "cell-few",
     cell_many => "cell-many",
+}
+
+/// A porosity below where the packing jams is reported as unreachable during preparation,
+/// naming the field and where it jammed (`cell-few` jams near 0.459; ask for tiny's 0.44).
+#[test]
+fn porosity_below_jamming_is_reported_unreachable() {
+    let path = root().join("presets/extreme/cell-few.toml");
+    let r = run_case_with(&path, &["specimen.porosity=0.44".into()], checkpoints(), 1);
+    match &r.outcome {
+        Outcome::Failed(m) => assert!(
+            m.contains("specimen.porosity")
+                && m.contains("not reachable")
+                && m.contains("jammed at porosity"),
+            "{m}"
+        ),
+        o => panic!("expected an unreachable-target stop, got {o:?}"),
+    }
 }
 
 #[test]

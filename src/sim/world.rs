@@ -377,6 +377,8 @@ pub struct World {
     pub pair_contacts: usize,
     /// Mean unbalanced-force ratio of the last step.
     pub unbalanced: f64,
+    /// Largest contact overlap of the last step over the smaller radius (walls and rod too).
+    pub overlap_ratio: f64,
     pub divergence: Option<Divergence>,
 }
 
@@ -437,6 +439,7 @@ impl World {
             k_max: 0.0,
             pair_contacts: 0,
             unbalanced: 0.0,
+            overlap_ratio: 0.0,
             divergence: None,
         };
         w.rebuild();
@@ -859,6 +862,7 @@ impl World {
                 w.speed = w.outward() * v.clamp(-s.max_speed, s.max_speed);
             }
         }
+        self.overlap_ratio = stats.overlap_ratio;
         if stats.overlap_ratio > self.params.overlap_cap && self.divergence.is_none() {
             self.divergence = Some(Divergence {
                 step: self.step_count,

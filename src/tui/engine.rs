@@ -403,6 +403,7 @@ fn fake_run(
                         residual: 1e-3 * (w_h + u_r),
                         ..Ledger::default()
                     },
+                    unbalanced: 0.5 * (1.0 - s),
                 };
                 emit(sinks, SimEvent::Sample(last));
                 done_units += 1;

@@ -9,7 +9,7 @@ use ratatui::layout::{Alignment, Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
 use ratatui::symbols::Marker;
 use ratatui::text::{Line, Span, Text};
-use ratatui::widgets::canvas::{Canvas, Circle, Line as CLine, Points};
+use ratatui::widgets::canvas::{Canvas, Line as CLine, Painter, Points, Shape};
 use ratatui::widgets::{
     Axis, Block, Borders, Chart, Clear, Dataset, Gauge, GraphType, List, ListItem, ListState,
     Paragraph, Row, StatefulWidget, Table, TableState, Widget, Wrap,
@@ -662,6 +662,33 @@ fn render_chamber(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
     draw_chamber(frame, half_width, title, focused, area, buf);
 }
 
+/// A circle outline with about one point per dot of its circumference (ratatui's `Circle`
+/// paints 360 points whatever its size, which made drawing a full-scale slice cost ~50 ms).
+struct Ring {
+    x: f64,
+    y: f64,
+    radius: f64,
+    /// Canvas dots per metre along x (the finer axis bounds the point count).
+    dots_per_m: f64,
+    color: Color,
+}
+
+impl Shape for Ring {
+    fn draw(&self, painter: &mut Painter) {
+        let n =
+            ((std::f64::consts::TAU * self.radius * self.dots_per_m).ceil() as usize).clamp(4, 64);
+        for k in 0..n {
+            let a = std::f64::consts::TAU * k as f64 / n as f64;
+            let (s, c) = a.sin_cos();
+            if let Some((gx, gy)) =
+                painter.get_point(self.x + self.radius * c, self.y + self.radius * s)
+            {
+                painter.paint(gx, gy, self.color);
+            }
+        }
+    }
+}
+
 /// Particles of the slice on the (y, z) plane, the walls and the rod.
 fn draw_chamber(
     frame: &Frame,
@@ -684,10 +711,10 @@ fn draw_chamber(
         let s = frame.scalars.get(i).copied().unwrap_or(0.0) / smax;
         ((s * SPEED_COLORS.len() as f32) as usize).min(SPEED_COLORS.len() - 1)
     };
-    // Circles cost 360 points each: draw them only when a particle spans a few dots.
+    // Outlines only when a particle spans a few dots; otherwise one dot per particle.
     let dots_per_m = f64::from(area.width.saturating_sub(2)) * 2.0 / (2.0 * g.radius.max(1e-9));
     let r_typ = frame.radii.first().map_or(0.0, |r| f64::from(*r));
-    let circles = r_typ * dots_per_m >= 1.5 && in_slice.len() <= 3000;
+    let circles = r_typ * dots_per_m >= 1.5;
     let mut buckets: Vec<Vec<(f64, f64)>> = vec![Vec::new(); SPEED_COLORS.len()];
     if !circles {
         for &i in &in_slice {
@@ -709,10 +736,11 @@ fn draw_chamber(
             if circles {
                 for &i in &in_slice {
                     let p = frame.positions[i];
-                    ctx.draw(&Circle {
+                    ctx.draw(&Ring {
                         x: f64::from(p[1]),
                         y: f64::from(p[2]),
                         radius: f64::from(frame.radii.get(i).copied().unwrap_or(0.005)),
+                        dots_per_m,
                         color: SPEED_COLORS[bucket(i)],
                     });
                 }
@@ -939,5 +967,44 @@ fn fmt_duration(s: f64) -> String {
         format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
     } else {
         format!("{}:{:02}", s / 60, s % 60)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A ring spanning several cells paints its outline (left, right, top and bottom cells)
+    /// and leaves its centre empty, with far fewer points than ratatui's 360-point circle.
+    #[test]
+    fn ring_paints_a_closed_outline_only() {
+        let area = Rect::new(0, 0, 20, 10);
+        let mut buf = Buffer::empty(area);
+        // 40 × 40 dots over 1 m × 1 m: a radius of 0.3 m spans 12 dots.
+        Canvas::default()
+            .marker(Marker::Braille)
+            .x_bounds([0.0, 1.0])
+            .y_bounds([0.0, 1.0])
+            .paint(|ctx| {
+                ctx.draw(&Ring {
+                    x: 0.5,
+                    y: 0.5,
+                    radius: 0.3,
+                    dots_per_m: 40.0,
+                    color: Color::White,
+                });
+            })
+            .render(area, &mut buf);
+        let dotted = |x: u16, y: u16| {
+            buf[(x, y)]
+                .symbol()
+                .chars()
+                .any(|c| ('\u{2801}'..='\u{28FF}').contains(&c))
+        };
+        // Centre cell (10, 5); the outline sits 6 cells left/right and 3 rows up/down.
+        assert!(!dotted(10, 5), "centre painted");
+        for (x, y) in [(4, 5), (16, 5), (10, 2), (10, 8)] {
+            assert!(dotted(x, y), "outline missing at ({x}, {y})");
+        }
     }
 }

@@ -115,6 +115,7 @@ pub fn sample(blow: u32, t: f64, sim_time: f64) -> BlowSample {
         u_r: w_h - e,
         e_blow: e,
         ledger,
+        unbalanced: 0.5 * (-t / 5e-3).exp(),
     }
 }
 
