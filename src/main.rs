@@ -29,7 +29,7 @@ enum Cmd {
         /// Folder of presets for the picker.
         #[arg(long, default_value = "presets")]
         presets_dir: PathBuf,
-        /// Worker threads (default: all cores but one, for the UI).
+        /// Worker threads (default: all cores; they run at nice 10 so the UI keeps drawing).
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
@@ -445,8 +445,10 @@ fn convergence(
 fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow::Result<()> {
     use spt_vcc::tui::{Recording, TuiOptions};
     use std::sync::Arc;
+    // Every core: the engine runs at nice 10, so the UI thread still gets a core when it
+    // draws (one engine thread on this 2-core machine halved a full-scale blow's speed).
     let threads = if threads == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1))
+        std::thread::available_parallelism().map_or(1, |n| n.get())
     } else {
         threads
     };
@@ -551,6 +553,11 @@ fn bench(
     println!("particles: {}", t.particles);
     println!("threads: {threads}");
     println!("steps: {} ({} neighbour rebuilds)", t.steps, t.rebuilds);
+    println!(
+        "pair contacts / listed pairs: {} / {} (last step)",
+        world.pair_contacts,
+        world.listed_pairs()
+    );
     println!("seconds: {:.3}", t.seconds);
     println!("ns_per_particle_step: {:.2}", 1e9 / rate);
     if let Some(b) = bench::peak_rss_bytes() {

@@ -60,7 +60,9 @@ struct Driver<'a> {
     sinks: &'a mut [Box<dyn EventSink>],
     commands: Option<&'a Receiver<Command>>,
     frames: Option<FrameRequest>,
-    start: Instant,
+    /// Overall fraction and time of the first progress report: phases restored from
+    /// checkpoints are skipped, so the ETA extrapolates only the work done in this run.
+    progress0: Option<(f64, Instant)>,
     last_progress: Instant,
     last_steps: u64,
     rate: f64,
@@ -238,8 +240,10 @@ impl Monitor for Driver<'_> {
             self.last_progress = now;
             let (a, b) = phase_span(phase, self.blows, self.has_rod);
             let fraction = a + (b - a) * stage_fraction.clamp(0.0, 1.0);
-            let elapsed = self.start.elapsed().as_secs_f64();
-            let eta = (fraction > 0.01).then(|| elapsed * (1.0 - fraction) / fraction);
+            let (f0, t0) = *self.progress0.get_or_insert((fraction, now));
+            let done = fraction - f0;
+            let eta = (done > 0.005)
+                .then(|| now.duration_since(t0).as_secs_f64() * (1.0 - fraction) / done);
             self.emit(SimEvent::Progress(Progress {
                 phase,
                 fraction,
@@ -310,7 +314,7 @@ fn run_in_pool(
         sinks,
         commands,
         frames,
-        start: Instant::now(),
+        progress0: None,
         last_progress: Instant::now(),
         last_steps: 0,
         rate: 0.0,

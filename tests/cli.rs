@@ -86,11 +86,31 @@ fn tiny_specimen_meets_targets_and_threads_agree() {
     // No recording sink: no particle frame was built and no recording written.
     assert_eq!(one["run"]["frames"].as_u64(), Some(0));
     for d in ["t1", "t2"] {
-        let files: Vec<_> = std::fs::read_dir(tmp.path().join(d))
+        let mut files: Vec<_> = std::fs::read_dir(tmp.path().join(d))
             .unwrap()
-            .map(|e| e.unwrap().file_name())
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
-        assert_eq!(files, vec![std::ffi::OsString::from("summary.json")], "{d}");
+        files.sort();
+        assert_eq!(files, ["blows.csv", "summary.json"], "{d}");
+    }
+    // The blow's time series: same bytes on 1 and 2 threads, time increasing, and
+    // E_blow = W_H + U_R on every row.
+    let csv1 = std::fs::read_to_string(tmp.path().join("t1/blows.csv")).unwrap();
+    let csv2 = std::fs::read_to_string(tmp.path().join("t2/blows.csv")).unwrap();
+    assert_eq!(csv1, csv2);
+    let mut lines = csv1.lines();
+    assert_eq!(lines.next(), Some(spt_vcc::output::SERIES_HEADER));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    // One sample per 20 µs of a blow that lasts up to 50 ms.
+    assert!(rows.len() > 100, "{} rows", rows.len());
+    assert!(rows.windows(2).all(|w| w[1][1] > w[0][1]));
+    for r in &rows {
+        assert!(
+            (r[8] - (r[6] + r[7])).abs() <= 1e-9 * r[8].abs().max(1.0),
+            "{r:?}"
+        );
     }
 }
 

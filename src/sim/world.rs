@@ -1210,6 +1210,11 @@ pub struct WorldState {
 
 impl World {
     /// Rebuild the lists (so that a restore reproduces them) and export the state.
+    /// Pairs in the neighbour list (touching or within the skin).
+    pub fn listed_pairs(&self) -> usize {
+        self.pairs.pairs.len()
+    }
+
     pub fn export_state(&mut self) -> WorldState {
         self.rebuild();
         WorldState {

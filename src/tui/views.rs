@@ -673,13 +673,24 @@ struct Ring {
     color: Color,
 }
 
+/// Unit circle in [`RING_POINTS`] steps, shared by every ring (no trigonometry per draw).
+const RING_POINTS: usize = 64;
+fn unit_circle() -> &'static [(f64, f64); RING_POINTS] {
+    static TABLE: std::sync::OnceLock<[(f64, f64); RING_POINTS]> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        std::array::from_fn(|k| {
+            let (s, c) = (std::f64::consts::TAU * k as f64 / RING_POINTS as f64).sin_cos();
+            (c, s)
+        })
+    })
+}
+
 impl Shape for Ring {
     fn draw(&self, painter: &mut Painter) {
-        let n =
-            ((std::f64::consts::TAU * self.radius * self.dots_per_m).ceil() as usize).clamp(4, 64);
-        for k in 0..n {
-            let a = std::f64::consts::TAU * k as f64 / n as f64;
-            let (s, c) = a.sin_cos();
+        // About 1.5 points per dot of circumference, as a stride through the shared table.
+        let n = (1.5 * std::f64::consts::TAU * self.radius * self.dots_per_m).ceil() as usize;
+        let stride = (RING_POINTS / n.clamp(4, RING_POINTS)).max(1);
+        for &(c, s) in unit_circle().iter().step_by(stride) {
             if let Some((gx, gy)) =
                 painter.get_point(self.x + self.radius * c, self.y + self.radius * s)
             {
@@ -714,7 +725,8 @@ fn draw_chamber(
     // Outlines only when a particle spans a few dots; otherwise one dot per particle.
     let dots_per_m = f64::from(area.width.saturating_sub(2)) * 2.0 / (2.0 * g.radius.max(1e-9));
     let r_typ = frame.radii.first().map_or(0.0, |r| f64::from(*r));
-    let circles = r_typ * dots_per_m >= 1.5;
+    // Rings cost ~20 points each: past a few thousand particles one dot each reads as well.
+    let circles = r_typ * dots_per_m >= 1.5 && in_slice.len() <= 6000;
     let mut buckets: Vec<Vec<(f64, f64)>> = vec![Vec::new(); SPEED_COLORS.len()];
     if !circles {
         for &i in &in_slice {
@@ -1001,10 +1013,13 @@ mod tests {
                 .chars()
                 .any(|c| ('\u{2801}'..='\u{28FF}').contains(&c))
         };
-        // Centre cell (10, 5); the outline sits 6 cells left/right and 3 rows up/down.
-        assert!(!dotted(10, 5), "centre painted");
-        for (x, y) in [(4, 5), (16, 5), (10, 2), (10, 8)] {
-            assert!(dotted(x, y), "outline missing at ({x}, {y})");
+        // Dots map as floor(u·39) for u in [0, 1] (40 dots a side): the centre falls in cell
+        // (9, 4) and the outline 12 dots away, in columns 3 and 15 and rows 1 and 7 (± 1 cell).
+        assert!(!dotted(9, 4), "centre painted");
+        let near =
+            |x: u16, y: u16| (x - 1..=x + 1).any(|xx| (y - 1..=y + 1).any(|yy| dotted(xx, yy)));
+        for (x, y) in [(3, 4), (15, 4), (9, 1), (9, 7)] {
+            assert!(near(x, y), "outline missing near ({x}, {y})");
         }
     }
 }
