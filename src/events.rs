@@ -138,6 +138,13 @@ pub struct BlowResult {
     pub er: f64,
     /// Permanent penetration Δρ, m.
     pub penetration: f64,
+    /// Deepest tip penetration during the blow, m (Δρ plus the rebound, the tip's quake).
+    #[serde(default)]
+    pub penetration_peak: f64,
+    /// Rod velocity when the blow ended, m/s (downwards positive): non-zero after the hard
+    /// stop means Δρ was still changing.
+    #[serde(default)]
+    pub end_velocity: f64,
     /// 0.30 m / Δρ (None when Δρ ≤ 0).
     #[serde(rename = "N")]
     pub n: Option<f64>,

@@ -389,6 +389,7 @@ pub fn blow(
     };
     let tip0 = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let mut rest_since: Option<f64> = None;
+    let mut peak = 0.0f64;
     let sample_dt = 2e-5;
     let mut next_sample = 0.0;
     let end;
@@ -405,6 +406,7 @@ pub fn blow(
             .as_ref()
             .map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
         let (vz, tip, soil, drv) = rod.unwrap_or_default();
+        peak = peak.max(tip0 - tip);
         if t >= next_sample {
             next_sample = t + sample_dt;
             let l = ledger_now(w, &base, g);
@@ -476,6 +478,8 @@ pub fn blow(
         e_blow,
         er,
         penetration,
+        penetration_peak: peak,
+        end_velocity: -w.rod.as_ref().map_or(0.0, |r| r.velocity),
         n,
         n60: n.map(|n| n * er / 0.6),
         ledger,

@@ -573,6 +573,13 @@ fn run_phases(
                     res.ledger.residual,
                     res.end
                 ));
+                if res.end_velocity.abs() >= p.blow.as_ref().map_or(0.0, |b| b.rest_velocity) {
+                    d.log(format!(
+                        "blow {k}: the rod was still moving at {:.1} mm/s when the blow ended (deepest {:.2} mm): Δρ had not settled",
+                        res.end_velocity * 1e3,
+                        res.penetration_peak * 1e3
+                    ));
+                }
                 d.emit(SimEvent::BlowDone(res.clone()));
                 summary.blows.push(res);
             }

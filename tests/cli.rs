@@ -72,6 +72,9 @@ fn tiny_specimen_meets_targets_and_threads_agree() {
     let e_blow = b["e_blow"].as_f64().unwrap();
     assert!(e_blow.is_finite() && e_blow > 0.0);
     assert!(b["penetration"].as_f64().unwrap() > 0.0);
+    // The deepest point is at least the final one; the end velocity is reported.
+    assert!(b["penetration_peak"].as_f64().unwrap() >= b["penetration"].as_f64().unwrap());
+    assert!(b["end_velocity"].as_f64().unwrap().is_finite());
     let resid = b["ledger"]["residual"].as_f64().unwrap();
     assert!(
         resid.abs() < 0.01 * e_blow,

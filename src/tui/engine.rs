@@ -464,6 +464,8 @@ fn fake_run(
                 e_blow: last.e_blow,
                 er,
                 penetration: pen_final,
+                penetration_peak: 1.1 * pen_final,
+                end_velocity: 0.0,
                 n: Some(n_blows),
                 n60: Some(n_blows * er / 0.6),
                 ledger: last.ledger,

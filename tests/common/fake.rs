@@ -134,6 +134,8 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         e_blow: e,
         er: e / 473.0,
         penetration: 0.02,
+        penetration_peak: 0.022,
+        end_velocity: 0.0,
         n: Some(15.0),
         n60: Some(15.0 * e / 473.0 / 0.6),
         ledger: Ledger::default(),
