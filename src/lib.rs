@@ -8,6 +8,7 @@
 //! - Front ends are sinks: the progress printer and results writer ([`output`]), the TUI,
 //!   the rerun recorder.
 
+pub mod alloc;
 pub mod bench;
 pub mod checkpoint;
 pub mod convergence;

@@ -9,6 +9,9 @@ use spt_vcc::runner::{self, RunOptions};
 use std::path::PathBuf;
 use std::sync::mpsc;
 
+#[global_allocator]
+static ALLOCATOR: spt_vcc::alloc::HugePageAlloc = spt_vcc::alloc::HugePageAlloc;
+
 #[derive(Parser)]
 #[command(
     name = "spt-vcc",
@@ -152,6 +155,9 @@ enum Cmd {
 }
 
 fn main() {
+    if std::env::var_os("SPT_VCC_NO_HUGEPAGES").is_some() {
+        spt_vcc::alloc::HUGE_PAGES.store(false, std::sync::atomic::Ordering::Relaxed);
+    }
     if let Err(e) = real_main() {
         eprintln!("error: {e:#}");
         std::process::exit(2);
