@@ -86,8 +86,12 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
     e.on(
         "servo walls",
         format!(
-            "bottom, top and lateral wall servo-controlled (BC1) to {} Pa",
-            p.specimen.confinement
+            "bottom, top and lateral wall servo-controlled (BC1) to {} Pa{}",
+            p.specimen.confinement,
+            match &p.blow {
+                Some(b) if !b.servo_walls => "; held still during blows (blow.servo_walls = false)",
+                _ => "",
+            }
         ),
     );
     let specimen = checkpoints.map(|d| checkpoint::path(d, "specimen", &p.specimen_hash()));

@@ -370,7 +370,7 @@ pub fn blow(
     w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
     w.params.damping = p.damping.blow;
-    ch.set_servo(w, Some(p.specimen.confinement));
+    ch.set_servo(w, b.servo_walls.then_some(p.specimen.confinement));
     let force = Fairhurst::new(h, b.eta_d, rod_p.area, rod_p.density, rod_p.length, g);
     let t0 = w.time;
     let steps0 = w.step_count;

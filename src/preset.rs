@@ -403,6 +403,10 @@ pub struct Blow {
     pub rest_unbalanced: f64,
     /// Hard stop, s after the blow starts (default: 0.05).
     pub max_duration: f64,
+    /// Keep the walls servo-controlled during blows (default: true, BC1). `false` holds them
+    /// where the installation left them: the servo acts per step, so its response in sim time
+    /// depends on Δt (see the README's full-scale Δt ladder).
+    pub servo_walls: bool,
 }
 
 impl Default for Blow {
@@ -414,6 +418,7 @@ impl Default for Blow {
             rest_duration: 1e-3,
             rest_unbalanced: 1e-2,
             max_duration: 0.05,
+            servo_walls: true,
         }
     }
 }

@@ -228,3 +228,25 @@ fn set_override_is_validated_like_the_file() {
     );
     assert!(!tmp.path().join("o").exists());
 }
+
+/// With `blow.servo_walls = false` the walls stand still through the blow, so they do no
+/// work on the packing (exactly zero in the ledger) and the ledger still closes; with the
+/// default servo they do some. Both blows start from the same checkpointed installed state.
+#[test]
+fn held_walls_do_no_work_during_the_blow() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let servo = run_tiny(&tmp.path().join("servo"), &ck, 2, &[]);
+    let held = run_tiny(
+        &tmp.path().join("held"),
+        &ck,
+        2,
+        &["--set", "blow.servo_walls=false"],
+    );
+    assert_eq!(held["install"]["from_checkpoint"], Value::Bool(true));
+    let (bs, bh) = (&servo["blows"][0], &held["blows"][0]);
+    assert!(bs["ledger"]["wall_work"].as_f64().unwrap().abs() > 0.0);
+    assert_eq!(bh["ledger"]["wall_work"].as_f64(), Some(0.0));
+    let e = bh["e_blow"].as_f64().unwrap();
+    assert!(bh["ledger"]["residual"].as_f64().unwrap().abs() < 0.01 * e);
+}
