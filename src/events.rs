@@ -85,6 +85,31 @@ pub struct BlowSample {
     pub unbalanced: f64,
 }
 
+impl BlowSample {
+    /// The sample's scalars in the order every sink names them: F_drv, F_soil, rod velocity,
+    /// penetration, W_H, U_R, E_blow, then the ledger's input, kinetic, strain, slip, damping,
+    /// wall work and residual.
+    pub fn quantities(&self) -> [f64; 14] {
+        let l = &self.ledger;
+        [
+            self.f_drv,
+            self.f_soil,
+            self.velocity,
+            self.penetration,
+            self.w_h,
+            self.u_r,
+            self.e_blow,
+            l.input,
+            l.kinetic,
+            l.strain,
+            l.slip,
+            l.damping,
+            l.wall_work,
+            l.residual,
+        ]
+    }
+}
+
 /// Energy ledger of a blow, J. `residual = input − (kinetic + strain + slip + damping)`,
 /// where kinetic and strain are changes since the blow started.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]

@@ -75,7 +75,8 @@ pub struct ResultsWriter {
 }
 
 /// Header of `blows.csv`: SI units, downwards positive for force, velocity and penetration.
-pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced";
+/// Between `t_s` and `unbalanced` the columns are [`BlowSample::quantities`](crate::events::BlowSample::quantities).
+pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,input_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced";
 
 impl ResultsWriter {
     pub fn new(dir: &Path, preset: &str) -> std::io::Result<Self> {
@@ -90,35 +91,19 @@ impl ResultsWriter {
     }
 
     fn sample(&mut self, s: &crate::events::BlowSample) -> std::io::Result<()> {
-        if self.series.is_none() {
-            let mut f = std::io::BufWriter::new(std::fs::File::create(&self.series_path)?);
-            writeln!(f, "{SERIES_HEADER}")?;
-            self.series = Some(f);
-        }
-        let Some(f) = self.series.as_mut() else {
-            return Ok(());
+        let f = match &mut self.series {
+            Some(f) => f,
+            None => {
+                let mut f = std::io::BufWriter::new(std::fs::File::create(&self.series_path)?);
+                writeln!(f, "{SERIES_HEADER}")?;
+                self.series.insert(f)
+            }
         };
-        let l = &s.ledger;
-        writeln!(
-            f,
-            "{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
-            s.blow,
-            s.t,
-            s.f_drv,
-            s.f_soil,
-            s.velocity,
-            s.penetration,
-            s.w_h,
-            s.u_r,
-            s.e_blow,
-            l.kinetic,
-            l.strain,
-            l.slip,
-            l.damping,
-            l.wall_work,
-            l.residual,
-            s.unbalanced
-        )
+        write!(f, "{},{:e}", s.blow, s.t)?;
+        for v in s.quantities() {
+            write!(f, ",{v:e}")?;
+        }
+        writeln!(f, ",{:e}", s.unbalanced)
     }
 
     fn flush_series(&mut self) -> std::io::Result<()> {

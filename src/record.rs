@@ -37,7 +37,8 @@ pub const PATH_LOG: &str = "log";
 /// The colour scale of the particles (the scalar mapped to the top of the colormap).
 pub const PATH_COLOR_SCALE: &str = "plots/sand/color_scale";
 
-/// Scalar series: entity path, legend name with unit, colour.
+/// Scalar series: entity path, legend name with unit, colour; in the order of
+/// [`BlowSample::quantities`](crate::events::BlowSample::quantities).
 const SERIES: [(&str, &str, [u8; 3]); 14] = [
     ("plots/force/F_drv", "F_drv (N)", [230, 85, 13]),
     ("plots/force/F_soil", "F_soil (N)", [49, 130, 189]),
@@ -422,24 +423,7 @@ impl Recorder {
             SimEvent::Sample(s) => {
                 self.stats.samples += 1;
                 self.set_time(s.sim_time, Some(s.blow));
-                let l = &s.ledger;
-                let values = [
-                    s.f_drv,
-                    s.f_soil,
-                    s.velocity,
-                    s.penetration,
-                    s.w_h,
-                    s.u_r,
-                    s.e_blow,
-                    l.input,
-                    l.kinetic,
-                    l.strain,
-                    l.slip,
-                    l.damping,
-                    l.wall_work,
-                    l.residual,
-                ];
-                for ((path, _, _), v) in SERIES.iter().zip(values) {
+                for ((path, _, _), v) in SERIES.iter().zip(s.quantities()) {
                     self.rec
                         .log(*path, &rerun::Scalars::single(v))
                         .map_err(err)?;
