@@ -126,10 +126,16 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
     if p.numerics.density_scale > 1.0 {
         e.on(
             "density scaling",
-            format!(
-                "×{} in preparation and installation only",
-                p.numerics.density_scale
-            ),
+            match (&p.install, p.numerics.install_density_scale) {
+                (Some(_), k) if k != p.numerics.density_scale => format!(
+                    "×{} in preparation, ×{k} in installation, none in blows",
+                    p.numerics.density_scale
+                ),
+                _ => format!(
+                    "×{} in preparation and installation only",
+                    p.numerics.density_scale
+                ),
+            },
         );
     } else {
         e.off("density scaling", "numerics.density_scale = 1".into());
@@ -155,8 +161,8 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                 _ => e.on(
                     "installation",
                     format!(
-                        "push at {} m/s to {} m below the top, pull back {} m, equilibrate; damping α = {}",
-                        i.speed, i.depth, i.pullback, p.damping.prepare
+                        "push at {} m/s to {} m below the top (refusal if the resistance reaches {:.1} kN), pull back {} m, equilibrate; damping α = {}",
+                        i.speed, i.depth, p.push_limit() / 1e3, i.pullback, p.damping.prepare
                     ),
                 ),
             }

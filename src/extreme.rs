@@ -43,6 +43,8 @@ pub struct CaseReport {
     pub max_overlap: f64,
     pub overlap_cap: f64,
     pub blow: Option<BlowResult>,
+    /// Where the installation met its push capacity (refusal), m.
+    pub refusal_depth: Option<f64>,
     pub particles: usize,
     /// Wall seconds: preparation + installation (0 when from checkpoints) + blow.
     pub wall_seconds: f64,
@@ -60,6 +62,7 @@ impl CaseReport {
             max_overlap: f64::NAN,
             overlap_cap: f64::NAN,
             blow: None,
+            refusal_depth: None,
             particles: 0,
             wall_seconds: 0.0,
         }
@@ -185,6 +188,7 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
         };
         let result = phases::blow(&mut w, &ch, p, 1, &mut watch);
         let mut report = CaseReport::empty(Outcome::Stable, String::new());
+        report.refusal_depth = s.install.as_ref().and_then(|i| i.refusal_depth);
         report.particles = w.len();
         report.dt_min = watch.dt_min;
         report.dt_max = watch.dt_max;
@@ -236,7 +240,10 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
 /// One Markdown table row: case, outcome, Δt used, residual, wall time.
 pub fn row(name: &str, r: &CaseReport) -> String {
     let outcome = match &r.outcome {
-        Outcome::Stable => "stable".to_string(),
+        Outcome::Stable => match r.refusal_depth {
+            Some(z) => format!("stable, refusal at {:.1} mm", z * 1e3),
+            None => "stable".to_string(),
+        },
         Outcome::Refused(f) => format!("refused: `{}`", f.join("`, `")),
         Outcome::Failed(m) => format!("FAILED: {m}"),
     };

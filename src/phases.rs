@@ -254,6 +254,8 @@ pub struct PushForce {
     pub max: f64,
     /// Mean over the last quarter of the push.
     pub final_mean: f64,
+    /// Tip depth where the resistance reached the push capacity, if it did (refusal), m.
+    pub refusal_depth: Option<f64>,
 }
 
 pub fn install(
@@ -273,6 +275,7 @@ pub fn install(
     let total = inst.depth + inst.pullback;
     let rod_tip = |w: &World| w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let start = rod_tip(w);
+    let limit = p.push_limit();
     set_drive(w, RodDrive::Velocity(-inst.speed));
     loop {
         step(w, ch)?;
@@ -286,6 +289,10 @@ pub fn install(
         if depth >= 0.75 * inst.depth {
             sum += soil;
             count += 1;
+        }
+        if soil >= limit {
+            push.refusal_depth = Some(depth);
+            break;
         }
         if depth >= inst.depth {
             break;
@@ -371,6 +378,9 @@ pub fn blow(
     w.set_density_scale(1.0);
     w.params.damping = p.damping.blow;
     ch.set_servo(w, b.servo_walls.then_some(p.specimen.confinement));
+    // In a blow the walls are part of the dynamics: their response time is the Rayleigh
+    // step (what 0.2 per step was at f = 0.2), not a number of steps, so that Δt converges.
+    ch.set_servo_response(w, w.rayleigh_dt());
     let force = Fairhurst::new(h, b.eta_d, rod_p.area, rod_p.density, rod_p.length, g);
     let t0 = w.time;
     let steps0 = w.step_count;

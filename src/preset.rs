@@ -344,6 +344,12 @@ pub struct Install {
     pub speed: f64,
     /// Pull-back, m (assumed default: 0.002).
     pub pullback: f64,
+    /// Push capacity, N: the push stops where the soil resistance reaches it (refusal) and
+    /// the blows start from there. Default: the peak hammer force F_max at η_d = 1 of this
+    /// preset's hammer and rod; a static resistance above it means a blow cannot advance
+    /// the rod either (SPT refusal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
 }
 
 impl Default for Install {
@@ -352,6 +358,7 @@ impl Default for Install {
             depth: 0.15,
             speed: 0.4,
             pullback: 0.002,
+            max_force: None,
         }
     }
 }
@@ -724,6 +731,9 @@ impl Preset {
             v.positive("install.depth", i.depth);
             v.positive("install.speed", i.speed);
             v.non_negative("install.pullback", i.pullback);
+            if let Some(f) = i.max_force {
+                v.positive("install.max_force", f);
+            }
             if i.depth >= c.height {
                 v.err(
                     "install.depth",
@@ -808,6 +818,26 @@ impl Preset {
         hex_sha256(key.to_string().as_bytes())
     }
 
+    /// The installation's push capacity, N (`install.max_force`, else the peak hammer force
+    /// at η_d = 1); infinite without a rod or an installation.
+    pub fn push_limit(&self) -> f64 {
+        let (Some(rod), Some(inst)) = (&self.rod, &self.install) else {
+            return f64::INFINITY;
+        };
+        inst.max_force.unwrap_or_else(|| {
+            let hammer = self.hammer.clone().unwrap_or_default();
+            crate::sim::driving::Fairhurst::new(
+                &hammer,
+                1.0,
+                rod.area,
+                rod.density,
+                rod.length,
+                self.gravity.acceleration,
+            )
+            .f_max
+        })
+    }
+
     /// Hash of what decides the installed state: the specimen plus the rod's geometry and
     /// contact material and the installation. Rod length and density are left out: the push
     /// is velocity-controlled, so the rod's mass does not matter, and a rod-length study can
@@ -820,6 +850,7 @@ impl Preset {
         let key = serde_json::json!({
             "specimen": self.specimen_hash(), "rod": rod, "install": self.install,
             "install_density_scale": self.numerics.install_density_scale,
+            "push_limit": self.push_limit(),
         });
         hex_sha256(key.to_string().as_bytes())
     }

@@ -530,6 +530,13 @@ fn run_phases(
             rod_preset.length,
             rod_preset.mass() * p.gravity.acceleration
         ));
+        if let Some(z) = push.refusal_depth {
+            d.log(format!(
+                "refusal: the push resistance reached the push capacity {:.0} N (install.max_force; by default the peak hammer force at η_d = 1) at a tip depth of {:.4} m, short of install.depth; the blows start from there",
+                p.push_limit(),
+                z
+            ));
+        }
         steps += w.step_count - s0;
         store(
             &mut w,
@@ -542,12 +549,24 @@ fn run_phases(
     }
     let rod = w.rod.as_ref().map(|r| (r.tip_z, r.soil_force));
     let (tip_z, soil) = rod.unwrap_or_default();
+    let depth = ch.z_top(&w) - tip_z;
+    let refusal_depth = if loaded {
+        // The pull-back leaves the tip `pullback` above where the push stopped; the top wall
+        // settles by far less than the 5 mm margin.
+        p.install
+            .as_ref()
+            .filter(|i| depth + i.pullback < i.depth - 0.005)
+            .map(|i| depth + i.pullback)
+    } else {
+        push.refusal_depth
+    };
     summary.install = Some(InstallSummary {
         tip_z,
-        depth: ch.z_top(&w) - tip_z,
+        depth,
         soil_force: soil,
         push_force_max: push.max,
         push_force_final: push.final_mean,
+        refusal_depth,
         density_scale: p.numerics.install_density_scale,
         from_checkpoint: loaded,
         wall_seconds: t.elapsed().as_secs_f64(),

@@ -75,9 +75,19 @@ impl Chamber {
                 target: t,
                 relaxation: 0.2,
                 max_speed,
+                response_time: None,
             });
             if target.is_none() {
                 wall.speed = 0.0;
+            }
+        }
+    }
+
+    /// Give the servos a fixed time constant τ (s) instead of a per-step relaxation.
+    pub fn set_servo_response(&self, w: &mut World, tau: f64) {
+        for k in [self.bottom, self.top, self.lateral] {
+            if let Some(s) = &mut w.walls[k].servo {
+                s.response_time = Some(tau);
             }
         }
     }

@@ -37,6 +37,11 @@ pub struct InstallSummary {
     /// loaded from a checkpoint). Below the rod's weight m_r g, the rod sinks under it.
     pub push_force_max: f64,
     pub push_force_final: f64,
+    /// Where the push met its capacity (`install.max_force`), if it did: the rod stopped
+    /// short of `install.depth` (SPT refusal), m. Inferred from the depth when loaded from a
+    /// checkpoint.
+    #[serde(default)]
+    pub refusal_depth: Option<f64>,
     /// Density scaling used in this quasi-static phase.
     pub density_scale: f64,
     pub from_checkpoint: bool,

@@ -1,8 +1,9 @@
 //! Every preset of `presets/extreme/` at tiny scale: it either runs stably (no non-finite
 //! value, no overlap beyond the cap, Δt within f·min(Δt_R, 2√(m_min/k_max)) at every step,
 //! ledger residual below 1 % of E_blow) or is refused before any work with the expected
-//! field named. The expectation is the file's `# expect:` line; `diagnostic` marks an open
-//! case that still stops on the overlap cap, checked to stop with a full diagnostic. Each test prints its table
+//! field named. The expectation is the file's `# expect:` line; `stable refusal` is stable
+//! with the installation stopped by its push capacity; `diagnostic` marks an open case that
+//! still stops on the overlap cap, checked to stop with a full diagnostic. Each test prints its table
 //! row (`cargo test --release --test extreme -- --nocapture`).
 #![allow(clippy::unwrap_used)]
 
@@ -43,8 +44,15 @@ fn case(name: &str) {
             );
             assert!(r.message.contains(field), "{}", r.message);
         }
-        None if expect == "stable" => {
+        // `stable refusal`: stable, and the push met its capacity short of install.depth.
+        _ if expect == "stable" || expect == "stable refusal" => {
             assert_eq!(r.outcome, Outcome::Stable, "{name}: {}", r.message);
+            assert_eq!(
+                r.refusal_depth.is_some(),
+                expect == "stable refusal",
+                "{name}: refusal depth {:?}",
+                r.refusal_depth
+            );
             let b = r.blow.as_ref().unwrap();
             assert!(r.residual_rel.abs() < 0.01, "residual {}", r.residual_rel);
             assert!(r.dt_min > 0.0 && r.dt_max.is_finite());

@@ -38,6 +38,10 @@ pub struct Servo {
     pub relaxation: f64,
     /// Speed cap, m/s.
     pub max_speed: f64,
+    /// If set, the servo relaxes its force error with this time constant, s (a step
+    /// corrects Δt/τ of it, at most half), so its dynamics do not change with Δt; if not,
+    /// it corrects `relaxation` of it per step (quasi-static phases).
+    pub response_time: Option<f64>,
 }
 
 /// A wall.
@@ -854,8 +858,11 @@ impl World {
         for w in &mut self.walls {
             if let Some(s) = w.servo {
                 let err = (w.stress() - s.target) * w.area;
+                let gain = s
+                    .response_time
+                    .map_or(s.relaxation, |tau| (dt_next / tau).min(0.5));
                 let v = if w.stiffness > 0.0 {
-                    s.relaxation * err / (w.stiffness * dt_next)
+                    gain * err / (w.stiffness * dt_next)
                 } else {
                     s.max_speed * err.signum()
                 };
