@@ -1529,6 +1529,85 @@ mod tests {
         })
     }
 
+    /// One grain between a fixed floor and a servo-controlled lid, settled at 50 N: the time
+    /// the lid takes to carry 95 N after its target is raised to 100 N, at Δt fraction `f`.
+    fn lid_rise_time(f: f64, response_time: Option<f64>) -> f64 {
+        let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+        let params = WorldParams {
+            dt_fraction: f,
+            skin: 1e-3,
+            damping: 0.7,
+            particle_gravity: 0.0,
+            rod_gravity: 0.0,
+            overlap_cap: 0.5,
+        };
+        let r = 0.01;
+        let mut w = World::new(
+            vec![DVec3::new(0.0, 0.0, r)],
+            vec![r],
+            2650.0,
+            9e9,
+            0.2,
+            law,
+            params,
+        );
+        let plane = |n: DVec3| Shape::Plane {
+            normal: n,
+            hole_radius: 0.0,
+        };
+        w.add_wall(Wall::new(plane(DVec3::Z), 0.0, law));
+        let mut lid = Wall::new(plane(-DVec3::Z), -(2.0 * r + 2e-5), law);
+        lid.area = 1e-4;
+        lid.servo = Some(Servo {
+            target: 0.5e6, // 50 N on the lid
+            relaxation: 0.2,
+            max_speed: 5.0,
+            response_time: Some(2e-3),
+        });
+        w.add_wall(lid);
+        w.rebuild();
+        while w.time < 0.04 {
+            w.step();
+        }
+        assert!(
+            (w.walls[1].force / 50.0 - 1.0).abs() < 1e-3,
+            "{}",
+            w.walls[1].force
+        );
+        let servo = w.walls[1].servo.as_mut().unwrap();
+        servo.target = 1e6;
+        servo.response_time = response_time;
+        let t0 = w.time;
+        while w.time < t0 + 0.1 {
+            w.step();
+            if w.walls[1].force >= 95.0 {
+                return w.time - t0;
+            }
+        }
+        panic!("the lid never reached 95 N at f = {f}");
+    }
+
+    #[test]
+    fn servo_with_a_response_time_acts_in_sim_time_not_in_steps() {
+        // τ = 2 ms is several contact periods (≈ 0.3 ms): the lid closes exponentially
+        // whatever Δt (measured 9.2 ms at both f: the lid sees one of two contacts in series,
+        // so the chain relaxes with ≈ 2τ, and 95 % takes ≈ 3 of those).
+        let (a, b) = (
+            lid_rise_time(0.2, Some(2e-3)),
+            lid_rise_time(0.05, Some(2e-3)),
+        );
+        assert!(
+            (a / b - 1.0).abs() < 0.05,
+            "rise time {a:.3e} s at f = 0.2 vs {b:.3e} s at f = 0.05"
+        );
+        assert!(a > 2e-3 && a < 2e-2, "rise time {a:.3e} s against τ = 2 ms");
+        // The per-step rule (preparation) closes in a few steps, so in sim time it is much
+        // faster at 4× smaller steps (measured 0.165 vs 0.011 ms): the Δt dependence the
+        // blows' walls had before they got a response time.
+        let (c, d) = (lid_rise_time(0.2, None), lid_rise_time(0.05, None));
+        assert!(c / d > 2.0, "per-step servo: {c:.3e} s vs {d:.3e} s");
+    }
+
     #[test]
     fn spatial_sort_keeps_the_physics_and_is_thread_independent() {
         let plain = run(1, None);
