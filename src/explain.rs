@@ -187,11 +187,16 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             e.on(
                 "blows",
                 format!(
-                    "{} blow(s), damping α = {}, no density scaling, Δt = {}·min(Δt_R ≈ {:.3e} s, 2√(m_min/k_max)) recomputed every step",
+                    "{} blow(s), damping α = {}, no density scaling, Δt = {}·min(Δt_R ≈ {:.3e} s, 2√(m_min/k_max)) recomputed every step; {}",
                     b.count,
                     p.damping.blow,
                     p.numerics.blow_fraction(),
-                    rayleigh
+                    rayleigh,
+                    if b.servo_walls {
+                        "servo walls relax with time constant Δt_R (not per step)"
+                    } else {
+                        "walls held still"
+                    }
                 ),
             );
             e.on(
