@@ -391,6 +391,10 @@ pub fn blow(
             t0,
         };
     }
+    // Renumber the particles along a Morton curve (and keep them so at every rebuild): the
+    // specimen's random order makes the pair kernel's gathers miss the cache. Deterministic,
+    // and done the same way whether the state came from a checkpoint or not.
+    w.set_spatial_sort(true);
     w.set_ledger(true);
     let base = Baseline {
         kinetic: w.kinetic_energy(),

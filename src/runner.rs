@@ -124,19 +124,30 @@ impl Driver<'_> {
                 sim_time: w.time,
             });
             if let Phase::Blow(_) = phase {
-                self.blow_start = w.positions.clone();
+                // By particle id: blows renumber the slots (spatial sort).
+                let mut start = vec![glam::DVec3::ZERO; w.len()];
+                for (slot, &id) in w.ids().iter().enumerate() {
+                    start[id as usize] = w.positions[slot];
+                }
+                self.blow_start = start;
             }
             self.frame_due = true;
         }
     }
 
     fn frame(&mut self, w: &World, ch: &Chamber, req: FrameRequest) -> Frame {
+        // Frames name particles by id (their index when the world was made), so that a
+        // renumbering of the slots (the blows' spatial sort) keeps every particle's identity.
+        let mut slot_of = vec![0u32; w.len()];
+        for (slot, &id) in w.ids().iter().enumerate() {
+            slot_of[id as usize] = slot as u32;
+        }
         let ids = match &self.frame_ids {
             Some(ids) if ids.len() <= w.len() => ids.clone(),
             _ => {
                 let ids: Vec<u32> = (0..w.len() as u32)
-                    .filter(|&i| {
-                        let x = w.positions[i as usize];
+                    .filter(|&id| {
+                        let x = w.positions[slot_of[id as usize] as usize];
                         match req.subset {
                             Subset::All => true,
                             Subset::Slice => x.x.abs() < req.subset_width,
@@ -150,8 +161,12 @@ impl Driver<'_> {
                 ids
             }
         };
+        let slots: Vec<usize> = ids
+            .iter()
+            .map(|&id| slot_of[id as usize] as usize)
+            .collect();
         // Radii change only during expansion; reuse the Arc otherwise so sinks can skip them.
-        let radii_now: Vec<f32> = ids.iter().map(|&i| w.radii[i as usize] as f32).collect();
+        let radii_now: Vec<f32> = slots.iter().map(|&s| w.radii[s] as f32).collect();
         let radii = match &self.frame_radii {
             Some(r) if **r == radii_now => r.clone(),
             _ => {
@@ -163,12 +178,13 @@ impl Driver<'_> {
         let in_blow = matches!(self.phase, Some(Phase::Blow(_)));
         let scalars = ids
             .iter()
-            .map(|&i| {
-                let i = i as usize;
+            .zip(&slots)
+            .map(|(&id, &s)| {
+                let id = id as usize;
                 match req.color_by {
-                    ColorBy::Speed => w.velocities[i].length() as f32,
-                    ColorBy::Displacement if in_blow && i < self.blow_start.len() => {
-                        (w.positions[i] - self.blow_start[i]).length() as f32
+                    ColorBy::Speed => w.velocities[s].length() as f32,
+                    ColorBy::Displacement if in_blow && id < self.blow_start.len() => {
+                        (w.positions[s] - self.blow_start[id]).length() as f32
                     }
                     ColorBy::Displacement => 0.0,
                 }
@@ -181,10 +197,10 @@ impl Driver<'_> {
                 Some(Phase::Blow(k)) => Some(k),
                 _ => None,
             },
-            positions: ids
+            positions: slots
                 .iter()
-                .map(|&i| {
-                    let x = w.positions[i as usize];
+                .map(|&s| {
+                    let x = w.positions[s];
                     [x.x as f32, x.y as f32, x.z as f32]
                 })
                 .collect(),
