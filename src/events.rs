@@ -201,7 +201,8 @@ pub struct Frame {
     pub sim_time: f64,
     /// Blow number if inside a blow.
     pub blow: Option<u32>,
-    /// Indices into the full particle set (stable across frames of a run).
+    /// Particle ids (index when the world was made; stable across frames of a run, also when
+    /// a blow renumbers the slots).
     pub ids: Arc<Vec<u32>>,
     pub positions: Vec<[f32; 3]>,
     /// Radii of `ids`, m (same every frame unless the radii change, e.g. in expansion).
