@@ -137,23 +137,30 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
+    // `final_radii` and `start` are by particle id; the world's slots are renumbered at
+    // every rebuild (spatial sort), so every use maps a slot through `World::ids`.
+    let mut start = vec![0.0; w.len()];
+    for (slot, &id) in w.ids().iter().enumerate() {
+        start[id as usize] = w.radii[slot];
+    }
     let growth = final_radii
         .iter()
-        .zip(&w.radii)
+        .zip(&start)
         .map(|(r1, r0)| r1 - r0)
         .fold(0.0, f64::max);
     if w.dt > 0.0 && growth > 0.0 {
         let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
         expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
     }
-    let start: Vec<f64> = w.radii.clone();
     let mut s = 0.0f64;
     let mut k = 0u64;
     while s < 1.0 {
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
+        let ids = w.ids().to_vec();
+        for (r, &id) in w.radii.iter_mut().zip(&ids) {
+            let (r0, r1) = (start[id as usize], final_radii[id as usize]);
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
@@ -178,7 +185,10 @@ pub fn prepare(
             )));
         }
     }
-    w.radii.copy_from_slice(final_radii);
+    let ids = w.ids().to_vec();
+    for (r, &id) in w.radii.iter_mut().zip(&ids) {
+        *r = final_radii[id as usize];
+    }
     // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
     // settle and goes on to the compression.
     let mut settled = Settled { streak: 0 };
@@ -254,8 +264,10 @@ pub struct PushForce {
     pub max: f64,
     /// Mean over the last quarter of the push.
     pub final_mean: f64,
-    /// Tip depth where the resistance reached the push capacity, if it did (refusal), m.
+    /// Tip depth where the push met refusal, if it did, m: the resistance reached the push
+    /// capacity, or a contact reached 90 % of the overlap cap (`refusal_by_overlap`).
     pub refusal_depth: Option<f64>,
+    pub refusal_by_overlap: bool,
 }
 
 pub fn install(
@@ -290,8 +302,12 @@ pub fn install(
             sum += soil;
             count += 1;
         }
-        if soil >= limit {
+        // Refusal: the jack's capacity, or grains squeezed to 90 % of the overlap cap (real
+        // grains would crush long before; pushing on would only stop the run at the cap).
+        let squeezed = w.overlap_ratio >= 0.9 * w.params.overlap_cap;
+        if soil >= limit || squeezed {
             push.refusal_depth = Some(depth);
+            push.refusal_by_overlap = squeezed && soil < limit;
             break;
         }
         if depth >= inst.depth {
@@ -391,10 +407,6 @@ pub fn blow(
             t0,
         };
     }
-    // Renumber the particles along a Morton curve (and keep them so at every rebuild): the
-    // specimen's random order makes the pair kernel's gathers miss the cache. Deterministic,
-    // and done the same way whether the state came from a checkpoint or not.
-    w.set_spatial_sort(true);
     w.set_ledger(true);
     let base = Baseline {
         kinetic: w.kinetic_energy(),
