@@ -154,11 +154,13 @@ pub fn prepare(
     }
     let mut s = 0.0f64;
     let mut k = 0u64;
+    let mut ids: Vec<u32> = Vec::with_capacity(w.len());
     while s < 1.0 {
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        let ids = w.ids().to_vec();
+        ids.clear();
+        ids.extend_from_slice(w.ids());
         for (r, &id) in w.radii.iter_mut().zip(&ids) {
             let (r0, r1) = (start[id as usize], final_radii[id as usize]);
             *r = r0 + (r1 - r0) * s;
@@ -185,7 +187,8 @@ pub fn prepare(
             )));
         }
     }
-    let ids = w.ids().to_vec();
+    ids.clear();
+    ids.extend_from_slice(w.ids());
     for (r, &id) in w.radii.iter_mut().zip(&ids) {
         *r = final_radii[id as usize];
     }
@@ -264,10 +267,8 @@ pub struct PushForce {
     pub max: f64,
     /// Mean over the last quarter of the push.
     pub final_mean: f64,
-    /// Tip depth where the push met refusal, if it did, m: the resistance reached the push
-    /// capacity, or a contact reached 90 % of the overlap cap (`refusal_by_overlap`).
+    /// Tip depth where the resistance reached the push capacity, if it did (refusal), m.
     pub refusal_depth: Option<f64>,
-    pub refusal_by_overlap: bool,
 }
 
 pub fn install(
@@ -302,12 +303,11 @@ pub fn install(
             sum += soil;
             count += 1;
         }
-        // Refusal: the jack's capacity, or grains squeezed to 90 % of the overlap cap (real
-        // grains would crush long before; pushing on would only stop the run at the cap).
-        let squeezed = w.overlap_ratio >= 0.9 * w.params.overlap_cap;
-        if soil >= limit || squeezed {
+        // Refusal: the resistance reached the push capacity. (A refusal on a contact's
+        // overlap nearing the cap was tried: the full-scale μ = 0.28 push reaches 0.09 R at
+        // the rim transiently, so it stopped normal installations at 7 cm.)
+        if soil >= limit {
             push.refusal_depth = Some(depth);
-            push.refusal_by_overlap = squeezed && soil < limit;
             break;
         }
         if depth >= inst.depth {

@@ -547,19 +547,9 @@ fn run_phases(
             rod_preset.mass() * p.gravity.acceleration
         ));
         if let Some(z) = push.refusal_depth {
-            let why = if push.refusal_by_overlap {
-                format!(
-                    "a contact reached 90 % of numerics.overlap_cap = {} (grains would crush) at a push resistance of {:.0} N",
-                    p.numerics.overlap_cap, push.max
-                )
-            } else {
-                format!(
-                    "the push resistance reached the push capacity {:.0} N (install.max_force; by default the peak hammer force at η_d = 1)",
-                    p.push_limit()
-                )
-            };
             d.log(format!(
-                "refusal: {why} at a tip depth of {z:.4} m, short of install.depth; the blows start from there"
+                "refusal: the push resistance reached the push capacity {:.0} N (install.max_force; by default the peak hammer force at η_d = 1) at a tip depth of {z:.4} m, short of install.depth; the blows start from there",
+                p.push_limit()
             ));
         }
         steps += w.step_count - s0;
