@@ -137,8 +137,8 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
-    // `final_radii` and `start` are by particle id; the world's slots are renumbered at
-    // every rebuild (spatial sort), so every use maps a slot through `World::ids`.
+    // `final_radii` and `start` are by particle id; if the world's slots were renumbered
+    // (spatial sort), every use maps a slot through `World::ids`.
     let mut start = vec![0.0; w.len()];
     for (slot, &id) in w.ids().iter().enumerate() {
         start[id as usize] = w.radii[slot];
@@ -407,6 +407,11 @@ pub fn blow(
             t0,
         };
     }
+    // Renumber the particles along a Morton curve (and keep them so at every rebuild): the
+    // specimen's random order makes the pair kernel's gathers miss the cache (1.7× at full
+    // scale). Deterministic, and the same whether the state came from a checkpoint or not.
+    // Preparation and installation stay unsorted so that their checkpoints keep their bits.
+    w.set_spatial_sort(true);
     w.set_ledger(true);
     let base = Baseline {
         kinetic: w.kinetic_energy(),
