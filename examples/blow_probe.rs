@@ -2,11 +2,10 @@
 //! kinetic energy sits at a few times (this is how the servo walls' Δt dependence was found:
 //! the bulk, not the tip, held the extra energy). Needs the installed checkpoint. Usage:
 //! `cargo run --release --example blow_probe -- PRESET CHECKPOINTS [--set K=V ...]`
-use spt_vcc::checkpoint;
 use spt_vcc::events::{BlowSample, Phase};
 use spt_vcc::phases::{self, Monitor};
 use spt_vcc::preset::Preset;
-use spt_vcc::scene::{self, Chamber};
+use spt_vcc::scene::Chamber;
 use spt_vcc::sim::World;
 use std::path::PathBuf;
 
@@ -101,23 +100,7 @@ fn main() -> anyhow::Result<()> {
         .map(|c| c[1].clone())
         .collect();
     let p = Preset::load(&preset, &sets).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (mut w, mut ch, _) = scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
-    w.law.friction = p.sand.friction;
-    let rod = p
-        .rod
-        .as_ref()
-        .ok_or_else(|| anyhow::anyhow!("the preset has no [rod]"))?;
-    ch.open_hole(&mut w, rod.diameter / 2.0);
-    let tip = ch.z_top(&w);
-    w.set_rod(scene::rod_part(&p, tip));
-    let hash = p.install_hash();
-    eprintln!("installed hash {hash}");
-    let file = checkpoint::path(&dir, "installed", &hash);
-    let payload = checkpoint::load(&file, "installed", &hash, p.seed)
-        .map_err(anyhow::Error::msg)?
-        .ok_or_else(|| anyhow::anyhow!("no installed checkpoint at {}", file.display()))?;
-    w.import_state(payload.state).map_err(anyhow::Error::msg)?;
-    ch.update_areas(&mut w);
+    let (mut w, ch) = spt_vcc::extreme::installed_world(&p, &dir)?;
     let mut probe = Probe {
         times: vec![0.001, 0.003, 0.006, 0.009, 0.012, 0.016, 0.0199],
         t0: None,

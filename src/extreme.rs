@@ -141,6 +141,28 @@ pub fn run_case_with(
     }
 }
 
+/// The installed state of `p` from its checkpoint in `checkpoints`, in the scene the runner
+/// builds (rod in the opened top plate, calibrated friction), ready for a blow.
+pub fn installed_world(p: &Preset, checkpoints: &Path) -> anyhow::Result<(World, Chamber)> {
+    let (mut w, mut ch, _) = scene::specimen_world(p).map_err(anyhow::Error::msg)?;
+    w.law.friction = p.sand.friction;
+    let rod = p
+        .rod
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("the preset has no [rod]"))?;
+    ch.open_hole(&mut w, rod.diameter / 2.0);
+    let tip = ch.z_top(&w);
+    w.set_rod(scene::rod_part(p, tip));
+    let hash = p.install_hash();
+    let file = checkpoint::path(checkpoints, "installed", &hash);
+    let payload = checkpoint::load(&file, "installed", &hash, p.seed)
+        .map_err(anyhow::Error::msg)?
+        .ok_or_else(|| anyhow::anyhow!("no installed checkpoint at {}", file.display()))?;
+    w.import_state(payload.state).map_err(anyhow::Error::msg)?;
+    ch.update_areas(&mut w);
+    Ok((w, ch))
+}
+
 fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<CaseReport> {
     anyhow::ensure!(p.blow.is_some(), "an extreme case needs a blow");
     let start = Instant::now();
@@ -162,19 +184,7 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
         .num_threads(threads)
         .build()?;
     pool.install(|| -> anyhow::Result<CaseReport> {
-        let (mut w, mut ch, _) = scene::specimen_world(p).map_err(anyhow::Error::msg)?;
-        w.law.friction = p.sand.friction;
-        let rod = p.rod.as_ref().ok_or_else(|| anyhow::anyhow!("no rod"))?;
-        ch.open_hole(&mut w, rod.diameter / 2.0);
-        let tip = ch.z_top(&w);
-        w.set_rod(scene::rod_part(p, tip));
-        let hash = p.install_hash();
-        let file = checkpoint::path(checkpoints, "installed", &hash);
-        let payload = checkpoint::load(&file, "installed", &hash, p.seed)
-            .map_err(anyhow::Error::msg)?
-            .ok_or_else(|| anyhow::anyhow!("no installed checkpoint at {}", file.display()))?;
-        w.import_state(payload.state).map_err(anyhow::Error::msg)?;
-        ch.update_areas(&mut w);
+        let (mut w, ch) = installed_world(p, checkpoints)?;
         // 3. The blow, watched step by step.
         let mut watch = Watch {
             fraction: p.numerics.blow_fraction(),
