@@ -137,32 +137,25 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
-    // `final_radii` and `start` are by particle id; if the world's slots were renumbered
-    // (spatial sort), every use maps a slot through `World::ids`.
-    let mut start = vec![0.0; w.len()];
-    for (slot, &id) in w.ids().iter().enumerate() {
-        start[id as usize] = w.radii[slot];
-    }
+    // `final_radii` is indexed by slot: preparation runs unrenumbered (see `phases::blow`).
+    debug_assert!(w.ids().iter().enumerate().all(|(s, &id)| s as u32 == id));
     let growth = final_radii
         .iter()
-        .zip(&start)
+        .zip(&w.radii)
         .map(|(r1, r0)| r1 - r0)
         .fold(0.0, f64::max);
     if w.dt > 0.0 && growth > 0.0 {
         let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
         expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
     }
+    let start: Vec<f64> = w.radii.clone();
     let mut s = 0.0f64;
     let mut k = 0u64;
-    let mut ids: Vec<u32> = Vec::with_capacity(w.len());
     while s < 1.0 {
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        ids.clear();
-        ids.extend_from_slice(w.ids());
-        for (r, &id) in w.radii.iter_mut().zip(&ids) {
-            let (r0, r1) = (start[id as usize], final_radii[id as usize]);
+        for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
@@ -187,11 +180,7 @@ pub fn prepare(
             )));
         }
     }
-    ids.clear();
-    ids.extend_from_slice(w.ids());
-    for (r, &id) in w.radii.iter_mut().zip(&ids) {
-        *r = final_radii[id as usize];
-    }
+    w.radii.copy_from_slice(final_radii);
     // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
     // settle and goes on to the compression.
     let mut settled = Settled { streak: 0 };

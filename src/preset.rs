@@ -411,8 +411,8 @@ pub struct Blow {
     /// Hard stop, s after the blow starts (default: 0.05).
     pub max_duration: f64,
     /// Keep the walls servo-controlled during blows (default: true, BC1). `false` holds them
-    /// where the installation left them: the servo acts per step, so its response in sim time
-    /// depends on Δt (see the README's full-scale Δt ladder).
+    /// where the installation left them (made to find the Δt dependence of the rebound; held
+    /// walls make the rebound chaotic, see the README's full-scale Δt ladder).
     pub servo_walls: bool,
 }
 

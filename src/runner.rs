@@ -125,11 +125,11 @@ impl Driver<'_> {
             });
             if let Phase::Blow(_) = phase {
                 // By particle id: blows renumber the slots (spatial sort).
-                let mut start = vec![glam::DVec3::ZERO; w.len()];
-                for (slot, &id) in w.ids().iter().enumerate() {
-                    start[id as usize] = w.positions[slot];
-                }
-                self.blow_start = start;
+                self.blow_start = w
+                    .slots_by_id()
+                    .iter()
+                    .map(|&slot| w.positions[slot as usize])
+                    .collect();
             }
             self.frame_due = true;
         }
@@ -138,10 +138,7 @@ impl Driver<'_> {
     fn frame(&mut self, w: &World, ch: &Chamber, req: FrameRequest) -> Frame {
         // Frames name particles by id (their index when the world was made), so that a
         // renumbering of the slots (the blows' spatial sort) keeps every particle's identity.
-        let mut slot_of = vec![0u32; w.len()];
-        for (slot, &id) in w.ids().iter().enumerate() {
-            slot_of[id as usize] = slot as u32;
-        }
+        let slot_of = w.slots_by_id();
         let ids = match &self.frame_ids {
             Some(ids) if ids.len() <= w.len() => ids.clone(),
             _ => {

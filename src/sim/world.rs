@@ -647,6 +647,15 @@ impl World {
         &self.ids
     }
 
+    /// The inverse of [`World::ids`]: for each particle id, its current slot.
+    pub fn slots_by_id(&self) -> Vec<u32> {
+        let mut slot_of = vec![0u32; self.ids.len()];
+        for (slot, &id) in self.ids.iter().enumerate() {
+            slot_of[id as usize] = slot as u32;
+        }
+        slot_of
+    }
+
     /// Move particle `order[s]` to slot s, carrying every per-particle array, the wall and
     /// rod shear histories and the pair shear histories (pairs renamed and re-sorted).
     fn permute(&mut self, order: &[u32]) {
