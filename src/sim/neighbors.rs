@@ -42,7 +42,10 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
         return PairList::empty(0);
     }
     let r_max = radii.iter().cloned().fold(0.0, f64::max);
-    let cell = (2.0 * r_max + skin).max(1e-12);
+    // Cells of half the largest reach, and per particle only the cells its own reach
+    // r_i + r_max + skin can touch (a ball of cells, not a 3×3×3 block): with a wide
+    // grading this visits about a third of the candidates.
+    let cell = (0.5 * (2.0 * r_max + skin)).max(1e-12);
     let (mut lo, mut hi) = (positions[0], positions[0]);
     for p in positions {
         lo = lo.min(*p);
@@ -74,33 +77,63 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
         sorted[fill[c] as usize] = i as u32;
         fill[c] += 1;
     }
+    // Cell range [a, b] along one axis that a point at `x` (offset from lo) reaches within
+    // `ext`; a margin of 1e-9 cell keeps it conservative under rounding.
+    let margin = 1e-9 * cell;
+    let range = |x: f64, ext: f64, n: usize| -> (usize, usize) {
+        let a = ((x - ext - margin) / cell).floor().max(0.0) as usize;
+        let b = (((x + ext + margin) / cell).floor().max(0.0) as usize).min(n - 1);
+        (a.min(n - 1), b)
+    };
+    // Squared distance from x to the slab of cell c along one axis.
+    let gap2 = |x: f64, c: usize| -> f64 {
+        let (a, b) = (c as f64 * cell, (c + 1) as f64 * cell);
+        let g = ((a - x).max(x - b) - margin).max(0.0);
+        g * g
+    };
     let per_chunk: Vec<Vec<(u32, u32)>> = (0..n)
         .into_par_iter()
         .chunks(CHUNK)
         .map(|idx| {
             let mut out = Vec::new();
-            let mut mine = Vec::new();
+            let mut mine: Vec<u32> = Vec::new();
             for i in idx {
-                mine.clear();
                 let pi = positions[i];
                 let ri = radii[i];
-                let (cx, cy, cz) = cell_of(pi);
-                for z in cz.saturating_sub(1)..=(cz + 1).min(nz - 1) {
-                    for y in cy.saturating_sub(1)..=(cy + 1).min(ny - 1) {
-                        for x in cx.saturating_sub(1)..=(cx + 1).min(nx - 1) {
-                            let c = flat((x, y, z));
-                            for &j in &sorted[start[c] as usize..start[c + 1] as usize] {
-                                if (j as usize) <= i {
-                                    continue;
-                                }
-                                let reach = ri + radii[j as usize] + skin;
-                                if (positions[j as usize] - pi).length_squared() < reach * reach {
-                                    mine.push(j);
-                                }
-                            }
+                let reach_max = ri + r_max + skin;
+                let reach2 = reach_max * reach_max;
+                let q = pi - lo;
+                let mut len = 0;
+                let (z0, z1) = range(q.z, reach_max, nz);
+                for z in z0..=z1 {
+                    let rem_z = reach2 - gap2(q.z, z);
+                    if rem_z < 0.0 {
+                        continue;
+                    }
+                    let (y0, y1) = range(q.y, rem_z.sqrt(), ny);
+                    for y in y0..=y1 {
+                        let rem_y = rem_z - gap2(q.y, y);
+                        if rem_y < 0.0 {
+                            continue;
+                        }
+                        // The x cells of a row are adjacent: one contiguous run.
+                        let (x0, x1) = range(q.x, rem_y.sqrt(), nx);
+                        let run = &sorted[start[flat((x0, y, z))] as usize
+                            ..start[flat((x1, y, z)) + 1] as usize];
+                        if mine.len() < len + run.len() + 1 {
+                            mine.resize(len + run.len() + 1, 0);
+                        }
+                        // Branch-free: "j > i" is a coin toss the predictor cannot learn.
+                        for &j in run {
+                            let reach = ri + radii[j as usize] + skin;
+                            let near =
+                                (positions[j as usize] - pi).length_squared() < reach * reach;
+                            mine[len] = j;
+                            len += ((j as usize > i) & near) as usize;
                         }
                     }
                 }
+                let mine = &mut mine[..len];
                 mine.sort_unstable();
                 out.extend(mine.iter().map(|&j| (i as u32, j)));
             }

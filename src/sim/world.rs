@@ -756,6 +756,7 @@ impl World {
     /// One step; see the module docs for the stage order.
     pub fn step(&mut self) {
         let dt = self.dt;
+        let radii_unchanged;
         // 1. First half-kick and drift.
         {
             let ledger_on = self.ledger.enabled;
@@ -769,9 +770,23 @@ impl World {
                 &self.inv_masses,
             );
             let build = &self.build_positions;
+            // Radii changed since the pair cache (radius expansion edits them between
+            // steps)? Checked inside the drift's parallel pass rather than in one of its own.
+            let radii_now = if self.radii.len() == self.cache_radii.len() {
+                &self.radii[..]
+            } else {
+                &[][..]
+            };
+            let (radii_now, radii_cached) = (radii_now, &self.cache_radii[..radii_now.len()]);
+            let same = |c: usize, m: usize| {
+                radii_now.is_empty() || {
+                    let r = c * CHUNK..c * CHUNK + m;
+                    radii_now[r.clone()] == radii_cached[r]
+                }
+            };
             // The largest displacement since the rebuild comes out of the drift (max is
             // exact, so any reduction order gives the same value).
-            self.disp2 = if ledger_on {
+            let (disp2, unchanged) = if ledger_on {
                 positions
                     .par_chunks_mut(CHUNK)
                     .zip(velocities.par_chunks_mut(CHUNK))
@@ -779,7 +794,8 @@ impl World {
                     .zip(inv_m.par_chunks(CHUNK))
                     .zip(damp.par_chunks_mut(CHUNK).zip(df.par_chunks(CHUNK)))
                     .zip(build.par_chunks(CHUNK))
-                    .map(|(((((x, v), f), im), (dmp, fd)), xb)| {
+                    .enumerate()
+                    .map(|(c, (((((x, v), f), im), (dmp, fd)), xb))| {
                         let mut d2: f64 = 0.0;
                         for k in 0..x.len() {
                             let v0 = v[k];
@@ -788,9 +804,9 @@ impl World {
                             x[k] += v[k] * dt;
                             d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                        d2
+                        (d2, same(c, x.len()))
                     })
-                    .reduce(|| 0.0, f64::max)
+                    .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
             } else {
                 positions
                     .par_chunks_mut(CHUNK)
@@ -798,17 +814,20 @@ impl World {
                     .zip(forces.par_chunks(CHUNK))
                     .zip(inv_m.par_chunks(CHUNK))
                     .zip(build.par_chunks(CHUNK))
-                    .map(|((((x, v), f), im), xb)| {
+                    .enumerate()
+                    .map(|(c, ((((x, v), f), im), xb))| {
                         let mut d2: f64 = 0.0;
                         for k in 0..x.len() {
                             v[k] += f[k] * (im[k] * half);
                             x[k] += v[k] * dt;
                             d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                        d2
+                        (d2, same(c, x.len()))
                     })
-                    .reduce(|| 0.0, f64::max)
+                    .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
             };
+            self.disp2 = disp2;
+            radii_unchanged = unchanged && self.radii.len() == self.cache_radii.len();
             for w in &mut self.walls {
                 let dx = w.speed * dt;
                 w.position += dx;
@@ -829,13 +848,7 @@ impl World {
         }
         self.spin_kick(0.5 * dt, false);
         // 2. Rebuild if needed (radii may have been changed between steps).
-        let changed = self.radii.len() != self.cache_radii.len()
-            || self
-                .radii
-                .par_chunks(CHUNK)
-                .zip(self.cache_radii.par_chunks(CHUNK))
-                .any(|(a, b)| a != b);
-        if changed {
+        if !radii_unchanged {
             self.refresh_pair_cache();
         }
         if self.needs_rebuild() {
