@@ -140,3 +140,24 @@ fn step_8000(bencher: divan::Bencher) {
             })
         });
 }
+
+/// The neighbour-list build on the lattice (27,000 spheres, peer grading) and on a wide
+/// grading (radii 4.75–12 mm, the paper's NE34 ×79 range, 13,824 spheres in a looser
+/// lattice), where a 3×3×3 block of cells holds many candidates per particle.
+#[divan::bench(args = ["peer", "wide"], sample_count = 20)]
+fn neighbour_build(bencher: divan::Bencher, grading: &str) {
+    let (pos, rad) = match grading {
+        "peer" => lattice(30),
+        _ => {
+            let (p, r) = lattice(24);
+            // Spread to 25 mm spacing; radii 4.75–12 mm, the same jitter stream reused.
+            let pos: Vec<DVec3> = p.iter().map(|x| *x * (0.025 / 0.0164)).collect();
+            let rad: Vec<f64> = r
+                .iter()
+                .map(|r| 0.00475 + (r - 0.0075) / 0.0016 * 0.00725)
+                .collect();
+            (pos, rad)
+        }
+    };
+    bencher.bench(|| spt_vcc::sim::neighbors::build(&pos, &rad, 0.0019).pairs.len());
+}

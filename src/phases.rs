@@ -137,25 +137,32 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
-    // `final_radii` is indexed by slot: preparation runs unrenumbered (see `phases::blow`).
-    debug_assert!(w.ids().iter().enumerate().all(|(s, &id)| s as u32 == id));
+    // `final_radii` and `start` are by particle id; the world's slots are renumbered at
+    // every rebuild (spatial sort), so every use maps a slot through `World::ids`.
+    let mut start = vec![0.0; w.len()];
+    for (slot, &id) in w.ids().iter().enumerate() {
+        start[id as usize] = w.radii[slot];
+    }
     let growth = final_radii
         .iter()
-        .zip(&w.radii)
+        .zip(&start)
         .map(|(r1, r0)| r1 - r0)
         .fold(0.0, f64::max);
     if w.dt > 0.0 && growth > 0.0 {
         let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
         expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
     }
-    let start: Vec<f64> = w.radii.clone();
     let mut s = 0.0f64;
     let mut k = 0u64;
+    let mut ids: Vec<u32> = Vec::with_capacity(w.len());
     while s < 1.0 {
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
+        ids.clear();
+        ids.extend_from_slice(w.ids());
+        for (r, &id) in w.radii.iter_mut().zip(&ids) {
+            let (r0, r1) = (start[id as usize], final_radii[id as usize]);
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
@@ -180,7 +187,11 @@ pub fn prepare(
             )));
         }
     }
-    w.radii.copy_from_slice(final_radii);
+    ids.clear();
+    ids.extend_from_slice(w.ids());
+    for (r, &id) in w.radii.iter_mut().zip(&ids) {
+        *r = final_radii[id as usize];
+    }
     // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
     // settle and goes on to the compression.
     let mut settled = Settled { streak: 0 };
@@ -258,6 +269,9 @@ pub struct PushForce {
     pub final_mean: f64,
     /// Tip depth where the resistance reached the push capacity, if it did (refusal), m.
     pub refusal_depth: Option<f64>,
+    /// Largest contact overlap / smaller radius during the push and pull-back: how close
+    /// the installation came to `numerics.overlap_cap`.
+    pub max_overlap: f64,
 }
 
 pub fn install(
@@ -288,6 +302,7 @@ pub fn install(
         }
         let soil = w.rod.as_ref().map_or(0.0, |r| r.soil_force);
         push.max = push.max.max(soil);
+        push.max_overlap = push.max_overlap.max(w.overlap_ratio);
         if depth >= 0.75 * inst.depth {
             sum += soil;
             count += 1;
@@ -307,6 +322,7 @@ pub fn install(
     set_drive(w, RodDrive::Velocity(inst.speed));
     while rod_tip(w) - bottom < inst.pullback {
         step(w, ch)?;
+        push.max_overlap = push.max_overlap.max(w.overlap_ratio);
         if !mon.tick(w, ch, Phase::Install, 0.8) {
             return Err(Stop::Cancelled);
         }
@@ -396,10 +412,9 @@ pub fn blow(
             t0,
         };
     }
-    // Renumber the particles along a Morton curve (and keep them so at every rebuild): the
-    // specimen's random order makes the pair kernel's gathers miss the cache (1.7× at full
-    // scale). Deterministic, and the same whether the state came from a checkpoint or not.
-    // Preparation and installation stay unsorted so that their checkpoints keep their bits.
+    // The scene renumbers particles along a Morton curve from the start; turning it on again
+    // rebuilds the lists here, so a blow starts from the same lists whether the state came
+    // from a checkpoint or not.
     w.set_spatial_sort(true);
     w.set_ledger(true);
     let base = Baseline {
@@ -412,6 +427,21 @@ pub fn blow(
     let mut peak = 0.0f64;
     let sample_dt = 2e-5;
     let mut next_sample = 0.0;
+    let mut sampled_last = false;
+    let sample_now = |w: &World, (drv, soil, vz, tip): (f64, f64, f64, f64)| BlowSample {
+        blow: number,
+        t: w.time - t0,
+        sim_time: w.time,
+        f_drv: drv,
+        f_soil: soil,
+        velocity: -vz,
+        penetration: tip0 - tip,
+        w_h: w.ledger.w_h,
+        u_r: w.ledger.u_r,
+        e_blow: w.ledger.w_h + w.ledger.u_r,
+        ledger: ledger_now(w, &base, g),
+        unbalanced: w.unbalanced,
+    };
     let end;
     let mut stop: Option<Stop> = None;
     loop {
@@ -427,24 +457,10 @@ pub fn blow(
             .map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
         let (vz, tip, soil, drv) = rod.unwrap_or_default();
         peak = peak.max(tip0 - tip);
-        if t >= next_sample {
+        sampled_last = t >= next_sample;
+        if sampled_last {
             next_sample = t + sample_dt;
-            let l = ledger_now(w, &base, g);
-            let s = BlowSample {
-                blow: number,
-                t,
-                sim_time: w.time,
-                f_drv: drv,
-                f_soil: soil,
-                velocity: -vz,
-                penetration: tip0 - tip,
-                w_h: w.ledger.w_h,
-                u_r: w.ledger.u_r,
-                e_blow: w.ledger.w_h + w.ledger.u_r,
-                ledger: l,
-                unbalanced: w.unbalanced,
-            };
-            mon.sample(w, ch, &s);
+            mon.sample(w, ch, &sample_now(w, (drv, soil, vz, tip)));
         }
         if !mon.tick(
             w,
@@ -475,6 +491,14 @@ pub fn blow(
             end = BlowEnd::MaxDuration;
             break;
         }
+    }
+    // The series ends on the blow's final state, so its last row is the summary's.
+    if !sampled_last && !matches!(end, BlowEnd::Cancelled) {
+        let rod = w
+            .rod
+            .as_ref()
+            .map(|r| (r.last_drive, r.soil_force, r.velocity, r.tip_z));
+        mon.sample(w, ch, &sample_now(w, rod.unwrap_or_default()));
     }
     let t_eq = w.time - t0;
     let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);

@@ -543,6 +543,10 @@ fn run_phases(
             rod_preset.length,
             rod_preset.mass() * p.gravity.acceleration
         ));
+        d.log(format!(
+            "push: largest contact overlap {:.3} of the smaller radius (numerics.overlap_cap {})",
+            push.max_overlap, p.numerics.overlap_cap
+        ));
         if let Some(z) = push.refusal_depth {
             d.log(format!(
                 "refusal: the push resistance reached the push capacity {:.0} N (install.max_force; by default the peak hammer force at η_d = 1) at a tip depth of {z:.4} m, short of install.depth; the blows start from there",
@@ -579,6 +583,7 @@ fn run_phases(
         push_force_max: push.max,
         push_force_final: push.final_mean,
         refusal_depth,
+        max_overlap: (!loaded).then_some(push.max_overlap),
         density_scale: p.numerics.install_density_scale,
         from_checkpoint: loaded,
         wall_seconds: t.elapsed().as_secs_f64(),

@@ -42,6 +42,10 @@ pub struct InstallSummary {
     /// checkpoint.
     #[serde(default)]
     pub refusal_depth: Option<f64>,
+    /// Largest contact overlap / smaller radius met during the push (not known when loaded
+    /// from a checkpoint): the installation's margin to `numerics.overlap_cap`.
+    #[serde(default)]
+    pub max_overlap: Option<f64>,
     /// Density scaling used in this quasi-static phase.
     pub density_scale: f64,
     pub from_checkpoint: bool,
