@@ -159,5 +159,9 @@ fn neighbour_build(bencher: divan::Bencher, grading: &str) {
             (pos, rad)
         }
     };
-    bencher.bench(|| spt_vcc::sim::neighbors::build(&pos, &rad, 0.0019).pairs.len());
+    bencher.bench(|| {
+        spt_vcc::sim::neighbors::build(&pos, &rad, 0.0019)
+            .pairs
+            .len()
+    });
 }

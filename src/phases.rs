@@ -137,8 +137,9 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
-    // `final_radii` and `start` are by particle id; the world's slots are renumbered at
-    // every rebuild (spatial sort), so every use maps a slot through `World::ids`.
+    // `final_radii` and `start` are by particle id; if the world's slots are renumbered
+    // (spatial sort; off in preparation, see `scene::specimen_world`), every use maps a slot
+    // through `World::ids`.
     let mut start = vec![0.0; w.len()];
     for (slot, &id) in w.ids().iter().enumerate() {
         start[id as usize] = w.radii[slot];
@@ -412,9 +413,9 @@ pub fn blow(
             t0,
         };
     }
-    // The scene renumbers particles along a Morton curve from the start; turning it on again
-    // rebuilds the lists here, so a blow starts from the same lists whether the state came
-    // from a checkpoint or not.
+    // Renumber the particles along a Morton curve (and keep them so at every rebuild): the
+    // specimen's random order makes the pair kernel's gathers miss the cache (1.7× at full
+    // scale). Deterministic, and the same whether the state came from a checkpoint or not.
     w.set_spatial_sort(true);
     w.set_ledger(true);
     let base = Baseline {
