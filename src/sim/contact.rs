@@ -540,7 +540,7 @@ mod avx2 {
                 st.sum_force += flen[l];
                 if ratio[l] > st.overlap_ratio {
                     st.overlap_ratio = ratio[l];
-                    st.worst = pp[l].0 as usize;
+                    st.worst = pp[l].0;
                 }
                 if LEDGER {
                     *s.slip.get_unchecked_mut(k + l) += sl[l];
@@ -789,20 +789,20 @@ pub fn strain_energy(law: &ContactLaw, f_n: f64, delta: f64, k_n: f64, shear: DV
 mod tests {
     use super::*;
 
-    /// A random bed of pairs, a third of them touching, with shear histories large enough
-    /// that some contacts slide and small enough that others stick, and normals that
-    /// turned both a little and a lot since the last step.
-    fn random_pairs(
-        n_pairs: usize,
-        seed: u64,
-    ) -> (
+    /// Positions, velocities, radii, pairs, shear histories, angular velocities.
+    type Bed = (
         Vec<DVec3>,
         Vec<DVec3>,
         Vec<f64>,
         Vec<(u32, u32)>,
         Vec<DVec3>,
         Vec<DVec3>,
-    ) {
+    );
+
+    /// A random bed of pairs, a third of them touching, with shear histories large enough
+    /// that some contacts slide and small enough that others stick, and normals that
+    /// turned both a little and a lot since the last step.
+    fn random_pairs(n_pairs: usize, seed: u64) -> Bed {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let (mut pos, mut vel, mut rad, mut pairs, mut shear, mut omega) =
