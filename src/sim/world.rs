@@ -1235,8 +1235,6 @@ pub struct WorldState {
     /// Rod: tip z, velocity, soil force, stiffness, shear history.
     pub rod: Option<(f64, f64, f64, f64, Vec<DVec3>)>,
     pub k_max: f64,
-    /// Particle id of each slot (the slots are renumbered by the spatial sort).
-    pub ids: Vec<u32>,
 }
 
 impl World {
@@ -1245,9 +1243,11 @@ impl World {
         self.pairs.pairs.len()
     }
 
-    /// Rebuild the lists (so that a restore reproduces them) and export the state, with the
-    /// particle ids of the slots.
+    /// Rebuild the lists (so that a restore reproduces them) and export the state.
+    /// Checkpoints are taken before any blow, i.e. before the spatial sort renumbers slots
+    /// (preparation and installation run in the sampling's order); the state carries no ids.
     pub fn export_state(&mut self) -> WorldState {
+        debug_assert!(!self.spatial_sort, "a renumbered world's ids are not saved");
         self.rebuild();
         WorldState {
             positions: self.positions.clone(),
@@ -1275,7 +1275,6 @@ impl World {
                 )
             }),
             k_max: self.k_max,
-            ids: self.ids.clone(),
         }
     }
 
@@ -1287,10 +1286,6 @@ impl World {
         if s.rod.is_some() != self.rod.is_some() {
             return Err("state does not match the scene (rod)".into());
         }
-        if s.ids.len() != s.positions.len() {
-            return Err("state does not match the scene (particle ids)".into());
-        }
-        self.ids = s.ids;
         self.positions = s.positions;
         self.velocities = s.velocities;
         self.forces = s.forces;
