@@ -364,26 +364,7 @@ mod avx2 {
             k += W;
         }
         st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
-        for k in full..n {
-            let r = k..k + 1;
-            let tq = if ROT {
-                &mut s.torque[r.clone()]
-            } else {
-                &mut []
-            };
-            super::block::<1, FRIC, LEDGER, ROT>(
-                law,
-                dt,
-                b,
-                &s.pairs[r.clone()],
-                &s.rs[r.clone()],
-                &mut s.shear[r.clone()],
-                &mut s.force[r.clone()],
-                &mut s.slip[r],
-                tq,
-                &mut st,
-            );
-        }
+        super::tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
         st
     }
 
@@ -572,7 +553,7 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
-    s: PairSlots,
+    mut s: PairSlots,
 ) -> PairStats {
     let mut st = PairStats::default();
     let n = s.pairs.len();
@@ -604,7 +585,22 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
         );
         k += LANES;
     }
-    for k in full..n {
+    tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
+    st
+}
+
+/// The pairs of a chunk from `from` on, one at a time (what is left after the full blocks);
+/// both kernels end with it.
+#[inline(always)]
+fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: &mut PairSlots,
+    from: usize,
+    st: &mut PairStats,
+) {
+    for k in from..s.pairs.len() {
         let r = k..k + 1;
         let tq = if ROT {
             &mut s.torque[r.clone()]
@@ -621,10 +617,9 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             &mut s.force[r.clone()],
             &mut s.slip[r],
             tq,
-            &mut st,
+            st,
         );
     }
-    st
 }
 
 /// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
