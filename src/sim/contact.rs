@@ -350,11 +350,7 @@ mod avx2 {
         mut s: PairSlots,
     ) -> PairStats {
         let mut st = PairStats::default();
-        let n = s.pairs.len();
-        assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
-        assert!(!ROT || (s.torque.len() == n && b.omega.len() == b.pos.len()));
-        let top = s.pairs.iter().fold(0, |m, &(i, j)| m.max(i).max(j)) as usize;
-        assert!(n == 0 || (top < b.pos.len() && top < b.vel.len() && top < b.rad.len()));
+        let n = super::check_chunk::<ROT>(&b, &s);
         let full = n - n % W;
         let mut kmax = zero();
         let mut k = 0;
@@ -556,12 +552,7 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     mut s: PairSlots,
 ) -> PairStats {
     let mut st = PairStats::default();
-    let n = s.pairs.len();
-    assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
-    assert!(!ROT || (s.torque.len() == n && b.omega.len() == b.pos.len()));
-    // One check for the whole chunk lets `block` gather without bounds checks.
-    let top = s.pairs.iter().fold(0, |m, &(i, j)| m.max(i).max(j)) as usize;
-    assert!(n == 0 || (top < b.pos.len() && top < b.vel.len() && top < b.rad.len()));
+    let n = check_chunk::<ROT>(&b, &s);
     let full = n - n % LANES;
     let mut k = 0;
     while k < full {
@@ -587,6 +578,18 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     }
     tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
     st
+}
+
+/// The precondition of both kernels' unchecked gathers, checked once per chunk: the per-pair
+/// slots match the pairs and every particle index is in bounds. Returns the pair count.
+#[inline(always)]
+fn check_chunk<const ROT: bool>(b: &Bodies, s: &PairSlots) -> usize {
+    let n = s.pairs.len();
+    assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
+    assert!(!ROT || (s.torque.len() == n && b.omega.len() == b.pos.len()));
+    let top = s.pairs.iter().fold(0, |m, &(i, j)| m.max(i).max(j)) as usize;
+    assert!(n == 0 || (top < b.pos.len() && top < b.vel.len() && top < b.rad.len()));
+    n
 }
 
 /// The pairs of a chunk from `from` on, one at a time (what is left after the full blocks);
