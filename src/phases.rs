@@ -137,33 +137,26 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
-    // `final_radii` and `start` are by particle id; if the world's slots are renumbered
-    // (spatial sort; off in preparation, see `scene::specimen_world`), every use maps a slot
-    // through `World::ids`.
-    let mut start = vec![0.0; w.len()];
-    for (slot, &id) in w.ids().iter().enumerate() {
-        start[id as usize] = w.radii[slot];
-    }
+    // `final_radii` is indexed by slot: preparation runs unrenumbered (see
+    // `scene::specimen_world`).
+    debug_assert!(w.ids().iter().enumerate().all(|(s, &id)| s as u32 == id));
     let growth = final_radii
         .iter()
-        .zip(&start)
+        .zip(&w.radii)
         .map(|(r1, r0)| r1 - r0)
         .fold(0.0, f64::max);
     if w.dt > 0.0 && growth > 0.0 {
         let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
         expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
     }
+    let start: Vec<f64> = w.radii.clone();
     let mut s = 0.0f64;
     let mut k = 0u64;
-    let mut ids: Vec<u32> = Vec::with_capacity(w.len());
     while s < 1.0 {
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        ids.clear();
-        ids.extend_from_slice(w.ids());
-        for (r, &id) in w.radii.iter_mut().zip(&ids) {
-            let (r0, r1) = (start[id as usize], final_radii[id as usize]);
+        for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
@@ -188,11 +181,7 @@ pub fn prepare(
             )));
         }
     }
-    ids.clear();
-    ids.extend_from_slice(w.ids());
-    for (r, &id) in w.radii.iter_mut().zip(&ids) {
-        *r = final_radii[id as usize];
-    }
+    w.radii.copy_from_slice(final_radii);
     // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
     // settle and goes on to the compression.
     let mut settled = Settled { streak: 0 };
@@ -429,19 +418,26 @@ pub fn blow(
     let sample_dt = 2e-5;
     let mut next_sample = 0.0;
     let mut sampled_last = false;
-    let sample_now = |w: &World, (drv, soil, vz, tip): (f64, f64, f64, f64)| BlowSample {
-        blow: number,
-        t: w.time - t0,
-        sim_time: w.time,
-        f_drv: drv,
-        f_soil: soil,
-        velocity: -vz,
-        penetration: tip0 - tip,
-        w_h: w.ledger.w_h,
-        u_r: w.ledger.u_r,
-        e_blow: w.ledger.w_h + w.ledger.u_r,
-        ledger: ledger_now(w, &base, g),
-        unbalanced: w.unbalanced,
+    let sample_now = |w: &World| {
+        let rod = w
+            .rod
+            .as_ref()
+            .map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
+        let (vz, tip, soil, drv) = rod.unwrap_or_default();
+        BlowSample {
+            blow: number,
+            t: w.time - t0,
+            sim_time: w.time,
+            f_drv: drv,
+            f_soil: soil,
+            velocity: -vz,
+            penetration: tip0 - tip,
+            w_h: w.ledger.w_h,
+            u_r: w.ledger.u_r,
+            e_blow: w.ledger.w_h + w.ledger.u_r,
+            ledger: ledger_now(w, &base, g),
+            unbalanced: w.unbalanced,
+        }
     };
     let end;
     let mut stop: Option<Stop> = None;
@@ -452,16 +448,12 @@ pub fn blow(
             break;
         }
         let t = w.time - t0;
-        let rod = w
-            .rod
-            .as_ref()
-            .map(|r| (r.velocity, r.tip_z, r.soil_force, r.last_drive));
-        let (vz, tip, soil, drv) = rod.unwrap_or_default();
+        let (vz, tip) = w.rod.as_ref().map_or((0.0, 0.0), |r| (r.velocity, r.tip_z));
         peak = peak.max(tip0 - tip);
         sampled_last = t >= next_sample;
         if sampled_last {
             next_sample = t + sample_dt;
-            mon.sample(w, ch, &sample_now(w, (drv, soil, vz, tip)));
+            mon.sample(w, ch, &sample_now(w));
         }
         if !mon.tick(
             w,
@@ -495,11 +487,7 @@ pub fn blow(
     }
     // The series ends on the blow's final state, so its last row is the summary's.
     if !sampled_last && !matches!(end, BlowEnd::Cancelled) {
-        let rod = w
-            .rod
-            .as_ref()
-            .map(|r| (r.last_drive, r.soil_force, r.velocity, r.tip_z));
-        mon.sample(w, ch, &sample_now(w, rod.unwrap_or_default()));
+        mon.sample(w, ch, &sample_now(w));
     }
     let t_eq = w.time - t0;
     let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);

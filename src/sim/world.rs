@@ -772,17 +772,11 @@ impl World {
             let build = &self.build_positions;
             // Radii changed since the pair cache (radius expansion edits them between
             // steps)? Checked inside the drift's parallel pass rather than in one of its own.
-            let radii_now = if self.radii.len() == self.cache_radii.len() {
-                &self.radii[..]
-            } else {
-                &[][..]
-            };
-            let (radii_now, radii_cached) = (radii_now, &self.cache_radii[..radii_now.len()]);
+            let (radii, cached) = (&self.radii, &self.cache_radii);
+            let sizes_match = radii.len() == cached.len();
             let same = |c: usize, m: usize| {
-                radii_now.is_empty() || {
-                    let r = c * CHUNK..c * CHUNK + m;
-                    radii_now[r.clone()] == radii_cached[r]
-                }
+                let r = c * CHUNK..c * CHUNK + m;
+                sizes_match && radii[r.clone()] == cached[r]
             };
             // The largest displacement since the rebuild comes out of the drift (max is
             // exact, so any reduction order gives the same value).
@@ -827,7 +821,7 @@ impl World {
                     .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
             };
             self.disp2 = disp2;
-            radii_unchanged = unchanged && self.radii.len() == self.cache_radii.len();
+            radii_unchanged = unchanged;
             for w in &mut self.walls {
                 let dx = w.speed * dt;
                 w.position += dx;
