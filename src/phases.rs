@@ -273,6 +273,13 @@ pub fn install(
     let Some(inst) = &p.install else {
         return Ok(PushForce::default());
     };
+    // Name the field that sets the cap a failing push met.
+    let in_install = |e: Stop| match e {
+        Stop::Failed(m) => Stop::Failed(format!(
+            "{m} (installing: the cap is install.overlap_cap, else numerics.overlap_cap)"
+        )),
+        other => other,
+    };
     let mut push = PushForce::default();
     let (mut sum, mut count) = (0.0, 0u64);
     w.set_density_scale(p.numerics.install_density_scale);
@@ -282,10 +289,24 @@ pub fn install(
     let rod_tip = |w: &World| w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let start = rod_tip(w);
     let limit = p.push_limit();
+    let blow_cap = w.params.overlap_cap;
+    w.params.overlap_cap = inst.overlap_cap.unwrap_or(blow_cap);
     set_drive(w, RodDrive::Velocity(-inst.speed));
+    // A log line per centimetre of depth: where the tip load builds up.
+    let (mut next_cm, mut cm_overlap, mut cm_force) = (1u32, 0.0f64, 0.0f64);
     loop {
-        step(w, ch)?;
+        step(w, ch).map_err(in_install)?;
         let depth = ch.z_top(w) - rod_tip(w);
+        cm_overlap = cm_overlap.max(w.overlap_ratio);
+        cm_force = cm_force.max(w.rod.as_ref().map_or(0.0, |r| r.soil_force));
+        if depth >= 0.01 * f64::from(next_cm) {
+            mon.log(format!(
+                "push: tip {next_cm} cm deep, resistance up to {:.1} kN, largest overlap {:.3} R",
+                cm_force / 1e3,
+                cm_overlap
+            ));
+            (next_cm, cm_overlap, cm_force) = (next_cm + 1, 0.0, 0.0);
+        }
         let frac = ((start - rod_tip(w)) / (start - ch.z_top(w) + total)).clamp(0.0, 1.0);
         if !mon.tick(w, ch, Phase::Install, 0.8 * frac) {
             return Err(Stop::Cancelled);
@@ -311,7 +332,7 @@ pub fn install(
     let bottom = rod_tip(w);
     set_drive(w, RodDrive::Velocity(inst.speed));
     while rod_tip(w) - bottom < inst.pullback {
-        step(w, ch)?;
+        step(w, ch).map_err(in_install)?;
         push.max_overlap = push.max_overlap.max(w.overlap_ratio);
         if !mon.tick(w, ch, Phase::Install, 0.8) {
             return Err(Stop::Cancelled);
@@ -328,7 +349,18 @@ pub fn install(
         p.specimen.confinement,
         p.specimen.unbalanced_ratio,
         p.specimen.stress_tolerance,
-    )?;
+    )
+    .map_err(in_install)?;
+    // The blows run under the general cap: a contact the pull-back and hold did not relax
+    // below it would stop the first blow, so say so here, where it was made.
+    w.params.overlap_cap = blow_cap;
+    if w.overlap_ratio > blow_cap {
+        return Err(Stop::Failed(format!(
+            "after the pull-back and hold a contact still overlaps {:.3} of the smaller radius, above numerics.overlap_cap {blow_cap} that the blows run under (install.overlap_cap {} allowed it while pushing)",
+            w.overlap_ratio,
+            inst.overlap_cap.unwrap_or(blow_cap)
+        )));
+    }
     Ok(push)
 }
 

@@ -350,6 +350,13 @@ pub struct Install {
     /// the rod either (SPT refusal).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_force: Option<f64>,
+    /// The overlap cap (of the smaller radius) while pushing, pulling back and holding.
+    /// Default: `numerics.overlap_cap`. The push is kinematic and quasi-static, and Δt
+    /// follows the stiffest contact, so a grain locked under the flat tip (no rotation, no
+    /// crushing) is integrated stably past 0.1 R; the blows keep `numerics.overlap_cap`, and
+    /// the installation fails if a contact still exceeds that after the hold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overlap_cap: Option<f64>,
 }
 
 impl Default for Install {
@@ -359,6 +366,7 @@ impl Default for Install {
             speed: 0.4,
             pullback: 0.002,
             max_force: None,
+            overlap_cap: None,
         }
     }
 }
@@ -733,6 +741,9 @@ impl Preset {
             v.non_negative("install.pullback", i.pullback);
             if let Some(f) = i.max_force {
                 v.positive("install.max_force", f);
+            }
+            if let Some(cap) = i.overlap_cap {
+                v.range_open("install.overlap_cap", cap, 0.0, 0.5);
             }
             if i.depth >= c.height {
                 v.err(

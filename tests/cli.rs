@@ -250,3 +250,39 @@ fn held_walls_do_no_work_during_the_blow() {
     let e = bh["e_blow"].as_f64().unwrap();
     assert!(bh["ledger"]["residual"].as_f64().unwrap().abs() < 0.01 * e);
 }
+
+#[test]
+fn installation_has_its_own_overlap_cap() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let base = run_tiny(&tmp.path().join("a"), &ck, 2, &[]);
+    let reached = base["install"]["max_overlap"].as_f64().unwrap();
+    assert!(reached > 0.0 && reached < 0.1, "push overlap {reached}");
+    // A generous installation cap that is never reached changes nothing: same bits.
+    let loose = run_tiny(
+        &tmp.path().join("b"),
+        &ck,
+        2,
+        &["--set", "install.overlap_cap=0.3"],
+    );
+    assert_eq!(loose["specimen"]["from_checkpoint"], Value::Bool(true));
+    assert_eq!(
+        base["blows"][0]["penetration"],
+        loose["blows"][0]["penetration"]
+    );
+    // Half the overlap the push reaches: the installation stops and names the field.
+    let out = bin()
+        .args(["run", "presets/tiny.toml", "--quiet", "--out"])
+        .arg(tmp.path().join("c"))
+        .arg("--checkpoints")
+        .arg(&ck)
+        .arg("--set")
+        .arg(format!("install.overlap_cap={}", 0.5 * reached))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "a push past its cap was accepted");
+    assert!(err.contains("install.overlap_cap"), "{err}");
+    assert!(err.contains("exceeds the cap"), "{err}");
+}

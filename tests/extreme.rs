@@ -15,10 +15,24 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-/// One checkpoint folder for the whole file: blow-only cases share tiny's specimen.
+/// One checkpoint folder for the whole file: blow-only cases share tiny's specimen. A
+/// static is never dropped, so a `TempDir` here would leak one folder per run; instead one
+/// folder per process under Cargo's test scratch space, and earlier runs' are removed.
 fn checkpoints() -> &'static Path {
-    static DIR: OnceLock<tempfile::TempDir> = OnceLock::new();
-    DIR.get_or_init(|| tempfile::tempdir().unwrap()).path()
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let scratch = Path::new(env!("CARGO_TARGET_TMPDIR"));
+        let mine = format!("extreme-ck-{}", std::process::id());
+        for e in std::fs::read_dir(scratch).into_iter().flatten().flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("extreme-ck-") && name != mine {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+        let dir = scratch.join(mine);
+        std::fs::create_dir_all(&dir).unwrap();
+        dir
+    })
 }
 
 fn expectation(path: &Path) -> String {
