@@ -165,3 +165,14 @@ fn neighbour_build(bencher: divan::Bencher, grading: &str) {
             .len()
     });
 }
+
+/// A whole `World::rebuild` (Morton renumbering, pair search, shear carry, wall
+/// candidates, pair cache) at 40³ = 64,000 particles on the default pool: the cost a blow
+/// pays every ≈ 80 steps.
+#[divan::bench(sample_count = 20)]
+fn world_rebuild(bencher: divan::Bencher) {
+    let mut w = world(40);
+    bencher
+        .counter(divan::counter::ItemsCount::new(w.len()))
+        .bench_local(|| w.rebuild());
+}

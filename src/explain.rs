@@ -161,8 +161,14 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                 _ => e.on(
                     "installation",
                     format!(
-                        "push at {} m/s to {} m below the top (refusal if the resistance reaches {:.1} kN), pull back {} m, equilibrate; damping α = {}",
-                        i.speed, i.depth, p.push_limit() / 1e3, i.pullback, p.damping.prepare
+                        "push at {} m/s to {} m below the top (refusal if the resistance reaches {:.1} kN; overlap cap {} R, the blows' {} R), pull back {} m, equilibrate; damping α = {}",
+                        i.speed,
+                        i.depth,
+                        p.push_limit() / 1e3,
+                        i.overlap_cap.unwrap_or(p.numerics.overlap_cap),
+                        p.numerics.overlap_cap,
+                        i.pullback,
+                        p.damping.prepare
                     ),
                 ),
             }

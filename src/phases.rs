@@ -137,26 +137,31 @@ pub fn prepare(
     // smaller r_min shrinks Δt, and a fixed step count would then expand faster in sim time
     // than the packing can relax (contacts overrun the overlap cap).
     const EXPAND_SPEED: f64 = 0.1;
-    // `final_radii` is indexed by slot: preparation runs unrenumbered (see
-    // `scene::specimen_world`).
-    debug_assert!(w.ids().iter().enumerate().all(|(s, &id)| s as u32 == id));
+    // `final_radii` and `start` are by particle id; the world's slots are renumbered at
+    // every rebuild (spatial sort), so every use maps a slot through `World::ids`.
+    let mut start = vec![0.0; w.len()];
+    for (slot, &id) in w.ids().iter().enumerate() {
+        start[id as usize] = w.radii[slot];
+    }
     let growth = final_radii
         .iter()
-        .zip(&w.radii)
+        .zip(&start)
         .map(|(r1, r0)| r1 - r0)
         .fold(0.0, f64::max);
     if w.dt > 0.0 && growth > 0.0 {
         let by_rate = (growth / (EXPAND_SPEED * w.dt)).ceil() as u64;
         expand_steps = expand_steps.max(by_rate.min(p.numerics.max_stage_steps));
     }
-    let start: Vec<f64> = w.radii.clone();
     let mut s = 0.0f64;
     let mut k = 0u64;
     while s < 1.0 {
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        for (r, (r0, r1)) in w.radii.iter_mut().zip(start.iter().zip(final_radii)) {
+        // `ids` is only borrowed next to `radii`: both are fields of the world.
+        let (radii, ids) = w.radii_and_ids_mut();
+        for (r, &id) in radii.iter_mut().zip(ids) {
+            let (r0, r1) = (start[id as usize], final_radii[id as usize]);
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
@@ -181,7 +186,10 @@ pub fn prepare(
             )));
         }
     }
-    w.radii.copy_from_slice(final_radii);
+    let (radii, ids) = w.radii_and_ids_mut();
+    for (r, &id) in radii.iter_mut().zip(ids) {
+        *r = final_radii[id as usize];
+    }
     // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
     // settle and goes on to the compression.
     let mut settled = Settled { streak: 0 };
@@ -260,7 +268,7 @@ pub struct PushForce {
     /// Tip depth where the resistance reached the push capacity, if it did (refusal), m.
     pub refusal_depth: Option<f64>,
     /// Largest contact overlap / smaller radius during the push and pull-back: how close
-    /// the installation came to `numerics.overlap_cap`.
+    /// the installation came to its cap (`install.overlap_cap`, else `numerics.overlap_cap`).
     pub max_overlap: f64,
 }
 
@@ -434,9 +442,9 @@ pub fn blow(
             t0,
         };
     }
-    // Renumber the particles along a Morton curve (and keep them so at every rebuild): the
-    // specimen's random order makes the pair kernel's gathers miss the cache (1.7× at full
-    // scale). Deterministic, and the same whether the state came from a checkpoint or not.
+    // The scene renumbers particles along a Morton curve from the start; turning it on again
+    // rebuilds the lists here, so a blow starts from the same lists whether the state came
+    // from a checkpoint or not.
     w.set_spatial_sort(true);
     w.set_ledger(true);
     let base = Baseline {

@@ -322,10 +322,10 @@ pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> 
         hole,
     };
     chamber.update_areas(&mut w);
-    // Preparation and installation keep the sampling's order: renumbering them (1.7× faster
-    // at full scale, measured) gives another realisation of the specimen, and the full-scale
-    // installation of the renumbered one meets the overlap cap (session 4: 0.1 R at 7.8 cm,
-    // 0.15 R at 12.6 cm; README "Performance"). Blows renumber (`phases::blow`).
+    // Renumber the particles along a Morton curve at every rebuild: the sampling places them
+    // in random order, and the pair kernel's gathers would miss the cache (1.7× at full
+    // scale). The returned radii are by particle id (see `World::ids`).
+    w.set_spatial_sort(true);
     Ok((w, chamber, radii))
 }
 

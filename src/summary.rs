@@ -43,7 +43,8 @@ pub struct InstallSummary {
     #[serde(default)]
     pub refusal_depth: Option<f64>,
     /// Largest contact overlap / smaller radius met during the push (not known when loaded
-    /// from a checkpoint): the installation's margin to `numerics.overlap_cap`.
+    /// from a checkpoint): the installation's margin to `install.overlap_cap` (by default
+    /// `numerics.overlap_cap`).
     #[serde(default)]
     pub max_overlap: Option<f64>,
     /// Density scaling used in this quasi-static phase.

@@ -647,6 +647,11 @@ impl World {
         &self.ids
     }
 
+    /// The radii to edit, beside the id of each slot (radius expansion targets are by id).
+    pub fn radii_and_ids_mut(&mut self) -> (&mut [f64], &[u32]) {
+        (&mut self.radii, &self.ids)
+    }
+
     /// The inverse of [`World::ids`]: for each particle id, its current slot.
     pub fn slots_by_id(&self) -> Vec<u32> {
         let mut slot_of = vec![0u32; self.ids.len()];
@@ -1229,6 +1234,8 @@ pub struct WorldState {
     /// Rod: tip z, velocity, soil force, stiffness, shear history.
     pub rod: Option<(f64, f64, f64, f64, Vec<DVec3>)>,
     pub k_max: f64,
+    /// Particle id of each slot (the spatial sort renumbers slots).
+    pub ids: Vec<u32>,
 }
 
 impl World {
@@ -1237,11 +1244,9 @@ impl World {
         self.pairs.pairs.len()
     }
 
-    /// Rebuild the lists (so that a restore reproduces them) and export the state.
-    /// Checkpoints are taken before any blow, i.e. before the spatial sort renumbers slots
-    /// (preparation and installation run in the sampling's order); the state carries no ids.
+    /// Rebuild the lists (so that a restore reproduces them) and export the state, with the
+    /// particle ids of the slots.
     pub fn export_state(&mut self) -> WorldState {
-        debug_assert!(!self.spatial_sort, "a renumbered world's ids are not saved");
         self.rebuild();
         WorldState {
             positions: self.positions.clone(),
@@ -1269,6 +1274,7 @@ impl World {
                 )
             }),
             k_max: self.k_max,
+            ids: self.ids.clone(),
         }
     }
 
@@ -1280,6 +1286,10 @@ impl World {
         if s.rod.is_some() != self.rod.is_some() {
             return Err("state does not match the scene (rod)".into());
         }
+        if s.ids.len() != s.positions.len() {
+            return Err("state does not match the scene (particle ids)".into());
+        }
+        self.ids = s.ids;
         self.positions = s.positions;
         self.velocities = s.velocities;
         self.forces = s.forces;
