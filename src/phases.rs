@@ -158,7 +158,6 @@ pub fn prepare(
         let mean = ch.stresses(w).iter().sum::<f64>() / 3.0;
         let rate = (1.0 - mean / limit).clamp(0.0, 1.0);
         s = (s + rate / expand_steps as f64).min(1.0);
-        // `ids` is only borrowed next to `radii`: both are fields of the world.
         let (radii, ids) = w.radii_and_ids_mut();
         for (r, &id) in radii.iter_mut().zip(ids) {
             let (r0, r1) = (start[id as usize], final_radii[id as usize]);
@@ -281,9 +280,9 @@ pub fn install(
     let Some(inst) = &p.install else {
         return Ok(PushForce::default());
     };
-    // Name the field that sets the cap a failing push met.
+    // A push that meets the overlap cap: name the field that sets it here.
     let in_install = |e: Stop| match e {
-        Stop::Failed(m) => Stop::Failed(format!(
+        Stop::Failed(m) if m.contains("exceeds the cap") => Stop::Failed(format!(
             "{m} (installing: the cap is install.overlap_cap, else numerics.overlap_cap)"
         )),
         other => other,
