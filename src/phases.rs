@@ -280,9 +280,10 @@ pub fn install(
     let Some(inst) = &p.install else {
         return Ok(PushForce::default());
     };
-    // A push that meets the overlap cap: name the field that sets it here.
-    let in_install = |e: Stop| match e {
-        Stop::Failed(m) if m.contains("exceeds the cap") => Stop::Failed(format!(
+    // A push that met the overlap cap (the world's state says so): name the field that
+    // sets it here.
+    let in_install = |w: &World, e: Stop| match e {
+        Stop::Failed(m) if w.overlap_ratio > w.params.overlap_cap => Stop::Failed(format!(
             "{m} (installing: the cap is install.overlap_cap, else numerics.overlap_cap)"
         )),
         other => other,
@@ -302,7 +303,7 @@ pub fn install(
     // A log line per centimetre of depth: where the tip load builds up.
     let (mut next_cm, mut cm_overlap, mut cm_force) = (1u32, 0.0f64, 0.0f64);
     loop {
-        step(w, ch).map_err(in_install)?;
+        step(w, ch).map_err(|e| in_install(w, e))?;
         let depth = ch.z_top(w) - rod_tip(w);
         cm_overlap = cm_overlap.max(w.overlap_ratio);
         cm_force = cm_force.max(w.rod.as_ref().map_or(0.0, |r| r.soil_force));
@@ -339,7 +340,7 @@ pub fn install(
     let bottom = rod_tip(w);
     set_drive(w, RodDrive::Velocity(inst.speed));
     while rod_tip(w) - bottom < inst.pullback {
-        step(w, ch).map_err(in_install)?;
+        step(w, ch).map_err(|e| in_install(w, e))?;
         push.max_overlap = push.max_overlap.max(w.overlap_ratio);
         if !mon.tick(w, ch, Phase::Install, 0.8) {
             return Err(Stop::Cancelled);
@@ -357,7 +358,7 @@ pub fn install(
         p.specimen.unbalanced_ratio,
         p.specimen.stress_tolerance,
     )
-    .map_err(in_install)?;
+    .map_err(|e| in_install(w, e))?;
     // The blows run under the general cap: a contact the pull-back and hold did not relax
     // below it would stop the first blow, so say so here, where it was made.
     w.params.overlap_cap = blow_cap;
