@@ -305,8 +305,9 @@ pub fn install(
     loop {
         step(w, ch).map_err(|e| in_install(w, e))?;
         let depth = ch.z_top(w) - rod_tip(w);
+        let soil = w.rod.as_ref().map_or(0.0, |r| r.soil_force);
         cm_overlap = cm_overlap.max(w.overlap_ratio);
-        cm_force = cm_force.max(w.rod.as_ref().map_or(0.0, |r| r.soil_force));
+        cm_force = cm_force.max(soil);
         if depth >= 0.01 * f64::from(next_cm) {
             mon.log(format!(
                 "push: tip {next_cm} cm deep, resistance up to {:.1} kN, largest overlap {:.3} R",
@@ -319,7 +320,6 @@ pub fn install(
         if !mon.tick(w, ch, Phase::Install, 0.8 * frac) {
             return Err(Stop::Cancelled);
         }
-        let soil = w.rod.as_ref().map_or(0.0, |r| r.soil_force);
         push.max = push.max.max(soil);
         push.max_overlap = push.max_overlap.max(w.overlap_ratio);
         if depth >= 0.75 * inst.depth {
