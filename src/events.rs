@@ -179,6 +179,9 @@ pub struct BlowResult {
     /// Confinement σ, Pa (for tables).
     pub confinement: f64,
     pub steps: u64,
+    /// Neighbour-list rebuilds during the blow (what the skin costs).
+    #[serde(default)]
+    pub rebuilds: u64,
     pub wall_seconds: f64,
 }
 

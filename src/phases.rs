@@ -435,6 +435,7 @@ pub fn blow(
     let force = Fairhurst::new(h, b.eta_d, rod_p.area, rod_p.density, rod_p.length, g);
     let t0 = w.time;
     let steps0 = w.step_count;
+    let rebuilds0 = w.rebuilds;
     if let Some(r) = &mut w.rod {
         r.mass = rod_p.mass();
         r.drive = RodDrive::Free {
@@ -558,6 +559,7 @@ pub fn blow(
         ledger,
         confinement: p.specimen.confinement,
         steps: w.step_count - steps0,
+        rebuilds: w.rebuilds - rebuilds0,
         wall_seconds: wall_clock.elapsed().as_secs_f64(),
     };
     w.set_ledger(false);

@@ -353,19 +353,88 @@ mod avx2 {
         let n = super::check_chunk::<ROT>(&b, &s);
         let full = n - n % W;
         let mut kmax = zero();
-        let mut k = 0;
-        while k < full {
-            // SAFETY: k + W <= n and every particle index is in bounds (asserted above).
-            unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut kmax, &mut st) };
-            k += W;
+        // A third or more of the listed pairs are within the skin but not touching. A cheap
+        // first pass finds the touching ones (and clears the others' slots); the contact law
+        // then runs on blocks of touching pairs only, in pair order, so every touching pair
+        // gets the same operations as in the portable kernel and the stats fold in the same
+        // order.
+        const BATCH: usize = 256;
+        let mut touching = [0usize; BATCH + W];
+        let mut k0 = 0;
+        while k0 < n {
+            let k1 = (k0 + BATCH).min(n);
+            let mut m = 0;
+            let mut k = k0;
+            while k + W <= k1.min(full) {
+                // SAFETY: k + W <= n and every particle index is in bounds (asserted above).
+                let t = unsafe { sift::<ROT>(b, &mut s, k) };
+                for l in 0..W {
+                    touching[m] = k + l;
+                    m += ((t >> l) & 1) as usize;
+                }
+                k += W;
+            }
+            // The chunk's last few pairs go to the law unsifted (it masks non-touching ones).
+            while k < k1 {
+                touching[m] = k;
+                m += 1;
+                k += 1;
+            }
+            let mfull = m - m % W;
+            let mut q = 0;
+            while q < mfull {
+                let ks = [
+                    touching[q],
+                    touching[q + 1],
+                    touching[q + 2],
+                    touching[q + 3],
+                ];
+                // SAFETY: every index in `touching` is below n.
+                unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
+                q += W;
+            }
+            for &k in &touching[mfull..m] {
+                super::single::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+            }
+            k0 = k1;
         }
         st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
-        super::tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
         st
     }
 
-    /// Pairs k..k+W. Safety: k + W <= the slots' length and the pairs' particle indices
-    /// are below the length of pos, vel, rad (and omega with ROT).
+    /// Pairs k..k+W: a bit per touching pair (d² < (r_i + r_j)², the law's own test, with
+    /// the same operations); the others' shear history, force and torque are cleared as the
+    /// law would. Safety: as for [`block`].
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn sift<const ROT: bool>(b: Bodies, s: &mut PairSlots, k: usize) -> u32 {
+        let pr = s.pairs.as_ptr().add(k);
+        let p = |l: usize| {
+            let (i, j) = *pr.add(l);
+            (i as usize, j as usize)
+        };
+        let pp = [p(0), p(1), p(2), p(3)];
+        let d = wrap(diff4(b.pos.as_ptr(), &pp));
+        let r = |i: usize| *b.rad.get_unchecked(i);
+        let ri = from([r(pp[0].0), r(pp[1].0), r(pp[2].0), r(pp[3].0)]);
+        let rj = from([r(pp[0].1), r(pp[1].1), r(pp[2].1), r(pp[3].1)]);
+        let reach = add(ri, rj);
+        let touch = lt(dot(d, d), mul(reach, reach));
+        let sh = s.shear.as_mut_ptr().add(k);
+        let t = load4(sh);
+        let keep = |c: usize| _mm256_and_pd(t[c], touch.0);
+        store4(sh, [keep(0), keep(1), keep(2)]);
+        let z = _mm256_setzero_pd();
+        // Touching pairs' forces are written by the law.
+        store4(s.force.as_mut_ptr().add(k), [z, z, z]);
+        if ROT {
+            store4(s.torque.as_mut_ptr().add(k), [z, z, z]);
+        }
+        bits(touch)
+    }
+
+    /// Pairs ks (increasing). Safety: every ks is below the slots' length and the pairs'
+    /// particle indices are below the length of pos, vel, rad (and omega with ROT).
     #[target_feature(enable = "avx2")]
     #[inline]
     unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
@@ -373,13 +442,13 @@ mod avx2 {
         dt: f64,
         b: Bodies,
         s: &mut PairSlots,
-        k: usize,
+        ks: [usize; W],
         kmax: &mut V,
         st: &mut PairStats,
     ) {
-        let pr = s.pairs.as_ptr().add(k);
+        let pr = s.pairs.as_ptr();
         let p = |l: usize| {
-            let (i, j) = *pr.add(l);
+            let (i, j) = *pr.add(ks[l]);
             (i as usize, j as usize)
         };
         let pp = [p(0), p(1), p(2), p(3)];
@@ -389,8 +458,10 @@ mod avx2 {
         let r = |i: usize| *rad.get_unchecked(i);
         let ri = from([r(pp[0].0), r(pp[1].0), r(pp[2].0), r(pp[3].0)]);
         let rj = from([r(pp[0].1), r(pp[1].1), r(pp[2].1), r(pp[3].1)]);
-        let mut t = wrap(load4(s.shear.as_ptr().add(k)));
-        let rs = V(_mm256_loadu_pd(s.rs.as_ptr().add(k)));
+        let shp = s.shear.as_mut_ptr();
+        let mut t = soa(ks.map(|k| *shp.add(k)));
+        let rsp = s.rs.as_ptr();
+        let rs = from(ks.map(|k| *rsp.add(k)));
 
         let reach = add(ri, rj);
         let rmin = min(ri, rj);
@@ -482,24 +553,22 @@ mod avx2 {
         ];
         let flen = sqrt(dot(g, g));
         *kmax = max(*kmax, and(k_n, touch));
-        // Non-touching lanes store zeros (the mask clears their NaNs).
+        // Non-touching lanes (only among a chunk's last pairs) store zeros (the mask clears
+        // their NaNs).
         let store = |p: *mut DVec3, v: [V; 3]| {
-            let m = |c: usize| _mm256_and_pd(v[c].0, touch.0);
-            store4(p, [m(0), m(1), m(2)]);
+            let m = |c: usize| lanes(and(v[c], touch));
+            let (x, y, z) = (m(0), m(1), m(2));
+            for l in 0..W {
+                *p.add(ks[l]) = DVec3::new(x[l], y[l], z[l]);
+            }
         };
-        store(
-            s.shear.as_mut_ptr().add(k),
-            if FRIC { t } else { [zero(); 3] },
-        );
+        store(shp, if FRIC { t } else { [zero(); 3] });
         // Force on i; j gets the opposite.
-        store(
-            s.force.as_mut_ptr().add(k),
-            [neg(g[0]), neg(g[1]), neg(g[2])],
-        );
+        store(s.force.as_mut_ptr(), [neg(g[0]), neg(g[1]), neg(g[2])]);
         if ROT {
             // Torque on either end is −r·(n × F_s).
             store(
-                s.torque.as_mut_ptr().add(k),
+                s.torque.as_mut_ptr(),
                 [
                     sub(mul(nrm[1], t[2]), mul(nrm[2], t[1])),
                     sub(mul(nrm[2], t[0]), mul(nrm[0], t[2])),
@@ -520,7 +589,7 @@ mod avx2 {
                     st.worst = pp[l].0;
                 }
                 if LEDGER {
-                    *s.slip.get_unchecked_mut(k + l) += sl[l];
+                    *s.slip.get_unchecked_mut(ks[l]) += sl[l];
                 }
             }
         }
@@ -604,6 +673,21 @@ fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     st: &mut PairStats,
 ) {
     for k in from..s.pairs.len() {
+        single::<FRIC, LEDGER, ROT>(law, dt, b, s, k, st);
+    }
+}
+
+/// Pair k alone.
+#[inline(always)]
+fn single<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: &mut PairSlots,
+    k: usize,
+    st: &mut PairStats,
+) {
+    {
         let r = k..k + 1;
         let tq = if ROT {
             &mut s.torque[r.clone()]

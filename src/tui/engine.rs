@@ -471,6 +471,7 @@ fn fake_run(
                 ledger: last.ledger,
                 confinement: sigma,
                 steps: n as u64 * 10,
+                rebuilds: n as u64,
                 wall_seconds: 0.0,
             };
             summary.blows.push(result.clone());

@@ -141,6 +141,7 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         ledger: Ledger::default(),
         confinement: 1e5,
         steps: 1000,
+        rebuilds: 7,
         wall_seconds: 1.0,
     }
 }
