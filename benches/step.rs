@@ -86,6 +86,7 @@ fn pair_kernel(bencher: divan::Bencher, variant: &str) {
                 force: &mut force,
                 slip: &mut slip,
                 torque: &mut torque,
+                strain: false,
             };
             divan::black_box(contact::pair_chunk(&law, 1e-6, b, s, ledger))
         });

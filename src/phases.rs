@@ -483,6 +483,10 @@ pub fn blow(
     let end;
     let mut stop: Option<Stop> = None;
     loop {
+        // The step that reaches the next sample time sums the strain energy on the way.
+        if w.time + w.dt - t0 >= next_sample {
+            w.measure_strain_next_step();
+        }
         if let Err(s) = step(w, ch) {
             stop = Some(s);
             end = BlowEnd::Cancelled;

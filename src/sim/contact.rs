@@ -138,6 +138,8 @@ pub struct PairStats {
     pub worst: usize,
     /// Σ |force| over contacts, in pair order.
     pub sum_force: f64,
+    /// With [`PairSlots::strain`]: Σ [`strain_energy`] over contacts, in pair order, J.
+    pub strain: f64,
 }
 
 /// The particle data a pair chunk reads.
@@ -160,6 +162,9 @@ pub struct PairSlots<'a> {
     pub slip: &'a mut [f64],
     /// n × F_s per pair, for the torques of the rotation-cost experiment (else empty).
     pub torque: &'a mut [DVec3],
+    /// Also sum the contacts' elastic energy (a blow's ledger samples it every few steps;
+    /// the kernel has every term of it at hand).
+    pub strain: bool,
 }
 
 /// Lanes per block: one AVX2 register of f64.
@@ -579,10 +584,26 @@ mod avx2 {
         if touch_bits == 0 {
             return;
         }
+        // strain_energy's operations, lane by lane: 0.4·F_n·δ + |F_s|²/(2k_s).
+        let energy = if s.strain {
+            let normal = mul(mul(splat(0.4), f_n), delta);
+            let e = if FRIC {
+                let ks2 = mul(splat(2.0 * law.shear_ratio), k_n);
+                select(normal, add(normal, div(dot(t, t), ks2)), gt(k_n, zero()))
+            } else {
+                normal
+            };
+            lanes(and(e, gt(delta, zero())))
+        } else {
+            [0.0; W]
+        };
         st.contacts += touch_bits.count_ones() as usize;
         let (flen, ratio, sl) = (lanes(flen), lanes(div(delta, rmin)), lanes(slp));
         for l in 0..W {
             if touch_bits & (1 << l) != 0 {
+                if s.strain {
+                    st.strain += energy[l];
+                }
                 st.sum_force += flen[l];
                 if ratio[l] > st.overlap_ratio {
                     st.overlap_ratio = ratio[l];
@@ -641,6 +662,7 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             &mut s.force[r.clone()],
             &mut s.slip[r],
             tq,
+            s.strain,
             &mut st,
         );
         k += LANES;
@@ -704,6 +726,7 @@ fn single<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             &mut s.force[r.clone()],
             &mut s.slip[r],
             tq,
+            s.strain,
             st,
         );
     }
@@ -722,6 +745,7 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     pf: &mut [DVec3],
     slip: &mut [f64],
     tq: &mut [DVec3],
+    strain: bool,
     st: &mut PairStats,
 ) {
     let z = [0.0f64; L];
@@ -758,6 +782,7 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let (mut fx, mut fy, mut fz) = (z, z, z);
     let (mut sx, mut sy, mut sz) = (z, z, z);
     let (mut kn, mut flen, mut ratio, mut slp) = (z, z, z, z);
+    let (mut fnl, mut dl) = (z, z);
     for l in 0..L {
         let d2 = (dx[l] * dx[l] + dy[l] * dy[l]) + dz[l] * dz[l];
         touch[l] = d2 < reach[l] * reach[l];
@@ -822,6 +847,7 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
         let (gx, gy, gz) = (f_n * nx + tx, f_n * ny + ty, f_n * nz + tz);
         (fx[l], fy[l], fz[l]) = (gx, gy, gz);
         kn[l] = k_n;
+        (fnl[l], dl[l]) = (f_n, delta);
         flen[l] = ((gx * gx + gy * gy) + gz * gz).sqrt();
         ratio[l] = delta / rmin[l];
     }
@@ -844,6 +870,9 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
         pf[l] = DVec3::new(-fx[l], -fy[l], -fz[l]);
         st.contacts += 1;
         st.k_max = st.k_max.max(kn[l]);
+        if strain && dl[l] > 0.0 {
+            st.strain += strain_energy(law, fnl[l], dl[l], kn[l], sh[l]);
+        }
         st.sum_force += flen[l];
         if ratio[l] > st.overlap_ratio {
             st.overlap_ratio = ratio[l];
@@ -948,6 +977,7 @@ mod tests {
                     force: &mut f,
                     slip: &mut sl,
                     torque: &mut tq,
+                    strain: true,
                 };
                 let st = if portable {
                     pair_chunk_generic(&law, 1e-5, b, s, ledger)
@@ -974,6 +1004,19 @@ mod tests {
             assert_eq!(a.0.worst, b.0.worst);
             assert_eq!(a.0.k_max.to_bits(), b.0.k_max.to_bits());
             assert_eq!(a.0.sum_force.to_bits(), b.0.sum_force.to_bits());
+            assert_eq!(a.0.strain.to_bits(), b.0.strain.to_bits());
+            // The kernel's strain energy is strain_energy's, summed over the contacts.
+            let mut e = 0.0;
+            for (k, &(i, j)) in pairs.iter().enumerate() {
+                let (i, j) = (i as usize, j as usize);
+                let delta = rad[i] + rad[j] - (pos[j] - pos[i]).length();
+                if delta > 0.0 {
+                    let h = law.c_n * rs[k];
+                    let (f_n, k_n) = (h * delta * delta.sqrt(), 1.5 * h * delta.sqrt());
+                    e += strain_energy(&law, f_n, delta, k_n, a.1[k]);
+                }
+            }
+            assert_eq!(a.0.strain.to_bits(), e.to_bits(), "{} {e}", a.0.strain);
             assert_eq!(a.0.overlap_ratio.to_bits(), b.0.overlap_ratio.to_bits());
             // The bed exercises every branch: touching and not, sliding and sticking.
             assert!(

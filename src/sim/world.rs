@@ -368,6 +368,10 @@ pub struct World {
     /// Per-chunk partial results, reused every step (no allocation in the step loop).
     pair_parts: Vec<PairStats>,
     kick_parts: Vec<f64>,
+    /// Sum the pair contacts' strain energy in the next step's kernel.
+    strain_request: bool,
+    /// (step count after that step, the pairs' strain energy then).
+    pair_strain: Option<(u64, f64)>,
     pub rebuilds: u64,
     /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
     spatial_sort: bool,
@@ -414,6 +418,8 @@ impl World {
             disp2: 0.0,
             pair_parts: Vec::new(),
             kick_parts: Vec::new(),
+            strain_request: false,
+            pair_strain: None,
             positions,
             radii,
             base_masses,
@@ -649,7 +655,16 @@ impl World {
 
     /// The radii to edit, beside the id of each slot (radius expansion targets are by id).
     pub fn radii_and_ids_mut(&mut self) -> (&mut [f64], &[u32]) {
+        self.pair_strain = None;
         (&mut self.radii, &self.ids)
+    }
+
+    /// Have the next step's pair kernel sum the contacts' strain energy, so that
+    /// [`World::strain_energy`] right after that step costs next to nothing (a blow's
+    /// ledger samples it every few steps; otherwise it is a pass over every pair). The
+    /// value is the same: the same operations on the same contacts in the same order.
+    pub fn measure_strain_next_step(&mut self) {
+        self.strain_request = true;
     }
 
     /// The inverse of [`World::ids`]: for each particle id, its current slot.
@@ -929,6 +944,7 @@ impl World {
         if self.pair_slip.len() != pairs.len() {
             self.pair_slip = vec![0.0; pairs.len()];
         }
+        let strain = std::mem::take(&mut self.strain_request);
         let chunks = pairs
             .par_chunks(CHUNK)
             .zip(self.pair_rs.par_chunks(CHUNK))
@@ -945,6 +961,7 @@ impl World {
                 force: pf,
                 slip,
                 torque,
+                strain,
             };
             *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
         };
@@ -954,6 +971,13 @@ impl World {
                 .zip(sp.par_chunks_mut(CHUNK))
                 .for_each(|(c, t)| run(c, t)),
         }
+        // strain_energy's chunk partials, summed the same way.
+        self.pair_strain = strain.then(|| {
+            (
+                self.step_count + 1,
+                self.pair_parts.iter().map(|p| p.strain).sum(),
+            )
+        });
         let mut total = PairStats::default();
         for p in &self.pair_parts {
             total.k_max = total.k_max.max(p.k_max);
@@ -1296,6 +1320,7 @@ impl World {
         self.radii = s.radii;
         self.base_masses = s.base_masses;
         self.body_force = vec![DVec3::ZERO; self.positions.len()];
+        self.pair_strain = None;
         self.set_density_scale(self.density_scale);
         self.time = s.time;
         self.step_count = s.step_count;
@@ -1354,28 +1379,35 @@ impl World {
     pub fn strain_energy(&self) -> f64 {
         let (pos, rad) = (&self.positions, &self.radii);
         let law = self.law;
-        let parts: Vec<f64> = self
-            .pairs
-            .pairs
-            .par_chunks(CHUNK)
-            .zip(self.shear.par_chunks(CHUNK))
-            .map(|(pp, sh)| {
-                let mut e = 0.0;
-                for k in 0..pp.len() {
-                    let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
-                    let dist = (pos[j] - pos[i]).length();
-                    let delta = rad[i] + rad[j] - dist;
-                    if delta > 0.0 {
-                        let h = law.h_n(rad[i], rad[j]);
-                        let f_n = h * delta * delta.sqrt();
-                        let k_n = 1.5 * h * delta.sqrt();
-                        e += contact::strain_energy(&law, f_n, delta, k_n, sh[k]);
+        let measured = self
+            .pair_strain
+            .filter(|&(step, _)| step == self.step_count)
+            .map(|(_, e)| e);
+        let parts: Vec<f64> = if measured.is_some() {
+            Vec::new()
+        } else {
+            self.pairs
+                .pairs
+                .par_chunks(CHUNK)
+                .zip(self.shear.par_chunks(CHUNK))
+                .map(|(pp, sh)| {
+                    let mut e = 0.0;
+                    for k in 0..pp.len() {
+                        let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
+                        let dist = (pos[j] - pos[i]).length();
+                        let delta = rad[i] + rad[j] - dist;
+                        if delta > 0.0 {
+                            let h = law.h_n(rad[i], rad[j]);
+                            let f_n = h * delta * delta.sqrt();
+                            let k_n = 1.5 * h * delta.sqrt();
+                            e += contact::strain_energy(&law, f_n, delta, k_n, sh[k]);
+                        }
                     }
-                }
-                e
-            })
-            .collect();
-        let mut total: f64 = parts.iter().sum();
+                    e
+                })
+                .collect()
+        };
+        let mut total: f64 = measured.unwrap_or_else(|| parts.iter().sum());
         for w in &self.walls {
             total += candidate_strain(&w.candidates, &w.law, &w.shear, pos, rad, |x| w.probe(x).0);
         }
@@ -1635,6 +1667,25 @@ mod tests {
         // blows' walls had before they got a response time.
         let (c, d) = (lid_rise_time(0.2, None), lid_rise_time(0.05, None));
         assert!(c / d > 2.0, "per-step servo: {c:.3e} s vs {d:.3e} s");
+    }
+
+    #[test]
+    fn strain_summed_by_the_kernel_is_the_pass_over_the_pairs() {
+        let mut w = scrambled_bed();
+        for _ in 0..50 {
+            w.step();
+        }
+        w.measure_strain_next_step();
+        w.step();
+        let measured = w.strain_energy();
+        assert!(w.pair_strain.is_some_and(|(s, _)| s == w.step_count));
+        w.pair_strain = None;
+        let direct = w.strain_energy();
+        assert!(direct > 0.0 && w.pair_contacts > 100);
+        assert_eq!(measured.to_bits(), direct.to_bits(), "{measured} {direct}");
+        // The request is for one step only.
+        w.step();
+        assert!(w.pair_strain.is_none());
     }
 
     #[test]
