@@ -1379,35 +1379,33 @@ impl World {
     pub fn strain_energy(&self) -> f64 {
         let (pos, rad) = (&self.positions, &self.radii);
         let law = self.law;
-        let measured = self
-            .pair_strain
-            .filter(|&(step, _)| step == self.step_count)
-            .map(|(_, e)| e);
-        let parts: Vec<f64> = if measured.is_some() {
-            Vec::new()
-        } else {
-            self.pairs
-                .pairs
-                .par_chunks(CHUNK)
-                .zip(self.shear.par_chunks(CHUNK))
-                .map(|(pp, sh)| {
-                    let mut e = 0.0;
-                    for k in 0..pp.len() {
-                        let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
-                        let dist = (pos[j] - pos[i]).length();
-                        let delta = rad[i] + rad[j] - dist;
-                        if delta > 0.0 {
-                            let h = law.h_n(rad[i], rad[j]);
-                            let f_n = h * delta * delta.sqrt();
-                            let k_n = 1.5 * h * delta.sqrt();
-                            e += contact::strain_energy(&law, f_n, delta, k_n, sh[k]);
+        let mut total: f64 = match self.pair_strain {
+            Some((step, e)) if step == self.step_count => e,
+            _ => {
+                let parts: Vec<f64> = self
+                    .pairs
+                    .pairs
+                    .par_chunks(CHUNK)
+                    .zip(self.shear.par_chunks(CHUNK))
+                    .map(|(pp, sh)| {
+                        let mut e = 0.0;
+                        for k in 0..pp.len() {
+                            let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
+                            let dist = (pos[j] - pos[i]).length();
+                            let delta = rad[i] + rad[j] - dist;
+                            if delta > 0.0 {
+                                let h = law.h_n(rad[i], rad[j]);
+                                let f_n = h * delta * delta.sqrt();
+                                let k_n = 1.5 * h * delta.sqrt();
+                                e += contact::strain_energy(&law, f_n, delta, k_n, sh[k]);
+                            }
                         }
-                    }
-                    e
-                })
-                .collect()
+                        e
+                    })
+                    .collect();
+                parts.iter().sum()
+            }
         };
-        let mut total: f64 = measured.unwrap_or_else(|| parts.iter().sum());
         for w in &self.walls {
             total += candidate_strain(&w.candidates, &w.law, &w.shear, pos, rad, |x| w.probe(x).0);
         }
