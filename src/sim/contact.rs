@@ -709,27 +709,25 @@ fn single<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     k: usize,
     st: &mut PairStats,
 ) {
-    {
-        let r = k..k + 1;
-        let tq = if ROT {
-            &mut s.torque[r.clone()]
-        } else {
-            &mut []
-        };
-        block::<1, FRIC, LEDGER, ROT>(
-            law,
-            dt,
-            b,
-            &s.pairs[r.clone()],
-            &s.rs[r.clone()],
-            &mut s.shear[r.clone()],
-            &mut s.force[r.clone()],
-            &mut s.slip[r],
-            tq,
-            s.strain,
-            st,
-        );
-    }
+    let r = k..k + 1;
+    let tq = if ROT {
+        &mut s.torque[r.clone()]
+    } else {
+        &mut []
+    };
+    block::<1, FRIC, LEDGER, ROT>(
+        law,
+        dt,
+        b,
+        &s.pairs[r.clone()],
+        &s.rs[r.clone()],
+        &mut s.shear[r.clone()],
+        &mut s.force[r.clone()],
+        &mut s.slip[r],
+        tq,
+        s.strain,
+        st,
+    );
 }
 
 /// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
