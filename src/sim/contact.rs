@@ -882,6 +882,14 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     }
 }
 
+/// Elastic energy of a contact with h_n `h`, overlap `delta` > 0 and shear force `shear`:
+/// [`strain_energy`] of the law's F_n and k_n, with the same operations as the kernels.
+#[inline(always)]
+pub fn contact_strain(law: &ContactLaw, h: f64, delta: f64, shear: DVec3) -> f64 {
+    let sqrt_d = delta.sqrt();
+    strain_energy(law, h * delta * sqrt_d, delta, 1.5 * h * sqrt_d, shear)
+}
+
 /// Elastic energy stored in a contact: 0.4·F_n·δ + |F_s|²/(2k_s), J.
 #[inline(always)]
 pub fn strain_energy(law: &ContactLaw, f_n: f64, delta: f64, k_n: f64, shear: DVec3) -> f64 {
@@ -1009,9 +1017,7 @@ mod tests {
                 let (i, j) = (i as usize, j as usize);
                 let delta = rad[i] + rad[j] - (pos[j] - pos[i]).length();
                 if delta > 0.0 {
-                    let h = law.c_n * rs[k];
-                    let (f_n, k_n) = (h * delta * delta.sqrt(), 1.5 * h * delta.sqrt());
-                    e += strain_energy(&law, f_n, delta, k_n, a.1[k]);
+                    e += contact_strain(&law, law.c_n * rs[k], delta, a.1[k]);
                 }
             }
             assert_eq!(a.0.strain.to_bits(), e.to_bits(), "{} {e}", a.0.strain);

@@ -1395,9 +1395,7 @@ impl World {
                             let delta = rad[i] + rad[j] - dist;
                             if delta > 0.0 {
                                 let h = law.h_n(rad[i], rad[j]);
-                                let f_n = h * delta * delta.sqrt();
-                                let k_n = 1.5 * h * delta.sqrt();
-                                e += contact::strain_energy(&law, f_n, delta, k_n, sh[k]);
+                                e += contact::contact_strain(&law, h, delta, sh[k]);
                             }
                         }
                         e
@@ -1485,17 +1483,10 @@ fn candidate_strain(
             } else {
                 DVec3::ZERO
             };
-            total += body_strain(law, rad[i], delta, sh);
+            total += contact::contact_strain(law, law.h_n(rad[i], f64::INFINITY), delta, sh);
         }
     }
     total
-}
-
-fn body_strain(law: &ContactLaw, r: f64, delta: f64, shear: DVec3) -> f64 {
-    let h = law.h_n(r, f64::INFINITY);
-    let f_n = h * delta * delta.sqrt();
-    let k_n = 1.5 * h * delta.sqrt();
-    contact::strain_energy(law, f_n, delta, k_n, shear)
 }
 
 /// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).
