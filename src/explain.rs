@@ -165,7 +165,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                         i.speed,
                         i.depth,
                         p.push_limit() / 1e3,
-                        i.overlap_cap.unwrap_or(p.numerics.overlap_cap),
+                        p.install_overlap_cap(),
                         p.numerics.overlap_cap,
                         i.pullback,
                         p.damping.prepare

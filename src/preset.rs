@@ -829,6 +829,14 @@ impl Preset {
         hex_sha256(key.to_string().as_bytes())
     }
 
+    /// The overlap cap while installing: `install.overlap_cap`, else `numerics.overlap_cap`.
+    pub fn install_overlap_cap(&self) -> f64 {
+        self.install
+            .as_ref()
+            .and_then(|i| i.overlap_cap)
+            .unwrap_or(self.numerics.overlap_cap)
+    }
+
     /// The installation's push capacity, N (`install.max_force`, else the peak hammer force
     /// at η_d = 1); infinite without a rod or an installation.
     pub fn push_limit(&self) -> f64 {

@@ -543,11 +543,10 @@ fn run_phases(
             rod_preset.length,
             rod_preset.mass() * p.gravity.acceleration
         ));
-        let install_cap = p.install.as_ref().and_then(|i| i.overlap_cap);
         d.log(format!(
             "push: largest contact overlap {:.3} of the smaller radius (install.overlap_cap {}; the blows run under numerics.overlap_cap {})",
             push.max_overlap,
-            install_cap.unwrap_or(p.numerics.overlap_cap),
+            p.install_overlap_cap(),
             p.numerics.overlap_cap
         ));
         if let Some(z) = push.refusal_depth {
