@@ -158,7 +158,9 @@ fn main() {
     if std::env::var_os("SPT_VCC_NO_HUGEPAGES").is_some() {
         spt_vcc::alloc::HUGE_PAGES.store(false, std::sync::atomic::Ordering::Relaxed);
     }
-    if let Err(e) = real_main() {
+    let result = real_main();
+    spt_vcc::sim::phase_timers::report();
+    if let Err(e) = result {
         eprintln!("error: {e:#}");
         std::process::exit(2);
     }

@@ -4,6 +4,7 @@
 pub mod contact;
 pub mod driving;
 pub mod neighbors;
+pub mod phase_timers;
 pub mod world;
 
 pub use world::{Divergence, Rod, RodDrive, Servo, Shape, Wall, World, WorldParams};

@@ -53,8 +53,10 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
     }
     let dims = ((hi - lo) / cell).floor().as_uvec3() + glam::UVec3::ONE;
     let (nx, ny, nz) = (dims.x as usize, dims.y as usize, dims.z as usize);
+    // Offsets from `lo` are ≥ 0, where `as usize` (truncation) is floor: `f64::floor` is a
+    // libm call on baseline x86-64 (no SSE4.1), a measurable part of the search.
     let cell_of = |p: DVec3| -> (usize, usize, usize) {
-        let c = ((p - lo) / cell).floor();
+        let c = (p - lo) / cell;
         (
             (c.x as usize).min(nx - 1),
             (c.y as usize).min(ny - 1),
@@ -81,8 +83,9 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
     // `ext`; a margin of 1e-9 cell keeps it conservative under rounding.
     let margin = 1e-9 * cell;
     let range = |x: f64, ext: f64, n: usize| -> (usize, usize) {
-        let a = ((x - ext - margin) / cell).floor().max(0.0) as usize;
-        let b = (((x + ext + margin) / cell).floor().max(0.0) as usize).min(n - 1);
+        // floor(v).max(0) as usize = v.max(0) as usize, without the libm call.
+        let a = ((x - ext - margin) / cell).max(0.0) as usize;
+        let b = (((x + ext + margin) / cell).max(0.0) as usize).min(n - 1);
         (a.min(n - 1), b)
     };
     // Squared distance from x to the slab of cell c along one axis.
@@ -183,8 +186,8 @@ pub fn morton_order(positions: &[DVec3], cell: f64) -> Vec<u32> {
         .par_iter()
         .enumerate()
         .map(|(i, p)| {
-            let c = ((*p - lo) / cell).floor();
-            // 21 bits per axis: 2M cells per axis is far beyond any chamber.
+            let c = (*p - lo) / cell; // ≥ 0: `as u64` below truncates, which is floor
+                                      // 21 bits per axis: 2M cells per axis is far beyond any chamber.
             let m = |x: f64| spread((x.max(0.0) as u64).min((1 << 21) - 1));
             ((m(c.x) | m(c.y) << 1 | m(c.z) << 2), i as u32)
         })
@@ -204,18 +207,41 @@ fn spread(mut x: u64) -> u64 {
     x
 }
 
-/// Carry per-pair state from an old sorted pair list to a new one (merge join).
-pub fn carry<T: Copy + Default>(old: &[(u32, u32)], old_state: &[T], new: &[(u32, u32)]) -> Vec<T> {
-    let mut out = vec![T::default(); new.len()];
-    let mut a = 0;
-    for (k, p) in new.iter().enumerate() {
-        while a < old.len() && old[a] < *p {
-            a += 1;
-        }
-        if a < old.len() && old[a] == *p {
-            out[k] = old_state[a];
-        }
+/// Carry the shear history from an old pair list to a new one. `old_of` maps a slot of
+/// the new numbering to its slot in the old one (`None`: the numbering did not change).
+/// Each new pair looks itself up among its old i's pairs (contiguous and sorted by j, a few
+/// entries): parallel, and no renamed copy of the old list to sort. The shear is the
+/// force on j, so a pair whose ends swapped order carries it negated.
+pub fn carry(
+    old: &PairList,
+    old_shear: &[DVec3],
+    new: &[(u32, u32)],
+    old_of: Option<&[u32]>,
+) -> Vec<DVec3> {
+    let mut out = vec![DVec3::ZERO; new.len()];
+    if old_shear.len() != old.pairs.len() {
+        // No history yet (a fresh world): every pair starts from zero.
+        return out;
     }
+    let find = |i: u32, j: u32| -> Option<usize> {
+        let (a, b) = (
+            old.i_start[i as usize] as usize,
+            old.i_start[i as usize + 1] as usize,
+        );
+        old.pairs[a..b].iter().position(|p| p.1 == j).map(|k| a + k)
+    };
+    new.par_chunks(CHUNK)
+        .zip(out.par_chunks_mut(CHUNK))
+        .for_each(|(pp, o)| {
+            for (&(a, b), o) in pp.iter().zip(o) {
+                let (i, j) = old_of.map_or((a, b), |m| (m[a as usize], m[b as usize]));
+                *o = if i < j {
+                    find(i, j).map_or(DVec3::ZERO, |k| old_shear[k])
+                } else {
+                    find(j, i).map_or(DVec3::ZERO, |k| -old_shear[k])
+                };
+            }
+        });
     out
 }
 
@@ -288,9 +314,21 @@ mod tests {
 
     #[test]
     fn carry_keeps_matching_pairs() {
-        let old = vec![(0, 1), (0, 3), (2, 5)];
-        let st = vec![1.0, 2.0, 3.0];
+        let sh = |x: f64| DVec3::new(x, 0.0, 0.0);
+        let old = with_index(7, vec![(0, 1), (0, 3), (2, 5)]);
+        let st = vec![sh(1.0), sh(2.0), sh(3.0)];
         let new = vec![(0, 2), (0, 3), (2, 5), (4, 6)];
-        assert_eq!(carry(&old, &st, &new), vec![0.0, 2.0, 3.0, 0.0]);
+        assert_eq!(
+            carry(&old, &st, &new, None),
+            vec![sh(0.0), sh(2.0), sh(3.0), sh(0.0)]
+        );
+        // Renumbered: new slot s was old slot old_of[s]. New (1, 4) is old (3, 0): the
+        // ends swapped, so the force on j flips sign; new (2, 5) is old (2, 5).
+        let old_of = [6, 3, 2, 1, 0, 5, 4];
+        let new = vec![(1, 4), (2, 5), (3, 6)];
+        assert_eq!(
+            carry(&old, &st, &new, Some(&old_of)),
+            vec![sh(-2.0), sh(3.0), sh(0.0)]
+        );
     }
 }

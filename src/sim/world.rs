@@ -16,6 +16,7 @@
 use super::contact::{self, ContactLaw, PairStats};
 use super::driving::Fairhurst;
 use super::neighbors::{self, PairList, CHUNK};
+use super::phase_timers::{self, Part};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -361,6 +362,11 @@ pub struct World {
     pair_rs: Vec<f64>,
     /// Radii the pair cache was computed for; radii change outside the step (expansion).
     cache_radii: Vec<f64>,
+    /// Smallest radius, as of `cache_radii`, and smallest base mass, as of the last
+    /// `set_density_scale`: Δt needs both every step, and a fold over all particles on one
+    /// thread was ≈ 3 % of a full-scale blow's step.
+    min_radius: f64,
+    min_base_mass: f64,
     /// Largest radius growth since the last rebuild, as of `cache_radii`.
     grow: f64,
     /// Largest squared displacement since the last rebuild, found by the drift.
@@ -407,6 +413,7 @@ impl World {
             .map(|r| density * 4.0 / 3.0 * std::f64::consts::PI * r * r * r)
             .collect();
         let inv_masses = base_masses.iter().map(|m| 1.0 / m).collect();
+        let min_base_mass = fold_min(&base_masses);
         let mut w = World {
             velocities: vec![DVec3::ZERO; n],
             forces: vec![DVec3::ZERO; n],
@@ -414,6 +421,8 @@ impl World {
             build_radii: radii.clone(),
             pair_rs: Vec::new(),
             cache_radii: Vec::new(),
+            min_radius: fold_min(&radii),
+            min_base_mass,
             grow: 0.0,
             disp2: 0.0,
             pair_parts: Vec::new(),
@@ -468,8 +477,10 @@ impl World {
     /// Set the density scaling (quasi-static phases only; a blow uses 1).
     pub fn set_density_scale(&mut self, s: f64) {
         self.density_scale = s;
+        self.min_base_mass = fold_min(&self.base_masses);
         self.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
-        self.dt = self.next_dt();
+        // Radii may have been edited since the pair cache (expansion): fold them afresh.
+        self.dt = self.params.dt_fraction * self.critical_dt();
     }
 
     /// Recompute masses after a radius change (radius expansion keeps final masses).
@@ -492,7 +503,10 @@ impl World {
 
     /// Rayleigh step πR_min√(ρ/G)/(0.1631ν + 0.8766) (with the scaled density).
     pub fn rayleigh_dt(&self) -> f64 {
-        let r_min = self.radii.iter().cloned().fold(f64::INFINITY, f64::min);
+        self.rayleigh_dt_for(fold_min(&self.radii))
+    }
+
+    fn rayleigh_dt_for(&self, r_min: f64) -> f64 {
         std::f64::consts::PI
             * r_min
             * (self.particle_density * self.density_scale / self.particle_g).sqrt()
@@ -501,22 +515,22 @@ impl World {
 
     /// Critical step: min(Rayleigh, 2√(m_min/k_max)).
     pub fn critical_dt(&self) -> f64 {
-        let m_min = self
-            .base_masses
-            .iter()
-            .cloned()
-            .fold(f64::INFINITY, f64::min)
-            * self.density_scale;
+        self.critical_dt_for(fold_min(&self.radii), fold_min(&self.base_masses))
+    }
+
+    fn critical_dt_for(&self, r_min: f64, base_mass_min: f64) -> f64 {
+        let m_min = base_mass_min * self.density_scale;
         let contact = if self.k_max > 0.0 {
             2.0 * (m_min / self.k_max).sqrt()
         } else {
             f64::INFINITY
         };
-        self.rayleigh_dt().min(contact)
+        self.rayleigh_dt_for(r_min).min(contact)
     }
 
+    /// Δt for the next step, from the cached minima (the same bits as `critical_dt`).
     fn next_dt(&self) -> f64 {
-        self.params.dt_fraction * self.critical_dt()
+        self.params.dt_fraction * self.critical_dt_for(self.min_radius, self.min_base_mass)
     }
 
     /// Turn the energy ledger on (zeroing it) or off.
@@ -535,13 +549,15 @@ impl World {
     /// Neighbour-list rebuild: pairs, wall and rod candidates; shear history carried over.
     pub fn rebuild(&mut self) {
         let skin = self.params.skin;
+        // The old pair list stays in the old numbering: the carry maps each new pair back.
+        let mut order = None;
         if self.spatial_sort {
             let r_max = self.radii.iter().cloned().fold(0.0, f64::max);
-            let order = neighbors::morton_order(&self.positions, 2.0 * r_max + skin);
-            self.permute(&order);
+            let o = neighbors::morton_order(&self.positions, 2.0 * r_max + skin);
+            order = self.permute_particles(&o).then_some(o);
         }
         let new = neighbors::build(&self.positions, &self.radii, skin);
-        self.shear = neighbors::carry(&self.pairs.pairs, &self.shear, &new.pairs);
+        self.shear = neighbors::carry(&self.pairs, &self.shear, &new.pairs, order.as_deref());
         if self.ledger.enabled {
             self.ledger.slip_retired += det_sum(&self.pair_slip);
         }
@@ -676,13 +692,14 @@ impl World {
         slot_of
     }
 
-    /// Move particle `order[s]` to slot s, carrying every per-particle array, the wall and
-    /// rod shear histories and the pair shear histories (pairs renamed and re-sorted).
-    fn permute(&mut self, order: &[u32]) {
+    /// Move particle `order[s]` to slot s, carrying every per-particle array and the wall
+    /// and rod shear histories; false if `order` is the identity (nothing moved). The pair
+    /// list and its shear stay in the old numbering for the rebuild's carry.
+    fn permute_particles(&mut self, order: &[u32]) -> bool {
         let n = self.len();
         assert_eq!(order.len(), n);
         if order.iter().enumerate().all(|(s, &o)| s as u32 == o) {
-            return;
+            return false;
         }
         fn apply<T: Copy + Send + Sync>(v: &mut Vec<T>, order: &[u32]) {
             if v.len() == order.len() {
@@ -711,31 +728,7 @@ impl World {
         if let Some(rod) = &mut self.rod {
             apply(&mut rod.shear, order);
         }
-        // Rename the pairs (keeping i < j) and re-sort them with their shear, so that the
-        // merge join in `rebuild` carries the histories. Slip was retired at the rebuild.
-        let mut slot = vec![0u32; n];
-        for (s, &o) in order.iter().enumerate() {
-            slot[o as usize] = s as u32;
-        }
-        let mut renamed: Vec<((u32, u32), DVec3)> = self
-            .pairs
-            .pairs
-            .par_iter()
-            .zip(self.shear.par_iter())
-            .map(|(&(i, j), &sh)| {
-                let (a, b) = (slot[i as usize], slot[j as usize]);
-                // The shear is the force on j; swapping the ends flips it.
-                if a < b {
-                    ((a, b), sh)
-                } else {
-                    ((b, a), -sh)
-                }
-            })
-            .collect();
-        renamed.par_sort_unstable_by_key(|e| e.0);
-        let (pairs, shear): (Vec<_>, Vec<_>) = renamed.into_iter().unzip();
-        self.pairs = neighbors::with_index(n, pairs);
-        self.shear = shear;
+        true
     }
 
     /// Recompute the per-pair radius terms and the radius growth for the current radii.
@@ -757,6 +750,7 @@ impl World {
             .map(|(r, rb)| r.iter().zip(rb).fold(0.0, |g: f64, (r, rb)| g.max(r - rb)))
             .reduce(|| 0.0, f64::max);
         self.cache_radii.clone_from(&self.radii);
+        self.min_radius = fold_min(&self.radii);
     }
 
     /// Whether the pair list may have missed a contact (displacements from the drift).
@@ -775,6 +769,7 @@ impl World {
 
     /// One step; see the module docs for the stage order.
     pub fn step(&mut self) {
+        let mut clock = phase_timers::start();
         let dt = self.dt;
         let radii_unchanged;
         // 1. First half-kick and drift.
@@ -861,6 +856,7 @@ impl World {
             self.time += dt;
         }
         self.spin_kick(0.5 * dt, false);
+        phase_timers::lap(&mut clock, Part::Drift);
         // 2. Rebuild if needed (radii may have been changed between steps).
         if !radii_unchanged {
             self.refresh_pair_cache();
@@ -868,9 +864,12 @@ impl World {
         if self.needs_rebuild() {
             self.rebuild();
         }
+        phase_timers::lap(&mut clock, Part::Rebuild);
         // 3. Contact forces at the new positions.
         let mut stats = self.pair_forces(dt);
+        phase_timers::lap(&mut clock, Part::Pairs);
         let (body_k, body_sum, body_contacts) = self.body_forces(dt);
+        phase_timers::lap(&mut clock, Part::Bodies);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
         if self.body_overlap.0 > stats.overlap_ratio {
@@ -884,6 +883,7 @@ impl World {
             stats.contacts + body_contacts,
         );
         self.spin_kick(0.5 * dt, true);
+        phase_timers::lap(&mut clock, Part::GatherKick);
         if let Some(rod) = &mut self.rod {
             let half = 0.5 * dt;
             let t = self.time - half;
@@ -925,6 +925,7 @@ impl World {
         }
         self.dt = dt_next;
         self.step_count += 1;
+        phase_timers::lap(&mut clock, Part::Tail);
     }
 
     fn pair_forces(&mut self, dt: f64) -> PairStats {
@@ -1004,11 +1005,12 @@ impl World {
         let mut overlap: (f64, usize) = (0.0, 0);
         let time_dt = dt;
         let mut wall_work = 0.0;
-        for w in &mut self.walls {
-            let old_force = w.force;
-            // Contacts in parallel over fixed chunks of candidates into per-candidate slots,
-            // then a cheap serial scatter in candidate order (the same sums as a serial loop
-            // per particle; chunk partials combined in order).
+        // Every wall's contacts in one parallel region (the walls, and the fixed chunks of
+        // each wall's candidates, are tasks of one fork-join: three regions of a few chunks
+        // each left a core idle), into per-candidate slots; then a cheap serial scatter, wall
+        // by wall in candidate order (the same sums as a serial loop per particle; chunk
+        // partials combined in order).
+        self.walls.par_iter_mut().for_each(|w| {
             let m = w.candidates.len();
             let (mut slots, mut parts) =
                 (std::mem::take(&mut w.slots), std::mem::take(&mut w.parts));
@@ -1028,12 +1030,12 @@ impl World {
                             let i = i as usize;
                             let (gap, n) = wall.probe(pos[i]);
                             let delta = rad[i] - gap;
-                            let v_rel = vel[i] - wall.velocity_at(pos[i]);
-                            let mut sh = if fric { shear[i] } else { DVec3::ZERO };
                             if delta <= 0.0 {
                                 *slot = Slot::default();
                                 continue;
                             }
+                            let v_rel = vel[i] - wall.velocity_at(pos[i]);
+                            let mut sh = if fric { shear[i] } else { DVec3::ZERO };
                             let h = law.h_n(rad[i], f64::INFINITY);
                             let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, time_dt);
                             *slot = Slot {
@@ -1055,7 +1057,13 @@ impl World {
                         *st = b;
                     });
             }
-            for (&i, slot) in w.candidates.iter().zip(&slots) {
+            (w.slots, w.parts) = (slots, parts);
+        });
+        for w in &mut self.walls {
+            let old_force = w.force;
+            let fric = w.law.friction > 0.0;
+            let (slots, parts) = (&w.slots, &w.parts);
+            for (&i, slot) in w.candidates.iter().zip(slots) {
                 let i = i as usize;
                 if fric {
                     w.shear[i] = slot.shear;
@@ -1068,7 +1076,7 @@ impl World {
                 }
             }
             let (mut force, mut stiff, mut count) = (0.0, 0.0, 0);
-            for b in &parts {
+            for b in parts {
                 force += b.force;
                 stiff += b.stiff;
                 count += b.count;
@@ -1079,7 +1087,6 @@ impl World {
                     overlap = (b.overlap, b.worst);
                 }
             }
-            (w.slots, w.parts) = (slots, parts);
             if ledger_on {
                 // Work of the moving wall on the particles: mean force times the wall's move.
                 let dx = w.speed * dt;
@@ -1487,6 +1494,11 @@ fn candidate_strain(
         }
     }
     total
+}
+
+/// The smallest value (the fold `next_dt` has always used, so Δt keeps its bits).
+fn fold_min(x: &[f64]) -> f64 {
+    x.iter().cloned().fold(f64::INFINITY, f64::min)
 }
 
 /// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).

@@ -1,0 +1,75 @@
+//! Wall time of each part of a step, summed over the process: a profiling aid for the
+//! speed work. Built with `--features phase-timers` it prints a table when the program
+//! ends; without the feature every call here is empty and compiles away. Wall time (not a
+//! sampling profiler's CPU time) shows what one core waits for while the other works.
+
+/// The parts of `World::step`, in step order.
+#[derive(Debug, Clone, Copy)]
+pub enum Part {
+    Drift,
+    Rebuild,
+    Pairs,
+    Bodies,
+    GatherKick,
+    Tail,
+}
+
+const NAMES: [&str; 6] = ["drift", "rebuild", "pairs", "bodies", "gather+kick", "tail"];
+
+#[cfg(feature = "phase-timers")]
+mod imp {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::time::Instant;
+
+    static NANOS: [AtomicU64; 6] = [const { AtomicU64::new(0) }; 6];
+    static STEPS: AtomicU64 = AtomicU64::new(0);
+
+    pub struct Clock(Instant);
+
+    pub fn start() -> Clock {
+        Clock(Instant::now())
+    }
+
+    pub fn lap(c: &mut Clock, part: super::Part) {
+        let now = Instant::now();
+        NANOS[part as usize].fetch_add((now - c.0).as_nanos() as u64, Ordering::Relaxed);
+        c.0 = now;
+        if matches!(part, super::Part::Tail) {
+            STEPS.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    pub fn report() {
+        let steps = STEPS.load(Ordering::Relaxed).max(1) as f64;
+        let all: u64 = NANOS.iter().map(|n| n.load(Ordering::Relaxed)).sum();
+        eprintln!("phase timers ({steps} steps):");
+        for (name, n) in super::NAMES.iter().zip(&NANOS) {
+            let n = n.load(Ordering::Relaxed) as f64;
+            eprintln!(
+                "  {name:12} {:9.3} s  {:8.1} µs/step  {:5.1} %",
+                n * 1e-9,
+                n * 1e-3 / steps,
+                100.0 * n / all.max(1) as f64
+            );
+        }
+    }
+}
+
+#[cfg(not(feature = "phase-timers"))]
+mod imp {
+    pub struct Clock;
+
+    #[inline(always)]
+    pub fn start() -> Clock {
+        Clock
+    }
+
+    #[inline(always)]
+    pub fn lap(_: &mut Clock, _: super::Part) {}
+
+    pub fn report() {
+        let _ = super::NAMES;
+    }
+}
+
+pub use imp::{lap, report, start, Clock};
