@@ -371,6 +371,10 @@ mod avx2 {
             let mut m = 0;
             let mut k = k0;
             while k + W <= k1.min(full) {
+                if k + PREFETCH + W <= n {
+                    // SAFETY: k + PREFETCH + W <= n; prefetching reads nothing.
+                    unsafe { prefetch_j(b, &s, k + PREFETCH) };
+                }
                 // SAFETY: k + W <= n and every particle index is in bounds (asserted above).
                 let t = unsafe { sift::<ROT>(b, &mut s, k) };
                 for l in 0..W {
@@ -405,6 +409,24 @@ mod avx2 {
         }
         st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
         st
+    }
+
+    /// Pairs this far ahead have their j's position, velocity and radius prefetched: the
+    /// j side is a scattered read (i is sequential, which the hardware prefetches itself).
+    const PREFETCH: usize = 32;
+
+    /// Prefetch the j-side particle data of pairs k..k+W. Safety: k + W <= pairs' length.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn prefetch_j(b: Bodies, s: &PairSlots, k: usize) {
+        let pr = s.pairs.as_ptr().add(k);
+        for l in 0..W {
+            let j = (*pr.add(l)).1 as usize;
+            // wrapping_add: a prefetch never faults, and j is in bounds anyway.
+            _mm_prefetch::<_MM_HINT_T0>(b.pos.as_ptr().wrapping_add(j) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(b.vel.as_ptr().wrapping_add(j) as *const i8);
+            _mm_prefetch::<_MM_HINT_T0>(b.rad.as_ptr().wrapping_add(j) as *const i8);
+        }
     }
 
     /// Pairs k..k+W: a bit per touching pair (d² < (r_i + r_j)², the law's own test, with
