@@ -966,12 +966,18 @@ impl World {
             };
             *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
         };
-        match spin_pair {
-            None => chunks.for_each(|c| run(c, &mut [])),
-            Some(sp) => chunks
-                .zip(sp.par_chunks_mut(CHUNK))
-                .for_each(|(c, t)| run(c, t)),
-        }
+        // The walls' contacts run in the same parallel region: on its own, a region of a
+        // few chunks did not scale (the other core was still waking up when it ended).
+        let walls = &mut self.walls;
+        rayon::join(
+            || match spin_pair {
+                None => chunks.for_each(|c| run(c, &mut [])),
+                Some(sp) => chunks
+                    .zip(sp.par_chunks_mut(CHUNK))
+                    .for_each(|(c, t)| run(c, t)),
+            },
+            || wall_contacts(walls, bodies, dt),
+        );
         // strain_energy's chunk partials, summed the same way.
         self.pair_strain = strain.then(|| {
             (
@@ -1005,60 +1011,9 @@ impl World {
         let mut overlap: (f64, usize) = (0.0, 0);
         let time_dt = dt;
         let mut wall_work = 0.0;
-        // Every wall's contacts in one parallel region (the walls, and the fixed chunks of
-        // each wall's candidates, are tasks of one fork-join: three regions of a few chunks
-        // each left a core idle), into per-candidate slots; then a cheap serial scatter, wall
-        // by wall in candidate order (the same sums as a serial loop per particle; chunk
-        // partials combined in order).
-        self.walls.par_iter_mut().for_each(|w| {
-            let m = w.candidates.len();
-            let (mut slots, mut parts) =
-                (std::mem::take(&mut w.slots), std::mem::take(&mut w.parts));
-            slots.resize(m, Slot::default());
-            parts.resize(m.div_ceil(CHUNK), BodyStats::default());
-            let fric = w.law.friction > 0.0;
-            {
-                let wall = &*w;
-                let (law, shear) = (&wall.law, &wall.shear);
-                wall.candidates
-                    .par_chunks(CHUNK)
-                    .zip(slots.par_chunks_mut(CHUNK))
-                    .zip(parts.par_iter_mut())
-                    .for_each(|((cs, sl), st)| {
-                        let mut b = BodyStats::default();
-                        for (&i, slot) in cs.iter().zip(sl.iter_mut()) {
-                            let i = i as usize;
-                            let (gap, n) = wall.probe(pos[i]);
-                            let delta = rad[i] - gap;
-                            if delta <= 0.0 {
-                                *slot = Slot::default();
-                                continue;
-                            }
-                            let v_rel = vel[i] - wall.velocity_at(pos[i]);
-                            let mut sh = if fric { shear[i] } else { DVec3::ZERO };
-                            let h = law.h_n(rad[i], f64::INFINITY);
-                            let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, time_dt);
-                            *slot = Slot {
-                                touch: true,
-                                force: out.force,
-                                shear: sh,
-                                slip: out.slip,
-                            };
-                            b.force += out.force.dot(n);
-                            b.stiff += out.k_n;
-                            b.count += 1;
-                            b.k_max = b.k_max.max(out.k_n);
-                            b.sum_force += out.force.length();
-                            if delta / rad[i] > b.overlap {
-                                b.overlap = delta / rad[i];
-                                b.worst = i;
-                            }
-                        }
-                        *st = b;
-                    });
-            }
-            (w.slots, w.parts) = (slots, parts);
-        });
+        // The walls' contacts were computed into their slots beside the pair contacts
+        // (`wall_contacts`); here the serial scatter, wall by wall in candidate order (the
+        // same sums as a serial loop per particle; chunk partials combined in order).
         for w in &mut self.walls {
             let old_force = w.force;
             let fric = w.law.friction > 0.0;
@@ -1499,6 +1454,60 @@ fn candidate_strain(
 /// The smallest value (the fold `next_dt` has always used, so Δt keeps its bits).
 fn fold_min(x: &[f64]) -> f64 {
     x.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// Every wall's contacts into its per-candidate slots and chunk stats, in parallel (the
+/// walls, and fixed chunks of each wall's candidates, are tasks of one fork-join).
+fn wall_contacts(walls: &mut [Wall], b: contact::Bodies, dt: f64) {
+    let (pos, vel, rad) = (b.pos, b.vel, b.rad);
+    walls.par_iter_mut().for_each(|w| {
+        let m = w.candidates.len();
+        let (mut slots, mut parts) = (std::mem::take(&mut w.slots), std::mem::take(&mut w.parts));
+        slots.resize(m, Slot::default());
+        parts.resize(m.div_ceil(CHUNK), BodyStats::default());
+        let fric = w.law.friction > 0.0;
+        {
+            let wall = &*w;
+            let (law, shear) = (&wall.law, &wall.shear);
+            wall.candidates
+                .par_chunks(CHUNK)
+                .zip(slots.par_chunks_mut(CHUNK))
+                .zip(parts.par_iter_mut())
+                .for_each(|((cs, sl), st)| {
+                    let mut b = BodyStats::default();
+                    for (&i, slot) in cs.iter().zip(sl.iter_mut()) {
+                        let i = i as usize;
+                        let (gap, n) = wall.probe(pos[i]);
+                        let delta = rad[i] - gap;
+                        if delta <= 0.0 {
+                            *slot = Slot::default();
+                            continue;
+                        }
+                        let v_rel = vel[i] - wall.velocity_at(pos[i]);
+                        let mut sh = if fric { shear[i] } else { DVec3::ZERO };
+                        let h = law.h_n(rad[i], f64::INFINITY);
+                        let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, dt);
+                        *slot = Slot {
+                            touch: true,
+                            force: out.force,
+                            shear: sh,
+                            slip: out.slip,
+                        };
+                        b.force += out.force.dot(n);
+                        b.stiff += out.k_n;
+                        b.count += 1;
+                        b.k_max = b.k_max.max(out.k_n);
+                        b.sum_force += out.force.length();
+                        if delta / rad[i] > b.overlap {
+                            b.overlap = delta / rad[i];
+                            b.worst = i;
+                        }
+                    }
+                    *st = b;
+                });
+        }
+        (w.slots, w.parts) = (slots, parts);
+    });
 }
 
 /// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).
