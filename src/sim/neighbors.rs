@@ -42,10 +42,12 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
         return PairList::empty(0);
     }
     let r_max = radii.iter().cloned().fold(0.0, f64::max);
-    // Cells of half the largest reach, and per particle only the cells its own reach
-    // r_i + r_max + skin can touch (a ball of cells, not a 3×3×3 block): with a wide
-    // grading this visits about a third of the candidates.
-    let cell = (0.5 * (2.0 * r_max + skin)).max(1e-12);
+    // Cells as wide as the largest reach, and per particle only the cells its own reach
+    // r_i + r_max + skin can touch (rows found from the distance to each slab). Half-reach
+    // cells visit fewer candidates but pay per row (a √, two ÷, a loop exit the predictor
+    // misses) for rows of one or two particles: the whole build was 22–27 % slower on the
+    // benches' gradings and in a full-scale blow's rebuilds (session 7).
+    let cell = (2.0 * r_max + skin).max(1e-12);
     let (mut lo, mut hi) = (positions[0], positions[0]);
     for p in positions {
         lo = lo.min(*p);
