@@ -188,8 +188,9 @@ pub fn morton_order(positions: &[DVec3], cell: f64) -> Vec<u32> {
         .par_iter()
         .enumerate()
         .map(|(i, p)| {
-            let c = (*p - lo) / cell; // ≥ 0: `as u64` below truncates, which is floor
-                                      // 21 bits per axis: 2M cells per axis is far beyond any chamber.
+            // Offsets ≥ 0: `as u64` below truncates, which is floor here. 21 bits per axis:
+            // 2M cells per axis is far beyond any chamber.
+            let c = (*p - lo) / cell;
             let m = |x: f64| spread((x.max(0.0) as u64).min((1 << 21) - 1));
             ((m(c.x) | m(c.y) << 1 | m(c.z) << 2), i as u32)
         })

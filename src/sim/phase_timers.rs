@@ -6,15 +6,29 @@
 /// The parts of `World::step`, in step order.
 #[derive(Debug, Clone, Copy)]
 pub enum Part {
+    /// First half-kick and drift.
     Drift,
+    /// The radius check and, when due, the neighbour-list rebuild.
     Rebuild,
-    Pairs,
-    Bodies,
+    /// Pair and wall contacts (one parallel region).
+    Contacts,
+    /// The walls' serial scatter into the particles, and the rod's contacts.
+    BodyScatter,
+    /// Force gather, damping and the second half-kick.
     GatherKick,
+    /// Rod kick, Δt, servo, checks.
     Tail,
 }
 
-const NAMES: [&str; 6] = ["drift", "rebuild", "pairs", "bodies", "gather+kick", "tail"];
+#[cfg_attr(not(feature = "phase-timers"), allow(dead_code))]
+const NAMES: [&str; 6] = [
+    "drift",
+    "rebuild",
+    "contacts",
+    "body scatter",
+    "gather+kick",
+    "tail",
+];
 
 #[cfg(feature = "phase-timers")]
 mod imp {
@@ -46,7 +60,7 @@ mod imp {
         for (name, n) in super::NAMES.iter().zip(&NANOS) {
             let n = n.load(Ordering::Relaxed) as f64;
             eprintln!(
-                "  {name:12} {:9.3} s  {:8.1} µs/step  {:5.1} %",
+                "  {name:13} {:9.3} s  {:8.1} µs/step  {:5.1} %",
                 n * 1e-9,
                 n * 1e-3 / steps,
                 100.0 * n / all.max(1) as f64
@@ -67,9 +81,8 @@ mod imp {
     #[inline(always)]
     pub fn lap(_: &mut Clock, _: super::Part) {}
 
-    pub fn report() {
-        let _ = super::NAMES;
-    }
+    #[inline(always)]
+    pub fn report() {}
 }
 
 pub use imp::{lap, report, start, Clock};

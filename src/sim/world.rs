@@ -867,9 +867,9 @@ impl World {
         phase_timers::lap(&mut clock, Part::Rebuild);
         // 3. Contact forces at the new positions.
         let mut stats = self.pair_forces(dt);
-        phase_timers::lap(&mut clock, Part::Pairs);
+        phase_timers::lap(&mut clock, Part::Contacts);
         let (body_k, body_sum, body_contacts) = self.body_forces(dt);
-        phase_timers::lap(&mut clock, Part::Bodies);
+        phase_timers::lap(&mut clock, Part::BodyScatter);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
         if self.body_overlap.0 > stats.overlap_ratio {
@@ -998,8 +998,9 @@ impl World {
         total
     }
 
-    /// Wall and rod contacts: one slot per candidate particle, summed in candidate order.
-    /// Returns the largest k_n. Forces go to `body_force`.
+    /// Wall and rod contacts into `body_force`, summed in candidate order: the walls' from
+    /// the slots `wall_contacts` filled beside the pair kernel, the rod's (a few dozen
+    /// candidates) here. Returns the largest k_n, Σ|F| and the contact count.
     fn body_forces(&mut self, dt: f64) -> (f64, f64, usize) {
         let ledger_on = self.ledger.enabled;
         let (pos, vel, rad) = (&self.positions, &self.velocities, &self.radii);
