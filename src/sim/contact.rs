@@ -403,7 +403,7 @@ mod avx2 {
                 q += W;
             }
             for &k in &touching[mfull..m] {
-                super::single::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+                super::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
             }
             k0 = k1;
         }
@@ -666,28 +666,8 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let mut st = PairStats::default();
     let n = check_chunk::<ROT>(&b, &s);
     let full = n - n % LANES;
-    let mut k = 0;
-    while k < full {
-        let r = k..k + LANES;
-        let tq = if ROT {
-            &mut s.torque[r.clone()]
-        } else {
-            &mut []
-        };
-        block::<LANES, FRIC, LEDGER, ROT>(
-            law,
-            dt,
-            b,
-            &s.pairs[r.clone()],
-            &s.rs[r.clone()],
-            &mut s.shear[r.clone()],
-            &mut s.force[r.clone()],
-            &mut s.slip[r],
-            tq,
-            s.strain,
-            &mut st,
-        );
-        k += LANES;
+    for k in (0..full).step_by(LANES) {
+        pairs_at::<LANES, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
     }
     tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
     st
@@ -717,13 +697,13 @@ fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     st: &mut PairStats,
 ) {
     for k in from..s.pairs.len() {
-        single::<FRIC, LEDGER, ROT>(law, dt, b, s, k, st);
+        pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k, st);
     }
 }
 
-/// Pair k alone.
+/// Pairs k..k + L as one block (L = 1: a pair alone).
 #[inline(always)]
-fn single<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
@@ -731,13 +711,13 @@ fn single<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     k: usize,
     st: &mut PairStats,
 ) {
-    let r = k..k + 1;
+    let r = k..k + L;
     let tq = if ROT {
         &mut s.torque[r.clone()]
     } else {
         &mut []
     };
-    block::<1, FRIC, LEDGER, ROT>(
+    block::<L, FRIC, LEDGER, ROT>(
         law,
         dt,
         b,
