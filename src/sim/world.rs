@@ -480,7 +480,8 @@ impl World {
         self.min_base_mass = fold_min(&self.base_masses);
         self.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
         // Radii may have been edited since the pair cache (expansion): fold them afresh.
-        self.dt = self.params.dt_fraction * self.critical_dt();
+        let r_min = fold_min(&self.radii);
+        self.dt = self.params.dt_fraction * self.critical_dt_for(r_min, self.min_base_mass);
     }
 
     /// Recompute masses after a radius change (radius expansion keeps final masses).
