@@ -311,26 +311,52 @@ mod avx2 {
         _mm256_storeu_pd(f.add(4), _mm256_permute2f128_pd::<0x30>(t2, t0));
         _mm256_storeu_pd(f.add(8), _mm256_permute2f128_pd::<0x31>(t1, t2));
     }
-    /// x, y, z of base[j] − base[i] for four pairs: (x, y) as one 128-bit subtraction.
+    /// x, y, z of base[ix[0]], …, base[ix[3]] as vectors, assembled in registers: each (x, y)
+    /// one 128-bit load. (Four DVec3 copied to the stack and loaded as one vector stall on
+    /// store forwarding: 9 % of the kernel's samples.)
     #[inline(always)]
-    unsafe fn diff4(base: *const DVec3, pp: &[(usize, usize)]) -> [__m256d; 3] {
-        let xy = |l: usize| {
-            let (i, j) = pp[l];
-            _mm_sub_pd(
-                _mm_loadu_pd(base.add(j) as *const f64),
-                _mm_loadu_pd(base.add(i) as *const f64),
-            )
-        };
-        let z = |l: usize| {
-            let (i, j) = pp[l];
-            (*base.add(j)).z - (*base.add(i)).z
-        };
+    unsafe fn gather4(base: *const DVec3, ix: [usize; W]) -> [__m256d; 3] {
+        let xy = |l: usize| _mm_loadu_pd(base.add(ix[l]) as *const f64);
+        let z = |l: usize| (*base.add(ix[l])).z;
         let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(0)), xy(2));
         let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(1)), xy(3));
         [
             _mm256_unpacklo_pd(a, b),
             _mm256_unpackhi_pd(a, b),
             _mm256_set_pd(z(3), z(2), z(1), z(0)),
+        ]
+    }
+    /// The inverse of [`gather4`]: lane l to base[ix[l]], straight from the registers.
+    #[inline(always)]
+    unsafe fn scatter4(base: *mut DVec3, ix: [usize; W], v: [__m256d; 3]) {
+        let lo = _mm256_unpacklo_pd(v[0], v[1]); // x0 y0 | x2 y2
+        let hi = _mm256_unpackhi_pd(v[0], v[1]); // x1 y1 | x3 y3
+        let xy = [
+            _mm256_castpd256_pd128(lo),
+            _mm256_castpd256_pd128(hi),
+            _mm256_extractf128_pd::<1>(lo),
+            _mm256_extractf128_pd::<1>(hi),
+        ];
+        let (z0, z2) = (
+            _mm256_castpd256_pd128(v[2]),
+            _mm256_extractf128_pd::<1>(v[2]),
+        );
+        let z = [z0, _mm_unpackhi_pd(z0, z0), z2, _mm_unpackhi_pd(z2, z2)];
+        for l in 0..W {
+            let p = base.add(ix[l]) as *mut f64;
+            _mm_storeu_pd(p, xy[l]);
+            _mm_store_sd(p.add(2), z[l]);
+        }
+    }
+    /// x, y, z of base[j] − base[i] for four pairs.
+    #[inline(always)]
+    unsafe fn diff4(base: *const DVec3, pp: &[(usize, usize)]) -> [__m256d; 3] {
+        let j = gather4(base, [pp[0].1, pp[1].1, pp[2].1, pp[3].1]);
+        let i = gather4(base, [pp[0].0, pp[1].0, pp[2].0, pp[3].0]);
+        [
+            _mm256_sub_pd(j[0], i[0]),
+            _mm256_sub_pd(j[1], i[1]),
+            _mm256_sub_pd(j[2], i[2]),
         ]
     }
     #[inline(always)]
@@ -486,7 +512,7 @@ mod avx2 {
         let ri = from([r(pp[0].0), r(pp[1].0), r(pp[2].0), r(pp[3].0)]);
         let rj = from([r(pp[0].1), r(pp[1].1), r(pp[2].1), r(pp[3].1)]);
         let shp = s.shear.as_mut_ptr();
-        let mut t = soa(ks.map(|k| *shp.add(k)));
+        let mut t = wrap(gather4(shp, ks));
         let rsp = s.rs.as_ptr();
         let rs = from(ks.map(|k| *rsp.add(k)));
 
@@ -583,11 +609,8 @@ mod avx2 {
         // Non-touching lanes (only among a chunk's last pairs) store zeros (the mask clears
         // their NaNs).
         let store = |p: *mut DVec3, v: [V; 3]| {
-            let m = |c: usize| lanes(and(v[c], touch));
-            let (x, y, z) = (m(0), m(1), m(2));
-            for l in 0..W {
-                *p.add(ks[l]) = DVec3::new(x[l], y[l], z[l]);
-            }
+            let m = |c: usize| and(v[c], touch).0;
+            scatter4(p, ks, [m(0), m(1), m(2)]);
         };
         store(shp, if FRIC { t } else { [zero(); 3] });
         // Force on i; j gets the opposite.
