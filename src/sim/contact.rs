@@ -638,23 +638,35 @@ mod avx2 {
             } else {
                 normal
             };
-            lanes(and(e, gt(delta, zero())))
+            and(e, gt(delta, zero()))
         } else {
-            [0.0; W]
+            zero()
         };
         st.contacts += touch_bits.count_ones() as usize;
-        let (flen, ratio, sl) = (lanes(flen), lanes(div(delta, rmin)), lanes(slp));
-        for l in 0..W {
-            if touch_bits & (1 << l) != 0 {
-                if s.strain {
-                    st.strain += energy[l];
-                }
-                st.sum_force += flen[l];
-                if ratio[l] > st.overlap_ratio {
+        // The sums in pair order, branch-free: a non-touching lane adds +0, which leaves a
+        // sum of non-negative terms (from +0) as it is.
+        let fl = lanes(and(flen, touch));
+        st.sum_force = (((st.sum_force + fl[0]) + fl[1]) + fl[2]) + fl[3];
+        if s.strain {
+            let e = lanes(and(energy, touch));
+            st.strain = (((st.strain + e[0]) + e[1]) + e[2]) + e[3];
+        }
+        // The overlap ratio's division only for a block that may hold a new maximum M: a
+        // ratio fl(δ/r) > M needs δ > M·r > fl(M(1 − 1e-12)·r), so none is missed.
+        let beat = mul(splat(st.overlap_ratio * (1.0 - 1e-12)), rmin);
+        if bits(and(touch, gt(delta, beat))) != 0 {
+            let ratio = lanes(div(delta, rmin));
+            for l in 0..W {
+                if touch_bits & (1 << l) != 0 && ratio[l] > st.overlap_ratio {
                     st.overlap_ratio = ratio[l];
                     st.worst = pp[l].0;
                 }
-                if LEDGER {
+            }
+        }
+        if LEDGER {
+            let sl = lanes(slp);
+            for l in 0..W {
+                if touch_bits & (1 << l) != 0 {
                     *s.slip.get_unchecked_mut(ks[l]) += sl[l];
                 }
             }

@@ -21,7 +21,14 @@ pub struct PairList {
     /// before p's own pairs in pair order, so "j side, then i side" sums in pair order.
     pub j_start: Vec<u32>,
     pub j_pairs: Vec<u32>,
+    /// Both sides in one list, for a gather with one loop per particle (one loop exit to
+    /// mispredict, not two): p's terms are `terms[i_start[p] + j_start[p]..][..n_p]`, first
+    /// its j-side pairs tagged with [`NEGATE`], then its own pairs.
+    pub terms: Vec<u32>,
 }
+
+/// The tag of a gather term whose pair force enters with a minus sign.
+pub const NEGATE: u32 = 1 << 31;
 
 impl PairList {
     /// An empty list over `n` particles.
@@ -31,6 +38,7 @@ impl PairList {
             i_start: vec![0; n + 1],
             j_start: vec![0; n + 1],
             j_pairs: Vec::new(),
+            terms: Vec::new(),
         }
     }
 }
@@ -167,11 +175,22 @@ pub fn with_index(n: usize, pairs: Vec<(u32, u32)>) -> PairList {
         j_pairs[fill[j as usize] as usize] = k as u32;
         fill[j as usize] += 1;
     }
+    assert!(
+        pairs.len() < NEGATE as usize,
+        "pair list too long for the gather's tag bit"
+    );
+    let mut terms = Vec::with_capacity(2 * pairs.len());
+    for p in 0..n {
+        let js = &j_pairs[j_start[p] as usize..j_start[p + 1] as usize];
+        terms.extend(js.iter().map(|&e| e | NEGATE));
+        terms.extend(i_start[p]..i_start[p + 1]);
+    }
     PairList {
         pairs,
         i_start,
         j_start,
         j_pairs,
+        terms,
     }
 }
 

@@ -15,7 +15,7 @@
 
 use super::contact::{self, ContactLaw, PairStats};
 use super::driving::Fairhurst;
-use super::neighbors::{self, PairList, CHUNK};
+use super::neighbors::{self, PairList, CHUNK, NEGATE};
 use super::phase_timers::{self, Part};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -1109,80 +1109,44 @@ impl World {
         let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
         let gravity_on = self.params.particle_gravity > 0.0;
         let ledger_on = self.ledger.enabled;
-        let (is, js, jp) = (
-            &self.pairs.i_start,
-            &self.pairs.j_start,
-            &self.pairs.j_pairs,
-        );
-        let pf = &self.pair_force;
-        let inv_m = &self.inv_masses;
-        let base = &self.base_masses;
-        let scale = self.density_scale;
+        let shared = KickShared {
+            i_start: &self.pairs.i_start,
+            j_start: &self.pairs.j_start,
+            terms: &self.pairs.terms,
+            pair_force: &self.pair_force,
+            inv_m: &self.inv_masses,
+            base: &self.base_masses,
+            scale: self.density_scale,
+            g,
+            alpha,
+            half,
+        };
         let body = &mut self.body_force;
-        let mut empty_d: Vec<f64> = Vec::new();
-        let mut empty_f: Vec<DVec3> = Vec::new();
-        let (damp, dforce) = if ledger_on {
-            (&mut self.ledger.damping, &mut self.ledger.damping_force)
-        } else {
-            (&mut empty_d, &mut empty_f)
-        };
-        let kick = |p0: usize,
-                    v: &mut [DVec3],
-                    f: &mut [DVec3],
-                    b: &mut [DVec3],
-                    mut led: Option<(&mut [f64], &mut [DVec3])>|
-         -> f64 {
-            let m = v.len();
-            // Slice everything to the chunk first, so the loop indexes without checks.
-            let (is, js) = (&is[p0..p0 + m + 1], &js[p0..p0 + m + 1]);
-            let (inv_m, base) = (&inv_m[p0..p0 + m], &base[p0..p0 + m]);
-            let (f, b) = (&mut f[..m], &mut b[..m]);
-            let mut unb = 0.0;
-            for k in 0..m {
-                let mut fc = b[k];
-                b[k] = DVec3::ZERO;
-                // Pair order: pairs (i, p) come before (p, j).
-                for &e in &jp[js[k] as usize..js[k + 1] as usize] {
-                    fc -= pf[e as usize];
-                }
-                for f in &pf[is[k] as usize..is[k + 1] as usize] {
-                    fc += *f;
-                }
-                if gravity_on {
-                    fc += g * (base[k] * scale);
-                }
-                unb += fc.length();
-                let vh = v[k];
-                let fd = if alpha > 0.0 {
-                    DVec3::new(
-                        -alpha * fc.x.abs() * sgn(vh.x),
-                        -alpha * fc.y.abs() * sgn(vh.y),
-                        -alpha * fc.z.abs() * sgn(vh.z),
-                    )
-                } else {
-                    DVec3::ZERO
-                };
-                let ft = fc + fd;
-                v[k] = vh + ft * (inv_m[k] * half);
-                f[k] = ft;
-                if let Some((d, df)) = led.as_mut() {
-                    d[k] -= fd.dot(vh + v[k]) * 0.5 * half;
-                    df[k] = fd;
-                }
-            }
-            unb
-        };
+        let flags = (gravity_on, alpha > 0.0);
         let parts = &mut self.kick_parts;
         if ledger_on {
             self.velocities
                 .par_chunks_mut(CHUNK)
                 .zip(self.forces.par_chunks_mut(CHUNK))
                 .zip(body.par_chunks_mut(CHUNK))
-                .zip(damp.par_chunks_mut(CHUNK).zip(dforce.par_chunks_mut(CHUNK)))
+                .zip(
+                    self.ledger
+                        .damping
+                        .par_chunks_mut(CHUNK)
+                        .zip(self.ledger.damping_force.par_chunks_mut(CHUNK)),
+                )
                 .zip(parts.par_iter_mut())
                 .enumerate()
                 .for_each(|(c, ((((v, f), b), (d, df)), u))| {
-                    *u = kick(c * CHUNK, v, f, b, Some((d, df)))
+                    let k = KickChunk {
+                        p0: c * CHUNK,
+                        v,
+                        f,
+                        b,
+                        d,
+                        df,
+                    };
+                    *u = kick_chunk(&shared, k, flags, true)
                 });
         } else {
             self.velocities
@@ -1191,7 +1155,17 @@ impl World {
                 .zip(body.par_chunks_mut(CHUNK))
                 .zip(parts.par_iter_mut())
                 .enumerate()
-                .for_each(|(c, (((v, f), b), u))| *u = kick(c * CHUNK, v, f, b, None));
+                .for_each(|(c, (((v, f), b), u))| {
+                    let k = KickChunk {
+                        p0: c * CHUNK,
+                        v,
+                        f,
+                        b,
+                        d: &mut [],
+                        df: &mut [],
+                    };
+                    *u = kick_chunk(&shared, k, flags, false)
+                });
         }
         let unbalanced: f64 = parts.iter().sum();
         let n = self.len().max(1) as f64;
@@ -1510,6 +1484,124 @@ fn wall_contacts(walls: &mut [Wall], b: contact::Bodies, dt: f64) {
         }
         (w.slots, w.parts) = (slots, parts);
     });
+}
+
+/// What every chunk of the gather and kick reads.
+struct KickShared<'a> {
+    i_start: &'a [u32],
+    j_start: &'a [u32],
+    terms: &'a [u32],
+    pair_force: &'a [DVec3],
+    inv_m: &'a [f64],
+    base: &'a [f64],
+    scale: f64,
+    g: DVec3,
+    alpha: f64,
+    half: f64,
+}
+
+/// One chunk's particles p0.. (velocities, forces, body forces; the damping ledger's
+/// energy and force when it is on, else empty).
+struct KickChunk<'a> {
+    p0: usize,
+    v: &'a mut [DVec3],
+    f: &'a mut [DVec3],
+    b: &'a mut [DVec3],
+    d: &'a mut [f64],
+    df: &'a mut [DVec3],
+}
+
+/// The gather and second half-kick of one chunk; returns its Σ|F| (unbalanced force).
+/// Monomorphised on (gravity, damping, ledger) so the loop carries no flag tests, and on
+/// x86-64 compiled a second time with AVX2 (three-operand forms and blends, fewer
+/// instructions; no FMA, so the same bits).
+fn kick_chunk(s: &KickShared, k: KickChunk, (gravity, damp): (bool, bool), ledger: bool) -> f64 {
+    macro_rules! go {
+        ($g:literal, $d:literal, $l:literal) => {{
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2 (checked just above).
+                    return unsafe { kick_avx2::<$g, $d, $l>(s, k) };
+                }
+            }
+            kick_generic::<$g, $d, $l>(s, k)
+        }};
+    }
+    match (gravity, damp, ledger) {
+        (true, true, true) => go!(true, true, true),
+        (true, true, false) => go!(true, true, false),
+        (true, false, true) => go!(true, false, true),
+        (true, false, false) => go!(true, false, false),
+        (false, true, true) => go!(false, true, true),
+        (false, true, false) => go!(false, true, false),
+        (false, false, true) => go!(false, false, true),
+        (false, false, false) => go!(false, false, false),
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn kick_avx2<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
+    s: &KickShared,
+    k: KickChunk,
+) -> f64 {
+    kick_generic::<GRAVITY, DAMP, LEDGER>(s, k)
+}
+
+#[inline(always)]
+fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
+    s: &KickShared,
+    k: KickChunk,
+) -> f64 {
+    let KickChunk { p0, v, f, b, d, df } = k;
+    let m = v.len();
+    // Slice everything to the chunk first, so the loop indexes without checks.
+    let (is, js) = (&s.i_start[p0..p0 + m + 1], &s.j_start[p0..p0 + m + 1]);
+    let (inv_m, base) = (&s.inv_m[p0..p0 + m], &s.base[p0..p0 + m]);
+    let (f, b) = (&mut f[..m], &mut b[..m]);
+    let (d, df) = if LEDGER {
+        (&mut d[..m], &mut df[..m])
+    } else {
+        (d, df)
+    };
+    let (pf, terms, alpha, half) = (s.pair_force, s.terms, s.alpha, s.half);
+    let mut unb = 0.0;
+    for k in 0..m {
+        let mut fc = b[k];
+        b[k] = DVec3::ZERO;
+        // Pair order: pairs (i, p) come before (p, j). x − y is x + (−y) exactly, so a
+        // tagged term adds the force with its sign bits flipped.
+        let t0 = (is[k] + js[k]) as usize;
+        for &e in &terms[t0..(is[k + 1] + js[k + 1]) as usize] {
+            let sign = ((e & NEGATE) as u64) << 32;
+            let p = pf[(e & !NEGATE) as usize];
+            let flip = |x: f64| f64::from_bits(x.to_bits() ^ sign);
+            fc += DVec3::new(flip(p.x), flip(p.y), flip(p.z));
+        }
+        if GRAVITY {
+            fc += s.g * (base[k] * s.scale);
+        }
+        unb += fc.length();
+        let vh = v[k];
+        let fd = if DAMP {
+            DVec3::new(
+                -alpha * fc.x.abs() * sgn(vh.x),
+                -alpha * fc.y.abs() * sgn(vh.y),
+                -alpha * fc.z.abs() * sgn(vh.z),
+            )
+        } else {
+            DVec3::ZERO
+        };
+        let ft = fc + fd;
+        v[k] = vh + ft * (inv_m[k] * half);
+        f[k] = ft;
+        if LEDGER {
+            d[k] -= fd.dot(vh + v[k]) * 0.5 * half;
+            df[k] = fd;
+        }
+    }
+    unb
 }
 
 /// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).
