@@ -529,6 +529,7 @@ mod avx2 {
         let f_n = mul(mul(h, delta), sqrt_d);
         let k_n = mul(mul(splat(1.5), h), sqrt_d);
         let mut slp = zero();
+        let mut slide_bits = 0;
         if FRIC {
             let k_s = mul(splat(law.shear_ratio), k_n);
             // Rotate the stored force into the contact plane, keeping its magnitude.
@@ -576,7 +577,8 @@ mod avx2 {
             let slide = and(touch, gt(m2, mul(cap, cap)));
             // Sliding contacts are few in a packing: the cap's square root and division
             // run only for a block that has one.
-            if bits(slide) != 0 {
+            slide_bits = bits(slide);
+            if slide_bits != 0 {
                 let c = div(cap, sqrt(m2));
                 let capped = [mul(t[0], c), mul(t[1], c), mul(t[2], c)];
                 if LEDGER {
@@ -663,10 +665,13 @@ mod avx2 {
                 }
             }
         }
-        if LEDGER {
+        // Only sliding contacts dissipate: the others' slip terms are +0, and a slip sum
+        // never holds −0 (it starts at +0, and x + y = −0 needs both −0), so skipping them
+        // changes no bit and saves a read and a write per contact.
+        if LEDGER && slide_bits != 0 {
             let sl = lanes(slp);
             for l in 0..W {
-                if touch_bits & (1 << l) != 0 {
+                if slide_bits & (1 << l) != 0 {
                     *s.slip.get_unchecked_mut(ks[l]) += sl[l];
                 }
             }
