@@ -119,6 +119,11 @@ impl Driver<'_> {
                 });
             }
             self.phase = Some(phase);
+            // The rate restarts with each phase: a phase may start on a world loaded from a
+            // checkpoint, whose step count jumped (the old window read 10⁸ p-steps/s).
+            self.last_steps = w.step_count;
+            self.last_progress = Instant::now();
+            self.rate = 0.0;
             self.emit(SimEvent::PhaseStarted {
                 phase,
                 sim_time: w.time,

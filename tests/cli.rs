@@ -137,6 +137,25 @@ fn checkpoint_is_reused_and_a_corrupt_one_refused() {
         first["blows"][0]["penetration"],
         again["blows"][0]["penetration"]
     );
+    // The progress rate after a checkpoint load counts the steps run, not the loaded step
+    // count (it read 317 M p-steps/s here; 2 cores never beat 30 M in any of our benches).
+    let out = bin()
+        .args(["run", "presets/tiny.toml", "--threads", "2", "--out"])
+        .arg(tmp.path().join("e"))
+        .arg("--checkpoints")
+        .arg(&ck)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    let rates: Vec<f64> = err
+        .lines()
+        .filter_map(|l| l.strip_suffix(" M p-steps/s"))
+        .map(|l| l.rsplit(' ').next().unwrap().parse().unwrap())
+        .collect();
+    assert!(!rates.is_empty(), "no progress line: {err}");
+    assert!(rates.iter().all(|&r| r > 0.0 && r < 200.0), "{rates:?}");
     // Corrupt every checkpoint: refused with a reason, regenerated, same numbers.
     for e in std::fs::read_dir(&ck).unwrap() {
         let p = e.unwrap().path();
