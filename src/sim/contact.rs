@@ -441,7 +441,8 @@ mod avx2 {
     /// j side is a scattered read (i is sequential, which the hardware prefetches itself).
     const PREFETCH: usize = 32;
 
-    /// Prefetch the j-side particle data of pairs k..k+W. Safety: k + W <= pairs' length.
+    /// Prefetch the j-side particle data of pairs k..k+W, and the slots of pairs further
+    /// on. Safety: k + W <= pairs' length.
     #[target_feature(enable = "avx2")]
     #[inline]
     unsafe fn prefetch_j(b: Bodies, s: &PairSlots, k: usize) {
@@ -453,7 +454,19 @@ mod avx2 {
             _mm_prefetch::<_MM_HINT_T0>(b.vel.as_ptr().wrapping_add(j) as *const i8);
             _mm_prefetch::<_MM_HINT_T0>(b.rad.as_ptr().wrapping_add(j) as *const i8);
         }
+        // The per-pair streams further ahead: their shear and force slots (1.5 cache lines
+        // each per block; the force for writing). The hardware prefetcher alone left the
+        // sift's shear loads waiting: 16 % of the kernel's samples.
+        let sh = s.shear.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
+        _mm_prefetch::<_MM_HINT_T0>(sh);
+        _mm_prefetch::<_MM_HINT_T0>(sh.wrapping_add(64));
+        let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
+        _mm_prefetch::<_MM_HINT_ET0>(fo);
+        _mm_prefetch::<_MM_HINT_ET0>(fo.wrapping_add(64));
     }
+    /// Pairs ahead for the per-pair streams (6 KiB of shear): in `l1` bench runs 256 beat
+    /// 128 and 512.
+    const STREAM_AHEAD: usize = 256;
 
     /// Pairs k..k+W: a bit per touching pair (d² < (r_i + r_j)², the law's own test, with
     /// the same operations); the others' shear history, force and torque are cleared as the
