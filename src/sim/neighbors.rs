@@ -17,13 +17,12 @@ pub struct PairList {
     /// Pairs whose i is p: `pairs[i_start[p]..i_start[p+1]]` (contiguous, as the list is
     /// sorted), so the gather needs no index for that side.
     pub i_start: Vec<u32>,
-    /// Pairs whose j is p: `j_pairs[j_start[p]..j_start[p+1]]`, increasing. These come
-    /// before p's own pairs in pair order, so "j side, then i side" sums in pair order.
+    /// Counts of pairs whose j is p, as prefix sums: p has `j_start[p+1] - j_start[p]`.
     pub j_start: Vec<u32>,
-    pub j_pairs: Vec<u32>,
-    /// Both sides in one list, for a gather with one loop per particle (one loop exit to
-    /// mispredict, not two): p's terms are `terms[i_start[p] + j_start[p]..][..n_p]`, first
-    /// its j-side pairs tagged with [`NEGATE`], then its own pairs.
+    /// Both sides of every particle's pairs in one list, for a gather with one loop per
+    /// particle: p's terms are `terms[i_start[p] + j_start[p]..i_start[p+1] + j_start[p+1]]`,
+    /// first the pairs whose j is p (increasing, tagged with [`NEGATE`]), then p's own.
+    /// Pairs (i, p) come before (p, j) in pair order, so the terms sum in pair order.
     pub terms: Vec<u32>,
 }
 
@@ -37,7 +36,6 @@ impl PairList {
             pairs: Vec::new(),
             i_start: vec![0; n + 1],
             j_start: vec![0; n + 1],
-            j_pairs: Vec::new(),
             terms: Vec::new(),
         }
     }
@@ -189,7 +187,6 @@ pub fn with_index(n: usize, pairs: Vec<(u32, u32)>) -> PairList {
         pairs,
         i_start,
         j_start,
-        j_pairs,
         terms,
     }
 }
@@ -298,14 +295,22 @@ mod tests {
             let radii: Vec<f64> = pts.iter().map(|p| p.3).collect();
             let grid = build(&positions, &radii, skin);
             prop_assert_eq!(&grid.pairs, &brute_force(&positions, &radii, skin));
-            // Every pair appears once from each end in the gather index.
-            prop_assert_eq!(grid.j_pairs.len(), grid.pairs.len());
+            // Every pair appears once from each end in the gather terms: first the pairs
+            // whose j is p, tagged and increasing, then p's own, in order.
+            prop_assert_eq!(grid.terms.len(), 2 * grid.pairs.len());
             for p in 0..positions.len() {
-                for k in grid.i_start[p]..grid.i_start[p + 1] {
-                    prop_assert_eq!(grid.pairs[k as usize].0 as usize, p);
+                let (is, js) = (grid.i_start[p], grid.j_start[p]);
+                let terms = &grid.terms[(is + js) as usize..(grid.i_start[p + 1] + grid.j_start[p + 1]) as usize];
+                let nj = (grid.j_start[p + 1] - js) as usize;
+                let (jside, iside) = terms.split_at(nj);
+                prop_assert!(jside.iter().all(|&t| t & NEGATE != 0));
+                prop_assert!(jside.windows(2).all(|w| w[0] < w[1]));
+                for &t in jside {
+                    prop_assert_eq!(grid.pairs[(t & !NEGATE) as usize].1 as usize, p);
                 }
-                for &k in &grid.j_pairs[grid.j_start[p] as usize..grid.j_start[p + 1] as usize] {
-                    prop_assert_eq!(grid.pairs[k as usize].1 as usize, p);
+                prop_assert!(iside.iter().copied().eq(is..grid.i_start[p + 1]));
+                for k in is..grid.i_start[p + 1] {
+                    prop_assert_eq!(grid.pairs[k as usize].0 as usize, p);
                 }
             }
         }

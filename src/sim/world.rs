@@ -635,11 +635,7 @@ impl World {
     /// `gather`, first sum the torques from the pair terms (−r·Σ n × F_s).
     fn spin_kick(&mut self, half: f64, gather: bool) {
         let Some(sp) = &mut self.spin else { return };
-        let (is, js, jp) = (
-            &self.pairs.i_start,
-            &self.pairs.j_start,
-            &self.pairs.j_pairs,
-        );
+        let (is, js, terms) = (&self.pairs.i_start, &self.pairs.j_start, &self.pairs.terms);
         let (pair, rad) = (&sp.pair, &self.radii);
         sp.omega
             .par_chunks_mut(CHUNK)
@@ -651,12 +647,11 @@ impl World {
                 for k in 0..om.len() {
                     let p = p0 + k;
                     if gather {
+                        // Both ends get the same torque term: the tags are dropped.
                         let mut t = DVec3::ZERO;
-                        for &e in &jp[js[p] as usize..js[p + 1] as usize] {
-                            t += pair[e as usize];
-                        }
-                        for c in &pair[is[p] as usize..is[p + 1] as usize] {
-                            t += *c;
+                        let r = (is[p] + js[p]) as usize..(is[p + 1] + js[p + 1]) as usize;
+                        for &e in &terms[r] {
+                            t += pair[(e & !NEGATE) as usize];
                         }
                         tq[k] = -rad[p] * t;
                     }
