@@ -34,6 +34,20 @@ fn run_tiny(out: &Path, ckpt: &Path, threads: usize, extra: &[&str]) -> Value {
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
+/// `tiny` on 2 threads with its progress and log lines: they are returned (stderr).
+fn run_tiny_stderr(out: &Path, ckpt: &Path) -> String {
+    let st = bin()
+        .args(["run", "presets/tiny.toml", "--threads", "2", "--out"])
+        .arg(out)
+        .arg("--checkpoints")
+        .arg(ckpt)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(st.status.success());
+    String::from_utf8_lossy(&st.stderr).into_owned()
+}
+
 /// Drop wall-clock fields, which differ from run to run.
 fn strip_timings(v: &mut Value) {
     match v {
@@ -139,16 +153,7 @@ fn checkpoint_is_reused_and_a_corrupt_one_refused() {
     );
     // The progress rate after a checkpoint load counts the steps run, not the loaded step
     // count (it read 317 M p-steps/s here; 2 cores never beat 30 M in any of our benches).
-    let out = bin()
-        .args(["run", "presets/tiny.toml", "--threads", "2", "--out"])
-        .arg(tmp.path().join("e"))
-        .arg("--checkpoints")
-        .arg(&ck)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = run_tiny_stderr(&tmp.path().join("e"), &ck);
     let rates: Vec<f64> = err
         .lines()
         .filter_map(|l| l.strip_suffix(" M p-steps/s"))
@@ -164,16 +169,7 @@ fn checkpoint_is_reused_and_a_corrupt_one_refused() {
         bytes[n - 10] ^= 0xff;
         std::fs::write(&p, bytes).unwrap();
     }
-    let out = bin()
-        .args(["run", "presets/tiny.toml", "--threads", "2", "--out"])
-        .arg(tmp.path().join("d"))
-        .arg("--checkpoints")
-        .arg(&ck)
-        .current_dir(root())
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = run_tiny_stderr(&tmp.path().join("d"), &ck);
     assert!(err.contains("refused: corrupt payload"), "{err}");
     let d: Value =
         serde_json::from_str(&std::fs::read_to_string(tmp.path().join("d/summary.json")).unwrap())
