@@ -167,21 +167,23 @@ pub fn with_index(n: usize, pairs: Vec<(u32, u32)>) -> PairList {
         i_start[k + 1] += i_start[k];
         j_start[k + 1] += j_start[k];
     }
-    let mut fill = j_start.clone();
-    let mut j_pairs = vec![0u32; pairs.len()];
-    for (k, &(_, j)) in pairs.iter().enumerate() {
-        j_pairs[fill[j as usize] as usize] = k as u32;
-        fill[j as usize] += 1;
-    }
     assert!(
         pairs.len() < NEGATE as usize,
         "pair list too long for the gather's tag bit"
     );
-    let mut terms = Vec::with_capacity(2 * pairs.len());
+    // Each particle's terms: its j-side pairs (filled in pair order, so increasing), then
+    // its own pairs.
+    let mut terms = vec![0u32; 2 * pairs.len()];
+    let mut fill: Vec<u32> = (0..n).map(|p| i_start[p] + j_start[p]).collect();
+    for (k, &(_, j)) in pairs.iter().enumerate() {
+        terms[fill[j as usize] as usize] = k as u32 | NEGATE;
+        fill[j as usize] += 1;
+    }
     for p in 0..n {
-        let js = &j_pairs[j_start[p] as usize..j_start[p + 1] as usize];
-        terms.extend(js.iter().map(|&e| e | NEGATE));
-        terms.extend(i_start[p]..i_start[p + 1]);
+        let own = (i_start[p] + j_start[p + 1]) as usize;
+        for (t, k) in terms[own..].iter_mut().zip(i_start[p]..i_start[p + 1]) {
+            *t = k;
+        }
     }
     PairList {
         pairs,
