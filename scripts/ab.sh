@@ -37,20 +37,28 @@ if [ ! -s "$pack" ]; then
   python3 "$peer/data_to_xyzr.py" "$work/${size}1.data" "$pack" >&2
 fi
 
+# same_bits WHAT RUN_ARGS...: every binary runs `run RUN_ARGS`; their blows.csv must agree.
+same_bits() {
+  local what=$1 b out_dir
+  shift
+  for b in "${bins[@]}"; do
+    out_dir=$work/bits-$(basename "$b")
+    rm -rf "$out_dir"
+    "$b" run "$@" --quiet --out "$out_dir" 2>/dev/null
+    md5sum < "$out_dir/blows.csv" | cut -c1-32
+  done | sort -u | awk -v what="$what" 'END {
+    if (NR != 1) { print what ": blows.csv differs between the binaries" > "/dev/stderr"; exit 1 }
+    print "same bits on " what ": " $1 }'
+}
+bins=("$@")
 if [ "${BITS:-1}" != 0 ]; then
-  for b in "$@"; do
-    "$b" run "$root/presets/tiny.toml" --no-checkpoints --quiet --out "$work/tiny-$(basename "$b")" 2>/dev/null
-    md5sum < "$work/tiny-$(basename "$b")/blows.csv" | cut -c1-32
-  done | sort -u | awk 'END { if (NR != 1) { print "tiny blows.csv differs between the binaries" > "/dev/stderr"; exit 1 } print "same bits on tiny: " $1 }'
+  same_bits tiny "$root/presets/tiny.toml" --no-checkpoints
   if [ -n "${FULL:-}" ]; then
-    for b in "$@"; do
-      out_dir=$work/full-$(basename "$b")
-      "$b" run "$root/presets/paper.toml" --checkpoints "$FULL" --quiet \
-        --set blow.max_duration=0.01 --out "$out_dir" 2>/dev/null
-      md5sum < "$out_dir/blows.csv" | cut -c1-32
-    done | sort -u | awk 'END { if (NR != 1) { print "10 ms full-scale blows.csv differs between the binaries" > "/dev/stderr"; exit 1 } print "same bits on the 10 ms full-scale blow: " $1 }'
+    same_bits "the 10 ms full-scale blow" "$root/presets/paper.toml" --checkpoints "$FULL" \
+      --set blow.max_duration=0.01
   fi
 fi
+: > "$work/ab.txt"
 
 echo "$(date -u '+%Y-%m-%d %H:%M UTC'), ${size}1, $threads threads, $repeats repeats"
 for r in $(seq 1 "$repeats"); do
