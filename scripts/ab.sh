@@ -51,6 +51,9 @@ same_bits() {
     print "same bits on " what ": " $1 }'
 }
 bins=("$@")
+# Results and output folders are keyed by file name: two binaries called alike would mix.
+dup=$(for b in "${bins[@]}"; do basename "$b"; done | sort | uniq -d)
+[ -z "$dup" ] || { echo "two binaries are both called $dup: copy one under another name" >&2; exit 2; }
 if [ "${BITS:-1}" != 0 ]; then
   same_bits tiny "$root/presets/tiny.toml" --no-checkpoints
   if [ -n "${FULL:-}" ]; then
@@ -62,7 +65,7 @@ fi
 
 echo "$(date -u '+%Y-%m-%d %H:%M UTC'), ${size}1, $threads threads, $repeats repeats"
 for r in $(seq 1 "$repeats"); do
-  for b in "$@"; do
+  for b in "${bins[@]}"; do
     out=$("$b" bench --packing "$pack" "${ours[@]}" --threads "$threads" 2>&1)
     ns=$(awk '/^ns_per_particle_step:/{print $2}' <<<"$out")
     echo "run $r $(basename "$b") $ns"
@@ -71,7 +74,7 @@ for r in $(seq 1 "$repeats"); do
   done
 done
 echo "binary best median (ns per particle-step)"
-for b in "$@"; do
+for b in "${bins[@]}"; do
   n=$(basename "$b")
   awk -v n="$n" '$1 == n {print $2}' "$work/ab.txt" | sort -g |
     awk -v n="$n" '{x[NR] = $1} END {m = (NR % 2) ? x[(NR + 1) / 2] : (x[NR / 2] + x[NR / 2 + 1]) / 2; printf "%s %.2f %.2f\n", n, x[1], m}'
