@@ -37,6 +37,10 @@ pub struct Layout {
     /// blocks rotation), to measure what a rotating-sphere code pays for it.
     #[arg(long)]
     pub rotation: bool,
+    /// The near list's skin as a fraction of the neighbour list's (a cost knob only: every
+    /// value gives the same bits).
+    #[arg(long)]
+    pub near_skin: Option<f64>,
 }
 
 fn parse_tile(s: &str) -> Result<(usize, usize), String> {
@@ -162,6 +166,7 @@ pub struct Timing {
     pub steps: u64,
     pub seconds: f64,
     pub rebuilds: u64,
+    pub near_refreshes: u64,
 }
 
 impl Timing {
@@ -181,7 +186,7 @@ pub fn time_steps(w: &mut World, dt: Option<f64>, relax: u64, steps: u64) -> Tim
     for _ in 0..relax {
         step(w);
     }
-    let r0 = w.rebuilds;
+    let (r0, n0) = (w.rebuilds, w.near_refreshes);
     let t = Instant::now();
     for _ in 0..steps {
         step(w);
@@ -191,6 +196,7 @@ pub fn time_steps(w: &mut World, dt: Option<f64>, relax: u64, steps: u64) -> Tim
         steps,
         seconds: t.elapsed().as_secs_f64(),
         rebuilds: w.rebuilds - r0,
+        near_refreshes: w.near_refreshes - n0,
     }
 }
 

@@ -514,6 +514,9 @@ fn bench(
             let mut w = bench::peer_world(pos, rad, c);
             w.set_spatial_sort(!layout.no_sort);
             w.set_rotation_experiment(layout.rotation);
+            if let Some(f) = layout.near_skin {
+                w.set_near_skin(f);
+            }
             w
         });
         (
@@ -560,7 +563,10 @@ fn bench(
     println!("scene: {what}");
     println!("particles: {}", t.particles);
     println!("threads: {threads}");
-    println!("steps: {} ({} neighbour rebuilds)", t.steps, t.rebuilds);
+    println!(
+        "steps: {} ({} neighbour rebuilds, {} near-list refreshes)",
+        t.steps, t.rebuilds, t.near_refreshes
+    );
     println!(
         "pair contacts / listed pairs: {} / {} (last step)",
         world.pair_contacts,

@@ -185,6 +185,79 @@ pub fn pair_chunk(law: &ContactLaw, dt: f64, b: Bodies, s: PairSlots, ledger: bo
     pair_chunk_generic(law, dt, b, s, ledger)
 }
 
+/// [`pair_chunk`] on the listed pairs of the chunk only (offsets into it, increasing); the
+/// other pairs' slots are left alone. Each listed pair gets the same operations as in
+/// `pair_chunk` (a non-touching one has its slots cleared, as there), so a list that holds
+/// every touching pair gives `pair_chunk`'s bits without its sifting pass.
+pub fn pair_chunk_listed(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: PairSlots,
+    list: &[u16],
+    ledger: bool,
+) -> PairStats {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { listed_avx2(law, dt, b, s, list, ledger) };
+        }
+    }
+    listed_generic(law, dt, b, s, list, ledger)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn listed_avx2(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: PairSlots,
+    list: &[u16],
+    ledger: bool,
+) -> PairStats {
+    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
+        (true, false, true) => avx2::listed::<true, false, true>(law, dt, b, s, list),
+        (true, true, _) => avx2::listed::<true, true, false>(law, dt, b, s, list),
+        (true, false, false) => avx2::listed::<true, false, false>(law, dt, b, s, list),
+        (false, true, _) => avx2::listed::<false, true, false>(law, dt, b, s, list),
+        (false, false, _) => avx2::listed::<false, false, false>(law, dt, b, s, list),
+    }
+}
+
+/// The portable [`pair_chunk_listed`]: the listed pairs one at a time.
+fn listed_generic(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    mut s: PairSlots,
+    list: &[u16],
+    ledger: bool,
+) -> PairStats {
+    fn go<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+        law: &ContactLaw,
+        dt: f64,
+        b: Bodies,
+        s: &mut PairSlots,
+        list: &[u16],
+    ) -> PairStats {
+        let mut st = PairStats::default();
+        check_chunk::<ROT>(&b, s);
+        for &k in list {
+            pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k as usize, &mut st);
+        }
+        st
+    }
+    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
+        (true, false, true) => go::<true, false, true>(law, dt, b, &mut s, list),
+        (true, true, _) => go::<true, true, false>(law, dt, b, &mut s, list),
+        (true, false, false) => go::<true, false, false>(law, dt, b, &mut s, list),
+        (false, true, _) => go::<false, true, false>(law, dt, b, &mut s, list),
+        (false, false, _) => go::<false, false, false>(law, dt, b, &mut s, list),
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn pair_chunk_avx2(law: &ContactLaw, dt: f64, b: Bodies, s: PairSlots, ledger: bool) -> PairStats {
@@ -432,6 +505,50 @@ mod avx2 {
                 super::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
             }
             k0 = k1;
+        }
+        st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
+        st
+    }
+
+    /// [`super::pair_chunk_listed`]: the law on blocks of four listed pairs, then one at a
+    /// time.
+    #[target_feature(enable = "avx2")]
+    pub(super) fn listed<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+        law: &ContactLaw,
+        dt: f64,
+        b: Bodies,
+        mut s: PairSlots,
+        list: &[u16],
+    ) -> PairStats {
+        let mut st = PairStats::default();
+        let n = super::check_chunk::<ROT>(&b, &s);
+        assert!(
+            list.iter().all(|&k| (k as usize) < n),
+            "listed pair outside the chunk"
+        );
+        let mut kmax = zero();
+        let full = list.len() - list.len() % W;
+        let mut q = 0;
+        while q < full {
+            if let Some(&k) = list.get(q + PREFETCH / 2) {
+                if k as usize + W <= n {
+                    // SAFETY: k + W <= n; prefetching reads nothing.
+                    unsafe { prefetch_j(b, &s, k as usize) };
+                }
+            }
+            let ks = [
+                list[q] as usize,
+                list[q + 1] as usize,
+                list[q + 2] as usize,
+                list[q + 3] as usize,
+            ];
+            // SAFETY: every listed offset is below n (asserted above), and so are the
+            // pairs' particle indices (checked by check_chunk).
+            unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
+            q += W;
+        }
+        for &k in &list[full..] {
+            super::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k as usize, &mut st);
         }
         st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
         st
@@ -1009,6 +1126,80 @@ mod tests {
             });
         }
         (pos, vel, rad, pairs, shear, omega)
+    }
+
+    /// The listed kernels (AVX2 where the CPU has it, and the portable one) on a list of
+    /// every touching pair and half of the others give `pair_chunk`'s bits, once the
+    /// unlisted pairs' slots are clear (as the near list keeps them).
+    #[test]
+    fn listed_kernels_give_the_bits_of_sifting_every_pair() {
+        let law = ContactLaw::new(mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+        for ledger in [false, true] {
+            let (pos, vel, rad, pairs, shear0, _) = random_pairs(1001, 11);
+            let n = pairs.len();
+            let rs: Vec<f64> = pairs
+                .iter()
+                .map(|&(i, j)| (2.0 * r_bar(rad[i as usize], rad[j as usize])).sqrt())
+                .collect();
+            let touching = |k: usize| {
+                let (i, j) = (pairs[k].0 as usize, pairs[k].1 as usize);
+                (pos[j] - pos[i]).length() < rad[i] + rad[j]
+            };
+            let list: Vec<u16> = (0..n)
+                .filter(|&k| touching(k) || k % 2 == 0)
+                .map(|k| k as u16)
+                .collect();
+            assert!(list.len() < n && list.iter().any(|&k| !touching(k as usize)));
+            let b = Bodies {
+                pos: &pos,
+                vel: &vel,
+                rad: &rad,
+                omega: &[],
+            };
+            let run = |which: usize| {
+                let mut sh = shear0.clone();
+                if which > 0 {
+                    for (k, x) in sh.iter_mut().enumerate() {
+                        if !list.contains(&(k as u16)) {
+                            *x = DVec3::ZERO;
+                        }
+                    }
+                }
+                let (mut f, mut sl) = (vec![DVec3::ZERO; n], vec![0.0; n]);
+                let s = PairSlots {
+                    pairs: &pairs,
+                    rs: &rs,
+                    shear: &mut sh,
+                    force: &mut f,
+                    slip: &mut sl,
+                    torque: &mut [],
+                    strain: true,
+                };
+                let st = match which {
+                    0 => pair_chunk(&law, 1e-5, b, s, ledger),
+                    1 => pair_chunk_listed(&law, 1e-5, b, s, &list, ledger),
+                    _ => listed_generic(&law, 1e-5, b, s, &list, ledger),
+                };
+                let bits = |v: &[DVec3]| {
+                    v.iter()
+                        .flat_map(|x| x.to_array().map(f64::to_bits))
+                        .collect::<Vec<_>>()
+                };
+                let stats = [st.k_max, st.sum_force, st.strain, st.overlap_ratio].map(f64::to_bits);
+                (
+                    bits(&sh),
+                    bits(&f),
+                    sl.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    stats,
+                    st.contacts,
+                    st.worst,
+                )
+            };
+            let sifted = run(0);
+            assert!(sifted.4 > 100, "{} contacts", sifted.4);
+            assert_eq!(run(1), sifted, "listed, ledger {ledger}");
+            assert_eq!(run(2), sifted, "listed portable, ledger {ledger}");
+        }
     }
 
     #[test]

@@ -371,6 +371,8 @@ pub struct World {
     grow: f64,
     /// Largest squared displacement since the last rebuild, found by the drift.
     disp2: f64,
+    /// The pairs the kernel evaluates (see [`World::refresh_near`]).
+    near: Near,
     /// Per-chunk partial results, reused every step (no allocation in the step loop).
     pair_parts: Vec<PairStats>,
     kick_parts: Vec<f64>,
@@ -379,6 +381,8 @@ pub struct World {
     /// (step count after that step, the pairs' strain energy then).
     pair_strain: Option<(u64, f64)>,
     pub rebuilds: u64,
+    /// Near-list refreshes (see [`World::refresh_near`]).
+    pub near_refreshes: u64,
     /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
     spatial_sort: bool,
     /// Index each particle had when the world was made (identity unless sorted).
@@ -425,6 +429,10 @@ impl World {
             min_base_mass,
             grow: 0.0,
             disp2: 0.0,
+            near: Near {
+                skin_fraction: NEAR_SKIN,
+                ..Near::default()
+            },
             pair_parts: Vec::new(),
             kick_parts: Vec::new(),
             strain_request: false,
@@ -451,6 +459,7 @@ impl World {
             body_force: vec![DVec3::ZERO; n],
             body_overlap: (0.0, 0),
             rebuilds: 0,
+            near_refreshes: 0,
             spatial_sort: false,
             ids: (0..n as u32).collect(),
             spin: None,
@@ -592,6 +601,8 @@ impl World {
         self.build_positions.clone_from(&self.positions);
         self.build_radii.clone_from(&self.radii);
         self.disp2 = 0.0;
+        // The near list follows at the next pair pass (a restore sets the shear first).
+        self.near.stale = true;
         self.refresh_pair_cache();
         self.pair_parts
             .resize(self.pairs.pairs.len().div_ceil(CHUNK), PairStats::default());
@@ -615,6 +626,7 @@ impl World {
     /// does, to measure what blocking rotation saves. Pair contacts only (walls give no
     /// torque here); needs friction and the ledger off. The bench's `--rotation` uses it.
     pub fn set_rotation_experiment(&mut self, on: bool) {
+        self.near.stale = true;
         self.spin = on.then(|| {
             let inv_inertia = self
                 .base_masses
@@ -745,8 +757,131 @@ impl World {
             .zip(self.build_radii.par_chunks(CHUNK))
             .map(|(r, rb)| r.iter().zip(rb).fold(0.0, |g: f64, (r, rb)| g.max(r - rb)))
             .reduce(|| 0.0, f64::max);
+        self.near.grow = if rad.len() == self.near.radii.len() {
+            rad.par_chunks(CHUNK)
+                .zip(self.near.radii.par_chunks(CHUNK))
+                .map(|(r, rn)| r.iter().zip(rn).fold(0.0, |g: f64, (r, rn)| g.max(r - rn)))
+                .reduce(|| 0.0, f64::max)
+        } else {
+            self.near.stale = true;
+            0.0
+        };
         self.cache_radii.clone_from(&self.radii);
         self.min_radius = fold_min(&self.radii);
+    }
+
+    /// The near list's thinnest skin as a fraction of the neighbour list's ([`NEAR_SKIN`]
+    /// unless set; above [`NEAR_MAX`] the list is off). It changes no result, only the
+    /// cost: a thinner one lists fewer pairs and is refreshed more often.
+    pub fn set_near_skin(&mut self, fraction: f64) {
+        self.near.skin_fraction = fraction;
+        self.near.stale = true;
+    }
+
+    /// Use the near list when it can be thin: its skin is the set fraction of the
+    /// neighbour list's, or more if the fastest particle would use that up in fewer than
+    /// [`NEAR_STEPS`] steps at its last speed. Past [`NEAR_MAX`] of the neighbour skin (a
+    /// blow's first milliseconds) the refreshes and the extra pairs would cost more than
+    /// the sift they save, and the kernel sifts every listed pair instead. Not with the
+    /// rotation experiment (the near list does not clear torque slots).
+    fn update_near(&mut self) {
+        let skin = self.params.skin;
+        let by_speed = 2.0 * self.near.speed * self.dt * NEAR_STEPS / 0.9;
+        let want = (self.near.skin_fraction * skin).max(by_speed);
+        if self.spin.is_some() || want > NEAR_MAX * skin {
+            self.near.active = false;
+        } else if !self.near.active || self.near_is_stale() {
+            self.refresh_near(want);
+        }
+    }
+
+    /// List the pairs within [`World::near_skin`] of touching, clear the others' shear
+    /// history and force (what the kernel writes for a pair that does not touch), and
+    /// filter the gather terms to the near pairs. Until particles have moved or grown
+    /// enough for a pair outside to touch, the kernel evaluates only these. Bits: an
+    /// outside pair's slots stay +0, as the kernel would keep them, and leaving a ±0 term
+    /// out of a gather sum changes nothing (a sum that starts from +0 is never −0), so a
+    /// step gives the bits of evaluating every listed pair.
+    fn refresh_near(&mut self, skin: f64) {
+        let (pos, rad) = (&self.positions, &self.radii);
+        let np = self.pairs.pairs.len();
+        let near = &mut self.near;
+        near.offsets.resize(np, 0);
+        near.len.resize(np.div_ceil(CHUNK), 0);
+        near.flag.resize(np, false);
+        self.pairs
+            .pairs
+            .par_chunks(CHUNK)
+            .zip(near.offsets.par_chunks_mut(CHUNK))
+            .zip(near.len.par_iter_mut())
+            .zip(near.flag.par_chunks_mut(CHUNK))
+            .zip(self.shear.par_chunks_mut(CHUNK))
+            .zip(self.pair_force.par_chunks_mut(CHUNK))
+            .for_each(|(((((pp, off), len), flag), sh), pf)| {
+                let mut m = 0;
+                for (k, &(i, j)) in pp.iter().enumerate() {
+                    let (i, j) = (i as usize, j as usize);
+                    let reach = rad[i] + rad[j] + skin;
+                    let is_near = (pos[j] - pos[i]).length_squared() < reach * reach;
+                    flag[k] = is_near;
+                    if is_near {
+                        off[m] = k as u16;
+                        m += 1;
+                    } else {
+                        sh[k] = DVec3::ZERO;
+                        pf[k] = DVec3::ZERO;
+                    }
+                }
+                *len = m as u32;
+            });
+        // Each particle's near terms, in order, at the start of its own span of the terms.
+        let (is, js, terms) = (&self.pairs.i_start, &self.pairs.j_start, &self.pairs.terms);
+        let n = pos.len();
+        near.terms.resize(terms.len(), 0);
+        near.end.resize(n, 0);
+        let mut spans = Vec::with_capacity(n.div_ceil(CHUNK));
+        let mut rest = &mut near.terms[..];
+        let mut at = 0;
+        for c in 0..n.div_ceil(CHUNK) {
+            let hi = ((c + 1) * CHUNK).min(n);
+            let t1 = (is[hi] + js[hi]) as usize;
+            let (span, tail) = std::mem::take(&mut rest).split_at_mut(t1 - at);
+            spans.push((at, span));
+            rest = tail;
+            at = t1;
+        }
+        let flag = &near.flag;
+        spans
+            .into_par_iter()
+            .zip(near.end.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((base, span), end))| {
+                for (k, e) in end.iter_mut().enumerate() {
+                    let p = c * CHUNK + k;
+                    let t0 = (is[p] + js[p]) as usize;
+                    let mut w = t0;
+                    for &t in &terms[t0..(is[p + 1] + js[p + 1]) as usize] {
+                        span[w - base] = t;
+                        w += flag[(t & !NEGATE) as usize] as usize;
+                    }
+                    *e = w as u32;
+                }
+            });
+        near.radii.clone_from(&self.radii);
+        near.skin = skin;
+        near.moved = 0.0;
+        near.grow = 0.0;
+        near.stale = false;
+        near.active = true;
+        self.near_refreshes += 1;
+    }
+
+    /// Whether a pair outside the near list may touch: particles moved at most `moved`
+    /// each (Σ max|v|·Δt over the steps since the refresh) and grew at most `grow`.
+    fn near_is_stale(&self) -> bool {
+        let n = &self.near;
+        // A 10 % margin for the rounding of the gap test and of the sums.
+        n.stale || 2.0 * (n.moved + n.grow) >= 0.9 * n.skin
     }
 
     /// Whether the pair list may have missed a contact (displacements from the drift).
@@ -791,7 +926,7 @@ impl World {
             };
             // The largest displacement since the rebuild comes out of the drift (max is
             // exact, so any reduction order gives the same value).
-            let (disp2, unchanged) = if ledger_on {
+            let (disp2, speed2, unchanged) = if ledger_on {
                 positions
                     .par_chunks_mut(CHUNK)
                     .zip(velocities.par_chunks_mut(CHUNK))
@@ -809,9 +944,15 @@ impl World {
                             x[k] += v[k] * dt;
                             d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                        (d2, same(c, x.len()))
+                        // A pass of its own over the chunk's velocities (now in L1): in
+                        // the loop above the second maximum doubled the drift's time.
+                        let v2 = v.iter().fold(0.0, |m: f64, v| m.max(v.length_squared()));
+                        (d2, v2, same(c, x.len()))
                     })
-                    .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
+                    .reduce(
+                        || (0.0, 0.0, true),
+                        |a, b| (a.0.max(b.0), a.1.max(b.1), a.2 && b.2),
+                    )
             } else {
                 positions
                     .par_chunks_mut(CHUNK)
@@ -827,11 +968,19 @@ impl World {
                             x[k] += v[k] * dt;
                             d2 = d2.max((x[k] - xb[k]).length_squared());
                         }
-                        (d2, same(c, x.len()))
+                        // A pass of its own over the chunk's velocities (now in L1): in
+                        // the loop above the second maximum doubled the drift's time.
+                        let v2 = v.iter().fold(0.0, |m: f64, v| m.max(v.length_squared()));
+                        (d2, v2, same(c, x.len()))
                     })
-                    .reduce(|| (0.0, true), |a, b| (a.0.max(b.0), a.1 && b.1))
+                    .reduce(
+                        || (0.0, 0.0, true),
+                        |a, b| (a.0.max(b.0), a.1.max(b.1), a.2 && b.2),
+                    )
             };
             self.disp2 = disp2;
+            self.near.speed = speed2.sqrt();
+            self.near.moved += self.near.speed * dt;
             radii_unchanged = unchanged;
             for w in &mut self.walls {
                 let dx = w.speed * dt;
@@ -860,6 +1009,7 @@ impl World {
         if self.needs_rebuild() {
             self.rebuild();
         }
+        self.update_near();
         phase_timers::lap(&mut clock, Part::Rebuild);
         // 3. Contact forces at the new positions.
         let mut stats = self.pair_forces(dt);
@@ -949,7 +1099,8 @@ impl World {
             .zip(self.pair_force.par_chunks_mut(CHUNK))
             .zip(self.pair_slip.par_chunks_mut(CHUNK))
             .zip(self.pair_parts.par_iter_mut());
-        let run = |(((((pp, rs), sh), pf), slip), out_st): (_, &mut PairStats),
+        let near = &self.near;
+        let run = |(c, (((((pp, rs), sh), pf), slip), out_st)): (usize, (_, &mut PairStats)),
                    torque: &mut [DVec3]| {
             let slots = contact::PairSlots {
                 pairs: pp,
@@ -960,15 +1111,20 @@ impl World {
                 torque,
                 strain,
             };
-            *out_st = contact::pair_chunk(&law, dt, bodies, slots, ledger_on);
+            *out_st = if near.active {
+                contact::pair_chunk_listed(&law, dt, bodies, slots, near.chunk(c), ledger_on)
+            } else {
+                contact::pair_chunk(&law, dt, bodies, slots, ledger_on)
+            };
         };
         // The walls' contacts run in the same parallel region: on its own, a region of a
         // few chunks did not scale (the other core was still waking up when it ended).
         let walls = &mut self.walls;
         rayon::join(
             || match spin_pair {
-                None => chunks.for_each(|c| run(c, &mut [])),
+                None => chunks.enumerate().for_each(|c| run(c, &mut [])),
                 Some(sp) => chunks
+                    .enumerate()
                     .zip(sp.par_chunks_mut(CHUNK))
                     .for_each(|(c, t)| run(c, t)),
             },
@@ -1107,7 +1263,16 @@ impl World {
         let shared = KickShared {
             i_start: &self.pairs.i_start,
             j_start: &self.pairs.j_start,
-            terms: &self.pairs.terms,
+            terms: if self.near.active {
+                &self.near.terms
+            } else {
+                &self.pairs.terms
+            },
+            term_end: if self.near.active {
+                &self.near.end
+            } else {
+                &[]
+            },
             pair_force: &self.pair_force,
             inv_m: &self.inv_masses,
             base: &self.base_masses,
@@ -1485,7 +1650,10 @@ fn wall_contacts(walls: &mut [Wall], b: contact::Bodies, dt: f64) {
 struct KickShared<'a> {
     i_start: &'a [u32],
     j_start: &'a [u32],
+    /// The pairs' terms; with the near list, its terms and particle p's end at
+    /// `term_end[p]` (else empty: p's end is the next particle's start).
     terms: &'a [u32],
+    term_end: &'a [u32],
     pair_force: &'a [DVec3],
     inv_m: &'a [f64],
     base: &'a [f64],
@@ -1553,6 +1721,11 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
     let m = v.len();
     // Slice everything to the chunk first, so the loop indexes without checks.
     let (is, js) = (&s.i_start[p0..p0 + m + 1], &s.j_start[p0..p0 + m + 1]);
+    let ends = if s.term_end.is_empty() {
+        &[][..]
+    } else {
+        &s.term_end[p0..p0 + m]
+    };
     let (inv_m, base) = (&s.inv_m[p0..p0 + m], &s.base[p0..p0 + m]);
     let (f, b) = (&mut f[..m], &mut b[..m]);
     let (d, df) = if LEDGER {
@@ -1568,7 +1741,11 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
         // Pair order: pairs (i, p) come before (p, j). x − y is x + (−y) exactly, so a
         // tagged term adds the force with its sign bits flipped.
         let t0 = (is[k] + js[k]) as usize;
-        for &e in &terms[t0..(is[k + 1] + js[k + 1]) as usize] {
+        let t1 = match ends.get(k) {
+            Some(&e) => e,
+            None => is[k + 1] + js[k + 1],
+        };
+        for &e in &terms[t0..t1 as usize] {
             let sign = ((e & NEGATE) as u64) << 32;
             let p = pf[(e & !NEGATE) as usize];
             let flip = |x: f64| f64::from_bits(x.to_bits() ^ sign);
@@ -1597,6 +1774,49 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
         }
     }
     unb
+}
+
+/// The near list's default skin as a fraction of the neighbour list's: in `l1` (a settled
+/// packing) 0.02 lists 147k of 213k pairs for 132k contacts.
+const NEAR_SKIN: f64 = 0.02;
+/// Steps the fastest particle should need to use up a near skin (see `World::update_near`).
+const NEAR_STEPS: f64 = 50.0;
+/// The thickest near skin worth listing, as a fraction of the neighbour list's.
+const NEAR_MAX: f64 = 0.1;
+
+/// The pairs the kernel evaluates: those within the near skin of touching at the last
+/// refresh, a Verlet list inside the neighbour list (see [`World::refresh_near`]).
+#[derive(Debug, Clone, Default)]
+struct Near {
+    skin_fraction: f64,
+    /// The skin of the last refresh, m, and the fastest particle's speed in the last drift.
+    skin: f64,
+    speed: f64,
+    /// Pair chunk c's near pairs: offsets into the chunk, increasing, in
+    /// `offsets[c * CHUNK..][..len[c]]`.
+    offsets: Vec<u16>,
+    len: Vec<u32>,
+    /// Per pair: near or not.
+    flag: Vec<bool>,
+    /// The gather terms of near pairs: particle p's are `terms[i_start[p] +
+    /// j_start[p]..end[p]]`, in the order of the full list.
+    terms: Vec<u32>,
+    end: Vec<u32>,
+    /// Radii at the refresh; since then, a bound on any particle's displacement
+    /// (Σ max|v|·Δt) and the largest radius growth.
+    radii: Vec<f64>,
+    moved: f64,
+    grow: f64,
+    /// Refresh before the next pair pass (new lists, a restore, a new skin).
+    stale: bool,
+    /// The kernel and the gather use the list (else every listed pair, sifted).
+    active: bool,
+}
+
+impl Near {
+    fn chunk(&self, c: usize) -> &[u16] {
+        &self.offsets[c * CHUNK..c * CHUNK + self.len[c] as usize]
+    }
 }
 
 /// Sign with sgn(0) = sgn(NaN) = 0, without branches (velocity signs are unpredictable).
@@ -1785,6 +2005,92 @@ mod tests {
         // The request is for one step only.
         w.step();
         assert!(w.pair_strain.is_none());
+    }
+
+    /// A free cluster (no walls, no gravity) of 6³ spheres of 7.9–8.1 mm on a 16.4 mm
+    /// lattice jittered by ± 0.1 mm (gaps from 0 to ≈ 0.8 mm), converging on its centre
+    /// (neighbours close at ≈ 0.2 m/s), so that contacts keep forming from outside the near
+    /// list; stepped with the near list at `fraction` of the skin (above `NEAR_MAX`: off).
+    /// A fast spell (steps 2000–2100) turns the list off and on again; a radius grows at
+    /// step 2500.
+    /// Returns the world and the most contacts seen on a step with the list on.
+    fn run_near(threads: usize, fraction: f64) -> (World, usize) {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let n = 6;
+            let mut seed = 7u64;
+            let mut rnd = move || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let (mut pos, mut rad, mut vel) = (Vec::new(), Vec::new(), Vec::new());
+            for k in 0..n * n * n {
+                let c = DVec3::new((k % n) as f64, (k / n % n) as f64, (k / n / n) as f64);
+                pos.push(c * 0.0164 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2e-4);
+                rad.push(0.008 + (rnd() - 0.5) * 2e-4);
+                let centre = DVec3::splat(2.5 * 0.0164);
+                let p = *pos.last().unwrap();
+                vel.push((centre - p) * 12.0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.05);
+            }
+            let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+            let params = WorldParams {
+                dt_fraction: 0.2,
+                skin: 1.66e-3,
+                damping: 0.05,
+                particle_gravity: 0.0,
+                rod_gravity: 0.0,
+                overlap_cap: 0.5,
+            };
+            let mut w = World::new(pos, rad, 2650.0, 9e9, 0.2, law, params);
+            w.velocities = vel;
+            w.set_ledger(true);
+            w.set_spatial_sort(true);
+            w.set_near_skin(fraction);
+            let mut touching_while_listed = 0;
+            for s in 0..3000 {
+                if s == 2000 || s == 2100 {
+                    let f = if s == 2000 { 10.0 } else { 0.1 };
+                    w.velocities.iter_mut().for_each(|v| *v *= f);
+                }
+                if s == 2500 {
+                    // A radius change between steps, as the expansion makes.
+                    w.radii_and_ids_mut().0[7] *= 1.002;
+                }
+                w.dt = 1e-6;
+                w.step();
+                if w.near.active {
+                    touching_while_listed = touching_while_listed.max(w.pair_contacts);
+                }
+            }
+            (w, touching_while_listed)
+        })
+    }
+
+    #[test]
+    fn the_near_list_changes_no_bit() {
+        let (full, _) = run_near(1, 1.0);
+        let (near, touching) = run_near(1, NEAR_SKIN);
+        let (near2, _) = run_near(2, NEAR_SKIN);
+        assert_eq!(full.near_refreshes, 0);
+        // Refreshed as particles moved, after the fast spell (off during it) and the growth.
+        assert!(near.near_refreshes >= 4, "{}", near.near_refreshes);
+        assert!(touching >= 100, "{touching}");
+        for w in [&near, &near2] {
+            assert_eq!(w.ids(), full.ids());
+            assert_eq!(w.positions, full.positions);
+            assert_eq!(w.velocities, full.velocities);
+            assert_eq!(w.forces, full.forces);
+            assert_eq!(w.shear, full.shear);
+            assert_eq!(w.strain_energy().to_bits(), full.strain_energy().to_bits());
+            assert_eq!(w.slip_energy().to_bits(), full.slip_energy().to_bits());
+            assert_eq!(w.unbalanced.to_bits(), full.unbalanced.to_bits());
+            assert_eq!(w.k_max.to_bits(), full.k_max.to_bits());
+        }
     }
 
     #[test]
