@@ -170,6 +170,20 @@ pub struct PairSlots<'a> {
 /// Lanes per block: one AVX2 register of f64.
 const LANES: usize = 4;
 
+/// `f::<FRIC, LEDGER, ROT>(args)` for a law with or without friction, the energy ledger on
+/// or off, and pair torques (the rotation experiment, which runs without the ledger) or not.
+macro_rules! with_flags {
+    ($law:expr, $ledger:expr, $rot:expr, $($f:ident)::+ ($($a:expr),*)) => {
+        match ($law.friction > 0.0, $ledger, $rot) {
+            (true, false, true) => $($f)::+::<true, false, true>($($a),*),
+            (true, true, _) => $($f)::+::<true, true, false>($($a),*),
+            (true, false, false) => $($f)::+::<true, false, false>($($a),*),
+            (false, true, _) => $($f)::+::<false, true, false>($($a),*),
+            (false, false, _) => $($f)::+::<false, false, false>($($a),*),
+        }
+    };
+}
+
 /// All pair contacts of a chunk: the same arithmetic as [`evaluate`], operation for
 /// operation (so the bits match), but on blocks of pairs with the branches turned into
 /// selects, so that the compiler can use SIMD for the square roots and divisions that
@@ -217,13 +231,8 @@ fn listed_avx2(
     list: &[u16],
     ledger: bool,
 ) -> PairStats {
-    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
-        (true, false, true) => avx2::listed::<true, false, true>(law, dt, b, s, list),
-        (true, true, _) => avx2::listed::<true, true, false>(law, dt, b, s, list),
-        (true, false, false) => avx2::listed::<true, false, false>(law, dt, b, s, list),
-        (false, true, _) => avx2::listed::<false, true, false>(law, dt, b, s, list),
-        (false, false, _) => avx2::listed::<false, false, false>(law, dt, b, s, list),
-    }
+    let rot = !s.torque.is_empty();
+    with_flags!(law, ledger, rot, avx2::listed(law, dt, b, s, list))
 }
 
 /// The portable [`pair_chunk_listed`]: the listed pairs one at a time.
@@ -249,25 +258,15 @@ fn listed_generic(
         }
         st
     }
-    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
-        (true, false, true) => go::<true, false, true>(law, dt, b, &mut s, list),
-        (true, true, _) => go::<true, true, false>(law, dt, b, &mut s, list),
-        (true, false, false) => go::<true, false, false>(law, dt, b, &mut s, list),
-        (false, true, _) => go::<false, true, false>(law, dt, b, &mut s, list),
-        (false, false, _) => go::<false, false, false>(law, dt, b, &mut s, list),
-    }
+    let rot = !s.torque.is_empty();
+    with_flags!(law, ledger, rot, go(law, dt, b, &mut s, list))
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn pair_chunk_avx2(law: &ContactLaw, dt: f64, b: Bodies, s: PairSlots, ledger: bool) -> PairStats {
-    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
-        (true, false, true) => avx2::chunk::<true, false, true>(law, dt, b, s),
-        (true, true, _) => avx2::chunk::<true, true, false>(law, dt, b, s),
-        (true, false, false) => avx2::chunk::<true, false, false>(law, dt, b, s),
-        (false, true, _) => avx2::chunk::<false, true, false>(law, dt, b, s),
-        (false, false, _) => avx2::chunk::<false, false, false>(law, dt, b, s),
-    }
+    let rot = !s.torque.is_empty();
+    with_flags!(law, ledger, rot, avx2::chunk(law, dt, b, s))
 }
 
 /// The pair kernel written with AVX2 intrinsics: the auto-vectorised [`block`] is fragile
@@ -817,13 +816,8 @@ fn pair_chunk_generic(
     s: PairSlots,
     ledger: bool,
 ) -> PairStats {
-    match (law.friction > 0.0, ledger, !s.torque.is_empty()) {
-        (true, false, true) => chunk::<true, false, true>(law, dt, b, s),
-        (true, true, _) => chunk::<true, true, false>(law, dt, b, s),
-        (true, false, false) => chunk::<true, false, false>(law, dt, b, s),
-        (false, true, _) => chunk::<false, true, false>(law, dt, b, s),
-        (false, false, _) => chunk::<false, false, false>(law, dt, b, s),
-    }
+    let rot = !s.torque.is_empty();
+    with_flags!(law, ledger, rot, chunk(law, dt, b, s))
 }
 
 #[inline(always)]

@@ -329,6 +329,8 @@ struct Spin {
 /// The DEM world.
 #[derive(Debug, Clone)]
 pub struct World {
+    /// Moved by `step` only; after an edit by hand call [`World::rebuild`] (the near list
+    /// tracks displacements from the drift's velocities, not from positions).
     pub positions: Vec<DVec3>,
     pub velocities: Vec<DVec3>,
     /// Total force of the last step (including damping), N.
@@ -1862,18 +1864,22 @@ mod tests {
     use super::*;
     use crate::bench::{peer_world, Container};
 
+    /// Uniform numbers in [0, 1) from a seeded linear congruential generator.
+    fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     /// A jittered cubic lattice, stored in a scrambled order, with random velocities.
     fn scrambled_bed() -> World {
         let n = 7;
         let mut pos = Vec::new();
         let mut rad = Vec::new();
-        let mut seed = 99u64;
-        let mut rnd = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = lcg(99);
         for k in 0..n * n * n {
             let q = (k * 101) % (n * n * n);
             let c = DVec3::new((q % n) as f64, (q / n % n) as f64, (q / n / n) as f64);
@@ -2021,13 +2027,7 @@ mod tests {
             .unwrap();
         pool.install(|| {
             let n = 6;
-            let mut seed = 7u64;
-            let mut rnd = move || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                (seed >> 11) as f64 / (1u64 << 53) as f64
-            };
+            let mut rnd = lcg(7);
             let (mut pos, mut rad, mut vel) = (Vec::new(), Vec::new(), Vec::new());
             for k in 0..n * n * n {
                 let c = DVec3::new((k % n) as f64, (k / n % n) as f64, (k / n / n) as f64);
