@@ -797,7 +797,7 @@ impl World {
         }
     }
 
-    /// List the pairs within [`World::near_skin`] of touching, clear the others' shear
+    /// List the pairs within `skin` (m) of touching, clear the others' shear
     /// history and force (what the kernel writes for a pair that does not touch), and
     /// filter the gather terms to the near pairs. Until particles have moved or grown
     /// enough for a pair outside to touch, the kernel evaluates only these. Bits: an
