@@ -383,7 +383,8 @@ pub struct World {
     /// (step count after that step, the pairs' strain energy then).
     pair_strain: Option<(u64, f64)>,
     pub rebuilds: u64,
-    /// Near-list refreshes (see [`World::refresh_near`]).
+    /// Near-list refreshes (the pairs within a thin skin of touching, which the kernel
+    /// evaluates while particles are slow; see `World::refresh_near`).
     pub near_refreshes: u64,
     /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
     spatial_sort: bool,
@@ -772,8 +773,8 @@ impl World {
         self.min_radius = fold_min(&self.radii);
     }
 
-    /// The near list's thinnest skin as a fraction of the neighbour list's ([`NEAR_SKIN`]
-    /// unless set; above [`NEAR_MAX`] the list is off). It changes no result, only the
+    /// The near list's thinnest skin as a fraction of the neighbour list's (0.02 unless set;
+    /// above 0.1 the list is off). It changes no result, only the
     /// cost: a thinner one lists fewer pairs and is refreshed more often.
     pub fn set_near_skin(&mut self, fraction: f64) {
         self.near.skin_fraction = fraction;
