@@ -755,16 +755,9 @@ impl World {
                     *r = (2.0 * contact::r_bar(rad[i as usize], rad[j as usize])).sqrt();
                 }
             });
-        self.grow = rad
-            .par_chunks(CHUNK)
-            .zip(self.build_radii.par_chunks(CHUNK))
-            .map(|(r, rb)| r.iter().zip(rb).fold(0.0, |g: f64, (r, rb)| g.max(r - rb)))
-            .reduce(|| 0.0, f64::max);
+        self.grow = max_growth(rad, &self.build_radii);
         self.near.grow = if rad.len() == self.near.radii.len() {
-            rad.par_chunks(CHUNK)
-                .zip(self.near.radii.par_chunks(CHUNK))
-                .map(|(r, rn)| r.iter().zip(rn).fold(0.0, |g: f64, (r, rn)| g.max(r - rn)))
-                .reduce(|| 0.0, f64::max)
+            max_growth(rad, &self.near.radii)
         } else {
             self.near.stale = true;
             0.0
@@ -774,8 +767,8 @@ impl World {
     }
 
     /// The near list's thinnest skin as a fraction of the neighbour list's (0.02 unless set;
-    /// above 0.1 the list is off). It changes no result, only the
-    /// cost: a thinner one lists fewer pairs and is refreshed more often.
+    /// above 0.1 the list is off). It changes no result, only the cost: a thinner one lists
+    /// fewer pairs and is refreshed more often.
     pub fn set_near_skin(&mut self, fraction: f64) {
         self.near.skin_fraction = fraction;
         self.near.stale = true;
@@ -1779,6 +1772,14 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
     unb
 }
 
+/// The largest growth of any radius since `then` (max is exact: any split gives the same).
+fn max_growth(now: &[f64], then: &[f64]) -> f64 {
+    now.par_chunks(CHUNK)
+        .zip(then.par_chunks(CHUNK))
+        .map(|(r, r0)| r.iter().zip(r0).fold(0.0, |g: f64, (r, r0)| g.max(r - r0)))
+        .reduce(|| 0.0, f64::max)
+}
+
 /// The near list's default skin as a fraction of the neighbour list's: in `l1` (a settled
 /// packing) 0.02 lists 147k of 213k pairs for 132k contacts.
 const NEAR_SKIN: f64 = 0.02;
@@ -2030,11 +2031,11 @@ mod tests {
             let n = 6;
             let mut rnd = lcg(7);
             let (mut pos, mut rad, mut vel) = (Vec::new(), Vec::new(), Vec::new());
+            let centre = DVec3::splat(2.5 * 0.0164);
             for k in 0..n * n * n {
                 let c = DVec3::new((k % n) as f64, (k / n % n) as f64, (k / n / n) as f64);
                 pos.push(c * 0.0164 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2e-4);
                 rad.push(0.008 + (rnd() - 0.5) * 2e-4);
-                let centre = DVec3::splat(2.5 * 0.0164);
                 let p = *pos.last().unwrap();
                 vel.push((centre - p) * 12.0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.05);
             }
