@@ -87,6 +87,7 @@ fn pair_kernel(bencher: divan::Bencher, variant: &str) {
                 slip: &mut slip,
                 torque: &mut torque,
                 strain: false,
+                force_sum: false,
             };
             divan::black_box(contact::pair_chunk(&law, 1e-6, b, s, ledger))
         });

@@ -517,6 +517,7 @@ fn bench(
             if let Some(f) = layout.near_skin {
                 w.set_near_skin(f);
             }
+            w.set_unbalanced_on_request(!layout.unbalanced);
             w
         });
         (
@@ -550,6 +551,7 @@ fn bench(
             w.params.damping = p.damping.blow;
             w.law.friction = p.sand.friction;
             ch.set_servo(&mut w, Some(p.specimen.confinement));
+            w.set_unbalanced_on_request(!layout.unbalanced);
             Ok(w)
         })?;
         let what = format!(

@@ -94,6 +94,9 @@ fn hold_stress(
     let mut settled = Settled { streak: 0 };
     let budget = p.numerics.max_stage_steps;
     for k in 0..budget {
+        if k % CHECK_EVERY == 0 {
+            w.measure_unbalanced_next_step();
+        }
         step(w, ch)?;
         if !mon.tick(w, ch, phase, (k as f64 / budget as f64).min(0.99)) {
             return Err(Stop::Cancelled);
@@ -123,6 +126,8 @@ pub fn prepare(
     mon: &mut dyn Monitor,
 ) -> Result<(), Stop> {
     let sp = &p.specimen;
+    // The stages read the unbalanced-force ratio every CHECK_EVERY steps only.
+    w.set_unbalanced_on_request(true);
     w.set_density_scale(p.numerics.density_scale);
     w.params.damping = p.damping.prepare;
     w.law.friction = sp.prep_friction;
@@ -194,6 +199,9 @@ pub fn prepare(
     let mut settled = Settled { streak: 0 };
     let budget = expand_steps;
     for k in 0..budget {
+        if k % CHECK_EVERY == 0 {
+            w.measure_unbalanced_next_step();
+        }
         step(w, ch)?;
         if !mon.tick(w, ch, Phase::Expand, 0.5 + 0.5 * (k as f64 / budget as f64)) {
             return Err(Stop::Cancelled);
@@ -280,6 +288,7 @@ pub fn install(
     let Some(inst) = &p.install else {
         return Ok(PushForce::default());
     };
+    w.set_unbalanced_on_request(true);
     // A push that met the overlap cap (the world's state says so): name the field that
     // sets it here.
     let in_install = |w: &World, e: Stop| match e {
@@ -427,6 +436,8 @@ pub fn blow(
     // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
     w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
+    // The rest test reads the unbalanced-force ratio on every step after t_max.
+    w.set_unbalanced_on_request(false);
     w.params.damping = p.damping.blow;
     ch.set_servo(w, b.servo_walls.then_some(p.specimen.confinement));
     // In a blow the walls are part of the dynamics: their response time is the Rayleigh

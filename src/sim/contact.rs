@@ -165,6 +165,9 @@ pub struct PairSlots<'a> {
     /// Also sum the contacts' elastic energy (a blow's ledger samples it every few steps;
     /// the kernel has every term of it at hand).
     pub strain: bool,
+    /// Also sum |F| over the contacts (the unbalanced-force ratio's scale; only steps
+    /// whose ratio is read need it, and its square root is a tenth of a contact's cost).
+    pub force_sum: bool,
 }
 
 /// Lanes per block: one AVX2 register of f64.
@@ -735,7 +738,6 @@ mod avx2 {
             add(mul(f_n, nrm[1]), t[1]),
             add(mul(f_n, nrm[2]), t[2]),
         ];
-        let flen = sqrt(dot(g, g));
         *kmax = max(*kmax, and(k_n, touch));
         // Non-touching lanes (only among a chunk's last pairs) store zeros (the mask clears
         // their NaNs).
@@ -776,8 +778,10 @@ mod avx2 {
         st.contacts += touch_bits.count_ones() as usize;
         // The sums in pair order, branch-free: a non-touching lane adds +0, which leaves a
         // sum of non-negative terms (from +0) as it is.
-        let fl = lanes(and(flen, touch));
-        st.sum_force = (((st.sum_force + fl[0]) + fl[1]) + fl[2]) + fl[3];
+        if s.force_sum {
+            let fl = lanes(and(sqrt(dot(g, g)), touch));
+            st.sum_force = (((st.sum_force + fl[0]) + fl[1]) + fl[2]) + fl[3];
+        }
         if s.strain {
             let e = lanes(and(energy, touch));
             st.strain = (((st.strain + e[0]) + e[1]) + e[2]) + e[3];
@@ -891,7 +895,7 @@ fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: boo
         &mut s.force[r.clone()],
         &mut s.slip[r],
         tq,
-        s.strain,
+        (s.strain, s.force_sum),
         st,
     );
 }
@@ -909,7 +913,7 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     pf: &mut [DVec3],
     slip: &mut [f64],
     tq: &mut [DVec3],
-    strain: bool,
+    (strain, force_sum): (bool, bool),
     st: &mut PairStats,
 ) {
     let z = [0.0f64; L];
@@ -1037,7 +1041,9 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
         if strain && dl[l] > 0.0 {
             st.strain += strain_energy(law, fnl[l], dl[l], kn[l], sh[l]);
         }
-        st.sum_force += flen[l];
+        if force_sum {
+            st.sum_force += flen[l];
+        }
         if ratio[l] > st.overlap_ratio {
             st.overlap_ratio = ratio[l];
             st.worst = pp[l].0 as usize;
@@ -1168,6 +1174,7 @@ mod tests {
                     slip: &mut sl,
                     torque: &mut [],
                     strain: true,
+                    force_sum: true,
                 };
                 let st = match which {
                     0 => pair_chunk(&law, 1e-5, b, s, ledger),
@@ -1224,6 +1231,7 @@ mod tests {
                     slip: &mut sl,
                     torque: &mut tq,
                     strain: true,
+                    force_sum: true,
                 };
                 let st = if portable {
                     pair_chunk_generic(&law, 1e-5, b, s, ledger)

@@ -380,6 +380,9 @@ pub struct World {
     kick_parts: Vec<f64>,
     /// Sum the pair contacts' strain energy in the next step's kernel.
     strain_request: bool,
+    /// Compute the unbalanced-force ratio only on steps that ask for it.
+    unbalanced_on_request: bool,
+    unbalanced_request: bool,
     /// (step count after that step, the pairs' strain energy then).
     pair_strain: Option<(u64, f64)>,
     pub rebuilds: u64,
@@ -396,7 +399,8 @@ pub struct World {
     pub k_max: f64,
     /// Pair contacts of the last step.
     pub pair_contacts: usize,
-    /// Mean unbalanced-force ratio of the last step.
+    /// Mean unbalanced-force ratio of the last step (with
+    /// [`World::set_unbalanced_on_request`], of the last step that measured it).
     pub unbalanced: f64,
     /// Largest contact overlap of the last step over the smaller radius (walls and rod too).
     pub overlap_ratio: f64,
@@ -439,6 +443,8 @@ impl World {
             pair_parts: Vec::new(),
             kick_parts: Vec::new(),
             strain_request: false,
+            unbalanced_on_request: false,
+            unbalanced_request: false,
             pair_strain: None,
             positions,
             radii,
@@ -692,6 +698,21 @@ impl World {
     /// value is the same: the same operations on the same contacts in the same order.
     pub fn measure_strain_next_step(&mut self) {
         self.strain_request = true;
+    }
+
+    /// Measure the unbalanced-force ratio only on the steps after
+    /// [`World::measure_unbalanced_next_step`] (off: every step). Its two sums, Σ|F| over
+    /// contacts and over particles, cost a square root each, about a tenth of a step; a
+    /// scene that never reads the ratio, or reads it every few steps, need not pay them.
+    /// The dynamics do not depend on it: every other bit is the same.
+    pub fn set_unbalanced_on_request(&mut self, on: bool) {
+        self.unbalanced_on_request = on;
+    }
+
+    /// Have the next step measure the unbalanced-force ratio (see
+    /// [`World::set_unbalanced_on_request`]).
+    pub fn measure_unbalanced_next_step(&mut self) {
+        self.unbalanced_request = true;
     }
 
     /// The inverse of [`World::ids`]: for each particle id, its current slot.
@@ -1008,7 +1029,8 @@ impl World {
         self.update_near();
         phase_timers::lap(&mut clock, Part::Rebuild);
         // 3. Contact forces at the new positions.
-        let mut stats = self.pair_forces(dt);
+        let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
+        let mut stats = self.pair_forces(dt, measure);
         phase_timers::lap(&mut clock, Part::Contacts);
         let (body_k, body_sum, body_contacts) = self.body_forces(dt);
         phase_timers::lap(&mut clock, Part::BodyScatter);
@@ -1019,11 +1041,11 @@ impl World {
             stats.worst = self.body_overlap.1;
         }
         // 4. Gather, damping, second half-kick.
-        self.unbalanced = self.gather_and_kick(
+        let unbalanced = self.gather_and_kick(
             dt,
-            stats.sum_force + body_sum,
-            stats.contacts + body_contacts,
+            measure.then_some((stats.sum_force + body_sum, stats.contacts + body_contacts)),
         );
+        self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
         self.spin_kick(0.5 * dt, true);
         phase_timers::lap(&mut clock, Part::GatherKick);
         if let Some(rod) = &mut self.rod {
@@ -1070,7 +1092,7 @@ impl World {
         phase_timers::lap(&mut clock, Part::Tail);
     }
 
-    fn pair_forces(&mut self, dt: f64) -> PairStats {
+    fn pair_forces(&mut self, dt: f64, force_sum: bool) -> PairStats {
         let ledger_on = self.ledger.enabled;
         let law = self.law;
         let (omega, spin_pair) = match &mut self.spin {
@@ -1106,6 +1128,7 @@ impl World {
                 slip,
                 torque,
                 strain,
+                force_sum,
             };
             *out_st = if near.active {
                 contact::pair_chunk_listed(&law, dt, bodies, slots, near.chunk(c), ledger_on)
@@ -1249,8 +1272,9 @@ impl World {
     }
 
     /// Gather pair forces per particle in a fixed order, add walls, rod and gravity, apply
-    /// local damping and the second half-kick. Returns the unbalanced-force ratio.
-    fn gather_and_kick(&mut self, dt: f64, contact_force_sum: f64, contacts: usize) -> f64 {
+    /// local damping and the second half-kick. Given the contacts' Σ|F| and count, returns
+    /// the unbalanced-force ratio.
+    fn gather_and_kick(&mut self, dt: f64, measure: Option<(f64, usize)>) -> Option<f64> {
         let half = 0.5 * dt;
         let alpha = self.params.damping;
         let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
@@ -1276,6 +1300,7 @@ impl World {
             g,
             alpha,
             half,
+            measure: measure.is_some(),
         };
         let body = &mut self.body_force;
         let flags = (gravity_on, alpha > 0.0);
@@ -1323,13 +1348,14 @@ impl World {
                     *u = kick_chunk(&shared, k, flags, false)
                 });
         }
+        let (contact_force_sum, contacts) = measure?;
         let unbalanced: f64 = parts.iter().sum();
         let n = self.len().max(1) as f64;
-        if contacts == 0 || contact_force_sum == 0.0 {
+        Some(if contacts == 0 || contact_force_sum == 0.0 {
             0.0
         } else {
             (unbalanced / n) / (contact_force_sum / contacts as f64)
-        }
+        })
     }
 }
 
@@ -1657,6 +1683,8 @@ struct KickShared<'a> {
     g: DVec3,
     alpha: f64,
     half: f64,
+    /// Sum |F| per particle (the unbalanced-force ratio).
+    measure: bool,
 }
 
 /// One chunk's particles p0.. (velocities, forces, body forces; the damping ledger's
@@ -1750,7 +1778,9 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
         if GRAVITY {
             fc += s.g * (base[k] * s.scale);
         }
-        unb += fc.length();
+        if s.measure {
+            unb += fc.length();
+        }
         let vh = v[k];
         let fd = if DAMP {
             DVec3::new(
@@ -2015,6 +2045,35 @@ mod tests {
         assert!(w.pair_strain.is_none());
     }
 
+    /// The converging cluster of [`run_near`], with the ledger on and sorted.
+    fn cluster_world() -> World {
+        let n = 6;
+        let mut rnd = lcg(7);
+        let (mut pos, mut rad, mut vel) = (Vec::new(), Vec::new(), Vec::new());
+        let centre = DVec3::splat(2.5 * 0.0164);
+        for k in 0..n * n * n {
+            let c = DVec3::new((k % n) as f64, (k / n % n) as f64, (k / n / n) as f64);
+            pos.push(c * 0.0164 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2e-4);
+            rad.push(0.008 + (rnd() - 0.5) * 2e-4);
+            let p = *pos.last().unwrap();
+            vel.push((centre - p) * 12.0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.05);
+        }
+        let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+        let params = WorldParams {
+            dt_fraction: 0.2,
+            skin: 1.66e-3,
+            damping: 0.05,
+            particle_gravity: 0.0,
+            rod_gravity: 0.0,
+            overlap_cap: 0.5,
+        };
+        let mut w = World::new(pos, rad, 2650.0, 9e9, 0.2, law, params);
+        w.velocities = vel;
+        w.set_ledger(true);
+        w.set_spatial_sort(true);
+        w
+    }
+
     /// A free cluster (no walls, no gravity) of 6³ spheres of 7.9–8.1 mm on a 16.4 mm
     /// lattice jittered by ± 0.1 mm (gaps from 0 to ≈ 0.8 mm), converging on its centre
     /// (neighbours close at ≈ 0.2 m/s), so that contacts keep forming from outside the near
@@ -2028,30 +2087,7 @@ mod tests {
             .build()
             .unwrap();
         pool.install(|| {
-            let n = 6;
-            let mut rnd = lcg(7);
-            let (mut pos, mut rad, mut vel) = (Vec::new(), Vec::new(), Vec::new());
-            let centre = DVec3::splat(2.5 * 0.0164);
-            for k in 0..n * n * n {
-                let c = DVec3::new((k % n) as f64, (k / n % n) as f64, (k / n / n) as f64);
-                pos.push(c * 0.0164 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2e-4);
-                rad.push(0.008 + (rnd() - 0.5) * 2e-4);
-                let p = *pos.last().unwrap();
-                vel.push((centre - p) * 12.0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.05);
-            }
-            let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
-            let params = WorldParams {
-                dt_fraction: 0.2,
-                skin: 1.66e-3,
-                damping: 0.05,
-                particle_gravity: 0.0,
-                rod_gravity: 0.0,
-                overlap_cap: 0.5,
-            };
-            let mut w = World::new(pos, rad, 2650.0, 9e9, 0.2, law, params);
-            w.velocities = vel;
-            w.set_ledger(true);
-            w.set_spatial_sort(true);
+            let mut w = cluster_world();
             w.set_near_skin(fraction);
             let mut touching_while_listed = 0;
             for s in 0..3000 {
@@ -2093,6 +2129,36 @@ mod tests {
             assert_eq!(w.unbalanced.to_bits(), full.unbalanced.to_bits());
             assert_eq!(w.k_max.to_bits(), full.k_max.to_bits());
         }
+    }
+
+    /// The unbalanced-force ratio on request: the same trajectory to the bit, and on the
+    /// steps that ask for it the ratio of measuring every step; the others keep the last.
+    #[test]
+    fn the_unbalanced_ratio_on_request_changes_no_bit() {
+        let (mut every, mut asked) = (cluster_world(), cluster_world());
+        asked.set_unbalanced_on_request(true);
+        let (mut values, mut most) = (Vec::new(), 0);
+        for s in 0..3000 {
+            let ask = s % 7 == 0;
+            if ask {
+                asked.measure_unbalanced_next_step();
+            }
+            let last = asked.unbalanced;
+            (every.dt, asked.dt) = (1e-6, 1e-6);
+            every.step();
+            asked.step();
+            assert_eq!(asked.positions, every.positions);
+            assert_eq!(asked.velocities, every.velocities);
+            assert_eq!(asked.shear, every.shear);
+            assert_eq!(asked.slip_energy().to_bits(), every.slip_energy().to_bits());
+            let expect = if ask { every.unbalanced } else { last };
+            assert_eq!(asked.unbalanced.to_bits(), expect.to_bits(), "step {s}");
+            values.push(every.unbalanced);
+            most = most.max(every.pair_contacts);
+        }
+        assert!(most >= 30, "{most}");
+        // The ratio moves from step to step, so a skipped step would show.
+        assert!(values.windows(2).filter(|v| v[0] != v[1]).count() > 1000);
     }
 
     #[test]
