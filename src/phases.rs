@@ -77,6 +77,10 @@ impl Settled {
 /// Steps between convergence checks of quasi-static stages.
 const CHECK_EVERY: u64 = 50;
 
+/// Below this many times `blow.rest_velocity`, a blow measures the unbalanced-force ratio
+/// on the next step, for the rest test.
+const REST_WATCH: f64 = 10.0;
+
 #[allow(clippy::too_many_arguments)]
 /// Servo the chamber to `target` until the stresses are within tolerance and the packing
 /// is in equilibrium. Returns the steps used.
@@ -436,8 +440,9 @@ pub fn blow(
     // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
     w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
-    // The rest test reads the unbalanced-force ratio on every step after t_max.
-    w.set_unbalanced_on_request(false);
+    // The unbalanced-force ratio is measured for the samples, the last step and, while
+    // the rod is slow, the rest test (see the loop).
+    w.set_unbalanced_on_request(true);
     w.params.damping = p.damping.blow;
     ch.set_servo(w, b.servo_walls.then_some(p.specimen.confinement));
     // In a blow the walls are part of the dynamics: their response time is the Rayleigh
@@ -493,10 +498,21 @@ pub fn blow(
     };
     let end;
     let mut stop: Option<Stop> = None;
+    let mut rod_slow = false;
     loop {
-        // The step that reaches the next sample time sums the strain energy on the way.
-        if w.time + w.dt - t0 >= next_sample {
+        // The step that reaches the next sample time sums the strain energy and the
+        // unbalanced force on the way (the same test as `sampled_last` below, in the same
+        // floating-point operations), and so does the last one.
+        let ahead = w.time + w.dt - t0;
+        if ahead >= next_sample {
             w.measure_strain_next_step();
+        }
+        // The rest test needs the ratio only on steps that end with the rod slower than
+        // rest_velocity: measured after every step that ended below REST_WATCH times it
+        // (a rod that lost 9 rest_velocity in one step starts its rest a step later).
+        let measured = ahead >= next_sample || ahead >= b.max_duration || rod_slow;
+        if measured {
+            w.measure_unbalanced_next_step();
         }
         if let Err(s) = step(w, ch) {
             stop = Some(s);
@@ -522,8 +538,10 @@ pub fn blow(
             end = BlowEnd::Cancelled;
             break;
         }
+        rod_slow = vz.abs() < REST_WATCH * b.rest_velocity;
         if t > force.t_max {
-            let at_rest = vz.abs() < b.rest_velocity && w.unbalanced < b.rest_unbalanced;
+            let at_rest =
+                measured && vz.abs() < b.rest_velocity && w.unbalanced < b.rest_unbalanced;
             match (at_rest, rest_since) {
                 (true, None) => rest_since = Some(t),
                 (false, _) => rest_since = None,
