@@ -266,6 +266,46 @@ fn held_walls_do_no_work_during_the_blow() {
     assert!(bh["ledger"]["residual"].as_f64().unwrap().abs() < 0.01 * e);
 }
 
+/// A blow measures the unbalanced-force ratio only where it is read (World::
+/// set_unbalanced_on_request): every sample row still carries its own step's ratio, and
+/// the rest test still sees it.
+#[test]
+fn blow_rows_and_rest_test_see_a_measured_unbalanced_ratio() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let column = |out: &Path| -> Vec<f64> {
+        let csv = std::fs::read_to_string(out.join("blows.csv")).unwrap();
+        csv.lines()
+            .skip(1)
+            .map(|l| l.rsplit(',').next().unwrap().parse().unwrap())
+            .collect()
+    };
+    // The rod stays far above 10 × rest_velocity, so only the samples measure: a row
+    // left with a stale ratio would repeat the one before.
+    let fast = tmp.path().join("fast");
+    run_tiny(&fast, &ck, 2, &[]);
+    let u = column(&fast);
+    assert!(u.len() > 50, "{}", u.len());
+    assert!(u.windows(2).all(|w| w[0] != w[1]), "{u:?}");
+    // A rest criterion the rod meets: the blow ends at rest, on a measured ratio below it.
+    let rest = tmp.path().join("rest");
+    let v = run_tiny(
+        &rest,
+        &ck,
+        2,
+        &[
+            "--set",
+            "blow.rest_velocity=0.3",
+            "--set",
+            "blow.rest_unbalanced=0.5",
+            "--set",
+            "blow.rest_duration=0.0005",
+        ],
+    );
+    assert_eq!(v["blows"][0]["end"], Value::String("rest".into()));
+    assert!(*column(&rest).last().unwrap() < 0.5);
+}
+
 #[test]
 fn installation_has_its_own_overlap_cap() {
     let tmp = tempfile::tempdir().unwrap();
