@@ -41,9 +41,9 @@ pub struct Layout {
     /// value gives the same bits).
     #[arg(long)]
     pub near_skin: Option<f64>,
-    /// Measure the unbalanced-force ratio every step, as a run's blow does for its rest
-    /// test (by default the bench scene, which never reads it, skips its two sums of |F|,
-    /// as LIGGGHTS computes its diagnostics only for output).
+    /// Measure the unbalanced-force ratio every step (by default the bench scene, which
+    /// never reads it, skips its two sums of |F|, as LIGGGHTS computes its diagnostics only
+    /// for output).
     #[arg(long)]
     pub unbalanced: bool,
 }

@@ -166,7 +166,7 @@ pub struct PairSlots<'a> {
     /// the kernel has every term of it at hand).
     pub strain: bool,
     /// Also sum |F| over the contacts (the unbalanced-force ratio's scale; only steps
-    /// whose ratio is read need it, and its square root is a tenth of a contact's cost).
+    /// whose ratio is read need it: a square root per block).
     pub force_sum: bool,
 }
 

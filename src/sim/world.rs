@@ -702,8 +702,9 @@ impl World {
 
     /// Measure the unbalanced-force ratio only on the steps after
     /// [`World::measure_unbalanced_next_step`] (off: every step). Its two sums, Σ|F| over
-    /// contacts and over particles, cost a square root each, about a tenth of a step; a
-    /// scene that never reads the ratio, or reads it every few steps, need not pay them.
+    /// contacts and over particles, cost a square root per contact block and per particle,
+    /// ≈ 5 % of a step on `l1`; a scene that never reads the ratio, or reads it every few
+    /// steps, need not pay them.
     /// The dynamics do not depend on it: every other bit is the same.
     pub fn set_unbalanced_on_request(&mut self, on: bool) {
         self.unbalanced_on_request = on;
