@@ -1926,12 +1926,17 @@ mod tests {
         w
     }
 
-    fn run(threads: usize, sort_at: Option<u64>) -> World {
+    /// `f` on a pool of `threads` workers.
+    fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
             .unwrap();
-        pool.install(|| {
+        pool.install(f)
+    }
+
+    fn run(threads: usize, sort_at: Option<u64>) -> World {
+        on_threads(threads, || {
             let mut w = scrambled_bed();
             w.set_ledger(true);
             for s in 0..600 {
@@ -2083,11 +2088,7 @@ mod tests {
     /// step 2500.
     /// Returns the world and the most contacts seen on a step with the list on.
     fn run_near(threads: usize, fraction: f64) -> (World, usize) {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let mut w = cluster_world();
             w.set_near_skin(fraction);
             let mut touching_while_listed = 0;
