@@ -517,7 +517,6 @@ fn bench(
             if let Some(f) = layout.near_skin {
                 w.set_near_skin(f);
             }
-            w.set_unbalanced_on_request(!layout.unbalanced);
             w
         });
         (
@@ -551,7 +550,6 @@ fn bench(
             w.params.damping = p.damping.blow;
             w.law.friction = p.sand.friction;
             ch.set_servo(&mut w, Some(p.specimen.confinement));
-            w.set_unbalanced_on_request(!layout.unbalanced);
             Ok(w)
         })?;
         let what = format!(
@@ -560,6 +558,7 @@ fn bench(
         );
         (w, None, what)
     };
+    world.set_unbalanced_on_request(!layout.unbalanced);
     let t = pool.install(|| bench::time_steps(&mut world, dt, relax, steps));
     let rate = t.particle_steps_per_second();
     println!("scene: {what}");
