@@ -211,7 +211,7 @@ pub fn pair_chunk_listed(
     dt: f64,
     b: Bodies,
     s: PairSlots,
-    list: &[u16],
+    list: &[u32],
     ledger: bool,
 ) -> PairStats {
     #[cfg(target_arch = "x86_64")]
@@ -231,7 +231,7 @@ fn listed_avx2(
     dt: f64,
     b: Bodies,
     s: PairSlots,
-    list: &[u16],
+    list: &[u32],
     ledger: bool,
 ) -> PairStats {
     let rot = !s.torque.is_empty();
@@ -244,7 +244,7 @@ fn listed_generic(
     dt: f64,
     b: Bodies,
     mut s: PairSlots,
-    list: &[u16],
+    list: &[u32],
     ledger: bool,
 ) -> PairStats {
     fn go<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
@@ -252,7 +252,7 @@ fn listed_generic(
         dt: f64,
         b: Bodies,
         s: &mut PairSlots,
-        list: &[u16],
+        list: &[u32],
     ) -> PairStats {
         let mut st = PairStats::default();
         check_chunk::<ROT>(&b, s);
@@ -520,7 +520,7 @@ mod avx2 {
         dt: f64,
         b: Bodies,
         mut s: PairSlots,
-        list: &[u16],
+        list: &[u32],
     ) -> PairStats {
         let mut st = PairStats::default();
         let n = super::check_chunk::<ROT>(&b, &s);
@@ -1145,9 +1145,9 @@ mod tests {
                 let (i, j) = (pairs[k].0 as usize, pairs[k].1 as usize);
                 (pos[j] - pos[i]).length() < rad[i] + rad[j]
             };
-            let list: Vec<u16> = (0..n)
+            let list: Vec<u32> = (0..n)
                 .filter(|&k| touching(k) || k % 2 == 0)
-                .map(|k| k as u16)
+                .map(|k| k as u32)
                 .collect();
             assert!(list.len() < n && list.iter().any(|&k| !touching(k as usize)));
             let b = Bodies {
@@ -1160,7 +1160,7 @@ mod tests {
                 let mut sh = shear0.clone();
                 if which > 0 {
                     for (k, x) in sh.iter_mut().enumerate() {
-                        if !list.contains(&(k as u16)) {
+                        if !list.contains(&(k as u32)) {
                             *x = DVec3::ZERO;
                         }
                     }

@@ -9,20 +9,37 @@ use rayon::prelude::*;
 /// whatever the thread count.
 pub const CHUNK: usize = 1024;
 
-/// The pair list and its gather index.
+/// The pair list in the kernel's order, with the indices its force sums need.
+///
+/// Slots are grouped by the particle chunk of j (segment c: pairs whose j is in particle
+/// chunk c), sorted within each. The segment's task then owns every sum its pairs add to:
+/// j's always, and i's when i is in the same chunk. A particle p's sum runs in pair order
+/// (body force, pairs (i, p) by i, pairs (p, j) by j, the order a per-particle gather of
+/// the sorted list has): its pairs with i in an earlier chunk are at its segment's start
+/// (their i is smaller), and its own pairs with j in a later chunk, the last in its order,
+/// are added by the kick from [`PairList::ext`]. The result is the same for any thread
+/// count, and no pair force makes a round trip through memory.
 #[derive(Debug, Clone, Default)]
 pub struct PairList {
-    /// Pairs (i, j), i < j, sorted.
+    /// Pairs (i, j), i < j, in slot order (see above).
     pub pairs: Vec<(u32, u32)>,
-    /// Pairs whose i is p: `pairs[i_start[p]..i_start[p+1]]` (contiguous, as the list is
-    /// sorted), so the gather needs no index for that side.
+    /// Segment c is `pairs[seg[c]..seg[c + 1]]`; its pairs whose i is in an earlier chunk
+    /// are `seg[c]..inner[c]`.
+    pub seg: Vec<u32>,
+    pub inner: Vec<u32>,
+    /// The sorted order: p's pairs (p, j), by j, are the slots
+    /// `by_i[i_start[p]..i_start[p + 1]]` (export, carry).
     pub i_start: Vec<u32>,
+    pub by_i: Vec<u32>,
+    /// p's pairs (p, j) with j in a later chunk, by j: the slots
+    /// `ext[ext_start[p]..ext_start[p + 1]]`.
+    pub ext_start: Vec<u32>,
+    pub ext: Vec<u32>,
     /// Counts of pairs whose j is p, as prefix sums: p has `j_start[p+1] - j_start[p]`.
     pub j_start: Vec<u32>,
-    /// Both sides of every particle's pairs in one list, for a gather with one loop per
-    /// particle: p's terms are `terms[i_start[p] + j_start[p]..i_start[p+1] + j_start[p+1]]`,
-    /// first the pairs whose j is p (increasing, tagged with [`NEGATE`]), then p's own.
-    /// Pairs (i, p) come before (p, j) in pair order, so the terms sum in pair order.
+    /// Both sides of every particle's pairs as slots, for the rotation experiment's torque
+    /// gather: p's terms are `terms[i_start[p] + j_start[p]..i_start[p+1] + j_start[p+1]]`,
+    /// first the pairs whose j is p (tagged with [`NEGATE`]), then p's own, in pair order.
     pub terms: Vec<u32>,
 }
 
@@ -32,12 +49,17 @@ pub const NEGATE: u32 = 1 << 31;
 impl PairList {
     /// An empty list over `n` particles.
     pub fn empty(n: usize) -> Self {
-        PairList {
-            pairs: Vec::new(),
-            i_start: vec![0; n + 1],
-            j_start: vec![0; n + 1],
-            terms: Vec::new(),
-        }
+        with_index(n, Vec::new())
+    }
+
+    /// The pairs in sorted order.
+    pub fn sorted(&self) -> Vec<(u32, u32)> {
+        self.by_i.iter().map(|&s| self.pairs[s as usize]).collect()
+    }
+
+    /// Segments (particle chunks).
+    pub fn segments(&self) -> usize {
+        self.seg.len() - 1
     }
 }
 
@@ -155,39 +177,73 @@ pub fn build(positions: &[DVec3], radii: &[f64], skin: f64) -> PairList {
     with_index(n, pairs)
 }
 
-/// The gather index of a sorted pair list.
-pub fn with_index(n: usize, pairs: Vec<(u32, u32)>) -> PairList {
+/// The slot order and indices of a sorted pair list.
+pub fn with_index(n: usize, sorted: Vec<(u32, u32)>) -> PairList {
+    assert!(
+        sorted.len() < NEGATE as usize,
+        "pair list too long for the gather's tag bit"
+    );
+    let nseg = n.div_ceil(CHUNK);
+    let chunk = |p: u32| p as usize / CHUNK;
     let mut i_start = vec![0u32; n + 1];
     let mut j_start = vec![0u32; n + 1];
-    for &(i, j) in &pairs {
+    let mut ext_start = vec![0u32; n + 1];
+    let mut seg = vec![0u32; nseg + 1];
+    let mut ext_in = vec![0u32; nseg];
+    for &(i, j) in &sorted {
         i_start[i as usize + 1] += 1;
         j_start[j as usize + 1] += 1;
+        seg[chunk(j) + 1] += 1;
+        if chunk(i) != chunk(j) {
+            ext_in[chunk(j)] += 1;
+            ext_start[i as usize + 1] += 1;
+        }
     }
     for k in 0..n {
         i_start[k + 1] += i_start[k];
         j_start[k + 1] += j_start[k];
+        ext_start[k + 1] += ext_start[k];
     }
-    assert!(
-        pairs.len() < NEGATE as usize,
-        "pair list too long for the gather's tag bit"
-    );
-    // Each particle's terms: its j-side pairs (filled in pair order, so increasing), then
-    // its own pairs.
-    let mut terms = vec![0u32; 2 * pairs.len()];
+    for c in 0..nseg {
+        seg[c + 1] += seg[c];
+    }
+    let inner: Vec<u32> = (0..nseg).map(|c| seg[c] + ext_in[c]).collect();
+    // A stable counting sort by the chunk of j: each segment keeps the sorted order, so
+    // its pairs with i in an earlier chunk come first.
+    let mut fill = seg.clone();
+    let mut pairs = vec![(0u32, 0u32); sorted.len()];
+    let mut by_i = vec![0u32; sorted.len()];
+    let mut ext = Vec::with_capacity(ext_start[n] as usize);
+    for (k, &(i, j)) in sorted.iter().enumerate() {
+        let s = &mut fill[chunk(j)];
+        pairs[*s as usize] = (i, j);
+        by_i[k] = *s;
+        if chunk(i) != chunk(j) {
+            ext.push(*s);
+        }
+        *s += 1;
+    }
+    // Each particle's torque terms: its j-side pairs (filled in pair order, so increasing),
+    // then its own pairs.
+    let mut terms = vec![0u32; 2 * sorted.len()];
     let mut fill: Vec<u32> = (0..n).map(|p| i_start[p] + j_start[p]).collect();
-    for (k, &(_, j)) in pairs.iter().enumerate() {
-        terms[fill[j as usize] as usize] = k as u32 | NEGATE;
+    for (k, &(_, j)) in sorted.iter().enumerate() {
+        terms[fill[j as usize] as usize] = by_i[k] | NEGATE;
         fill[j as usize] += 1;
     }
     for p in 0..n {
         let own = (i_start[p] + j_start[p + 1]) as usize;
-        for (t, k) in terms[own..].iter_mut().zip(i_start[p]..i_start[p + 1]) {
-            *t = k;
-        }
+        let mine = &by_i[i_start[p] as usize..i_start[p + 1] as usize];
+        terms[own..own + mine.len()].copy_from_slice(mine);
     }
     PairList {
         pairs,
+        seg,
+        inner,
         i_start,
+        by_i,
+        ext_start,
+        ext,
         j_start,
         terms,
     }
@@ -230,8 +286,9 @@ fn spread(mut x: u64) -> u64 {
 
 /// Carry the shear history from an old pair list to a new one. `old_of` maps a slot of
 /// the new numbering to its slot in the old one (`None`: the numbering did not change).
-/// Each new pair looks itself up among its old i's pairs (contiguous and sorted by j, a few
-/// entries): parallel, and no renamed copy of the old list to sort. The shear is the
+/// `new` and the result are in the new list's slot order. Each new pair looks itself up
+/// among its old i's pairs (a few entries, through the sorted order): parallel, and no
+/// renamed copy of the old list to sort. The shear is the
 /// force on j, so a pair whose ends swapped order carries it negated.
 pub fn carry(
     old: &PairList,
@@ -249,7 +306,10 @@ pub fn carry(
             old.i_start[i as usize] as usize,
             old.i_start[i as usize + 1] as usize,
         );
-        old.pairs[a..b].iter().position(|p| p.1 == j).map(|k| a + k)
+        old.by_i[a..b]
+            .iter()
+            .find(|&&s| old.pairs[s as usize].1 == j)
+            .map(|&s| s as usize)
     };
     new.par_chunks(CHUNK)
         .zip(out.par_chunks_mut(CHUNK))
@@ -296,26 +356,70 @@ mod tests {
             let positions: Vec<DVec3> = pts.iter().map(|p| DVec3::new(p.0, p.1, p.2)).collect();
             let radii: Vec<f64> = pts.iter().map(|p| p.3).collect();
             let grid = build(&positions, &radii, skin);
-            prop_assert_eq!(&grid.pairs, &brute_force(&positions, &radii, skin));
-            // Every pair appears once from each end in the gather terms: first the pairs
-            // whose j is p, tagged and increasing, then p's own, in order.
-            prop_assert_eq!(grid.terms.len(), 2 * grid.pairs.len());
-            for p in 0..positions.len() {
-                let (is, js) = (grid.i_start[p], grid.j_start[p]);
-                let terms = &grid.terms[(is + js) as usize..(grid.i_start[p + 1] + grid.j_start[p + 1]) as usize];
-                let nj = (grid.j_start[p + 1] - js) as usize;
-                let (jside, iside) = terms.split_at(nj);
-                prop_assert!(jside.iter().all(|&t| t & NEGATE != 0));
-                prop_assert!(jside.windows(2).all(|w| w[0] < w[1]));
-                for &t in jside {
-                    prop_assert_eq!(grid.pairs[(t & !NEGATE) as usize].1 as usize, p);
-                }
-                prop_assert!(iside.iter().copied().eq(is..grid.i_start[p + 1]));
-                for k in is..grid.i_start[p + 1] {
-                    prop_assert_eq!(grid.pairs[k as usize].0 as usize, p);
-                }
-            }
+            prop_assert_eq!(&grid.sorted(), &brute_force(&positions, &radii, skin));
+            check_index(&grid, positions.len());
         }
+    }
+
+    /// The slot order and every index of a list, against their definitions.
+    fn check_index(grid: &PairList, n: usize) {
+        let chunk = |p: u32| p as usize / CHUNK;
+        assert_eq!(grid.segments(), n.div_ceil(CHUNK));
+        for c in 0..grid.segments() {
+            let (a, m, b) = (grid.seg[c] as usize, grid.inner[c] as usize, grid.seg[c + 1] as usize);
+            let s = &grid.pairs[a..b];
+            assert!(s.iter().all(|&(_, j)| chunk(j) == c));
+            assert!(s.windows(2).all(|w| w[0] < w[1]));
+            assert!(grid.pairs[a..m].iter().all(|&(i, _)| chunk(i) < c));
+            assert!(grid.pairs[m..b].iter().all(|&(i, _)| chunk(i) == c));
+        }
+        // Every pair appears once from each end in the torque terms: first the pairs whose
+        // j is p, tagged and in pair order, then p's own, in order.
+        assert_eq!(grid.terms.len(), 2 * grid.pairs.len());
+        let key = |t: u32| grid.pairs[(t & !NEGATE) as usize];
+        for p in 0..n {
+            let (is, js) = (grid.i_start[p], grid.j_start[p]);
+            let terms = &grid.terms
+                [(is + js) as usize..(grid.i_start[p + 1] + grid.j_start[p + 1]) as usize];
+            let nj = (grid.j_start[p + 1] - js) as usize;
+            let (jside, iside) = terms.split_at(nj);
+            assert!(jside.iter().all(|&t| t & NEGATE != 0));
+            assert!(jside.windows(2).all(|w| key(w[0]) < key(w[1])));
+            assert!(jside.iter().all(|&t| key(t).1 as usize == p));
+            let own = &grid.by_i[is as usize..grid.i_start[p + 1] as usize];
+            assert_eq!(iside, own);
+            assert!(own.iter().all(|&s| grid.pairs[s as usize].0 as usize == p));
+            assert!(own.windows(2).all(|w| key(w[0]) < key(w[1])));
+            // The kick's share: p's own pairs whose j is in a later chunk, in order.
+            let ext = &grid.ext[grid.ext_start[p] as usize..grid.ext_start[p + 1] as usize];
+            let want: Vec<u32> = own
+                .iter()
+                .copied()
+                .filter(|&s| chunk(grid.pairs[s as usize].1) > chunk(p as u32))
+                .collect();
+            assert_eq!(ext, &want[..]);
+        }
+    }
+
+    #[test]
+    fn slots_group_pairs_by_the_chunk_of_j() {
+        // 3,000 particles in a box: three chunks, pairs across every boundary.
+        let mut next = {
+            let mut x: u64 = 12345;
+            move || {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (x >> 11) as f64 / (1u64 << 53) as f64
+            }
+        };
+        let (mut positions, mut radii) = (Vec::new(), Vec::new());
+        for _ in 0..3000 {
+            positions.push(DVec3::new(next(), next(), next()));
+            radii.push(0.02 + 0.02 * next());
+        }
+        let grid = build(&positions, &radii, 0.01);
+        assert_eq!(grid.sorted(), brute_force(&positions, &radii, 0.01));
+        check_index(&grid, positions.len());
+        assert!(grid.ext.len() > 100, "pairs across chunks: {}", grid.ext.len());
     }
 
     #[test]

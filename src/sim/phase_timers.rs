@@ -10,11 +10,12 @@ pub enum Part {
     Drift,
     /// The radius check and, when due, the neighbour-list rebuild.
     Rebuild,
-    /// Pair and wall contacts (one parallel region).
+    /// Pair contacts and their forces into the particles' sums (one parallel region).
     Contacts,
-    /// The walls' serial scatter into the particles, and the rod's contacts.
+    /// The walls' contacts (a parallel region) and serial scatter into the particles, and
+    /// the rod's contacts: before the pairs, whose forces add to theirs.
     BodyScatter,
-    /// Force gather, damping and the second half-kick.
+    /// The pairs across chunks, gravity, damping and the second half-kick.
     GatherKick,
     /// Rod kick, Δt, servo, checks.
     Tail,
@@ -25,7 +26,7 @@ const NAMES: [&str; 6] = [
     "drift",
     "rebuild",
     "contacts",
-    "body scatter",
+    "walls+rod",
     "gather+kick",
     "tail",
 ];

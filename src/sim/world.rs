@@ -614,7 +614,7 @@ impl World {
         self.near.stale = true;
         self.refresh_pair_cache();
         self.pair_parts
-            .resize(self.pairs.pairs.len().div_ceil(CHUNK), PairStats::default());
+            .resize(self.pairs.segments(), PairStats::default());
         self.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
         self.rebuilds += 1;
     }
@@ -813,78 +813,41 @@ impl World {
         }
     }
 
-    /// List the pairs within `skin` (m) of touching, clear the others' shear
-    /// history and force (what the kernel writes for a pair that does not touch), and
-    /// filter the gather terms to the near pairs. Until particles have moved or grown
-    /// enough for a pair outside to touch, the kernel evaluates only these. Bits: an
-    /// outside pair's slots stay +0, as the kernel would keep them, and leaving a ±0 term
-    /// out of a gather sum changes nothing (a sum that starts from +0 is never −0), so a
-    /// step gives the bits of evaluating every listed pair.
+    /// List the pairs within `skin` (m) of touching and clear the others' shear history
+    /// and force (what the kernel writes for a pair that does not touch). Until particles
+    /// have moved or grown enough for a pair outside to touch, the kernel evaluates only
+    /// these, and only these enter the force sums. Bits: an outside pair's slots stay +0,
+    /// as the kernel would keep them, and leaving a ±0 term out of a force sum changes
+    /// nothing (a sum that starts from +0 is never −0), so a step gives the bits of
+    /// evaluating every listed pair.
     fn refresh_near(&mut self, skin: f64) {
         let (pos, rad) = (&self.positions, &self.radii);
-        let np = self.pairs.pairs.len();
+        let pl = &self.pairs;
         let near = &mut self.near;
-        near.offsets.resize(np, 0);
-        near.len.resize(np.div_ceil(CHUNK), 0);
-        near.flag.resize(np, false);
-        self.pairs
-            .pairs
-            .par_chunks(CHUNK)
-            .zip(near.offsets.par_chunks_mut(CHUNK))
-            .zip(near.len.par_iter_mut())
-            .zip(near.flag.par_chunks_mut(CHUNK))
-            .zip(self.shear.par_chunks_mut(CHUNK))
-            .zip(self.pair_force.par_chunks_mut(CHUNK))
-            .for_each(|(((((pp, off), len), flag), sh), pf)| {
-                let mut m = 0;
-                for (k, &(i, j)) in pp.iter().enumerate() {
-                    let (i, j) = (i as usize, j as usize);
-                    let reach = rad[i] + rad[j] + skin;
-                    let is_near = (pos[j] - pos[i]).length_squared() < reach * reach;
-                    flag[k] = is_near;
-                    if is_near {
-                        off[m] = k as u16;
-                        m += 1;
-                    } else {
-                        sh[k] = DVec3::ZERO;
-                        pf[k] = DVec3::ZERO;
-                    }
+        near.offsets.resize(pl.pairs.len(), 0);
+        near.len.resize(pl.segments(), 0);
+        let bounds = &pl.seg[..];
+        let offsets = SegSlices::new(&mut near.offsets, bounds);
+        let shear = SegSlices::new(&mut self.shear, bounds);
+        let force = SegSlices::new(&mut self.pair_force, bounds);
+        near.len.par_iter_mut().enumerate().for_each(|(c, len)| {
+            // SAFETY: each segment is taken by its own task only.
+            let (off, sh, pf) = unsafe { (offsets.take(c), shear.take(c), force.take(c)) };
+            let pp = &pl.pairs[bounds[c] as usize..bounds[c + 1] as usize];
+            let mut m = 0;
+            for (k, &(i, j)) in pp.iter().enumerate() {
+                let (i, j) = (i as usize, j as usize);
+                let reach = rad[i] + rad[j] + skin;
+                if (pos[j] - pos[i]).length_squared() < reach * reach {
+                    off[m] = k as u32;
+                    m += 1;
+                } else {
+                    sh[k] = DVec3::ZERO;
+                    pf[k] = DVec3::ZERO;
                 }
-                *len = m as u32;
-            });
-        // Each particle's near terms, in order, at the start of its own span of the terms.
-        let (is, js, terms) = (&self.pairs.i_start, &self.pairs.j_start, &self.pairs.terms);
-        let n = pos.len();
-        near.terms.resize(terms.len(), 0);
-        near.end.resize(n, 0);
-        let mut spans = Vec::with_capacity(n.div_ceil(CHUNK));
-        let mut rest = &mut near.terms[..];
-        let mut at = 0;
-        for c in 0..n.div_ceil(CHUNK) {
-            let hi = ((c + 1) * CHUNK).min(n);
-            let t1 = (is[hi] + js[hi]) as usize;
-            let (span, tail) = std::mem::take(&mut rest).split_at_mut(t1 - at);
-            spans.push((at, span));
-            rest = tail;
-            at = t1;
-        }
-        let flag = &near.flag;
-        spans
-            .into_par_iter()
-            .zip(near.end.par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, ((base, span), end))| {
-                for (k, e) in end.iter_mut().enumerate() {
-                    let p = c * CHUNK + k;
-                    let t0 = (is[p] + js[p]) as usize;
-                    let mut w = t0;
-                    for &t in &terms[t0..(is[p + 1] + js[p + 1]) as usize] {
-                        span[w - base] = t;
-                        w += flag[(t & !NEGATE) as usize] as usize;
-                    }
-                    *e = w as u32;
-                }
-            });
+            }
+            *len = m as u32;
+        });
         near.radii.clone_from(&self.radii);
         near.skin = skin;
         near.moved = 0.0;
@@ -1029,12 +992,20 @@ impl World {
         }
         self.update_near();
         phase_timers::lap(&mut clock, Part::Rebuild);
-        // 3. Contact forces at the new positions.
+        // 3. Contact forces at the new positions: walls and rod first (a particle's force
+        // sum starts with theirs), then the pairs, added into the same sums.
         let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
-        let mut stats = self.pair_forces(dt, measure);
-        phase_timers::lap(&mut clock, Part::Contacts);
+        let bodies = contact::Bodies {
+            pos: &self.positions,
+            vel: &self.velocities,
+            rad: &self.radii,
+            omega: &[],
+        };
+        wall_contacts(&mut self.walls, bodies, dt);
         let (body_k, body_sum, body_contacts) = self.body_forces(dt);
         phase_timers::lap(&mut clock, Part::BodyScatter);
+        let mut stats = self.pair_forces(dt, measure);
+        phase_timers::lap(&mut clock, Part::Contacts);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
         if self.body_overlap.0 > stats.overlap_ratio {
@@ -1106,50 +1077,48 @@ impl World {
             rad: &self.radii,
             omega,
         };
-        let pairs = &self.pairs.pairs;
-        if self.pair_slip.len() != pairs.len() {
-            self.pair_slip = vec![0.0; pairs.len()];
+        let pl = &self.pairs;
+        let np = pl.pairs.len();
+        if self.pair_slip.len() != np {
+            self.pair_slip = vec![0.0; np];
         }
         let strain = std::mem::take(&mut self.strain_request);
-        let chunks = pairs
-            .par_chunks(CHUNK)
-            .zip(self.pair_rs.par_chunks(CHUNK))
-            .zip(self.shear.par_chunks_mut(CHUNK))
-            .zip(self.pair_force.par_chunks_mut(CHUNK))
-            .zip(self.pair_slip.par_chunks_mut(CHUNK))
-            .zip(self.pair_parts.par_iter_mut());
-        let near = &self.near;
-        let run = |(c, (((((pp, rs), sh), pf), slip), out_st)): (usize, (_, &mut PairStats)),
-                   torque: &mut [DVec3]| {
-            let slots = contact::PairSlots {
-                pairs: pp,
-                rs,
-                shear: sh,
-                force: pf,
-                slip,
-                torque,
-                strain,
-                force_sum,
-            };
-            *out_st = if near.active {
-                contact::pair_chunk_listed(&law, dt, bodies, slots, near.chunk(c), ledger_on)
-            } else {
-                contact::pair_chunk(&law, dt, bodies, slots, ledger_on)
-            };
-        };
-        // The walls' contacts run in the same parallel region: on its own, a region of a
-        // few chunks did not scale (the other core was still waking up when it ended).
-        let walls = &mut self.walls;
-        rayon::join(
-            || match spin_pair {
-                None => chunks.enumerate().for_each(|c| run(c, &mut [])),
-                Some(sp) => chunks
-                    .enumerate()
-                    .zip(sp.par_chunks_mut(CHUNK))
-                    .for_each(|(c, t)| run(c, t)),
-            },
-            || wall_contacts(walls, bodies, dt),
-        );
+        let bounds = &pl.seg[..];
+        let shear = SegSlices::new(&mut self.shear, bounds);
+        let force = SegSlices::new(&mut self.pair_force, bounds);
+        let slip = SegSlices::new(&mut self.pair_slip, bounds);
+        let torque = SegSlices::new(spin_pair.map_or(&mut [][..], |t| &mut t[..]), bounds);
+        let (near, rs) = (&self.near, &self.pair_rs);
+        // Segment c's task owns particle chunk c's force sums (see `PairList`), which the
+        // walls and the rod have started.
+        (0..pl.segments())
+            .into_par_iter()
+            .zip(self.pair_parts.par_iter_mut())
+            .zip(self.body_force.par_chunks_mut(CHUNK))
+            .for_each(|((c, out_st), acc)| {
+                let (a, b) = (bounds[c] as usize, bounds[c + 1] as usize);
+                // SAFETY: each segment is taken by its own task only.
+                let (sh, pf, sl, tq) =
+                    unsafe { (shear.take(c), force.take(c), slip.take(c), torque.take(c)) };
+                let pp = &pl.pairs[a..b];
+                let slots = contact::PairSlots {
+                    pairs: pp,
+                    rs: &rs[a..b],
+                    shear: sh,
+                    force: &mut *pf,
+                    slip: sl,
+                    torque: tq,
+                    strain,
+                    force_sum,
+                };
+                let list = near.active.then(|| near.segment(bounds, c));
+                *out_st = match list {
+                    Some(l) => contact::pair_chunk_listed(&law, dt, bodies, slots, l, ledger_on),
+                    None => contact::pair_chunk(&law, dt, bodies, slots, ledger_on),
+                };
+                let ext_in = (pl.inner[c] - bounds[c]) as usize;
+                add_pair_forces(pp, pf, acc, c * CHUNK, ext_in, list);
+            });
         // strain_energy's chunk partials, summed the same way.
         self.pair_strain = strain.then(|| {
             (
@@ -1272,7 +1241,7 @@ impl World {
         (k_max, sum_force, contacts)
     }
 
-    /// Gather pair forces per particle in a fixed order, add walls, rod and gravity, apply
+    /// Complete each particle's force sum (its pairs across chunks, then gravity), apply
     /// local damping and the second half-kick. Given the contacts' Σ|F| and count, returns
     /// the unbalanced-force ratio.
     fn gather_and_kick(&mut self, dt: f64, measure: Option<(f64, usize)>) -> Option<f64> {
@@ -1282,18 +1251,8 @@ impl World {
         let gravity_on = self.params.particle_gravity > 0.0;
         let ledger_on = self.ledger.enabled;
         let shared = KickShared {
-            i_start: &self.pairs.i_start,
-            j_start: &self.pairs.j_start,
-            terms: if self.near.active {
-                &self.near.terms
-            } else {
-                &self.pairs.terms
-            },
-            term_end: if self.near.active {
-                &self.near.end
-            } else {
-                &[]
-            },
+            ext_start: &self.pairs.ext_start,
+            ext: &self.pairs.ext,
             pair_force: &self.pair_force,
             inv_m: &self.inv_masses,
             base: &self.base_masses,
@@ -1402,8 +1361,9 @@ impl World {
             time: self.time,
             step_count: self.step_count,
             dt: self.dt,
-            pairs: self.pairs.pairs.clone(),
-            shear: self.shear.clone(),
+            // In sorted order: the file does not depend on the kernel's slot order.
+            pairs: self.pairs.sorted(),
+            shear: self.pairs.by_i.iter().map(|&k| self.shear[k as usize]).collect(),
             walls: self
                 .walls
                 .iter()
@@ -1464,10 +1424,12 @@ impl World {
         self.pairs = PairList::empty(self.positions.len());
         self.shear = Vec::new();
         self.rebuild();
-        if self.pairs.pairs != s.pairs {
+        if self.pairs.sorted() != s.pairs || s.shear.len() != s.pairs.len() {
             return Err("pair list differs from the saved one".into());
         }
-        self.shear = s.shear;
+        for (&k, sh) in self.pairs.by_i.iter().zip(s.shear) {
+            self.shear[k as usize] = sh;
+        }
         self.k_max = s.k_max;
         self.dt = s.dt;
         Ok(())
@@ -1503,12 +1465,13 @@ impl World {
         let mut total: f64 = match self.pair_strain {
             Some((step, e)) if step == self.step_count => e,
             _ => {
-                let parts: Vec<f64> = self
-                    .pairs
-                    .pairs
-                    .par_chunks(CHUNK)
-                    .zip(self.shear.par_chunks(CHUNK))
-                    .map(|(pp, sh)| {
+                // By segment, as the kernel sums it.
+                let pl = &self.pairs;
+                let parts: Vec<f64> = (0..pl.segments())
+                    .into_par_iter()
+                    .map(|c| {
+                        let (a, b) = (pl.seg[c] as usize, pl.seg[c + 1] as usize);
+                        let (pp, sh) = (&pl.pairs[a..b], &self.shear[a..b]);
                         let mut e = 0.0;
                         for k in 0..pp.len() {
                             let (i, j) = (pp[k].0 as usize, pp[k].1 as usize);
@@ -1669,14 +1632,41 @@ fn wall_contacts(walls: &mut [Wall], b: contact::Bodies, dt: f64) {
     });
 }
 
+/// A segment's pair forces into its particles' sums (`acc`, particles p0..), in slot
+/// order, which for each particle is pair order; the pairs whose i is in an earlier chunk
+/// (the first `ext_in`) only into j's. With a near list, its pairs only: the others' force
+/// is +0, and leaving a ±0 term out changes no sum. (Carrying i's sum in a register over
+/// its run of pairs, or summing the j sides first and then each particle's run, was slower:
+/// the runs are short, and their ends are branches the predictor misses.)
+fn add_pair_forces(
+    pairs: &[(u32, u32)],
+    force: &[DVec3],
+    acc: &mut [DVec3],
+    p0: usize,
+    ext_in: usize,
+    list: Option<&[u32]>,
+) {
+    let mut add = |k: usize| {
+        let (i, j) = pairs[k];
+        let f = force[k];
+        // Force on i; j gets the opposite (x − y is x + (−y) exactly, as a gather would add).
+        acc[j as usize - p0] -= f;
+        if k >= ext_in {
+            acc[i as usize - p0] += f;
+        }
+    };
+    match list {
+        Some(l) => l.iter().for_each(|&k| add(k as usize)),
+        None => (0..pairs.len()).for_each(add),
+    }
+}
+
 /// What every chunk of the gather and kick reads.
 struct KickShared<'a> {
-    i_start: &'a [u32],
-    j_start: &'a [u32],
-    /// The pairs' terms; with the near list, its terms and particle p's end at
-    /// `term_end[p]` (else empty: p's end is the next particle's start).
-    terms: &'a [u32],
-    term_end: &'a [u32],
+    /// Particle p's pairs with j in a later chunk (the last terms of its force sum):
+    /// slots `ext[ext_start[p]..ext_start[p + 1]]`.
+    ext_start: &'a [u32],
+    ext: &'a [u32],
     pair_force: &'a [DVec3],
     inv_m: &'a [f64],
     base: &'a [f64],
@@ -1745,12 +1735,7 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
     let KickChunk { p0, v, f, b, d, df } = k;
     let m = v.len();
     // Slice everything to the chunk first, so the loop indexes without checks.
-    let (is, js) = (&s.i_start[p0..p0 + m + 1], &s.j_start[p0..p0 + m + 1]);
-    let ends = if s.term_end.is_empty() {
-        &[][..]
-    } else {
-        &s.term_end[p0..p0 + m]
-    };
+    let es = &s.ext_start[p0..p0 + m + 1];
     let (inv_m, base) = (&s.inv_m[p0..p0 + m], &s.base[p0..p0 + m]);
     let (f, b) = (&mut f[..m], &mut b[..m]);
     let (d, df) = if LEDGER {
@@ -1758,23 +1743,15 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
     } else {
         (d, df)
     };
-    let (pf, terms, alpha, half) = (s.pair_force, s.terms, s.alpha, s.half);
+    let (pf, ext, alpha, half) = (s.pair_force, s.ext, s.alpha, s.half);
     let mut unb = 0.0;
     for k in 0..m {
+        // Walls, rod and the pairs in the chunk (added by the pair pass), then the pairs
+        // whose j is in a later chunk: pair order.
         let mut fc = b[k];
         b[k] = DVec3::ZERO;
-        // Pair order: pairs (i, p) come before (p, j). x − y is x + (−y) exactly, so a
-        // tagged term adds the force with its sign bits flipped.
-        let t0 = (is[k] + js[k]) as usize;
-        let t1 = match ends.get(k) {
-            Some(&e) => e,
-            None => is[k + 1] + js[k + 1],
-        };
-        for &e in &terms[t0..t1 as usize] {
-            let sign = ((e & NEGATE) as u64) << 32;
-            let p = pf[(e & !NEGATE) as usize];
-            let flip = |x: f64| f64::from_bits(x.to_bits() ^ sign);
-            fc += DVec3::new(flip(p.x), flip(p.y), flip(p.z));
+        for &e in &ext[es[k] as usize..es[k + 1] as usize] {
+            fc += pf[e as usize];
         }
         if GRAVITY {
             fc += s.g * (base[k] * s.scale);
@@ -1827,16 +1804,10 @@ struct Near {
     /// The skin of the last refresh, m, and the fastest particle's speed in the last drift.
     skin: f64,
     speed: f64,
-    /// Pair chunk c's near pairs: offsets into the chunk, increasing, in
-    /// `offsets[c * CHUNK..][..len[c]]`.
-    offsets: Vec<u16>,
+    /// Segment c's near pairs: offsets into the segment, increasing, in
+    /// `offsets[seg[c]..][..len[c]]`.
+    offsets: Vec<u32>,
     len: Vec<u32>,
-    /// Per pair: near or not.
-    flag: Vec<bool>,
-    /// The gather terms of near pairs: particle p's are `terms[i_start[p] +
-    /// j_start[p]..end[p]]`, in the order of the full list.
-    terms: Vec<u32>,
-    end: Vec<u32>,
     /// Radii at the refresh; since then, a bound on any particle's displacement
     /// (Σ max|v|·Δt) and the largest radius growth.
     radii: Vec<f64>,
@@ -1849,8 +1820,51 @@ struct Near {
 }
 
 impl Near {
-    fn chunk(&self, c: usize) -> &[u16] {
-        &self.offsets[c * CHUNK..c * CHUNK + self.len[c] as usize]
+    fn segment(&self, seg: &[u32], c: usize) -> &[u32] {
+        let a = seg[c] as usize;
+        &self.offsets[a..a + self.len[c] as usize]
+    }
+}
+
+/// Disjoint mutable views of a per-pair array, one per segment, for the tasks of a
+/// parallel loop over segments (rayon splits only at even chunk sizes). An empty array
+/// (an unused slot kind) gives empty views.
+struct SegSlices<'a, T> {
+    ptr: *mut T,
+    bounds: &'a [u32],
+    empty: bool,
+    _life: std::marker::PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: the views handed out are disjoint (see `take`), as from `split_at_mut`.
+unsafe impl<T: Send> Sync for SegSlices<'_, T> {}
+
+impl<'a, T> SegSlices<'a, T> {
+    fn new(v: &'a mut [T], bounds: &'a [u32]) -> Self {
+        let empty = v.is_empty();
+        assert!(
+            empty
+                || (bounds.windows(2).all(|w| w[0] <= w[1])
+                    && bounds.last().is_some_and(|&e| e as usize <= v.len())),
+            "segment bounds outside the array"
+        );
+        SegSlices {
+            ptr: v.as_mut_ptr(),
+            bounds,
+            empty,
+            _life: std::marker::PhantomData,
+        }
+    }
+
+    /// Segment c's view. Safety: no other view of segment c is alive.
+    unsafe fn take(&self, c: usize) -> &'a mut [T] {
+        if self.empty {
+            return &mut [];
+        }
+        let (a, b) = (self.bounds[c] as usize, self.bounds[c + 1] as usize);
+        // SAFETY: a ≤ b ≤ the array's length (checked in `new`); segments are disjoint
+        // and the caller holds no other view of this one.
+        unsafe { std::slice::from_raw_parts_mut(self.ptr.add(a), b - a) }
     }
 }
 
