@@ -63,20 +63,27 @@ pub struct Wall {
     pub area: f64,
     pub contacts: usize,
     candidates: Vec<u32>,
+    /// The candidates in particle chunk c: `candidates[cand_chunk[c]..cand_chunk[c + 1]]`.
+    cand_chunk: Vec<u32>,
     shear: Vec<DVec3>,
     moved: f64,
-    /// Per-candidate results of the parallel contact pass, reused every step.
-    slots: Vec<Slot>,
     parts: Vec<BodyStats>,
 }
 
-/// One wall candidate's contact result, scattered to the particle after the parallel pass.
+/// One wall or rod candidate's contact result, from the parallel pass (which adds the
+/// force to the particle); the body's sums are taken from these afterwards, in candidate
+/// order.
 #[derive(Debug, Clone, Copy, Default)]
 struct Slot {
     touch: bool,
     force: DVec3,
     shear: DVec3,
     slip: f64,
+    /// F·n (walls), k_n, δ/r and |F|.
+    normal: f64,
+    k_n: f64,
+    overlap: f64,
+    magnitude: f64,
 }
 
 /// Sums of a chunk of wall candidates (combined in chunk order: thread-count independent).
@@ -105,8 +112,8 @@ impl Wall {
             contacts: 0,
             candidates: Vec::new(),
             shear: Vec::new(),
+            cand_chunk: Vec::new(),
             moved: 0.0,
-            slots: Vec::new(),
             parts: Vec::new(),
         }
     }
@@ -211,6 +218,9 @@ pub struct Rod {
     pub stiffness: f64,
     pub contacts: usize,
     candidates: Vec<u32>,
+    /// The candidates in particle chunk c (as for walls), and their contacts of this step.
+    cand_chunk: Vec<u32>,
+    slots: Vec<Slot>,
     shear: Vec<DVec3>,
     moved: f64,
     /// Driving force of the last kick, N (downwards), for display.
@@ -230,6 +240,8 @@ impl Rod {
             stiffness: 0.0,
             contacts: 0,
             candidates: Vec::new(),
+            cand_chunk: Vec::new(),
+            slots: Vec::new(),
             shear: Vec::new(),
             moved: 0.0,
             last_drive: 0.0,
@@ -356,8 +368,16 @@ pub struct World {
     shear: Vec<DVec3>,
     pair_force: Vec<DVec3>,
     pair_slip: Vec<f64>,
+    /// Each particle's force sum of the step: walls and rod, then pairs (see `PairList`);
+    /// completed and cleared by the kick.
     body_force: Vec<DVec3>,
     body_overlap: (f64, usize),
+    /// The walls' contact slots, by particle chunk and then wall: chunk c's are
+    /// `wall_slots[wall_seg[c]..wall_seg[c + 1]]`, wall w's among them from
+    /// `wall_at[c * walls + w]` (the walls' candidates in chunk c, in order).
+    wall_slots: Vec<Slot>,
+    wall_seg: Vec<u32>,
+    wall_at: Vec<u32>,
     build_positions: Vec<DVec3>,
     build_radii: Vec<f64>,
     /// √(2R̄) of each pair (h_n = c_n·√(2R̄)), valid for the radii in `cache_radii`.
@@ -467,6 +487,9 @@ impl World {
             pair_slip: Vec::new(),
             body_force: vec![DVec3::ZERO; n],
             body_overlap: (0.0, 0),
+            wall_slots: Vec::new(),
+            wall_seg: Vec::new(),
+            wall_at: Vec::new(),
             rebuilds: 0,
             near_refreshes: 0,
             spatial_sort: false,
@@ -607,6 +630,7 @@ impl World {
             }
             rod.moved = 0.0;
         }
+        self.layout_body_slots();
         self.build_positions.clone_from(&self.positions);
         self.build_radii.clone_from(&self.radii);
         self.disp2 = 0.0;
@@ -762,6 +786,43 @@ impl World {
             apply(&mut rod.shear, order);
         }
         true
+    }
+
+    /// Split the walls' and the rod's candidates (sorted) by particle chunk, for the pair
+    /// pass's tasks (see [`World::pair_forces`]).
+    fn layout_body_slots(&mut self) {
+        let nseg = self.len().div_ceil(CHUNK);
+        let split = |cands: &[u32]| -> Vec<u32> {
+            let mut at = vec![0u32; nseg + 1];
+            for &i in cands {
+                at[i as usize / CHUNK + 1] += 1;
+            }
+            for c in 0..nseg {
+                at[c + 1] += at[c];
+            }
+            at
+        };
+        for w in &mut self.walls {
+            w.cand_chunk = split(&w.candidates);
+        }
+        if let Some(rod) = &mut self.rod {
+            rod.cand_chunk = split(&rod.candidates);
+            rod.slots.resize(rod.candidates.len(), Slot::default());
+        }
+        let nw = self.walls.len();
+        self.wall_at = vec![0; nseg * nw + 1];
+        self.wall_seg = vec![0; nseg + 1];
+        let mut at = 0;
+        for c in 0..nseg {
+            self.wall_seg[c] = at;
+            for (k, w) in self.walls.iter().enumerate() {
+                self.wall_at[c * nw + k] = at;
+                at += w.cand_chunk[c + 1] - w.cand_chunk[c];
+            }
+        }
+        self.wall_seg[nseg] = at;
+        self.wall_at[nseg * nw] = at;
+        self.wall_slots.resize(at as usize, Slot::default());
     }
 
     /// Recompute the per-pair radius terms and the radius growth for the current radii.
@@ -992,20 +1053,19 @@ impl World {
         }
         self.update_near();
         phase_timers::lap(&mut clock, Part::Rebuild);
-        // 3. Contact forces at the new positions: walls and rod first (a particle's force
-        // sum starts with theirs), then the pairs, added into the same sums.
+        // 3. Contact forces at the new positions: the rod's, then, chunk by chunk, the
+        // walls' and the pairs' into the particles' sums; the bodies' own sums after.
         let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
-        let bodies = contact::Bodies {
-            pos: &self.positions,
-            vel: &self.velocities,
-            rad: &self.radii,
-            omega: &[],
-        };
-        wall_contacts(&mut self.walls, bodies, dt);
-        let (body_k, body_sum, body_contacts) = self.body_forces(dt);
+        if self.wall_at.len() != self.len().div_ceil(CHUNK) * self.walls.len() + 1 {
+            // Walls pushed without a rebuild (add_wall rebuilds): they have no candidates.
+            self.layout_body_slots();
+        }
+        self.rod_contacts(dt);
         phase_timers::lap(&mut clock, Part::BodyScatter);
         let mut stats = self.pair_forces(dt, measure);
         phase_timers::lap(&mut clock, Part::Contacts);
+        let (body_k, body_sum, body_contacts) = self.body_sums(dt);
+        phase_timers::lap(&mut clock, Part::BodyScatter);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
         if self.body_overlap.0 > stats.overlap_ratio {
@@ -1089,13 +1149,35 @@ impl World {
         let slip = SegSlices::new(&mut self.pair_slip, bounds);
         let torque = SegSlices::new(spin_pair.map_or(&mut [][..], |t| &mut t[..]), bounds);
         let (near, rs) = (&self.near, &self.pair_rs);
-        // Segment c's task owns particle chunk c's force sums (see `PairList`), which the
-        // walls and the rod have started.
+        let (walls, rod) = (&self.walls[..], self.rod.as_ref());
+        let (wall_seg, wall_at) = (&self.wall_seg[..], &self.wall_at[..]);
+        let wall_slots = SegSlices::new(&mut self.wall_slots, wall_seg);
+        // Segment c's task owns particle chunk c's force sums (see `PairList`). A sum
+        // starts with the walls' forces (in wall order), then the rod's, as a serial pass
+        // over the bodies would add them; the walls' contacts are computed here, among the
+        // pairs' tasks (on their own they were too little work to wake a second thread).
         (0..pl.segments())
             .into_par_iter()
             .zip(self.pair_parts.par_iter_mut())
             .zip(self.body_force.par_chunks_mut(CHUNK))
             .for_each(|((c, out_st), acc)| {
+                let p0 = c * CHUNK;
+                // SAFETY: each segment is taken by its own task only.
+                let ws = unsafe { wall_slots.take(c) };
+                for (k, w) in walls.iter().enumerate() {
+                    let (q0, q1) = (w.cand_chunk[c] as usize, w.cand_chunk[c + 1] as usize);
+                    let at = (wall_at[c * walls.len() + k] - wall_seg[c]) as usize;
+                    let slots = &mut ws[at..at + (q1 - q0)];
+                    wall_chunk(w, &w.candidates[q0..q1], slots, bodies, dt, acc, p0);
+                }
+                if let Some(rod) = rod {
+                    let q = rod.cand_chunk[c] as usize..rod.cand_chunk[c + 1] as usize;
+                    for (&i, slot) in rod.candidates[q.clone()].iter().zip(&rod.slots[q]) {
+                        if slot.touch {
+                            acc[i as usize - p0] += slot.force;
+                        }
+                    }
+                }
                 let (a, b) = (bounds[c] as usize, bounds[c + 1] as usize);
                 // SAFETY: each segment is taken by its own task only.
                 let (sh, pf, sl, tq) =
@@ -1117,7 +1199,7 @@ impl World {
                     None => contact::pair_chunk(&law, dt, bodies, slots, ledger_on),
                 };
                 let ext_in = (pl.inner[c] - bounds[c]) as usize;
-                add_pair_forces(pp, pf, acc, c * CHUNK, ext_in, list);
+                add_pair_forces(pp, pf, acc, p0, ext_in, list);
             });
         // strain_energy's chunk partials, summed the same way.
         self.pair_strain = strain.then(|| {
@@ -1139,41 +1221,92 @@ impl World {
         total
     }
 
-    /// Wall and rod contacts into `body_force`, summed in candidate order: the walls' from
-    /// the slots `wall_contacts` filled beside the pair kernel, the rod's (a few dozen
-    /// candidates) here. Returns the largest k_n, Σ|F| and the contact count.
-    fn body_forces(&mut self, dt: f64) -> (f64, f64, usize) {
-        let ledger_on = self.ledger.enabled;
+    /// The rod's contacts into its candidates' slots (a few dozen to a few hundred: serial,
+    /// before the pair pass adds them to the particles).
+    fn rod_contacts(&mut self, dt: f64) {
+        let Some(rod) = &mut self.rod else { return };
         let (pos, vel, rad) = (&self.positions, &self.velocities, &self.radii);
-        let body_force = &mut self.body_force;
+        let rod_v = DVec3::new(0.0, 0.0, rod.velocity);
+        let mut slots = std::mem::take(&mut rod.slots);
+        slots.resize(rod.candidates.len(), Slot::default());
+        for (&i, slot) in rod.candidates.iter().zip(&mut slots) {
+            let i = i as usize;
+            let (gap, n) = rod.probe(pos[i]);
+            let delta = rad[i] - gap;
+            let mut none = DVec3::ZERO;
+            let shear = if rod.law.friction > 0.0 {
+                &mut rod.shear[i]
+            } else {
+                &mut none
+            };
+            if delta <= 0.0 {
+                *shear = DVec3::ZERO;
+                *slot = Slot::default();
+                continue;
+            }
+            let h = rod.law.h_n(rad[i], f64::INFINITY);
+            let out = contact::evaluate(&rod.law, h, delta, n, vel[i] - rod_v, shear, dt);
+            *slot = Slot {
+                touch: true,
+                force: out.force,
+                shear: DVec3::ZERO,
+                slip: out.slip,
+                normal: 0.0,
+                k_n: out.k_n,
+                overlap: delta / rad[i],
+                magnitude: out.force.length(),
+            };
+        }
+        rod.slots = slots;
+    }
+
+    /// The walls' and the rod's sums from their slots, in candidate order (wall by wall, a
+    /// wall's in fixed chunks of candidates combined in order), their shear histories and
+    /// slip. Returns the largest k_n, Σ|F| and the contact count.
+    fn body_sums(&mut self, dt: f64) -> (f64, f64, usize) {
+        let ledger_on = self.ledger.enabled;
         let body_slip = &mut self.ledger.body_slip;
         let mut k_max: f64 = 0.0;
         let mut sum_force = 0.0;
         let mut contacts = 0;
         let mut overlap: (f64, usize) = (0.0, 0);
-        let time_dt = dt;
         let mut wall_work = 0.0;
-        // The walls' contacts were computed into their slots beside the pair contacts
-        // (`wall_contacts`); here the serial scatter, wall by wall in candidate order (the
-        // same sums as a serial loop per particle; chunk partials combined in order).
-        for w in &mut self.walls {
+        let (nw, nseg) = (self.walls.len(), self.wall_seg.len().saturating_sub(1));
+        for (k, w) in self.walls.iter_mut().enumerate() {
             let old_force = w.force;
             let fric = w.law.friction > 0.0;
-            let (slots, parts) = (&w.slots, &w.parts);
-            for (&i, slot) in w.candidates.iter().zip(slots) {
-                let i = i as usize;
-                if fric {
-                    w.shear[i] = slot.shear;
-                }
-                if slot.touch {
-                    body_force[i] += slot.force;
-                    if ledger_on {
-                        body_slip[i] += slot.slip;
+            w.parts.clear();
+            w.parts
+                .resize(w.candidates.len().div_ceil(CHUNK), BodyStats::default());
+            let mut q = 0;
+            for c in 0..nseg {
+                let at = self.wall_at[c * nw + k] as usize;
+                let cands = &w.candidates[w.cand_chunk[c] as usize..w.cand_chunk[c + 1] as usize];
+                for (&i, slot) in cands.iter().zip(&self.wall_slots[at..at + cands.len()]) {
+                    let i = i as usize;
+                    if fric {
+                        w.shear[i] = slot.shear;
                     }
+                    if slot.touch {
+                        if ledger_on {
+                            body_slip[i] += slot.slip;
+                        }
+                        let b = &mut w.parts[q / CHUNK];
+                        b.force += slot.normal;
+                        b.stiff += slot.k_n;
+                        b.count += 1;
+                        b.k_max = b.k_max.max(slot.k_n);
+                        b.sum_force += slot.magnitude;
+                        if slot.overlap > b.overlap {
+                            b.overlap = slot.overlap;
+                            b.worst = i;
+                        }
+                    }
+                    q += 1;
                 }
             }
             let (mut force, mut stiff, mut count) = (0.0, 0.0, 0);
-            for b in parts {
+            for b in &w.parts {
                 force += b.force;
                 stiff += b.stiff;
                 count += b.count;
@@ -1201,35 +1334,22 @@ impl World {
             let mut fz = 0.0;
             let mut stiff = 0.0;
             let mut count = 0;
-            let rod_v = DVec3::new(0.0, 0.0, rod.velocity);
-            for &i in &rod.candidates {
-                let i = i as usize;
-                let (gap, n) = rod.probe(pos[i]);
-                let delta = rad[i] - gap;
-                let mut none = DVec3::ZERO;
-                let shear = if rod.law.friction > 0.0 {
-                    &mut rod.shear[i]
-                } else {
-                    &mut none
-                };
-                if delta <= 0.0 {
-                    *shear = DVec3::ZERO;
+            for (&i, slot) in rod.candidates.iter().zip(&rod.slots) {
+                if !slot.touch {
                     continue;
                 }
-                let h = rod.law.h_n(rad[i], f64::INFINITY);
-                let out = contact::evaluate(&rod.law, h, delta, n, vel[i] - rod_v, shear, time_dt);
-                body_force[i] += out.force;
-                fz -= out.force.z;
-                stiff += out.k_n;
+                let i = i as usize;
+                fz -= slot.force.z;
+                stiff += slot.k_n;
                 count += 1;
                 contacts += 1;
-                k_max = k_max.max(out.k_n);
-                sum_force += out.force.length();
-                if delta / rad[i] > overlap.0 {
-                    overlap = (delta / rad[i], i);
+                k_max = k_max.max(slot.k_n);
+                sum_force += slot.magnitude;
+                if slot.overlap > overlap.0 {
+                    overlap = (slot.overlap, i);
                 }
                 if ledger_on {
-                    body_slip[i] += out.slip;
+                    body_slip[i] += slot.slip;
                 }
             }
             rod.soil_force = fz;
@@ -1578,58 +1698,44 @@ fn fold_min(x: &[f64]) -> f64 {
     x.iter().cloned().fold(f64::INFINITY, f64::min)
 }
 
-/// Every wall's contacts into its per-candidate slots and chunk stats, in parallel (the
-/// walls, and fixed chunks of each wall's candidates, are tasks of one fork-join).
-fn wall_contacts(walls: &mut [Wall], b: contact::Bodies, dt: f64) {
+/// A wall's contacts with its candidates in one particle chunk (from p0), into their slots
+/// and the particles' force sums `acc`.
+fn wall_chunk(
+    wall: &Wall,
+    cands: &[u32],
+    slots: &mut [Slot],
+    b: contact::Bodies,
+    dt: f64,
+    acc: &mut [DVec3],
+    p0: usize,
+) {
     let (pos, vel, rad) = (b.pos, b.vel, b.rad);
-    walls.par_iter_mut().for_each(|w| {
-        let m = w.candidates.len();
-        let (mut slots, mut parts) = (std::mem::take(&mut w.slots), std::mem::take(&mut w.parts));
-        slots.resize(m, Slot::default());
-        parts.resize(m.div_ceil(CHUNK), BodyStats::default());
-        let fric = w.law.friction > 0.0;
-        {
-            let wall = &*w;
-            let (law, shear) = (&wall.law, &wall.shear);
-            wall.candidates
-                .par_chunks(CHUNK)
-                .zip(slots.par_chunks_mut(CHUNK))
-                .zip(parts.par_iter_mut())
-                .for_each(|((cs, sl), st)| {
-                    let mut b = BodyStats::default();
-                    for (&i, slot) in cs.iter().zip(sl.iter_mut()) {
-                        let i = i as usize;
-                        let (gap, n) = wall.probe(pos[i]);
-                        let delta = rad[i] - gap;
-                        if delta <= 0.0 {
-                            *slot = Slot::default();
-                            continue;
-                        }
-                        let v_rel = vel[i] - wall.velocity_at(pos[i]);
-                        let mut sh = if fric { shear[i] } else { DVec3::ZERO };
-                        let h = law.h_n(rad[i], f64::INFINITY);
-                        let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, dt);
-                        *slot = Slot {
-                            touch: true,
-                            force: out.force,
-                            shear: sh,
-                            slip: out.slip,
-                        };
-                        b.force += out.force.dot(n);
-                        b.stiff += out.k_n;
-                        b.count += 1;
-                        b.k_max = b.k_max.max(out.k_n);
-                        b.sum_force += out.force.length();
-                        if delta / rad[i] > b.overlap {
-                            b.overlap = delta / rad[i];
-                            b.worst = i;
-                        }
-                    }
-                    *st = b;
-                });
+    let (law, shear) = (&wall.law, &wall.shear);
+    let fric = law.friction > 0.0;
+    for (&i, slot) in cands.iter().zip(slots) {
+        let i = i as usize;
+        let (gap, n) = wall.probe(pos[i]);
+        let delta = rad[i] - gap;
+        if delta <= 0.0 {
+            *slot = Slot::default();
+            continue;
         }
-        (w.slots, w.parts) = (slots, parts);
-    });
+        let v_rel = vel[i] - wall.velocity_at(pos[i]);
+        let mut sh = if fric { shear[i] } else { DVec3::ZERO };
+        let h = law.h_n(rad[i], f64::INFINITY);
+        let out = contact::evaluate(law, h, delta, n, v_rel, &mut sh, dt);
+        *slot = Slot {
+            touch: true,
+            force: out.force,
+            shear: sh,
+            slip: out.slip,
+            normal: out.force.dot(n),
+            k_n: out.k_n,
+            overlap: delta / rad[i],
+            magnitude: out.force.length(),
+        };
+        acc[i - p0] += out.force;
+    }
 }
 
 /// A segment's pair forces into its particles' sums (`acc`, particles p0..), in slot
