@@ -366,7 +366,11 @@ mod tests {
         let chunk = |p: u32| p as usize / CHUNK;
         assert_eq!(grid.segments(), n.div_ceil(CHUNK));
         for c in 0..grid.segments() {
-            let (a, m, b) = (grid.seg[c] as usize, grid.inner[c] as usize, grid.seg[c + 1] as usize);
+            let (a, m, b) = (
+                grid.seg[c] as usize,
+                grid.inner[c] as usize,
+                grid.seg[c + 1] as usize,
+            );
             let s = &grid.pairs[a..b];
             assert!(s.iter().all(|&(_, j)| chunk(j) == c));
             assert!(s.windows(2).all(|w| w[0] < w[1]));
@@ -407,7 +411,9 @@ mod tests {
         let mut next = {
             let mut x: u64 = 12345;
             move || {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (x >> 11) as f64 / (1u64 << 53) as f64
             }
         };
@@ -419,7 +425,11 @@ mod tests {
         let grid = build(&positions, &radii, 0.01);
         assert_eq!(grid.sorted(), brute_force(&positions, &radii, 0.01));
         check_index(&grid, positions.len());
-        assert!(grid.ext.len() > 100, "pairs across chunks: {}", grid.ext.len());
+        assert!(
+            grid.ext.len() > 100,
+            "pairs across chunks: {}",
+            grid.ext.len()
+        );
     }
 
     #[test]
