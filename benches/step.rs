@@ -88,6 +88,7 @@ fn pair_kernel(bencher: divan::Bencher, variant: &str) {
                 torque: &mut torque,
                 strain: false,
                 force_sum: false,
+                sums: None,
             };
             divan::black_box(contact::pair_chunk(&law, 1e-6, b, s, ledger))
         });

@@ -168,6 +168,34 @@ pub struct PairSlots<'a> {
     /// Also sum |F| over the contacts (the unbalanced-force ratio's scale; only steps
     /// whose ratio is read need it: a square root per block).
     pub force_sum: bool,
+    /// Add each pair's force into the particles' sums as it is computed, instead of
+    /// keeping it in `force` (which then holds only the first `ext_in` pairs', and +0 or
+    /// stale values elsewhere).
+    pub sums: Option<Sums<'a>>,
+}
+
+/// The force sums of a chunk's particles (from p0), which own every pair j and, past the
+/// first `ext_in` pairs, every pair i too (see `neighbors::PairList`). Pairs are added in
+/// pair order, so each particle's sum runs in pair order; a non-touching pair adds ±0,
+/// which changes no sum that started from +0 (it is never −0).
+pub struct Sums<'a> {
+    pub acc: &'a mut [DVec3],
+    pub p0: usize,
+    pub ext_in: usize,
+}
+
+impl Sums<'_> {
+    /// Pair k = (i, j) with force f on i.
+    #[inline(always)]
+    fn add(&mut self, k: usize, (i, j): (usize, usize), f: DVec3, force: &mut [DVec3]) {
+        // j gets the opposite (x − y is x + (−y) exactly, as a gather would add it).
+        self.acc[j - self.p0] -= f;
+        if k >= self.ext_in {
+            self.acc[i - self.p0] += f;
+        } else {
+            force[k] = f;
+        }
+    }
 }
 
 /// Lanes per block: one AVX2 register of f64.
@@ -747,7 +775,17 @@ mod avx2 {
         };
         store(shp, if FRIC { t } else { [zero(); 3] });
         // Force on i; j gets the opposite.
-        store(s.force.as_mut_ptr(), [neg(g[0]), neg(g[1]), neg(g[2])]);
+        match &mut s.sums {
+            None => store(s.force.as_mut_ptr(), [neg(g[0]), neg(g[1]), neg(g[2])]),
+            Some(sums) => {
+                let m = |c: usize| lanes(and(neg(g[c]), touch));
+                let (fx, fy, fz) = (m(0), m(1), m(2));
+                for l in 0..W {
+                    let f = DVec3::new(fx[l], fy[l], fz[l]);
+                    sums.add(ks[l], pp[l], f, s.force);
+                }
+            }
+        }
         if ROT {
             // Torque on either end is −r·(n × F_s).
             store(
@@ -898,6 +936,12 @@ fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: boo
         (s.strain, s.force_sum),
         st,
     );
+    if let Some(sums) = &mut s.sums {
+        for q in k..k + L {
+            let (i, j) = s.pairs[q];
+            sums.add(q, (i as usize, j as usize), s.force[q], s.force);
+        }
+    }
 }
 
 /// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
@@ -1175,6 +1219,7 @@ mod tests {
                     torque: &mut [],
                     strain: true,
                     force_sum: true,
+                    sums: None,
                 };
                 let st = match which {
                     0 => pair_chunk(&law, 1e-5, b, s, ledger),
@@ -1200,6 +1245,91 @@ mod tests {
             assert!(sifted.4 > 100, "{} contacts", sifted.4);
             assert_eq!(run(1), sifted, "listed, ledger {ledger}");
             assert_eq!(run(2), sifted, "listed portable, ledger {ledger}");
+        }
+    }
+
+    #[test]
+    fn kernels_add_forces_into_the_sums_in_pair_order() {
+        use rand::{Rng, SeedableRng};
+        let law = ContactLaw::new(mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // A jittered 7×7×7 lattice a little tighter than touching: up to six contacts a
+        // particle, so each sum has several terms and their order shows in the bits.
+        let (mut pos, mut vel, mut rad) = (vec![], vec![], vec![]);
+        for k in 0..343 {
+            let c = DVec3::new((k % 7) as f64, (k / 7 % 7) as f64, (k / 49) as f64);
+            let jitter = DVec3::new(rng.random(), rng.random(), rng.random()) - 0.5;
+            pos.push(c * 0.0195 + jitter * 0.0004);
+            vel.push(DVec3::new(rng.random(), rng.random(), rng.random()) - 0.5);
+            rad.push(0.01);
+        }
+        let pairs = crate::sim::neighbors::brute_force(&pos, &rad, 0.002);
+        let n = pairs.len();
+        let rs: Vec<f64> = pairs
+            .iter()
+            .map(|&(i, j)| (2.0 * r_bar(rad[i as usize], rad[j as usize])).sqrt())
+            .collect();
+        let b = Bodies {
+            pos: &pos,
+            vel: &vel,
+            rad: &rad,
+            omega: &[],
+        };
+        let start: Vec<DVec3> = (0..pos.len())
+            .map(|_| DVec3::new(rng.random(), rng.random(), rng.random()) * 100.0)
+            .collect();
+        // The first pairs play the ones whose i is in an earlier chunk: j's sum only.
+        let ext_in = 40;
+        let run = |which: usize, sums: bool| {
+            let (mut sh, mut f, mut sl) =
+                (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![0.0; n]);
+            let mut acc = start.clone();
+            let list: Vec<u32> = (0..n as u32).collect();
+            let s = PairSlots {
+                pairs: &pairs,
+                rs: &rs,
+                shear: &mut sh,
+                force: &mut f,
+                slip: &mut sl,
+                torque: &mut [],
+                strain: false,
+                force_sum: false,
+                sums: sums.then(|| Sums {
+                    acc: &mut acc,
+                    p0: 0,
+                    ext_in,
+                }),
+            };
+            let st = match which {
+                0 => pair_chunk_generic(&law, 1e-6, b, s, false),
+                1 => pair_chunk(&law, 1e-6, b, s, false),
+                _ => pair_chunk_listed(&law, 1e-6, b, s, &list, false),
+            };
+            (st.contacts, f, acc)
+        };
+        let (contacts, forces, _) = run(0, false);
+        assert!(contacts > 2 * pos.len(), "{contacts} contacts");
+        // What a serial pass over the pairs in order would sum.
+        let mut want = start.clone();
+        for (k, &(i, j)) in pairs.iter().enumerate() {
+            want[j as usize] -= forces[k];
+            if k >= ext_in {
+                want[i as usize] += forces[k];
+            }
+        }
+        let bits = |v: &[DVec3]| {
+            v.iter()
+                .flat_map(|x| x.to_array().map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        for which in 0..3 {
+            let (_, f, acc) = run(which, true);
+            assert_eq!(bits(&acc), bits(&want), "kernel {which}");
+            assert_eq!(
+                bits(&f[..ext_in]),
+                bits(&forces[..ext_in]),
+                "kept forces, kernel {which}"
+            );
         }
     }
 
@@ -1232,6 +1362,7 @@ mod tests {
                     torque: &mut tq,
                     strain: true,
                     force_sum: true,
+                    sums: None,
                 };
                 let st = if portable {
                     pair_chunk_generic(&law, 1e-5, b, s, ledger)

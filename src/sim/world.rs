@@ -1182,24 +1182,26 @@ impl World {
                 // SAFETY: each segment is taken by its own task only.
                 let (sh, pf, sl, tq) =
                     unsafe { (shear.take(c), force.take(c), slip.take(c), torque.take(c)) };
-                let pp = &pl.pairs[a..b];
                 let slots = contact::PairSlots {
-                    pairs: pp,
+                    pairs: &pl.pairs[a..b],
                     rs: &rs[a..b],
                     shear: sh,
-                    force: &mut *pf,
+                    force: pf,
                     slip: sl,
                     torque: tq,
                     strain,
                     force_sum,
+                    sums: Some(contact::Sums {
+                        acc,
+                        p0,
+                        ext_in: (pl.inner[c] - bounds[c]) as usize,
+                    }),
                 };
                 let list = near.active.then(|| near.segment(bounds, c));
                 *out_st = match list {
                     Some(l) => contact::pair_chunk_listed(&law, dt, bodies, slots, l, ledger_on),
                     None => contact::pair_chunk(&law, dt, bodies, slots, ledger_on),
                 };
-                let ext_in = (pl.inner[c] - bounds[c]) as usize;
-                add_pair_forces(pp, pf, acc, p0, ext_in, list);
             });
         // strain_energy's chunk partials, summed the same way.
         self.pair_strain = strain.then(|| {
@@ -1483,7 +1485,12 @@ impl World {
             dt: self.dt,
             // In sorted order: the file does not depend on the kernel's slot order.
             pairs: self.pairs.sorted(),
-            shear: self.pairs.by_i.iter().map(|&k| self.shear[k as usize]).collect(),
+            shear: self
+                .pairs
+                .by_i
+                .iter()
+                .map(|&k| self.shear[k as usize])
+                .collect(),
             walls: self
                 .walls
                 .iter()
@@ -1735,35 +1742,6 @@ fn wall_chunk(
             magnitude: out.force.length(),
         };
         acc[i - p0] += out.force;
-    }
-}
-
-/// A segment's pair forces into its particles' sums (`acc`, particles p0..), in slot
-/// order, which for each particle is pair order; the pairs whose i is in an earlier chunk
-/// (the first `ext_in`) only into j's. With a near list, its pairs only: the others' force
-/// is +0, and leaving a ±0 term out changes no sum. (Carrying i's sum in a register over
-/// its run of pairs, or summing the j sides first and then each particle's run, was slower:
-/// the runs are short, and their ends are branches the predictor misses.)
-fn add_pair_forces(
-    pairs: &[(u32, u32)],
-    force: &[DVec3],
-    acc: &mut [DVec3],
-    p0: usize,
-    ext_in: usize,
-    list: Option<&[u32]>,
-) {
-    let mut add = |k: usize| {
-        let (i, j) = pairs[k];
-        let f = force[k];
-        // Force on i; j gets the opposite (x − y is x + (−y) exactly, as a gather would add).
-        acc[j as usize - p0] -= f;
-        if k >= ext_in {
-            acc[i as usize - p0] += f;
-        }
-    };
-    match list {
-        Some(l) => l.iter().for_each(|&k| add(k as usize)),
-        None => (0..pairs.len()).for_each(add),
     }
 }
 
@@ -2229,6 +2207,86 @@ mod tests {
             }
             (w, touching_while_listed)
         })
+    }
+
+    #[test]
+    fn force_sums_run_in_pair_order_across_chunks() {
+        // 2,744 particles of a lattice a little tighter than touching, numbered in a
+        // scrambled order, so that most pairs join particles of different chunks.
+        let n = 14;
+        let total = n * n * n;
+        let mut rnd = lcg(5);
+        let (mut pos, mut rad) = (Vec::new(), Vec::new());
+        for k in 0..total {
+            let q = (k * 1031) % total;
+            let c = DVec3::new((q % n) as f64, (q / n % n) as f64, (q / n / n) as f64);
+            pos.push(c * 0.0164 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2e-4);
+            rad.push(0.0083 + (rnd() - 0.5) * 2e-4);
+        }
+        let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+        let params = WorldParams {
+            dt_fraction: 0.2,
+            skin: 1.66e-3,
+            damping: 0.0,
+            particle_gravity: 0.0,
+            rod_gravity: 0.0,
+            overlap_cap: 0.5,
+        };
+        let world = || World::new(pos.clone(), rad.clone(), 2650.0, 9e9, 0.2, law, params);
+        let stepped = |threads: usize| {
+            on_threads(threads, || {
+                let mut w = world();
+                w.step();
+                w
+            })
+        };
+        let (one, two) = (stepped(1), stepped(2));
+        assert!(
+            one.pairs.ext.len() > one.pairs.pairs.len() / 2,
+            "pairs across chunks"
+        );
+        // At rest, the first step's forces are the contacts' at the start. Each pair's
+        // force from the kernel alone, then summed per particle in pair order (a pair (h, p)
+        // before (p, j)), as a serial gather would: the step must give these bits.
+        let w = world();
+        let pairs = w.pairs.sorted();
+        let rs: Vec<f64> = pairs
+            .iter()
+            .map(|&(i, j)| (2.0 * contact::r_bar(rad[i as usize], rad[j as usize])).sqrt())
+            .collect();
+        let m = pairs.len();
+        let (mut sh, mut f, mut sl) = (vec![DVec3::ZERO; m], vec![DVec3::ZERO; m], vec![0.0; m]);
+        let b = contact::Bodies {
+            pos: &pos,
+            vel: &w.velocities,
+            rad: &rad,
+            omega: &[],
+        };
+        let slots = contact::PairSlots {
+            pairs: &pairs,
+            rs: &rs,
+            shear: &mut sh,
+            force: &mut f,
+            slip: &mut sl,
+            torque: &mut [],
+            strain: false,
+            force_sum: false,
+            sums: None,
+        };
+        let st = contact::pair_chunk(&law, w.dt, b, slots, false);
+        assert!(st.contacts > 2 * total, "{} contacts", st.contacts);
+        let mut want = vec![DVec3::ZERO; total];
+        for (k, &(i, j)) in pairs.iter().enumerate() {
+            want[j as usize] -= f[k];
+            want[i as usize] += f[k];
+        }
+        let bits = |v: &[DVec3]| {
+            v.iter()
+                .flat_map(|x| x.to_array().map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&one.forces), bits(&want));
+        assert_eq!(bits(&two.forces), bits(&want));
     }
 
     #[test]
