@@ -1,5 +1,5 @@
 //! Broad phase: a uniform cell grid builds a Verlet half list of particle pairs
-//! (i < j, sorted) within r_i + r_j + skin, plus the per-particle gather lists that let
+//! (i < j, sorted) within r_i + r_j + skin, in the slot order and with the indices that let
 //! the force sum run per particle in a fixed order (bit-identical for any thread count).
 
 use glam::DVec3;

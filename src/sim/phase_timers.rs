@@ -10,26 +10,19 @@ pub enum Part {
     Drift,
     /// The radius check and, when due, the neighbour-list rebuild.
     Rebuild,
-    /// Pair contacts and their forces into the particles' sums (one parallel region).
+    /// Wall and pair contacts, added into the particles' force sums (one parallel region).
     Contacts,
-    /// The walls' contacts (a parallel region) and serial scatter into the particles, and
-    /// the rod's contacts: before the pairs, whose forces add to theirs.
-    BodyScatter,
+    /// The rod's contacts (serial, before the pairs) and the walls' and rod's own sums from
+    /// their slots (after).
+    BodySums,
     /// The pairs across chunks, gravity, damping and the second half-kick.
-    GatherKick,
+    Kick,
     /// Rod kick, Δt, servo, checks.
     Tail,
 }
 
 #[cfg_attr(not(feature = "phase-timers"), allow(dead_code))]
-const NAMES: [&str; 6] = [
-    "drift",
-    "rebuild",
-    "contacts",
-    "walls+rod",
-    "gather+kick",
-    "tail",
-];
+const NAMES: [&str; 6] = ["drift", "rebuild", "contacts", "body sums", "kick", "tail"];
 
 #[cfg(feature = "phase-timers")]
 mod imp {

@@ -4,9 +4,11 @@
 //! [`World::step`] runs, in this order:
 //! 1. first half-kick and drift of particles, walls and rod (velocity Verlet);
 //! 2. neighbour-list rebuild if anything moved more than the skin allows;
-//! 3. contact forces: particle pairs (in parallel, one slot per pair), walls and rod
-//!    (one slot per candidate particle);
-//! 4. per-particle gather of pair forces in a fixed order, local damping, second half-kick;
+//! 3. contact forces, in parallel by particle chunk: each chunk's task adds its walls' and
+//!    the rod's forces (one slot per candidate particle), then its pairs' forces as the
+//!    kernel computes them, into its particles' sums, in a fixed order (see
+//!    [`neighbors::PairList`]); then the walls' and the rod's own sums from their slots;
+//! 4. the pairs across chunks, local damping, second half-kick;
 //! 5. rod and wall bookkeeping (soil force, wall stresses, servo velocities for the next
 //!    step), energy ledger, stability checks, next Δt.
 //!
@@ -1061,25 +1063,25 @@ impl World {
             self.layout_body_slots();
         }
         self.rod_contacts(dt);
-        phase_timers::lap(&mut clock, Part::BodyScatter);
+        phase_timers::lap(&mut clock, Part::BodySums);
         let mut stats = self.pair_forces(dt, measure);
         phase_timers::lap(&mut clock, Part::Contacts);
         let (body_k, body_sum, body_contacts) = self.body_sums(dt);
-        phase_timers::lap(&mut clock, Part::BodyScatter);
+        phase_timers::lap(&mut clock, Part::BodySums);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
         if self.body_overlap.0 > stats.overlap_ratio {
             stats.overlap_ratio = self.body_overlap.0;
             stats.worst = self.body_overlap.1;
         }
-        // 4. Gather, damping, second half-kick.
-        let unbalanced = self.gather_and_kick(
+        // 4. The pairs across chunks, gravity, damping, second half-kick.
+        let unbalanced = self.finish_and_kick(
             dt,
             measure.then_some((stats.sum_force + body_sum, stats.contacts + body_contacts)),
         );
         self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
         self.spin_kick(0.5 * dt, true);
-        phase_timers::lap(&mut clock, Part::GatherKick);
+        phase_timers::lap(&mut clock, Part::Kick);
         if let Some(rod) = &mut self.rod {
             let half = 0.5 * dt;
             let t = self.time - half;
@@ -1366,7 +1368,7 @@ impl World {
     /// Complete each particle's force sum (its pairs across chunks, then gravity), apply
     /// local damping and the second half-kick. Given the contacts' Σ|F| and count, returns
     /// the unbalanced-force ratio.
-    fn gather_and_kick(&mut self, dt: f64, measure: Option<(f64, usize)>) -> Option<f64> {
+    fn finish_and_kick(&mut self, dt: f64, measure: Option<(f64, usize)>) -> Option<f64> {
         let half = 0.5 * dt;
         let alpha = self.params.damping;
         let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
@@ -1745,7 +1747,7 @@ fn wall_chunk(
     }
 }
 
-/// What every chunk of the gather and kick reads.
+/// What every chunk of the kick reads.
 struct KickShared<'a> {
     /// Particle p's pairs with j in a later chunk (the last terms of its force sum):
     /// slots `ext[ext_start[p]..ext_start[p + 1]]`.
@@ -1773,7 +1775,8 @@ struct KickChunk<'a> {
     df: &'a mut [DVec3],
 }
 
-/// The gather and second half-kick of one chunk; returns its Σ|F| (unbalanced force).
+/// The end of the force sums and the second half-kick of one chunk; returns its Σ|F|
+/// (unbalanced force).
 /// Monomorphised on (gravity, damping, ledger) so the loop carries no flag tests, and on
 /// x86-64 compiled a second time with AVX2 (three-operand forms and blends, fewer
 /// instructions; no FMA, so the same bits).
@@ -1899,7 +1902,7 @@ struct Near {
     grow: f64,
     /// Refresh before the next pair pass (new lists, a restore, a new skin).
     stale: bool,
-    /// The kernel and the gather use the list (else every listed pair, sifted).
+    /// The kernel uses the list (else every listed pair, sifted).
     active: bool,
 }
 
