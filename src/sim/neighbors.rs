@@ -36,10 +36,12 @@ pub struct PairList {
     pub ext_start: Vec<u32>,
     pub ext: Vec<u32>,
     /// Counts of pairs whose j is p, as prefix sums: p has `j_start[p+1] - j_start[p]`.
+    /// Empty until [`PairList::build_torque_terms`].
     pub j_start: Vec<u32>,
     /// Both sides of every particle's pairs as slots, for the rotation experiment's torque
     /// gather: p's terms are `terms[i_start[p] + j_start[p]..i_start[p+1] + j_start[p+1]]`,
     /// first the pairs whose j is p (tagged with [`NEGATE`]), then p's own, in pair order.
+    /// Built on demand: nothing else reads them (8 bytes a pair, two passes per rebuild).
     pub terms: Vec<u32>,
 }
 
@@ -60,6 +62,37 @@ impl PairList {
     /// Segments (particle chunks).
     pub fn segments(&self) -> usize {
         self.seg.len() - 1
+    }
+
+    /// Fill `j_start` and `terms`, unless done since the list was built.
+    pub fn build_torque_terms(&mut self) {
+        let n = self.i_start.len() - 1;
+        if self.j_start.len() == n + 1 {
+            return;
+        }
+        let mut j_start = vec![0u32; n + 1];
+        for &(_, j) in &self.pairs {
+            j_start[j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            j_start[k + 1] += j_start[k];
+        }
+        // Each particle's terms: its j-side pairs (filled in pair order, so increasing),
+        // then its own pairs.
+        let i_start = &self.i_start;
+        let mut terms = vec![0u32; 2 * self.pairs.len()];
+        let mut fill: Vec<u32> = (0..n).map(|p| i_start[p] + j_start[p]).collect();
+        for &s in &self.by_i {
+            let j = self.pairs[s as usize].1 as usize;
+            terms[fill[j] as usize] = s | NEGATE;
+            fill[j] += 1;
+        }
+        for p in 0..n {
+            let own = (i_start[p] + j_start[p + 1]) as usize;
+            let mine = &self.by_i[i_start[p] as usize..i_start[p + 1] as usize];
+            terms[own..own + mine.len()].copy_from_slice(mine);
+        }
+        (self.j_start, self.terms) = (j_start, terms);
     }
 }
 
@@ -186,13 +219,11 @@ pub fn with_index(n: usize, sorted: Vec<(u32, u32)>) -> PairList {
     let nseg = n.div_ceil(CHUNK);
     let chunk = |p: u32| p as usize / CHUNK;
     let mut i_start = vec![0u32; n + 1];
-    let mut j_start = vec![0u32; n + 1];
     let mut ext_start = vec![0u32; n + 1];
     let mut seg = vec![0u32; nseg + 1];
     let mut ext_in = vec![0u32; nseg];
     for &(i, j) in &sorted {
         i_start[i as usize + 1] += 1;
-        j_start[j as usize + 1] += 1;
         seg[chunk(j) + 1] += 1;
         if chunk(i) != chunk(j) {
             ext_in[chunk(j)] += 1;
@@ -201,7 +232,6 @@ pub fn with_index(n: usize, sorted: Vec<(u32, u32)>) -> PairList {
     }
     for k in 0..n {
         i_start[k + 1] += i_start[k];
-        j_start[k + 1] += j_start[k];
         ext_start[k + 1] += ext_start[k];
     }
     for c in 0..nseg {
@@ -223,19 +253,6 @@ pub fn with_index(n: usize, sorted: Vec<(u32, u32)>) -> PairList {
         }
         *s += 1;
     }
-    // Each particle's torque terms: its j-side pairs (filled in pair order, so increasing),
-    // then its own pairs.
-    let mut terms = vec![0u32; 2 * sorted.len()];
-    let mut fill: Vec<u32> = (0..n).map(|p| i_start[p] + j_start[p]).collect();
-    for (k, &(_, j)) in sorted.iter().enumerate() {
-        terms[fill[j as usize] as usize] = by_i[k] | NEGATE;
-        fill[j as usize] += 1;
-    }
-    for p in 0..n {
-        let own = (i_start[p] + j_start[p + 1]) as usize;
-        let mine = &by_i[i_start[p] as usize..i_start[p + 1] as usize];
-        terms[own..own + mine.len()].copy_from_slice(mine);
-    }
     PairList {
         pairs,
         seg,
@@ -244,8 +261,8 @@ pub fn with_index(n: usize, sorted: Vec<(u32, u32)>) -> PairList {
         by_i,
         ext_start,
         ext,
-        j_start,
-        terms,
+        j_start: Vec::new(),
+        terms: Vec::new(),
     }
 }
 
@@ -355,14 +372,16 @@ mod tests {
         ) {
             let positions: Vec<DVec3> = pts.iter().map(|p| DVec3::new(p.0, p.1, p.2)).collect();
             let radii: Vec<f64> = pts.iter().map(|p| p.3).collect();
-            let grid = build(&positions, &radii, skin);
+            let mut grid = build(&positions, &radii, skin);
             prop_assert_eq!(&grid.sorted(), &brute_force(&positions, &radii, skin));
-            check_index(&grid, positions.len());
+            check_index(&mut grid, positions.len());
         }
     }
 
     /// The slot order and every index of a list, against their definitions.
-    fn check_index(grid: &PairList, n: usize) {
+    fn check_index(grid: &mut PairList, n: usize) {
+        grid.build_torque_terms();
+        let grid = &*grid;
         let chunk = |p: u32| p as usize / CHUNK;
         assert_eq!(grid.segments(), n.div_ceil(CHUNK));
         for c in 0..grid.segments() {
@@ -422,9 +441,9 @@ mod tests {
             positions.push(DVec3::new(next(), next(), next()));
             radii.push(0.02 + 0.02 * next());
         }
-        let grid = build(&positions, &radii, 0.01);
+        let mut grid = build(&positions, &radii, 0.01);
         assert_eq!(grid.sorted(), brute_force(&positions, &radii, 0.01));
-        check_index(&grid, positions.len());
+        check_index(&mut grid, positions.len());
         assert!(
             grid.ext.len() > 100,
             "pairs across chunks: {}",

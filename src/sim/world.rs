@@ -681,6 +681,12 @@ impl World {
     /// Half-kick of the angular velocities with the torques of the last step; with
     /// `gather`, first sum the torques from the pair terms (−r·Σ n × F_s).
     fn spin_kick(&mut self, half: f64, gather: bool) {
+        if self.spin.is_none() {
+            return;
+        }
+        if gather {
+            self.pairs.build_torque_terms();
+        }
         let Some(sp) = &mut self.spin else { return };
         let (is, js, terms) = (&self.pairs.i_start, &self.pairs.j_start, &self.pairs.terms);
         let (pair, rad) = (&sp.pair, &self.radii);
@@ -2290,6 +2296,33 @@ mod tests {
         };
         assert_eq!(bits(&one.forces), bits(&want));
         assert_eq!(bits(&two.forces), bits(&want));
+    }
+
+    #[test]
+    fn the_rotation_experiment_spins_and_is_thread_independent() {
+        let run = |threads: usize| {
+            on_threads(threads, || {
+                let mut w = scrambled_bed();
+                w.set_rotation_experiment(true);
+                for _ in 0..200 {
+                    w.step();
+                }
+                w
+            })
+        };
+        let (one, two) = (run(1), run(2));
+        let bits = |w: &World| {
+            let sp = w.spin.as_ref().unwrap();
+            w.positions
+                .iter()
+                .chain(&sp.omega)
+                .flat_map(|x| x.to_array().map(f64::to_bits))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&one), bits(&two));
+        // The torque terms were built and used: the spheres turn.
+        let spin = one.spin.as_ref().unwrap();
+        assert!(spin.omega.iter().filter(|o| o.length() > 1e-3).count() > 100);
     }
 
     #[test]
