@@ -1122,6 +1122,13 @@ pub fn strain_energy(law: &ContactLaw, f_n: f64, delta: f64, k_n: f64, shear: DV
 mod tests {
     use super::*;
 
+    /// The bit patterns of vectors, for exact comparisons.
+    fn bits(v: &[DVec3]) -> Vec<u64> {
+        v.iter()
+            .flat_map(|x| x.to_array().map(f64::to_bits))
+            .collect()
+    }
+
     /// Positions, velocities, radii, pairs, shear histories, angular velocities.
     type Bed = (
         Vec<DVec3>,
@@ -1226,11 +1233,6 @@ mod tests {
                     1 => pair_chunk_listed(&law, 1e-5, b, s, &list, ledger),
                     _ => listed_generic(&law, 1e-5, b, s, &list, ledger),
                 };
-                let bits = |v: &[DVec3]| {
-                    v.iter()
-                        .flat_map(|x| x.to_array().map(f64::to_bits))
-                        .collect::<Vec<_>>()
-                };
                 let stats = [st.k_max, st.sum_force, st.strain, st.overlap_ratio].map(f64::to_bits);
                 (
                     bits(&sh),
@@ -1317,11 +1319,6 @@ mod tests {
                 want[i as usize] += forces[k];
             }
         }
-        let bits = |v: &[DVec3]| {
-            v.iter()
-                .flat_map(|x| x.to_array().map(f64::to_bits))
-                .collect::<Vec<_>>()
-        };
         for which in 0..3 {
             let (_, f, acc) = run(which, true);
             assert_eq!(bits(&acc), bits(&want), "kernel {which}");
@@ -1372,11 +1369,6 @@ mod tests {
                 (st, sh, f, sl, tq)
             };
             let (a, b) = (run(true), run(false));
-            let bits = |v: &[DVec3]| {
-                v.iter()
-                    .flat_map(|x| x.to_array().map(f64::to_bits))
-                    .collect::<Vec<_>>()
-            };
             assert_eq!(bits(&a.1), bits(&b.1), "shear, ledger {ledger} rot {rot}");
             assert_eq!(bits(&a.2), bits(&b.2), "force");
             assert_eq!(bits(&a.4), bits(&b.4), "torque");

@@ -2004,6 +2004,13 @@ mod tests {
     use super::*;
     use crate::bench::{peer_world, Container};
 
+    /// The bit patterns of vectors, for exact comparisons.
+    fn bits(v: &[DVec3]) -> Vec<u64> {
+        v.iter()
+            .flat_map(|x| x.to_array().map(f64::to_bits))
+            .collect()
+    }
+
     /// Uniform numbers in [0, 1) from a seeded linear congruential generator.
     fn lcg(mut seed: u64) -> impl FnMut() -> f64 {
         move || {
@@ -2159,6 +2166,20 @@ mod tests {
     }
 
     /// The converging cluster of [`run_near`], with the ledger on and sorted.
+    /// Sand grains (G 9 GPa, ν 0.2, μ 0.28) without walls or gravity, local damping α.
+    fn free_world(pos: Vec<DVec3>, rad: Vec<f64>, damping: f64) -> World {
+        let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
+        let params = WorldParams {
+            dt_fraction: 0.2,
+            skin: 1.66e-3,
+            damping,
+            particle_gravity: 0.0,
+            rod_gravity: 0.0,
+            overlap_cap: 0.5,
+        };
+        World::new(pos, rad, 2650.0, 9e9, 0.2, law, params)
+    }
+
     fn cluster_world() -> World {
         let n = 6;
         let mut rnd = lcg(7);
@@ -2171,16 +2192,7 @@ mod tests {
             let p = *pos.last().unwrap();
             vel.push((centre - p) * 12.0 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 0.05);
         }
-        let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
-        let params = WorldParams {
-            dt_fraction: 0.2,
-            skin: 1.66e-3,
-            damping: 0.05,
-            particle_gravity: 0.0,
-            rod_gravity: 0.0,
-            overlap_cap: 0.5,
-        };
-        let mut w = World::new(pos, rad, 2650.0, 9e9, 0.2, law, params);
+        let mut w = free_world(pos, rad, 0.05);
         w.velocities = vel;
         w.set_ledger(true);
         w.set_spatial_sort(true);
@@ -2232,16 +2244,7 @@ mod tests {
             pos.push(c * 0.0164 + (DVec3::new(rnd(), rnd(), rnd()) - 0.5) * 2e-4);
             rad.push(0.0083 + (rnd() - 0.5) * 2e-4);
         }
-        let law = ContactLaw::new(contact::mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
-        let params = WorldParams {
-            dt_fraction: 0.2,
-            skin: 1.66e-3,
-            damping: 0.0,
-            particle_gravity: 0.0,
-            rod_gravity: 0.0,
-            overlap_cap: 0.5,
-        };
-        let world = || World::new(pos.clone(), rad.clone(), 2650.0, 9e9, 0.2, law, params);
+        let world = || free_world(pos.clone(), rad.clone(), 0.0);
         let stepped = |threads: usize| {
             on_threads(threads, || {
                 let mut w = world();
@@ -2282,18 +2285,13 @@ mod tests {
             force_sum: false,
             sums: None,
         };
-        let st = contact::pair_chunk(&law, w.dt, b, slots, false);
+        let st = contact::pair_chunk(&w.law, w.dt, b, slots, false);
         assert!(st.contacts > 2 * total, "{} contacts", st.contacts);
         let mut want = vec![DVec3::ZERO; total];
         for (k, &(i, j)) in pairs.iter().enumerate() {
             want[j as usize] -= f[k];
             want[i as usize] += f[k];
         }
-        let bits = |v: &[DVec3]| {
-            v.iter()
-                .flat_map(|x| x.to_array().map(f64::to_bits))
-                .collect::<Vec<_>>()
-        };
         assert_eq!(bits(&one.forces), bits(&want));
         assert_eq!(bits(&two.forces), bits(&want));
     }
@@ -2311,17 +2309,10 @@ mod tests {
             })
         };
         let (one, two) = (run(1), run(2));
-        let bits = |w: &World| {
-            let sp = w.spin.as_ref().unwrap();
-            w.positions
-                .iter()
-                .chain(&sp.omega)
-                .flat_map(|x| x.to_array().map(f64::to_bits))
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(bits(&one), bits(&two));
-        // The torque terms were built and used: the spheres turn.
         let spin = one.spin.as_ref().unwrap();
+        assert_eq!(bits(&one.positions), bits(&two.positions));
+        assert_eq!(bits(&spin.omega), bits(&two.spin.as_ref().unwrap().omega));
+        // The torque terms were built and used: the spheres turn.
         assert!(spin.omega.iter().filter(|o| o.length() > 1e-3).count() > 100);
     }
 
