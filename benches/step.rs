@@ -80,15 +80,8 @@ fn pair_kernel(bencher: divan::Bencher, variant: &str) {
                 omega: &omega,
             };
             let s = PairSlots {
-                pairs: &pairs,
-                rs: &rs,
-                shear: &mut shear,
-                force: &mut force,
-                slip: &mut slip,
                 torque: &mut torque,
-                strain: false,
-                force_sum: false,
-                sums: None,
+                ..PairSlots::new(&pairs, &rs, &mut shear, &mut force, &mut slip)
             };
             divan::black_box(contact::pair_chunk(&law, 1e-6, b, s, ledger))
         });

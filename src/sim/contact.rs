@@ -174,6 +174,29 @@ pub struct PairSlots<'a> {
     pub sums: Option<Sums<'a>>,
 }
 
+impl<'a> PairSlots<'a> {
+    /// Slots with no torques, no sums of strain or |F|, and the forces kept in `force`.
+    pub fn new(
+        pairs: &'a [(u32, u32)],
+        rs: &'a [f64],
+        shear: &'a mut [DVec3],
+        force: &'a mut [DVec3],
+        slip: &'a mut [f64],
+    ) -> Self {
+        PairSlots {
+            pairs,
+            rs,
+            shear,
+            force,
+            slip,
+            torque: &mut [],
+            strain: false,
+            force_sum: false,
+            sums: None,
+        }
+    }
+}
+
 /// The force sums of a chunk's particles (from p0), which own every pair j and, past the
 /// first `ext_in` pairs, every pair i too (see `neighbors::PairList`). Pairs are added in
 /// pair order, so each particle's sum runs in pair order; a non-touching pair adds ±0,
@@ -1218,15 +1241,9 @@ mod tests {
                 }
                 let (mut f, mut sl) = (vec![DVec3::ZERO; n], vec![0.0; n]);
                 let s = PairSlots {
-                    pairs: &pairs,
-                    rs: &rs,
-                    shear: &mut sh,
-                    force: &mut f,
-                    slip: &mut sl,
-                    torque: &mut [],
                     strain: true,
                     force_sum: true,
-                    sums: None,
+                    ..PairSlots::new(&pairs, &rs, &mut sh, &mut f, &mut sl)
                 };
                 let st = match which {
                     0 => pair_chunk(&law, 1e-5, b, s, ledger),
@@ -1288,19 +1305,12 @@ mod tests {
             let mut acc = start.clone();
             let list: Vec<u32> = (0..n as u32).collect();
             let s = PairSlots {
-                pairs: &pairs,
-                rs: &rs,
-                shear: &mut sh,
-                force: &mut f,
-                slip: &mut sl,
-                torque: &mut [],
-                strain: false,
-                force_sum: false,
                 sums: sums.then(|| Sums {
                     acc: &mut acc,
                     p0: 0,
                     ext_in,
                 }),
+                ..PairSlots::new(&pairs, &rs, &mut sh, &mut f, &mut sl)
             };
             let st = match which {
                 0 => pair_chunk_generic(&law, 1e-6, b, s, false),
@@ -1351,15 +1361,10 @@ mod tests {
                     omega: &omega,
                 };
                 let s = PairSlots {
-                    pairs: &pairs,
-                    rs: &rs,
-                    shear: &mut sh,
-                    force: &mut f,
-                    slip: &mut sl,
                     torque: &mut tq,
                     strain: true,
                     force_sum: true,
-                    sums: None,
+                    ..PairSlots::new(&pairs, &rs, &mut sh, &mut f, &mut sl)
                 };
                 let st = if portable {
                     pair_chunk_generic(&law, 1e-5, b, s, ledger)

@@ -2274,17 +2274,7 @@ mod tests {
             rad: &rad,
             omega: &[],
         };
-        let slots = contact::PairSlots {
-            pairs: &pairs,
-            rs: &rs,
-            shear: &mut sh,
-            force: &mut f,
-            slip: &mut sl,
-            torque: &mut [],
-            strain: false,
-            force_sum: false,
-            sums: None,
-        };
+        let slots = contact::PairSlots::new(&pairs, &rs, &mut sh, &mut f, &mut sl);
         let st = contact::pair_chunk(&w.law, w.dt, b, slots, false);
         assert!(st.contacts > 2 * total, "{} contacts", st.contacts);
         let mut want = vec![DVec3::ZERO; total];
