@@ -1064,8 +1064,15 @@ impl World {
         // 3. Contact forces at the new positions: the rod's, then, chunk by chunk, the
         // walls' and the pairs' into the particles' sums; the bodies' own sums after.
         let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
-        if self.wall_at.len() != self.len().div_ceil(CHUNK) * self.walls.len() + 1 {
-            // Walls pushed without a rebuild (add_wall rebuilds): they have no candidates.
+        let nseg = self.len().div_ceil(CHUNK);
+        if self.wall_at.len() != nseg * self.walls.len() + 1
+            || self
+                .rod
+                .as_ref()
+                .is_some_and(|r| r.cand_chunk.len() != nseg + 1)
+        {
+            // A wall or rod put in without a rebuild (`add_wall` and `set_rod` rebuild): no
+            // candidates until the next one.
             self.layout_body_slots();
         }
         self.rod_contacts(dt);
