@@ -182,11 +182,12 @@ impl Timing {
 
 /// Relax `relax` steps untimed, then time `steps` steps at a fixed Δt.
 pub fn time_steps(w: &mut World, dt: Option<f64>, relax: u64, steps: u64) -> Timing {
+    // Each step's second half-kick goes with the next step's drift, as in the phases.
     let step = |w: &mut World| {
         if let Some(dt) = dt {
             w.dt = dt;
         }
-        w.step();
+        w.step_deferred();
     };
     for _ in 0..relax {
         step(w);
@@ -196,6 +197,7 @@ pub fn time_steps(w: &mut World, dt: Option<f64>, relax: u64, steps: u64) -> Tim
     for _ in 0..steps {
         step(w);
     }
+    w.settle();
     Timing {
         particles: w.len(),
         steps,

@@ -19,6 +19,27 @@ pub trait Monitor {
     fn sample(&mut self, world: &World, chamber: &Chamber, sample: &BlowSample);
     /// A line for the log.
     fn log(&mut self, line: String);
+    /// Whether the coming tick in `phase` reads particle velocities or forces: the world
+    /// is then settled first (see [`World::step_deferred`]).
+    fn reads_particles(&self, _world: &World, _phase: Phase) -> bool {
+        true
+    }
+}
+
+/// The monitor's tick, on a settled world if it reads particles.
+fn tick(mon: &mut dyn Monitor, w: &mut World, ch: &Chamber, phase: Phase, fraction: f64) -> bool {
+    if mon.reads_particles(w, phase) {
+        w.settle();
+    }
+    mon.tick(w, ch, phase, fraction)
+}
+
+/// Run a phase's steps and settle the world whatever way they end, so that what follows
+/// (a checkpoint, the next phase, the results) reads a complete state.
+fn settled<T>(w: &mut World, run: impl FnOnce(&mut World) -> T) -> T {
+    let r = run(w);
+    w.settle();
+    r
 }
 
 /// Why a phase stopped early.
@@ -55,10 +76,14 @@ fn check(w: &World) -> Result<(), Stop> {
     Ok(())
 }
 
-/// One step with the chamber's areas kept current.
+/// One step with the chamber's areas kept current. Its second half-kick is left for the
+/// next step's drift (one pass fewer over the particles) unless the checks read velocities.
 fn step(w: &mut World, ch: &Chamber) -> Result<(), Stop> {
     ch.update_areas(w);
-    w.step();
+    w.step_deferred();
+    if w.divergence.is_some() || w.step_count.is_multiple_of(64) {
+        w.settle();
+    }
     check(w)
 }
 
@@ -102,7 +127,7 @@ fn hold_stress(
             w.measure_unbalanced_next_step();
         }
         step(w, ch)?;
-        if !mon.tick(w, ch, phase, (k as f64 / budget as f64).min(0.99)) {
+        if !tick(mon, w, ch, phase, (k as f64 / budget as f64).min(0.99)) {
             return Err(Stop::Cancelled);
         }
         if k % CHECK_EVERY == 0 {
@@ -123,6 +148,16 @@ fn hold_stress(
 /// Prepare the specimen: expansion at fixed walls and reduced friction, compression to
 /// the initial stress, friction reset, ramp to the confinement and equilibrium.
 pub fn prepare(
+    w: &mut World,
+    ch: &Chamber,
+    final_radii: &[f64],
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<(), Stop> {
+    settled(w, |w| prepare_steps(w, ch, final_radii, p, mon))
+}
+
+fn prepare_steps(
     w: &mut World,
     ch: &Chamber,
     final_radii: &[f64],
@@ -173,7 +208,7 @@ pub fn prepare(
             *r = r0 + (r1 - r0) * s;
         }
         step(w, ch)?;
-        if !mon.tick(w, ch, Phase::Expand, s * 0.5) {
+        if !tick(mon, w, ch, Phase::Expand, s * 0.5) {
             return Err(Stop::Cancelled);
         }
         k += 1;
@@ -207,7 +242,13 @@ pub fn prepare(
             w.measure_unbalanced_next_step();
         }
         step(w, ch)?;
-        if !mon.tick(w, ch, Phase::Expand, 0.5 + 0.5 * (k as f64 / budget as f64)) {
+        if !tick(
+            mon,
+            w,
+            ch,
+            Phase::Expand,
+            0.5 + 0.5 * (k as f64 / budget as f64),
+        ) {
             return Err(Stop::Cancelled);
         }
         if k % CHECK_EVERY == 0 && settled.update(w.unbalanced < sp.unbalanced_ratio) {
@@ -250,7 +291,7 @@ pub fn prepare(
             }
         }
         step(w, ch)?;
-        if !mon.tick(w, ch, Phase::Confine, 0.5 * s) {
+        if !tick(mon, w, ch, Phase::Confine, 0.5 * s) {
             return Err(Stop::Cancelled);
         }
     }
@@ -284,6 +325,15 @@ pub struct PushForce {
 }
 
 pub fn install(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<PushForce, Stop> {
+    settled(w, |w| install_steps(w, ch, p, mon))
+}
+
+fn install_steps(
     w: &mut World,
     ch: &Chamber,
     p: &Preset,
@@ -330,7 +380,7 @@ pub fn install(
             (next_cm, cm_overlap, cm_force) = (next_cm + 1, 0.0, 0.0);
         }
         let frac = ((start - rod_tip(w)) / (start - ch.z_top(w) + total)).clamp(0.0, 1.0);
-        if !mon.tick(w, ch, Phase::Install, 0.8 * frac) {
+        if !tick(mon, w, ch, Phase::Install, 0.8 * frac) {
             return Err(Stop::Cancelled);
         }
         push.max = push.max.max(soil);
@@ -355,7 +405,7 @@ pub fn install(
     while rod_tip(w) - bottom < inst.pullback {
         step(w, ch).map_err(|e| in_install(w, e))?;
         push.max_overlap = push.max_overlap.max(w.overlap_ratio);
-        if !mon.tick(w, ch, Phase::Install, 0.8) {
+        if !tick(mon, w, ch, Phase::Install, 0.8) {
             return Err(Stop::Cancelled);
         }
     }
@@ -525,9 +575,11 @@ pub fn blow(
         sampled_last = t >= next_sample;
         if sampled_last {
             next_sample = t + sample_dt;
+            w.settle();
             mon.sample(w, ch, &sample_now(w));
         }
-        if !mon.tick(
+        if !tick(
+            mon,
             w,
             ch,
             Phase::Blow(number),
@@ -559,6 +611,7 @@ pub fn blow(
             break;
         }
     }
+    w.settle();
     // The series ends on the blow's final state, so its last row is the summary's.
     if !sampled_last && !matches!(end, BlowEnd::Cancelled) {
         mon.sample(w, ch, &sample_now(w));

@@ -140,7 +140,24 @@ impl Driver<'_> {
         }
     }
 
+    /// A frame is due at this tick (entering a phase sends one).
+    fn frame_is_due(&self, w: &World, phase: Phase) -> bool {
+        self.frames.is_some_and(|req| {
+            self.frame_due
+                || self.phase != Some(phase)
+                || if req.every_sim_time > 0.0 {
+                    w.time - self.last_frame_time >= req.every_sim_time
+                } else {
+                    w.step_count - self.last_frame_step >= req.every_steps
+                }
+        })
+    }
+
     fn frame(&mut self, w: &World, ch: &Chamber, req: FrameRequest) -> Frame {
+        assert!(
+            w.is_settled(),
+            "a frame reads velocities: settle the world first"
+        );
         // Frames name particles by id (their index when the world was made), so that a
         // renumbering of the slots (the blows' spatial sort) keeps every particle's identity.
         let slot_of = w.slots_by_id();
@@ -227,12 +244,8 @@ impl Monitor for Driver<'_> {
     fn tick(&mut self, w: &World, ch: &Chamber, phase: Phase, stage_fraction: f64) -> bool {
         self.enter(phase, w);
         if let Some(req) = self.frames {
-            let due = std::mem::take(&mut self.frame_due)
-                || if req.every_sim_time > 0.0 {
-                    w.time - self.last_frame_time >= req.every_sim_time
-                } else {
-                    w.step_count - self.last_frame_step >= req.every_steps
-                };
+            let due = self.frame_is_due(w, phase);
+            self.frame_due = false;
             if due {
                 self.last_frame_step = w.step_count;
                 self.last_frame_time = w.time;
@@ -279,6 +292,10 @@ impl Monitor for Driver<'_> {
             }
         }
         true
+    }
+
+    fn reads_particles(&self, w: &World, phase: Phase) -> bool {
+        self.frame_is_due(w, phase)
     }
 
     fn sample(&mut self, _w: &World, _ch: &Chamber, s: &BlowSample) {

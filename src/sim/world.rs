@@ -8,7 +8,8 @@
 //!    the rod's forces (one slot per candidate particle), then its pairs' forces as the
 //!    kernel computes them, into its particles' sums, in a fixed order (see
 //!    [`neighbors::PairList`]); then the walls' and the rod's own sums from their slots;
-//! 4. the pairs across chunks, local damping, second half-kick;
+//! 4. the pairs across chunks, local damping, second half-kick ([`World::step_deferred`]
+//!    leaves it for the next step's drift, which then does both in one pass);
 //! 5. rod and wall bookkeeping (soil force, wall stresses, servo velocities for the next
 //!    step), energy ledger, stability checks, next Δt.
 //!
@@ -427,6 +428,20 @@ pub struct World {
     /// Largest contact overlap of the last step over the smaller radius (walls and rod too).
     pub overlap_ratio: f64,
     pub divergence: Option<Divergence>,
+    /// The last step's second half-kick, when [`World::step_deferred`] left it for the next
+    /// drift (one pass over the particles instead of two).
+    pending: Option<PendingKick>,
+}
+
+/// What a deferred second half-kick needs, as it was at the end of its step (parameters
+/// may be edited between steps).
+#[derive(Debug, Clone, Copy)]
+struct PendingKick {
+    half: f64,
+    alpha: f64,
+    g: DVec3,
+    gravity: bool,
+    ledger: bool,
 }
 
 impl World {
@@ -503,6 +518,7 @@ impl World {
             unbalanced: 0.0,
             overlap_ratio: 0.0,
             divergence: None,
+            pending: None,
         };
         w.rebuild();
         w.dt = w.next_dt();
@@ -519,6 +535,7 @@ impl World {
 
     /// Set the density scaling (quasi-static phases only; a blow uses 1).
     pub fn set_density_scale(&mut self, s: f64) {
+        self.settle();
         self.density_scale = s;
         self.min_base_mass = fold_min(&self.base_masses);
         self.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
@@ -579,6 +596,7 @@ impl World {
 
     /// Turn the energy ledger on (zeroing it) or off.
     pub fn set_ledger(&mut self, on: bool) {
+        self.settle();
         let n = self.len();
         self.pair_slip.iter_mut().for_each(|s| *s = 0.0);
         self.ledger = LedgerAcc {
@@ -592,6 +610,8 @@ impl World {
 
     /// Neighbour-list rebuild: pairs, wall and rod candidates; shear history carried over.
     pub fn rebuild(&mut self) {
+        // The deferred kick reads this list's forces across chunks.
+        self.settle();
         let skin = self.params.skin;
         // The old pair list stays in the old numbering: the carry maps each new pair back.
         let mut order = None;
@@ -661,6 +681,7 @@ impl World {
     /// does, to measure what blocking rotation saves. Pair contacts only (walls give no
     /// torque here); needs friction and the ledger off. The bench's `--rotation` uses it.
     pub fn set_rotation_experiment(&mut self, on: bool) {
+        self.settle();
         self.near.stale = true;
         self.spin = on.then(|| {
             let inv_inertia = self
@@ -720,6 +741,7 @@ impl World {
 
     /// The radii to edit, beside the id of each slot (radius expansion targets are by id).
     pub fn radii_and_ids_mut(&mut self) -> (&mut [f64], &[u32]) {
+        self.settle();
         self.pair_strain = None;
         (&mut self.radii, &self.ids)
     }
@@ -950,11 +972,45 @@ impl World {
 
     /// One step; see the module docs for the stage order.
     pub fn step(&mut self) {
+        self.advance(false);
+        self.settle();
+    }
+
+    /// One step that may leave its particles' second half-kick (stage 4) for the next
+    /// step's drift, which then does both in one pass over the particles. Until then the
+    /// velocities are the half step's and the forces the last step's: call
+    /// [`World::settle`] before reading them. Positions, walls, rod, energies of the rod
+    /// and Δt are current. A step that measures the unbalanced-force ratio, or that
+    /// overruns the overlap cap, kicks at once.
+    pub fn step_deferred(&mut self) {
+        self.advance(true);
+    }
+
+    /// Apply a deferred second half-kick, if any (see [`World::step_deferred`]).
+    pub fn settle(&mut self) {
+        if let Some(pk) = self.pending.take() {
+            self.finish_and_kick(pk, None);
+        }
+    }
+
+    /// No second half-kick is waiting: velocities and forces are the last step's.
+    pub fn is_settled(&self) -> bool {
+        self.pending.is_none()
+    }
+
+    fn advance(&mut self, defer: bool) {
         let mut clock = phase_timers::start();
         let dt = self.dt;
         let radii_unchanged;
-        // 1. First half-kick and drift.
-        {
+        // 1. First half-kick and drift (and the last step's second half-kick, if deferred).
+        if let Some(pk) = self.pending.take() {
+            let (disp2, speed2, unchanged) = self.kick_and_drift(pk, dt);
+            self.disp2 = disp2;
+            self.near.speed = speed2.sqrt();
+            self.near.moved += self.near.speed * dt;
+            radii_unchanged = unchanged;
+            self.drift_bodies(dt);
+        } else {
             let ledger_on = self.ledger.enabled;
             let df = &self.ledger.damping_force;
             let damp = &mut self.ledger.damping;
@@ -969,11 +1025,7 @@ impl World {
             // Radii changed since the pair cache (radius expansion edits them between
             // steps)? Checked inside the drift's parallel pass rather than in one of its own.
             let (radii, cached) = (&self.radii, &self.cache_radii);
-            let sizes_match = radii.len() == cached.len();
-            let same = |c: usize, m: usize| {
-                let r = c * CHUNK..c * CHUNK + m;
-                sizes_match && radii[r.clone()] == cached[r]
-            };
+            let same = |c: usize, m: usize| radii_unchanged_in(radii, cached, c, m);
             // The largest displacement since the rebuild comes out of the drift (max is
             // exact, so any reduction order gives the same value).
             let (disp2, speed2, unchanged) = if ledger_on {
@@ -1032,23 +1084,7 @@ impl World {
             self.near.speed = speed2.sqrt();
             self.near.moved += self.near.speed * dt;
             radii_unchanged = unchanged;
-            for w in &mut self.walls {
-                let dx = w.speed * dt;
-                w.position += dx;
-                w.moved += dx.abs();
-            }
-            let time = self.time;
-            if let Some(rod) = &mut self.rod {
-                rod_half_kick(rod, &mut self.ledger, time, half, self.params.rod_gravity);
-                let dz = rod.velocity * dt;
-                rod.tip_z += dz;
-                // U_R = m_r g ∫v dt, integrated exactly as the drift moves the rod: m_r g Δz.
-                if self.ledger.enabled && matches!(rod.drive, RodDrive::Free { .. }) {
-                    self.ledger.u_r -= rod.mass * self.params.rod_gravity * dz;
-                }
-                rod.moved += dz.abs();
-            }
-            self.time += dt;
+            self.drift_bodies(dt);
         }
         self.spin_kick(0.5 * dt, false);
         phase_timers::lap(&mut clock, Part::Drift);
@@ -1087,12 +1123,22 @@ impl World {
             stats.overlap_ratio = self.body_overlap.0;
             stats.worst = self.body_overlap.1;
         }
-        // 4. The pairs across chunks, gravity, damping, second half-kick.
-        let unbalanced = self.finish_and_kick(
-            dt,
-            measure.then_some((stats.sum_force + body_sum, stats.contacts + body_contacts)),
-        );
-        self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
+        // 4. The pairs across chunks, gravity, damping, second half-kick: now, or in the
+        // next drift. The divergence report below reads the forces.
+        let pk = self.kick_params(dt);
+        if defer
+            && !measure
+            && self.spin.is_none()
+            && stats.overlap_ratio <= self.params.overlap_cap
+        {
+            self.pending = Some(pk);
+        } else {
+            let unbalanced = self.finish_and_kick(
+                pk,
+                measure.then_some((stats.sum_force + body_sum, stats.contacts + body_contacts)),
+            );
+            self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
+        }
         self.spin_kick(0.5 * dt, true);
         phase_timers::lap(&mut clock, Part::Kick);
         if let Some(rod) = &mut self.rod {
@@ -1381,26 +1427,16 @@ impl World {
     /// Complete each particle's force sum (its pairs across chunks, then gravity), apply
     /// local damping and the second half-kick. Given the contacts' Σ|F| and count, returns
     /// the unbalanced-force ratio.
-    fn finish_and_kick(&mut self, dt: f64, measure: Option<(f64, usize)>) -> Option<f64> {
-        let half = 0.5 * dt;
-        let alpha = self.params.damping;
-        let g = DVec3::new(0.0, 0.0, -self.params.particle_gravity);
-        let gravity_on = self.params.particle_gravity > 0.0;
-        let ledger_on = self.ledger.enabled;
-        let shared = KickShared {
-            ext_start: &self.pairs.ext_start,
-            ext: &self.pairs.ext,
-            pair_force: &self.pair_force,
-            inv_m: &self.inv_masses,
-            base: &self.base_masses,
-            scale: self.density_scale,
-            g,
-            alpha,
-            half,
-            measure: measure.is_some(),
-        };
+    fn finish_and_kick(&mut self, pk: PendingKick, measure: Option<(f64, usize)>) -> Option<f64> {
+        let ledger_on = pk.ledger;
+        let shared = KickShared::new(
+            (&self.pairs, &self.pair_force),
+            (&self.inv_masses, &self.base_masses, self.density_scale),
+            &pk,
+            measure.is_some(),
+        );
         let body = &mut self.body_force;
-        let flags = (gravity_on, alpha > 0.0);
+        let flags = (pk.gravity, pk.alpha > 0.0);
         let parts = &mut self.kick_parts;
         if ledger_on {
             self.velocities
@@ -1424,7 +1460,7 @@ impl World {
                         d,
                         df,
                     };
-                    *u = kick_chunk(&shared, k, flags, true)
+                    *u = kick_chunk(&shared, k, None, flags, true).0
                 });
         } else {
             self.velocities
@@ -1442,7 +1478,7 @@ impl World {
                         d: &mut [],
                         df: &mut [],
                     };
-                    *u = kick_chunk(&shared, k, flags, false)
+                    *u = kick_chunk(&shared, k, None, flags, false).0
                 });
         }
         let (contact_force_sum, contacts) = measure?;
@@ -1454,6 +1490,121 @@ impl World {
             (unbalanced / n) / (contact_force_sum / contacts as f64)
         })
     }
+
+    /// The second half-kick's parameters as they are now.
+    fn kick_params(&self, dt: f64) -> PendingKick {
+        PendingKick {
+            half: 0.5 * dt,
+            alpha: self.params.damping,
+            g: DVec3::new(0.0, 0.0, -self.params.particle_gravity),
+            gravity: self.params.particle_gravity > 0.0,
+            ledger: self.ledger.enabled,
+        }
+    }
+
+    /// The last step's deferred second half-kick, then this step's first half-kick and
+    /// drift, particle by particle in one pass: the operations of `finish_and_kick` and of
+    /// the drift in their order, so the same bits. Returns what the drift returns.
+    fn kick_and_drift(&mut self, pk: PendingKick, dt: f64) -> (f64, f64, bool) {
+        let shared = KickShared::new(
+            (&self.pairs, &self.pair_force),
+            (&self.inv_masses, &self.base_masses, self.density_scale),
+            &pk,
+            false,
+        );
+        let flags = (pk.gravity, pk.alpha > 0.0);
+        let (radii, cached) = (&self.radii, &self.cache_radii);
+        let same = |c: usize, m: usize| radii_unchanged_in(radii, cached, c, m);
+        let build = &self.build_positions;
+        let body = &mut self.body_force;
+        let drift = |x, xb| DriftChunk {
+            x,
+            xb,
+            half: 0.5 * dt,
+            dt,
+        };
+        let max3 =
+            |a: (f64, f64, bool), b: (f64, f64, bool)| (a.0.max(b.0), a.1.max(b.1), a.2 && b.2);
+        if pk.ledger {
+            self.positions
+                .par_chunks_mut(CHUNK)
+                .zip(self.velocities.par_chunks_mut(CHUNK))
+                .zip(self.forces.par_chunks_mut(CHUNK))
+                .zip(body.par_chunks_mut(CHUNK))
+                .zip(
+                    self.ledger
+                        .damping
+                        .par_chunks_mut(CHUNK)
+                        .zip(self.ledger.damping_force.par_chunks_mut(CHUNK)),
+                )
+                .zip(build.par_chunks(CHUNK))
+                .enumerate()
+                .map(|(c, (((((x, v), f), b), (d, df)), xb))| {
+                    let m = x.len();
+                    let k = KickChunk {
+                        p0: c * CHUNK,
+                        v,
+                        f,
+                        b,
+                        d,
+                        df,
+                    };
+                    let (_, d2, v2) = kick_chunk(&shared, k, Some(drift(x, xb)), flags, true);
+                    (d2, v2, same(c, m))
+                })
+                .reduce(|| (0.0, 0.0, true), max3)
+        } else {
+            self.positions
+                .par_chunks_mut(CHUNK)
+                .zip(self.velocities.par_chunks_mut(CHUNK))
+                .zip(self.forces.par_chunks_mut(CHUNK))
+                .zip(body.par_chunks_mut(CHUNK))
+                .zip(build.par_chunks(CHUNK))
+                .enumerate()
+                .map(|(c, ((((x, v), f), b), xb))| {
+                    let m = x.len();
+                    let k = KickChunk {
+                        p0: c * CHUNK,
+                        v,
+                        f,
+                        b,
+                        d: &mut [],
+                        df: &mut [],
+                    };
+                    let (_, d2, v2) = kick_chunk(&shared, k, Some(drift(x, xb)), flags, false);
+                    (d2, v2, same(c, m))
+                })
+                .reduce(|| (0.0, 0.0, true), max3)
+        }
+    }
+
+    /// The drift of walls and rod (the rod's first half-kick too), and the clock.
+    fn drift_bodies(&mut self, dt: f64) {
+        let half = 0.5 * dt;
+        for w in &mut self.walls {
+            let dx = w.speed * dt;
+            w.position += dx;
+            w.moved += dx.abs();
+        }
+        let time = self.time;
+        if let Some(rod) = &mut self.rod {
+            rod_half_kick(rod, &mut self.ledger, time, half, self.params.rod_gravity);
+            let dz = rod.velocity * dt;
+            rod.tip_z += dz;
+            // U_R = m_r g ∫v dt, integrated exactly as the drift moves the rod: m_r g Δz.
+            if self.ledger.enabled && matches!(rod.drive, RodDrive::Free { .. }) {
+                self.ledger.u_r -= rod.mass * self.params.rod_gravity * dz;
+            }
+            rod.moved += dz.abs();
+        }
+        self.time += dt;
+    }
+}
+
+/// Chunk c (m particles) has the radii the pair cache was computed for.
+fn radii_unchanged_in(radii: &[f64], cached: &[f64], c: usize, m: usize) -> bool {
+    let r = c * CHUNK..c * CHUNK + m;
+    radii.len() == cached.len() && radii[r.clone()] == cached[r]
 }
 
 /// The dynamic state of a world, for checkpoints. Everything else is rebuilt from the
@@ -1536,6 +1687,7 @@ impl World {
         if s.ids.len() != s.positions.len() {
             return Err("state does not match the scene (particle ids)".into());
         }
+        self.pending = None;
         self.ids = s.ids;
         self.positions = s.positions;
         self.velocities = s.velocities;
@@ -1582,6 +1734,10 @@ impl World {
 impl World {
     /// Kinetic energy of particles (scaled masses) and rod.
     pub fn kinetic_energy(&self) -> f64 {
+        assert!(
+            self.is_settled(),
+            "kinetic energy read before World::settle"
+        );
         let parts: Vec<f64> = self
             .velocities
             .par_chunks(CHUNK)
@@ -1648,6 +1804,10 @@ impl World {
 
     /// Local-damping dissipation since the ledger was enabled.
     pub fn damping_energy(&self) -> f64 {
+        assert!(
+            self.is_settled(),
+            "damping energy read before World::settle"
+        );
         det_sum(&self.ledger.damping)
     }
 
@@ -1682,6 +1842,7 @@ impl World {
 
     /// Non-finite position or velocity, if any: (particle, description).
     pub fn check_finite(&self) -> Option<usize> {
+        assert!(self.is_settled(), "velocities read before World::settle");
         self.positions
             .iter()
             .zip(&self.velocities)
@@ -1777,6 +1938,48 @@ struct KickShared<'a> {
     measure: bool,
 }
 
+impl<'a> KickShared<'a> {
+    fn new(
+        (pairs, pair_force): (&'a PairList, &'a [DVec3]),
+        (inv_m, base, scale): (&'a [f64], &'a [f64], f64),
+        pk: &PendingKick,
+        measure: bool,
+    ) -> Self {
+        KickShared {
+            ext_start: &pairs.ext_start,
+            ext: &pairs.ext,
+            pair_force,
+            inv_m,
+            base,
+            scale,
+            g: pk.g,
+            alpha: pk.alpha,
+            half: pk.half,
+            measure,
+        }
+    }
+}
+
+/// The next step's drift of one chunk, done with its kick (see `World::kick_and_drift`):
+/// positions, positions at the last rebuild, the next step's half Δt and Δt.
+struct DriftChunk<'a> {
+    x: &'a mut [DVec3],
+    xb: &'a [DVec3],
+    half: f64,
+    dt: f64,
+}
+
+impl DriftChunk<'_> {
+    fn none() -> Self {
+        DriftChunk {
+            x: &mut [],
+            xb: &[],
+            half: 0.0,
+            dt: 0.0,
+        }
+    }
+}
+
 /// One chunk's particles p0.. (velocities, forces, body forces; the damping ledger's
 /// energy and force when it is on, else empty).
 struct KickChunk<'a> {
@@ -1788,52 +1991,76 @@ struct KickChunk<'a> {
     df: &'a mut [DVec3],
 }
 
-/// The end of the force sums and the second half-kick of one chunk; returns its Σ|F|
-/// (unbalanced force).
-/// Monomorphised on (gravity, damping, ledger) so the loop carries no flag tests, and on
-/// x86-64 compiled a second time with AVX2 (three-operand forms and blends, fewer
+/// The end of the force sums and the second half-kick of one chunk, and with `drift` the
+/// next step's first half-kick and drift too; returns its Σ|F| (unbalanced force) and,
+/// with `drift`, the largest squared displacement since the rebuild and squared speed.
+/// Monomorphised on (gravity, damping, ledger, drift) so the loop carries no flag tests,
+/// and on x86-64 compiled a second time with AVX2 (three-operand forms and blends, fewer
 /// instructions; no FMA, so the same bits).
-fn kick_chunk(s: &KickShared, k: KickChunk, (gravity, damp): (bool, bool), ledger: bool) -> f64 {
+fn kick_chunk(
+    s: &KickShared,
+    k: KickChunk,
+    drift: Option<DriftChunk>,
+    (gravity, damp): (bool, bool),
+    ledger: bool,
+) -> (f64, f64, f64) {
     macro_rules! go {
-        ($g:literal, $d:literal, $l:literal) => {{
+        ($g:literal, $d:literal, $l:literal, $r:literal, $dr:expr) => {{
             #[cfg(target_arch = "x86_64")]
             {
                 if std::arch::is_x86_feature_detected!("avx2") {
                     // SAFETY: the CPU supports AVX2 (checked just above).
-                    return unsafe { kick_avx2::<$g, $d, $l>(s, k) };
+                    return unsafe { kick_avx2::<$g, $d, $l, $r>(s, k, $dr) };
                 }
             }
-            kick_generic::<$g, $d, $l>(s, k)
+            kick_generic::<$g, $d, $l, $r>(s, k, $dr)
         }};
     }
+    macro_rules! by_drift {
+        ($g:literal, $d:literal, $l:literal) => {
+            match drift {
+                Some(dr) => go!($g, $d, $l, true, dr),
+                None => go!($g, $d, $l, false, DriftChunk::none()),
+            }
+        };
+    }
     match (gravity, damp, ledger) {
-        (true, true, true) => go!(true, true, true),
-        (true, true, false) => go!(true, true, false),
-        (true, false, true) => go!(true, false, true),
-        (true, false, false) => go!(true, false, false),
-        (false, true, true) => go!(false, true, true),
-        (false, true, false) => go!(false, true, false),
-        (false, false, true) => go!(false, false, true),
-        (false, false, false) => go!(false, false, false),
+        (true, true, true) => by_drift!(true, true, true),
+        (true, true, false) => by_drift!(true, true, false),
+        (true, false, true) => by_drift!(true, false, true),
+        (true, false, false) => by_drift!(true, false, false),
+        (false, true, true) => by_drift!(false, true, true),
+        (false, true, false) => by_drift!(false, true, false),
+        (false, false, true) => by_drift!(false, false, true),
+        (false, false, false) => by_drift!(false, false, false),
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn kick_avx2<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
+fn kick_avx2<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool, const DRIFT: bool>(
     s: &KickShared,
     k: KickChunk,
-) -> f64 {
-    kick_generic::<GRAVITY, DAMP, LEDGER>(s, k)
+    dr: DriftChunk,
+) -> (f64, f64, f64) {
+    kick_generic::<GRAVITY, DAMP, LEDGER, DRIFT>(s, k, dr)
 }
 
 #[inline(always)]
-fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
+fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool, const DRIFT: bool>(
     s: &KickShared,
     k: KickChunk,
-) -> f64 {
+    dr: DriftChunk,
+) -> (f64, f64, f64) {
     let KickChunk { p0, v, f, b, d, df } = k;
     let m = v.len();
+    let (x, xb) = if DRIFT {
+        (&mut dr.x[..m], &dr.xb[..m])
+    } else {
+        (dr.x, dr.xb)
+    };
+    let (dh, dt) = (dr.half, dr.dt);
+    let mut d2: f64 = 0.0;
     // Slice everything to the chunk first, so the loop indexes without checks.
     let es = &s.ext_start[p0..p0 + m + 1];
     let (inv_m, base) = (&s.inv_m[p0..p0 + m], &s.base[p0..p0 + m]);
@@ -1870,14 +2097,33 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool>(
             DVec3::ZERO
         };
         let ft = fc + fd;
-        v[k] = vh + ft * (inv_m[k] * half);
+        let v1 = vh + ft * (inv_m[k] * half);
         f[k] = ft;
         if LEDGER {
-            d[k] -= fd.dot(vh + v[k]) * 0.5 * half;
+            d[k] -= fd.dot(vh + v1) * 0.5 * half;
             df[k] = fd;
         }
+        if DRIFT {
+            // The drift's operations, on the values it would have read back.
+            let v2 = v1 + ft * (inv_m[k] * dh);
+            if LEDGER {
+                d[k] -= fd.dot(v1 + v2) * 0.5 * dh;
+            }
+            v[k] = v2;
+            x[k] += v2 * dt;
+            d2 = d2.max((x[k] - xb[k]).length_squared());
+        } else {
+            v[k] = v1;
+        }
     }
-    unb
+    // The speed in a pass of its own over the chunk's velocities (now in L1), as the
+    // drift does.
+    let v2 = if DRIFT {
+        v.iter().fold(0.0, |m: f64, v| m.max(v.length_squared()))
+    } else {
+        0.0
+    };
+    (unb, d2, v2)
 }
 
 /// The largest growth of any radius since `then` (max is exact: any split gives the same).
@@ -2130,6 +2376,57 @@ mod tests {
             }
         }
         panic!("the lid never reached 95 N at f = {f}");
+    }
+
+    #[test]
+    fn a_deferred_kick_changes_no_bit() {
+        // Eager steps against deferred ones settled at odd moments, with the ledger,
+        // damping, gravity and walls on, and between steps a rebuild, the spatial sort, a
+        // density change, a damping edit while a kick waits and measured steps.
+        let run = |deferred: bool| {
+            let mut w = scrambled_bed();
+            w.params.damping = 0.3;
+            w.set_ledger(true);
+            w.set_unbalanced_on_request(true);
+            let (mut waited, mut unbalanced) = (0, Vec::new());
+            for s in 0..600u64 {
+                match s {
+                    150 => w.set_spatial_sort(true),
+                    300 => w.set_density_scale(2.0),
+                    400 => w.params.damping = 0.1,
+                    _ if s % 100 == 50 => w.rebuild(),
+                    _ if s % 7 == 3 => w.settle(),
+                    _ => {}
+                }
+                if s % 37 == 0 {
+                    w.measure_unbalanced_next_step();
+                }
+                w.dt = 1e-6;
+                if deferred {
+                    w.step_deferred();
+                } else {
+                    w.step();
+                }
+                waited += usize::from(!w.is_settled());
+                if s % 37 == 0 {
+                    unbalanced.push(w.unbalanced.to_bits());
+                }
+            }
+            w.settle();
+            let energies = [w.kinetic_energy(), w.damping_energy(), w.slip_energy()];
+            let state = [bits(&w.positions), bits(&w.velocities), bits(&w.forces)];
+            (waited, state, energies.map(f64::to_bits), unbalanced)
+        };
+        let eager = run(false);
+        let deferred = on_threads(2, || run(true));
+        assert_eq!(eager.0, 0);
+        // Every step but the measured ones, those before a settle and the last of each
+        // stretch before an edit leaves its kick waiting.
+        assert!(deferred.0 > 450, "{} of 600 steps deferred", deferred.0);
+        assert_eq!(
+            (&deferred.1, deferred.2, &deferred.3),
+            (&eager.1, eager.2, &eager.3)
+        );
     }
 
     #[test]
