@@ -2,7 +2,7 @@
 //! (spatial sort), and a recording or the TUI must still see each particle as itself.
 #![allow(clippy::unwrap_used)]
 
-use spt_vcc::events::{EventSink, Frame, FrameRequest, SimEvent};
+use spt_vcc::events::{BlowSample, EventSink, Frame, FrameRequest, SimEvent};
 use spt_vcc::preset::{ColorBy, Preset, Subset};
 use spt_vcc::runner::{self, RunOptions};
 use std::path::Path;
@@ -73,4 +73,65 @@ fn particles_keep_their_identity_when_a_blow_renumbers_them() {
     // And the rod's neighbours move during the blow (the scalars are not all zero).
     let last = frames.last().unwrap();
     assert!(last.scalars.iter().cloned().fold(0.0f32, f32::max) > 1e-3);
+}
+
+/// The blow samples of a run and the number of frames, and with `every` a frame coloured
+/// by speed every `every` steps: such frames read velocities, so the world applies its
+/// deferred half-kick first.
+struct Samples {
+    every: Option<u64>,
+    seen: Arc<Mutex<(Vec<BlowSample>, usize)>>,
+}
+
+impl EventSink for Samples {
+    fn event(&mut self, event: &SimEvent) {
+        let mut seen = self.seen.lock().unwrap();
+        match event {
+            SimEvent::Sample(x) => seen.0.push(*x),
+            SimEvent::Frame(_) => seen.1 += 1,
+            _ => {}
+        }
+    }
+    fn frames(&self) -> Option<FrameRequest> {
+        self.every.map(|every_steps| FrameRequest {
+            every_steps,
+            every_sim_time: 0.0,
+            subset: Subset::All,
+            subset_width: 0.0,
+            color_by: ColorBy::Speed,
+        })
+    }
+}
+
+#[test]
+fn frames_that_read_velocities_change_no_bit() {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/tiny.toml");
+    let p = Preset::load(&path, &[]).unwrap();
+    let run = |every: Option<u64>| {
+        let seen = Arc::new(Mutex::new((Vec::new(), 0)));
+        let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(Samples {
+            every,
+            seen: seen.clone(),
+        })];
+        // From nothing each time, so that preparation and installation run here too.
+        let ck = tempfile::tempdir().unwrap();
+        let opts = RunOptions {
+            threads: 2,
+            checkpoint_dir: Some(ck.path().to_path_buf()),
+            ..Default::default()
+        };
+        let s = runner::run(&p, &opts, &mut sinks, None).unwrap();
+        assert!(s.run.failure.is_none(), "{:?}", s.run.failure);
+        let seen = seen.lock().unwrap();
+        seen.clone()
+    };
+    let (plain, none) = run(None);
+    let (watched, frames) = run(Some(7));
+    assert_eq!(none, 0);
+    assert!(frames > 300, "{frames} frames");
+    assert!(plain.len() > 50, "{} samples", plain.len());
+    // Every sample (rod, energies, the ledger with the particles' kinetic energy) to the
+    // bit: `{:?}` prints each f64 so that it reads back exactly, −0 included.
+    let bits = |v: &[BlowSample]| format!("{v:?}");
+    assert_eq!(bits(&watched), bits(&plain));
 }
