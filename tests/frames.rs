@@ -29,22 +29,26 @@ impl EventSink for Collect {
     }
 }
 
-#[test]
-fn particles_keep_their_identity_when_a_blow_renumbers_them() {
+/// `tiny` from nothing (preparation, installation, the blow) on 2 threads into `sink`.
+fn run_tiny(sink: Box<dyn EventSink>) {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/tiny.toml");
     let p = Preset::load(&path, &[]).unwrap();
-    let frames = Arc::new(Mutex::new(Vec::new()));
-    let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(Collect {
-        frames: frames.clone(),
-    })];
     let ck = tempfile::tempdir().unwrap();
     let opts = RunOptions {
         threads: 2,
         checkpoint_dir: Some(ck.path().to_path_buf()),
         ..Default::default()
     };
-    let s = runner::run(&p, &opts, &mut sinks, None).unwrap();
+    let s = runner::run(&p, &opts, &mut [sink], None).unwrap();
     assert!(s.run.failure.is_none(), "{:?}", s.run.failure);
+}
+
+#[test]
+fn particles_keep_their_identity_when_a_blow_renumbers_them() {
+    let frames = Arc::new(Mutex::new(Vec::new()));
+    run_tiny(Box::new(Collect {
+        frames: frames.clone(),
+    }));
     let frames = frames.lock().unwrap();
     let first_blow = frames.iter().position(|f| f.blow.is_some()).unwrap();
     assert!(first_blow > 0, "no frame before the blow");
@@ -105,23 +109,13 @@ impl EventSink for Samples {
 
 #[test]
 fn frames_that_read_velocities_change_no_bit() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("presets/tiny.toml");
-    let p = Preset::load(&path, &[]).unwrap();
+    // From nothing each time, so that preparation and installation run here too.
     let run = |every: Option<u64>| {
         let seen = Arc::new(Mutex::new((Vec::new(), 0)));
-        let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(Samples {
+        run_tiny(Box::new(Samples {
             every,
             seen: seen.clone(),
-        })];
-        // From nothing each time, so that preparation and installation run here too.
-        let ck = tempfile::tempdir().unwrap();
-        let opts = RunOptions {
-            threads: 2,
-            checkpoint_dir: Some(ck.path().to_path_buf()),
-            ..Default::default()
-        };
-        let s = runner::run(&p, &opts, &mut sinks, None).unwrap();
-        assert!(s.run.failure.is_none(), "{:?}", s.run.failure);
+        }));
         let seen = seen.lock().unwrap();
         seen.clone()
     };
