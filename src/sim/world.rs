@@ -1004,7 +1004,7 @@ impl World {
         let radii_unchanged;
         // 1. First half-kick and drift (and the last step's second half-kick, if deferred).
         if let Some(pk) = self.pending.take() {
-            let (disp2, speed2, unchanged) = self.kick_and_drift(pk, dt);
+            let (disp2, speed2, unchanged) = self.kick_pass(pk, false, Some(dt));
             self.disp2 = disp2;
             self.near.speed = speed2.sqrt();
             self.near.moved += self.near.speed * dt;
@@ -1428,61 +1428,9 @@ impl World {
     /// local damping and the second half-kick. Given the contacts' Σ|F| and count, returns
     /// the unbalanced-force ratio.
     fn finish_and_kick(&mut self, pk: PendingKick, measure: Option<(f64, usize)>) -> Option<f64> {
-        let ledger_on = pk.ledger;
-        let shared = KickShared::new(
-            (&self.pairs, &self.pair_force),
-            (&self.inv_masses, &self.base_masses, self.density_scale),
-            &pk,
-            measure.is_some(),
-        );
-        let body = &mut self.body_force;
-        let flags = (pk.gravity, pk.alpha > 0.0);
-        let parts = &mut self.kick_parts;
-        if ledger_on {
-            self.velocities
-                .par_chunks_mut(CHUNK)
-                .zip(self.forces.par_chunks_mut(CHUNK))
-                .zip(body.par_chunks_mut(CHUNK))
-                .zip(
-                    self.ledger
-                        .damping
-                        .par_chunks_mut(CHUNK)
-                        .zip(self.ledger.damping_force.par_chunks_mut(CHUNK)),
-                )
-                .zip(parts.par_iter_mut())
-                .enumerate()
-                .for_each(|(c, ((((v, f), b), (d, df)), u))| {
-                    let k = KickChunk {
-                        p0: c * CHUNK,
-                        v,
-                        f,
-                        b,
-                        d,
-                        df,
-                    };
-                    *u = kick_chunk(&shared, k, None, flags, true).0
-                });
-        } else {
-            self.velocities
-                .par_chunks_mut(CHUNK)
-                .zip(self.forces.par_chunks_mut(CHUNK))
-                .zip(body.par_chunks_mut(CHUNK))
-                .zip(parts.par_iter_mut())
-                .enumerate()
-                .for_each(|(c, (((v, f), b), u))| {
-                    let k = KickChunk {
-                        p0: c * CHUNK,
-                        v,
-                        f,
-                        b,
-                        d: &mut [],
-                        df: &mut [],
-                    };
-                    *u = kick_chunk(&shared, k, None, flags, false).0
-                });
-        }
+        self.kick_pass(pk, measure.is_some(), None);
         let (contact_force_sum, contacts) = measure?;
-        let unbalanced: f64 = parts.iter().sum();
+        let unbalanced: f64 = self.kick_parts.iter().sum();
         let n = self.len().max(1) as f64;
         Some(if contacts == 0 || contact_force_sum == 0.0 {
             0.0
@@ -1502,29 +1450,55 @@ impl World {
         }
     }
 
-    /// The last step's deferred second half-kick, then this step's first half-kick and
-    /// drift, particle by particle in one pass: the operations of `finish_and_kick` and of
-    /// the drift in their order, so the same bits. Returns what the drift returns.
-    fn kick_and_drift(&mut self, pk: PendingKick, dt: f64) -> (f64, f64, bool) {
-        let shared = KickShared::new(
-            (&self.pairs, &self.pair_force),
-            (&self.inv_masses, &self.base_masses, self.density_scale),
-            &pk,
-            false,
-        );
+    /// Stage 4 of every chunk (its pairs across chunks, gravity, damping, the second
+    /// half-kick; with `measure` each chunk's Σ|F| into `kick_parts`). With `drift` (this
+    /// step's Δt), each particle then goes on to this step's first half-kick and drift in
+    /// the same pass: the kick's operations and then the drift's, on the values the drift
+    /// would have read back, so the same bits. Returns what the drift returns (largest
+    /// squared displacement since the rebuild and squared speed, radii unchanged).
+    fn kick_pass(
+        &mut self,
+        pk: PendingKick,
+        measure: bool,
+        drift: Option<f64>,
+    ) -> (f64, f64, bool) {
+        let shared = KickShared {
+            ext_start: &self.pairs.ext_start,
+            ext: &self.pairs.ext,
+            pair_force: &self.pair_force,
+            inv_m: &self.inv_masses,
+            base: &self.base_masses,
+            scale: self.density_scale,
+            g: pk.g,
+            alpha: pk.alpha,
+            half: pk.half,
+            measure,
+        };
         let flags = (pk.gravity, pk.alpha > 0.0);
         let (radii, cached) = (&self.radii, &self.cache_radii);
-        let same = |c: usize, m: usize| radii_unchanged_in(radii, cached, c, m);
-        let build = &self.build_positions;
-        let body = &mut self.body_force;
-        let drift = |x, xb| DriftChunk {
-            x,
-            xb,
-            half: 0.5 * dt,
-            dt,
+        let chunk = |c: usize, k: KickChunk, x: &mut [DVec3], xb: &[DVec3], u: &mut f64| {
+            let m = x.len();
+            let dr = drift.map(|dt| DriftChunk {
+                x,
+                xb,
+                half: 0.5 * dt,
+                dt,
+            });
+            let (unb, d2, v2) = kick_chunk(&shared, k, dr, flags, pk.ledger);
+            *u = unb;
+            (
+                d2,
+                v2,
+                drift.is_none() || radii_unchanged_in(radii, cached, c, m),
+            )
         };
         let max3 =
             |a: (f64, f64, bool), b: (f64, f64, bool)| (a.0.max(b.0), a.1.max(b.1), a.2 && b.2);
+        let (build, body, parts) = (
+            &self.build_positions,
+            &mut self.body_force,
+            &mut self.kick_parts,
+        );
         if pk.ledger {
             self.positions
                 .par_chunks_mut(CHUNK)
@@ -1537,20 +1511,12 @@ impl World {
                         .par_chunks_mut(CHUNK)
                         .zip(self.ledger.damping_force.par_chunks_mut(CHUNK)),
                 )
-                .zip(build.par_chunks(CHUNK))
+                .zip(build.par_chunks(CHUNK).zip(parts.par_iter_mut()))
                 .enumerate()
-                .map(|(c, (((((x, v), f), b), (d, df)), xb))| {
-                    let m = x.len();
-                    let k = KickChunk {
-                        p0: c * CHUNK,
-                        v,
-                        f,
-                        b,
-                        d,
-                        df,
-                    };
-                    let (_, d2, v2) = kick_chunk(&shared, k, Some(drift(x, xb)), flags, true);
-                    (d2, v2, same(c, m))
+                .map(|(c, (((((x, v), f), b), (d, df)), (xb, u)))| {
+                    let p0 = c * CHUNK;
+                    let k = KickChunk { p0, v, f, b, d, df };
+                    chunk(c, k, x, xb, u)
                 })
                 .reduce(|| (0.0, 0.0, true), max3)
         } else {
@@ -1559,20 +1525,13 @@ impl World {
                 .zip(self.velocities.par_chunks_mut(CHUNK))
                 .zip(self.forces.par_chunks_mut(CHUNK))
                 .zip(body.par_chunks_mut(CHUNK))
-                .zip(build.par_chunks(CHUNK))
+                .zip(build.par_chunks(CHUNK).zip(parts.par_iter_mut()))
                 .enumerate()
-                .map(|(c, ((((x, v), f), b), xb))| {
-                    let m = x.len();
-                    let k = KickChunk {
-                        p0: c * CHUNK,
-                        v,
-                        f,
-                        b,
-                        d: &mut [],
-                        df: &mut [],
-                    };
-                    let (_, d2, v2) = kick_chunk(&shared, k, Some(drift(x, xb)), flags, false);
-                    (d2, v2, same(c, m))
+                .map(|(c, ((((x, v), f), b), (xb, u)))| {
+                    let p0 = c * CHUNK;
+                    let (d, df) = (&mut [][..], &mut [][..]);
+                    let k = KickChunk { p0, v, f, b, d, df };
+                    chunk(c, k, x, xb, u)
                 })
                 .reduce(|| (0.0, 0.0, true), max3)
         }
@@ -1938,29 +1897,7 @@ struct KickShared<'a> {
     measure: bool,
 }
 
-impl<'a> KickShared<'a> {
-    fn new(
-        (pairs, pair_force): (&'a PairList, &'a [DVec3]),
-        (inv_m, base, scale): (&'a [f64], &'a [f64], f64),
-        pk: &PendingKick,
-        measure: bool,
-    ) -> Self {
-        KickShared {
-            ext_start: &pairs.ext_start,
-            ext: &pairs.ext,
-            pair_force,
-            inv_m,
-            base,
-            scale,
-            g: pk.g,
-            alpha: pk.alpha,
-            half: pk.half,
-            measure,
-        }
-    }
-}
-
-/// The next step's drift of one chunk, done with its kick (see `World::kick_and_drift`):
+/// The next step's drift of one chunk, done with its kick (see `World::kick_pass`):
 /// positions, positions at the last rebuild, the next step's half Δt and Δt.
 struct DriftChunk<'a> {
     x: &'a mut [DVec3],
