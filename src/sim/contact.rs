@@ -630,9 +630,11 @@ mod avx2 {
         let sh = s.shear.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
         _mm_prefetch::<_MM_HINT_T0>(sh);
         _mm_prefetch::<_MM_HINT_T0>(sh.wrapping_add(64));
-        let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
-        _mm_prefetch::<_MM_HINT_ET0>(fo);
-        _mm_prefetch::<_MM_HINT_ET0>(fo.wrapping_add(64));
+        if k + STREAM_AHEAD < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in) {
+            let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
+            _mm_prefetch::<_MM_HINT_ET0>(fo);
+            _mm_prefetch::<_MM_HINT_ET0>(fo.wrapping_add(64));
+        }
     }
     /// Pairs ahead for the per-pair streams (6 KiB of shear): in `l1` bench runs 256 beat
     /// 128 and 512.
@@ -658,11 +660,21 @@ mod avx2 {
         let touch = lt(dot(d, d), mul(reach, reach));
         let sh = s.shear.as_mut_ptr().add(k);
         let t = load4(sh);
-        let keep = |c: usize| _mm256_and_pd(t[c], touch.0);
-        store4(sh, [keep(0), keep(1), keep(2)]);
+        // Most non-touching pairs' histories are cleared already: store only when a bit is
+        // left to clear, so their cache lines stay clean.
+        let left = _mm256_andnot_pd(touch.0, _mm256_or_pd(_mm256_or_pd(t[0], t[1]), t[2]));
+        let left = _mm256_castpd_si256(left);
+        if _mm256_testz_si256(left, left) == 0 {
+            let keep = |c: usize| _mm256_and_pd(t[c], touch.0);
+            store4(sh, [keep(0), keep(1), keep(2)]);
+        }
         let z = _mm256_setzero_pd();
-        // Touching pairs' forces are written by the law.
-        store4(s.force.as_mut_ptr().add(k), [z, z, z]);
+        // Touching pairs' forces are written by the law. With the sums only the first
+        // `ext_in` slots are kept (and read by the kick): the others are left alone, which
+        // spares the pass a third of its memory traffic.
+        if k < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in) {
+            store4(s.force.as_mut_ptr().add(k), [z, z, z]);
+        }
         if ROT {
             store4(s.torque.as_mut_ptr().add(k), [z, z, z]);
         }
@@ -1194,7 +1206,8 @@ mod tests {
             let t = v3(&mut rng, scale);
             let tilt = if rng.random_bool(0.2) { 0.5 } else { 1e-4 };
             shear.push(if rng.random_bool(0.1) {
-                DVec3::ZERO
+                // −0 too: the kernels must clear its sign bit as they clear any history.
+                DVec3::splat(if k % 2 == 0 { 0.0 } else { -0.0 })
             } else {
                 t - t.dot(dir) * dir * (1.0 - tilt)
             });
@@ -1272,13 +1285,14 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let law = ContactLaw::new(mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        // A jittered 7×7×7 lattice a little tighter than touching: up to six contacts a
-        // particle, so each sum has several terms and their order shows in the bits.
+        // A jittered 7×7×7 lattice at about touching: up to six contacts a particle, so
+        // each sum has several terms and their order shows in the bits, and listed pairs
+        // that do not touch among them.
         let (mut pos, mut vel, mut rad) = (vec![], vec![], vec![]);
         for k in 0..343 {
             let c = DVec3::new((k % 7) as f64, (k / 7 % 7) as f64, (k / 49) as f64);
             let jitter = DVec3::new(rng.random(), rng.random(), rng.random()) - 0.5;
-            pos.push(c * 0.0195 + jitter * 0.0004);
+            pos.push(c * 0.0199 + jitter * 0.0004);
             vel.push(DVec3::new(rng.random(), rng.random(), rng.random()) - 0.5);
             rad.push(0.01);
         }
@@ -1300,8 +1314,9 @@ mod tests {
         // The first pairs play the ones whose i is in an earlier chunk: j's sum only.
         let ext_in = 40;
         let run = |which: usize, sums: bool| {
+            // Stale forces from an earlier step: the kept ones must be overwritten.
             let (mut sh, mut f, mut sl) =
-                (vec![DVec3::ZERO; n], vec![DVec3::ZERO; n], vec![0.0; n]);
+                (vec![DVec3::ZERO; n], vec![DVec3::splat(3.0); n], vec![0.0; n]);
             let mut acc = start.clone();
             let list: Vec<u32> = (0..n as u32).collect();
             let s = PairSlots {
@@ -1320,7 +1335,9 @@ mod tests {
             (st.contacts, f, acc)
         };
         let (contacts, forces, _) = run(0, false);
-        assert!(contacts > 2 * pos.len(), "{contacts} contacts");
+        assert!(contacts > pos.len() && contacts < n * 4 / 5, "{contacts} of {n}");
+        let apart = forces[..ext_in].iter().filter(|f| **f == DVec3::ZERO).count();
+        assert!(apart > 5, "{apart} kept pairs apart");
         // What a serial pass over the pairs in order would sum.
         let mut want = start.clone();
         for (k, &(i, j)) in pairs.iter().enumerate() {
