@@ -334,20 +334,45 @@ mod avx2 {
     use super::*;
     use std::arch::x86_64::*;
 
-    /// Lanes per block: one AVX2 register. (Two registers side by side, to give the
-    /// out-of-order core two chains, measured slower: the kernel is bound by its
-    /// instruction count, not by latency.)
-    const W: usize = 4;
+    /// AVX2 registers per block, carried side by side: one block's chain of square roots
+    /// and divisions is longer than the out-of-order window hides; two chains fill it.
+    /// Over a full-scale blow's first 10 ms (AMD Zen 3 host) K = 2 took 6 % less time than
+    /// K = 1 in four interleaved pairs, and K = 3 (more spills) was slower than K = 2.
+    const K: usize = 2;
+    /// Lanes per block.
+    const W: usize = 4 * K;
 
     #[derive(Clone, Copy)]
-    struct V(__m256d);
+    struct V([__m256d; K]);
+
+    /// `[f(0), …, f(W − 1)]`, as a loop: `array::from_fn` and `array::map` are not
+    /// inlined into the AVX2 functions (calls per block, 3× slower).
+    macro_rules! lanes_of {
+        ($l:ident => $e:expr) => {{
+            let mut a = [Default::default(); W];
+            for $l in 0..W {
+                a[$l] = $e;
+            }
+            a
+        }};
+    }
+
+    /// `V` from a function of the register index.
+    #[inline(always)]
+    fn each(f: impl Fn(usize) -> __m256d) -> V {
+        let mut r = [unsafe { _mm256_setzero_pd() }; K];
+        for (q, x) in r.iter_mut().enumerate() {
+            *x = f(q);
+        }
+        V(r)
+    }
 
     // SAFETY (all helpers): called only from functions with AVX2 enabled.
     macro_rules! lift2 {
         ($name:ident, $op:ident) => {
             #[inline(always)]
             fn $name(a: V, b: V) -> V {
-                unsafe { V($op(a.0, b.0)) }
+                each(|q| unsafe { $op(a.0[q], b.0[q]) })
             }
         };
     }
@@ -360,7 +385,7 @@ mod avx2 {
     lift2!(max, _mm256_max_pd);
     #[inline(always)]
     fn lt(a: V, b: V) -> V {
-        unsafe { V(_mm256_cmp_pd::<_CMP_LT_OQ>(a.0, b.0)) }
+        each(|q| unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(a.0[q], b.0[q]) })
     }
     #[inline(always)]
     fn gt(a: V, b: V) -> V {
@@ -368,44 +393,44 @@ mod avx2 {
     }
     #[inline(always)]
     fn sqrt(a: V) -> V {
-        unsafe { V(_mm256_sqrt_pd(a.0)) }
+        each(|q| unsafe { _mm256_sqrt_pd(a.0[q]) })
     }
     /// `mask ? b : a` per lane.
     #[inline(always)]
     fn select(a: V, b: V, mask: V) -> V {
-        unsafe { V(_mm256_blendv_pd(a.0, b.0, mask.0)) }
+        each(|q| unsafe { _mm256_blendv_pd(a.0[q], b.0[q], mask.0[q]) })
     }
     /// One bit per lane.
     #[inline(always)]
     fn bits(m: V) -> u32 {
-        unsafe { _mm256_movemask_pd(m.0) as u32 }
+        (0..K).fold(0, |b, q| {
+            b | (unsafe { _mm256_movemask_pd(m.0[q]) as u32 }) << (4 * q)
+        })
     }
     /// −x exactly (the sign bit flipped; 0 − x would turn −0 into +0).
     #[inline(always)]
     fn neg(a: V) -> V {
-        unsafe { V(_mm256_xor_pd(a.0, _mm256_set1_pd(-0.0))) }
+        each(|q| unsafe { _mm256_xor_pd(a.0[q], _mm256_set1_pd(-0.0)) })
     }
     #[inline(always)]
     fn splat(x: f64) -> V {
-        unsafe { V(_mm256_set1_pd(x)) }
+        each(|_| unsafe { _mm256_set1_pd(x) })
     }
     #[inline(always)]
     fn zero() -> V {
-        unsafe { V(_mm256_setzero_pd()) }
+        each(|_| unsafe { _mm256_setzero_pd() })
     }
     #[inline(always)]
     fn from(a: [f64; W]) -> V {
-        unsafe { V(_mm256_set_pd(a[3], a[2], a[1], a[0])) }
+        each(|q| unsafe { _mm256_set_pd(a[4 * q + 3], a[4 * q + 2], a[4 * q + 1], a[4 * q]) })
     }
     #[inline(always)]
     fn lanes(v: V) -> [f64; W] {
         let mut a = [0.0; W];
-        unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v.0) };
+        for q in 0..K {
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr().add(4 * q), v.0[q]) };
+        }
         a
-    }
-    #[inline(always)]
-    fn wrap(v: [__m256d; 3]) -> [V; 3] {
-        [V(v[0]), V(v[1]), V(v[2])]
     }
     /// Four consecutive DVec3 (12 contiguous f64) as x, y, z vectors: three loads and a
     /// 3×4 transpose instead of twelve scalar inserts.
@@ -437,11 +462,30 @@ mod avx2 {
         _mm256_storeu_pd(f.add(4), _mm256_permute2f128_pd::<0x30>(t2, t0));
         _mm256_storeu_pd(f.add(8), _mm256_permute2f128_pd::<0x31>(t1, t2));
     }
+    /// x, y, z of the W consecutive DVec3 at p.
+    #[inline(always)]
+    unsafe fn load(p: *const DVec3) -> [V; 3] {
+        let mut v = [zero(); 3];
+        for q in 0..K {
+            let x = load4(p.add(4 * q));
+            for c in 0..3 {
+                v[c].0[q] = x[c];
+            }
+        }
+        v
+    }
+    /// The inverse of [`load`].
+    #[inline(always)]
+    unsafe fn store(p: *mut DVec3, v: [V; 3]) {
+        for q in 0..K {
+            store4(p.add(4 * q), [v[0].0[q], v[1].0[q], v[2].0[q]]);
+        }
+    }
     /// x, y, z of base[ix[0]], …, base[ix[3]] as vectors, assembled in registers: each (x, y)
     /// one 128-bit load. (Four DVec3 copied to the stack and loaded as one vector stall on
     /// store forwarding: 9 % of the kernel's samples.)
     #[inline(always)]
-    unsafe fn gather4(base: *const DVec3, ix: [usize; W]) -> [__m256d; 3] {
+    unsafe fn gather4(base: *const DVec3, ix: &[usize]) -> [__m256d; 3] {
         let xy = |l: usize| _mm_loadu_pd(base.add(ix[l]) as *const f64);
         let z = |l: usize| (*base.add(ix[l])).z;
         let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(0)), xy(2));
@@ -452,9 +496,21 @@ mod avx2 {
             _mm256_set_pd(z(3), z(2), z(1), z(0)),
         ]
     }
+    /// x, y, z of base[ix[l]] for the W lanes.
+    #[inline(always)]
+    unsafe fn gather(base: *const DVec3, ix: [usize; W]) -> [V; 3] {
+        let mut v = [zero(); 3];
+        for q in 0..K {
+            let x = gather4(base, &ix[4 * q..]);
+            for c in 0..3 {
+                v[c].0[q] = x[c];
+            }
+        }
+        v
+    }
     /// The inverse of [`gather4`]: lane l to base[ix[l]], straight from the registers.
     #[inline(always)]
-    unsafe fn scatter4(base: *mut DVec3, ix: [usize; W], v: [__m256d; 3]) {
+    unsafe fn scatter4(base: *mut DVec3, ix: &[usize], v: [__m256d; 3]) {
         let lo = _mm256_unpacklo_pd(v[0], v[1]); // x0 y0 | x2 y2
         let hi = _mm256_unpackhi_pd(v[0], v[1]); // x1 y1 | x3 y3
         let xy = [
@@ -468,34 +524,37 @@ mod avx2 {
             _mm256_extractf128_pd::<1>(v[2]),
         );
         let z = [z0, _mm_unpackhi_pd(z0, z0), z2, _mm_unpackhi_pd(z2, z2)];
-        for l in 0..W {
+        for l in 0..4 {
             let p = base.add(ix[l]) as *mut f64;
             _mm_storeu_pd(p, xy[l]);
             _mm_store_sd(p.add(2), z[l]);
         }
     }
-    /// x, y, z of base[j] − base[i] for four pairs.
+    /// The inverse of [`gather`].
     #[inline(always)]
-    unsafe fn diff4(base: *const DVec3, pp: &[(usize, usize)]) -> [__m256d; 3] {
-        let j = gather4(base, [pp[0].1, pp[1].1, pp[2].1, pp[3].1]);
-        let i = gather4(base, [pp[0].0, pp[1].0, pp[2].0, pp[3].0]);
-        [
-            _mm256_sub_pd(j[0], i[0]),
-            _mm256_sub_pd(j[1], i[1]),
-            _mm256_sub_pd(j[2], i[2]),
-        ]
+    unsafe fn scatter(base: *mut DVec3, ix: [usize; W], v: [V; 3]) {
+        for q in 0..K {
+            scatter4(base, &ix[4 * q..], [v[0].0[q], v[1].0[q], v[2].0[q]]);
+        }
+    }
+    /// x, y, z of base[j] − base[i] for the W pairs.
+    #[inline(always)]
+    unsafe fn diff(base: *const DVec3, pp: &[(usize, usize); W]) -> [V; 3] {
+        let j = gather(base, lanes_of!(l => pp[l].1));
+        let i = gather(base, lanes_of!(l => pp[l].0));
+        [sub(j[0], i[0]), sub(j[1], i[1]), sub(j[2], i[2])]
     }
     #[inline(always)]
     fn dot(a: [V; 3], b: [V; 3]) -> V {
         add(add(mul(a[0], b[0]), mul(a[1], b[1])), mul(a[2], b[2]))
     }
-    /// x, y, z lanes of eight vectors.
+    /// x, y, z lanes of W vectors.
     #[inline(always)]
     fn soa(v: [DVec3; W]) -> [V; 3] {
         [
-            from([v[0].x, v[1].x, v[2].x, v[3].x]),
-            from([v[0].y, v[1].y, v[2].y, v[3].y]),
-            from([v[0].z, v[1].z, v[2].z, v[3].z]),
+            from(lanes_of!(l => v[l].x)),
+            from(lanes_of!(l => v[l].y)),
+            from(lanes_of!(l => v[l].z)),
         ]
     }
 
@@ -544,12 +603,7 @@ mod avx2 {
             let mfull = m - m % W;
             let mut q = 0;
             while q < mfull {
-                let ks = [
-                    touching[q],
-                    touching[q + 1],
-                    touching[q + 2],
-                    touching[q + 3],
-                ];
+                let ks: [usize; W] = lanes_of!(l => touching[q + l]);
                 // SAFETY: every index in `touching` is below n.
                 unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
                 q += W;
@@ -589,12 +643,7 @@ mod avx2 {
                     unsafe { prefetch_j(b, &s, k as usize) };
                 }
             }
-            let ks = [
-                list[q] as usize,
-                list[q + 1] as usize,
-                list[q + 2] as usize,
-                list[q + 3] as usize,
-            ];
+            let ks: [usize; W] = lanes_of!(l => list[q + l] as usize);
             // SAFETY: every listed offset is below n (asserted above), and so are the
             // pairs' particle indices (checked by check_chunk).
             unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
@@ -625,15 +674,16 @@ mod avx2 {
             _mm_prefetch::<_MM_HINT_T0>(b.rad.as_ptr().wrapping_add(j) as *const i8);
         }
         // The per-pair streams further ahead: their shear and force slots (1.5 cache lines
-        // each per block; the force for writing). The hardware prefetcher alone left the
+        // each per 4 pairs; the force for writing). The hardware prefetcher alone left the
         // sift's shear loads waiting: 16 % of the kernel's samples.
         let sh = s.shear.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
-        _mm_prefetch::<_MM_HINT_T0>(sh);
-        _mm_prefetch::<_MM_HINT_T0>(sh.wrapping_add(64));
-        if k + STREAM_AHEAD < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in) {
-            let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
-            _mm_prefetch::<_MM_HINT_ET0>(fo);
-            _mm_prefetch::<_MM_HINT_ET0>(fo.wrapping_add(64));
+        let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
+        let kept_force = k + STREAM_AHEAD < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in);
+        for line in (0..W * size_of::<DVec3>()).step_by(64) {
+            _mm_prefetch::<_MM_HINT_T0>(sh.wrapping_add(line));
+            if kept_force {
+                _mm_prefetch::<_MM_HINT_ET0>(fo.wrapping_add(line));
+            }
         }
     }
     /// Pairs ahead for the per-pair streams (6 KiB of shear): in `l1` bench runs 256 beat
@@ -651,32 +701,34 @@ mod avx2 {
             let (i, j) = *pr.add(l);
             (i as usize, j as usize)
         };
-        let pp = [p(0), p(1), p(2), p(3)];
-        let d = wrap(diff4(b.pos.as_ptr(), &pp));
+        let pp: [(usize, usize); W] = lanes_of!(l => p(l));
+        let d = diff(b.pos.as_ptr(), &pp);
         let r = |i: usize| *b.rad.get_unchecked(i);
-        let ri = from([r(pp[0].0), r(pp[1].0), r(pp[2].0), r(pp[3].0)]);
-        let rj = from([r(pp[0].1), r(pp[1].1), r(pp[2].1), r(pp[3].1)]);
+        let ri = from(lanes_of!(l => r(pp[l].0)));
+        let rj = from(lanes_of!(l => r(pp[l].1)));
         let reach = add(ri, rj);
         let touch = lt(dot(d, d), mul(reach, reach));
         let sh = s.shear.as_mut_ptr().add(k);
-        let t = load4(sh);
+        let t = load(sh);
         // Most non-touching pairs' histories are cleared already: store only when a bit is
         // left to clear, so their cache lines stay clean.
-        let left = _mm256_andnot_pd(touch.0, _mm256_or_pd(_mm256_or_pd(t[0], t[1]), t[2]));
+        let left = (0..K).fold(_mm256_setzero_pd(), |m, q| {
+            let any = _mm256_or_pd(_mm256_or_pd(t[0].0[q], t[1].0[q]), t[2].0[q]);
+            _mm256_or_pd(m, _mm256_andnot_pd(touch.0[q], any))
+        });
         let left = _mm256_castpd_si256(left);
         if _mm256_testz_si256(left, left) == 0 {
-            let keep = |c: usize| _mm256_and_pd(t[c], touch.0);
-            store4(sh, [keep(0), keep(1), keep(2)]);
+            store(sh, [and(t[0], touch), and(t[1], touch), and(t[2], touch)]);
         }
-        let z = _mm256_setzero_pd();
+        let z = [zero(); 3];
         // Touching pairs' forces are written by the law. With the sums only the first
         // `ext_in` slots are kept (and read by the kick): the others are left alone, which
         // spares the pass a third of its memory traffic.
         if k < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in) {
-            store4(s.force.as_mut_ptr().add(k), [z, z, z]);
+            store(s.force.as_mut_ptr().add(k), z);
         }
         if ROT {
-            store4(s.torque.as_mut_ptr().add(k), [z, z, z]);
+            store(s.torque.as_mut_ptr().add(k), z);
         }
         bits(touch)
     }
@@ -699,17 +751,17 @@ mod avx2 {
             let (i, j) = *pr.add(ks[l]);
             (i as usize, j as usize)
         };
-        let pp = [p(0), p(1), p(2), p(3)];
+        let pp: [(usize, usize); W] = lanes_of!(l => p(l));
         let (pos, vel, rad) = (b.pos, b.vel, b.rad);
-        let d = wrap(diff4(pos.as_ptr(), &pp));
-        let v = wrap(diff4(vel.as_ptr(), &pp));
+        let d = diff(pos.as_ptr(), &pp);
+        let v = diff(vel.as_ptr(), &pp);
         let r = |i: usize| *rad.get_unchecked(i);
-        let ri = from([r(pp[0].0), r(pp[1].0), r(pp[2].0), r(pp[3].0)]);
-        let rj = from([r(pp[0].1), r(pp[1].1), r(pp[2].1), r(pp[3].1)]);
+        let ri = from(lanes_of!(l => r(pp[l].0)));
+        let rj = from(lanes_of!(l => r(pp[l].1)));
         let shp = s.shear.as_mut_ptr();
-        let mut t = wrap(gather4(shp, ks));
+        let mut t = gather(shp, ks);
         let rsp = s.rs.as_ptr();
-        let rs = from(ks.map(|k| *rsp.add(k)));
+        let rs = from(lanes_of!(l => *rsp.add(ks[l])));
 
         let reach = add(ri, rj);
         let rmin = min(ri, rj);
@@ -747,7 +799,7 @@ mod avx2 {
                     *om.get_unchecked(i) * *rad.get_unchecked(i)
                         + *om.get_unchecked(j) * *rad.get_unchecked(j)
                 };
-                let w = soa([wl(0), wl(1), wl(2), wl(3)]);
+                let w = soa(lanes_of!(l => wl(l)));
                 // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
                 a = [
                     sub(a[0], sub(mul(w[1], nrm[2]), mul(w[2], nrm[1]))),
@@ -805,8 +857,11 @@ mod avx2 {
         // Non-touching lanes (only among a chunk's last pairs) store zeros (the mask clears
         // their NaNs).
         let store = |p: *mut DVec3, v: [V; 3]| {
-            let m = |c: usize| and(v[c], touch).0;
-            scatter4(p, ks, [m(0), m(1), m(2)]);
+            scatter(
+                p,
+                ks,
+                [and(v[0], touch), and(v[1], touch), and(v[2], touch)],
+            );
         };
         store(shp, if FRIC { t } else { [zero(); 3] });
         // Force on i; j gets the opposite.
@@ -853,11 +908,11 @@ mod avx2 {
         // sum of non-negative terms (from +0) as it is.
         if s.force_sum {
             let fl = lanes(and(sqrt(dot(g, g)), touch));
-            st.sum_force = (((st.sum_force + fl[0]) + fl[1]) + fl[2]) + fl[3];
+            st.sum_force = fl.iter().fold(st.sum_force, |a, &x| a + x);
         }
         if s.strain {
             let e = lanes(and(energy, touch));
-            st.strain = (((st.strain + e[0]) + e[1]) + e[2]) + e[3];
+            st.strain = e.iter().fold(st.strain, |a, &x| a + x);
         }
         // The overlap ratio's division only for a block that may hold a new maximum M: a
         // ratio fl(δ/r) > M needs δ > M·r > fl(M(1 − 1e-12)·r), so none is missed.
@@ -1315,8 +1370,11 @@ mod tests {
         let ext_in = 40;
         let run = |which: usize, sums: bool| {
             // Stale forces from an earlier step: the kept ones must be overwritten.
-            let (mut sh, mut f, mut sl) =
-                (vec![DVec3::ZERO; n], vec![DVec3::splat(3.0); n], vec![0.0; n]);
+            let (mut sh, mut f, mut sl) = (
+                vec![DVec3::ZERO; n],
+                vec![DVec3::splat(3.0); n],
+                vec![0.0; n],
+            );
             let mut acc = start.clone();
             let list: Vec<u32> = (0..n as u32).collect();
             let s = PairSlots {
@@ -1335,8 +1393,14 @@ mod tests {
             (st.contacts, f, acc)
         };
         let (contacts, forces, _) = run(0, false);
-        assert!(contacts > pos.len() && contacts < n * 4 / 5, "{contacts} of {n}");
-        let apart = forces[..ext_in].iter().filter(|f| **f == DVec3::ZERO).count();
+        assert!(
+            contacts > pos.len() && contacts < n * 4 / 5,
+            "{contacts} of {n}"
+        );
+        let apart = forces[..ext_in]
+            .iter()
+            .filter(|f| **f == DVec3::ZERO)
+            .count();
         assert!(apart > 5, "{apart} kept pairs apart");
         // What a serial pass over the pairs in order would sum.
         let mut want = start.clone();
