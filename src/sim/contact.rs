@@ -575,11 +575,15 @@ mod avx2 {
         // gets the same operations as in the portable kernel and the stats fold in the same
         // order.
         const BATCH: usize = 256;
-        let mut touching = [0usize; BATCH + W];
+        let mut touching = [0usize; BATCH + 2 * W];
+        // Touching pairs left over from the last batch's blocks (fewer than W): they lead
+        // the next batch's list, so the law keeps pair order and runs one at a time only
+        // at the chunk's end.
+        let mut carried = 0;
         let mut k0 = 0;
         while k0 < n {
             let k1 = (k0 + BATCH).min(n);
-            let mut m = 0;
+            let mut m = carried;
             let mut k = k0;
             while k + W <= k1.min(full) {
                 if k + PREFETCH + W <= n {
@@ -608,8 +612,13 @@ mod avx2 {
                 unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
                 q += W;
             }
-            for &k in &touching[mfull..m] {
-                super::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+            if k1 < n {
+                touching.copy_within(mfull..m, 0);
+                carried = m - mfull;
+            } else {
+                for &k in &touching[mfull..m] {
+                    super::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+                }
             }
             k0 = k1;
         }
@@ -693,8 +702,7 @@ mod avx2 {
     /// Pairs k..k+W: a bit per touching pair (d² < (r_i + r_j)², the law's own test, with
     /// the same operations); the others' shear history, force and torque are cleared as the
     /// law would. Safety: as for [`block`].
-    #[target_feature(enable = "avx2")]
-    #[inline]
+    #[inline(always)]
     unsafe fn sift<const ROT: bool>(b: Bodies, s: &mut PairSlots, k: usize) -> u32 {
         let pr = s.pairs.as_ptr().add(k);
         let p = |l: usize| {
