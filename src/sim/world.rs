@@ -2035,10 +2035,18 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool, const
         };
         let ft = fc + fd;
         let v1 = vh + ft * (inv_m[k] * half);
-        f[k] = ft;
         if LEDGER {
             d[k] -= fd.dot(vh + v1) * 0.5 * half;
-            df[k] = fd;
+        }
+        // The forces are kept for the next drift's first half-kick; this pass does that
+        // half-kick itself, and a kick rewrites them before anything else reads them (a
+        // step that reads them kicks at once), so the stores (and their cache traffic)
+        // are skipped.
+        if !DRIFT {
+            f[k] = ft;
+            if LEDGER {
+                df[k] = fd;
+            }
         }
         if DRIFT {
             // The drift's operations, on the values it would have read back.
