@@ -174,6 +174,14 @@ pub struct PairSlots<'a> {
     pub sums: Option<Sums<'a>>,
 }
 
+impl PairSlots<'_> {
+    /// The force slots read after the pass: all of them, or with the sums only the first
+    /// `ext_in` (the kick reads those; the others are never read and need no clearing).
+    fn kept_forces(&self) -> usize {
+        self.sums.as_ref().map_or(usize::MAX, |x| x.ext_in)
+    }
+}
+
 impl<'a> PairSlots<'a> {
     /// Slots with no torques, no sums of strain or |F|, and the forces kept in `force`.
     pub fn new(
@@ -462,23 +470,33 @@ mod avx2 {
         _mm256_storeu_pd(f.add(4), _mm256_permute2f128_pd::<0x30>(t2, t0));
         _mm256_storeu_pd(f.add(8), _mm256_permute2f128_pd::<0x31>(t1, t2));
     }
-    /// x, y, z of the W consecutive DVec3 at p.
+    /// x, y, z vectors from each register's four lanes (`f(q)`: lanes 4q..4q + 4).
     #[inline(always)]
-    unsafe fn load(p: *const DVec3) -> [V; 3] {
+    fn join(f: impl Fn(usize) -> [__m256d; 3]) -> [V; 3] {
         let mut v = [zero(); 3];
         for q in 0..K {
-            let x = load4(p.add(4 * q));
+            let x = f(q);
             for c in 0..3 {
                 v[c].0[q] = x[c];
             }
         }
         v
     }
+    /// Lanes 4q..4q + 4 of x, y, z vectors: the inverse of [`join`].
+    #[inline(always)]
+    fn part(v: [V; 3], q: usize) -> [__m256d; 3] {
+        [v[0].0[q], v[1].0[q], v[2].0[q]]
+    }
+    /// x, y, z of the W consecutive DVec3 at p.
+    #[inline(always)]
+    unsafe fn load(p: *const DVec3) -> [V; 3] {
+        join(|q| unsafe { load4(p.add(4 * q)) })
+    }
     /// The inverse of [`load`].
     #[inline(always)]
     unsafe fn store(p: *mut DVec3, v: [V; 3]) {
         for q in 0..K {
-            store4(p.add(4 * q), [v[0].0[q], v[1].0[q], v[2].0[q]]);
+            store4(p.add(4 * q), part(v, q));
         }
     }
     /// x, y, z of base[ix[0]], …, base[ix[3]] as vectors, assembled in registers: each (x, y)
@@ -499,14 +517,7 @@ mod avx2 {
     /// x, y, z of base[ix[l]] for the W lanes.
     #[inline(always)]
     unsafe fn gather(base: *const DVec3, ix: [usize; W]) -> [V; 3] {
-        let mut v = [zero(); 3];
-        for q in 0..K {
-            let x = gather4(base, &ix[4 * q..]);
-            for c in 0..3 {
-                v[c].0[q] = x[c];
-            }
-        }
-        v
+        join(|q| unsafe { gather4(base, &ix[4 * q..]) })
     }
     /// The inverse of [`gather4`]: lane l to base[ix[l]], straight from the registers.
     #[inline(always)]
@@ -534,7 +545,7 @@ mod avx2 {
     #[inline(always)]
     unsafe fn scatter(base: *mut DVec3, ix: [usize; W], v: [V; 3]) {
         for q in 0..K {
-            scatter4(base, &ix[4 * q..], [v[0].0[q], v[1].0[q], v[2].0[q]]);
+            scatter4(base, &ix[4 * q..], part(v, q));
         }
     }
     /// x, y, z of base[j] − base[i] for the W pairs.
@@ -626,7 +637,7 @@ mod avx2 {
         st
     }
 
-    /// [`super::pair_chunk_listed`]: the law on blocks of four listed pairs, then one at a
+    /// [`super::pair_chunk_listed`]: the law on blocks of W listed pairs, then one at a
     /// time.
     #[target_feature(enable = "avx2")]
     pub(super) fn listed<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
@@ -687,7 +698,7 @@ mod avx2 {
         // sift's shear loads waiting: 16 % of the kernel's samples.
         let sh = s.shear.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
         let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
-        let kept_force = k + STREAM_AHEAD < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in);
+        let kept_force = k + STREAM_AHEAD < s.kept_forces();
         for line in (0..W * size_of::<DVec3>()).step_by(64) {
             _mm_prefetch::<_MM_HINT_T0>(sh.wrapping_add(line));
             if kept_force {
@@ -721,18 +732,20 @@ mod avx2 {
         // Most non-touching pairs' histories are cleared already: store only when a bit is
         // left to clear, so their cache lines stay clean.
         let left = (0..K).fold(_mm256_setzero_pd(), |m, q| {
-            let any = _mm256_or_pd(_mm256_or_pd(t[0].0[q], t[1].0[q]), t[2].0[q]);
-            _mm256_or_pd(m, _mm256_andnot_pd(touch.0[q], any))
+            let [x, y, z] = part(t, q);
+            _mm256_or_pd(
+                m,
+                _mm256_andnot_pd(touch.0[q], _mm256_or_pd(_mm256_or_pd(x, y), z)),
+            )
         });
         let left = _mm256_castpd_si256(left);
         if _mm256_testz_si256(left, left) == 0 {
             store(sh, [and(t[0], touch), and(t[1], touch), and(t[2], touch)]);
         }
         let z = [zero(); 3];
-        // Touching pairs' forces are written by the law. With the sums only the first
-        // `ext_in` slots are kept (and read by the kick): the others are left alone, which
-        // spares the pass a third of its memory traffic.
-        if k < s.sums.as_ref().map_or(usize::MAX, |x| x.ext_in) {
+        // Touching pairs' forces are written by the law. Slots nobody reads are left alone,
+        // which spares the pass a third of its memory traffic.
+        if k < s.kept_forces() {
             store(s.force.as_mut_ptr().add(k), z);
         }
         if ROT {

@@ -2038,16 +2038,6 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool, const
         if LEDGER {
             d[k] -= fd.dot(vh + v1) * 0.5 * half;
         }
-        // The forces are kept for the next drift's first half-kick; this pass does that
-        // half-kick itself, and a kick rewrites them before anything else reads them (a
-        // step that reads them kicks at once), so the stores (and their cache traffic)
-        // are skipped.
-        if !DRIFT {
-            f[k] = ft;
-            if LEDGER {
-                df[k] = fd;
-            }
-        }
         if DRIFT {
             // The drift's operations, on the values it would have read back.
             let v2 = v1 + ft * (inv_m[k] * dh);
@@ -2059,6 +2049,14 @@ fn kick_generic<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool, const
             d2 = d2.max((x[k] - xb[k]).length_squared());
         } else {
             v[k] = v1;
+            // The forces are kept for the next drift's first half-kick. A pass with the
+            // drift does that half-kick itself, and a kick rewrites them before anything
+            // else reads them (a step that reads them kicks at once), so only this branch
+            // stores them (and pays their cache traffic).
+            f[k] = ft;
+            if LEDGER {
+                df[k] = fd;
+            }
         }
     }
     // The speed in a pass of its own over the chunk's velocities (now in L1), as the
