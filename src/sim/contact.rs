@@ -174,15 +174,13 @@ pub struct PairSlots<'a> {
     pub sums: Option<Sums<'a>>,
 }
 
-impl PairSlots<'_> {
+impl<'a> PairSlots<'a> {
     /// The force slots read after the pass: all of them, or with the sums only the first
     /// `ext_in` (the kick reads those; the others are never read and need no clearing).
     fn kept_forces(&self) -> usize {
         self.sums.as_ref().map_or(usize::MAX, |x| x.ext_in)
     }
-}
 
-impl<'a> PairSlots<'a> {
     /// Slots with no torques, no sums of strain or |F|, and the forces kept in `force`.
     pub fn new(
         pairs: &'a [(u32, u32)],
@@ -586,10 +584,10 @@ mod avx2 {
         // gets the same operations as in the portable kernel and the stats fold in the same
         // order.
         const BATCH: usize = 256;
-        let mut touching = [0usize; BATCH + 2 * W];
         // Touching pairs left over from the last batch's blocks (fewer than W): they lead
         // the next batch's list, so the law keeps pair order and runs one at a time only
-        // at the chunk's end.
+        // at the chunk's end. A batch's list holds them and at most BATCH more.
+        let mut touching = [0usize; BATCH + W];
         let mut carried = 0;
         let mut k0 = 0;
         while k0 < n {
