@@ -20,6 +20,14 @@ pub const PRESETS: &[(&str, &str)] = &[
         "paper-rod-length",
         include_str!("../presets/paper-rod-length.toml"),
     ),
+    (
+        "quick-confinement",
+        include_str!("../presets/quick-confinement.toml"),
+    ),
+    (
+        "paper-confinement",
+        include_str!("../presets/paper-confinement.toml"),
+    ),
 ];
 
 /// Load a preset from a file, or, if no such file exists, the shipped preset of that name

@@ -17,6 +17,7 @@ pub mod events;
 pub mod explain;
 pub mod extreme;
 pub mod output;
+pub mod overburden;
 pub mod phases;
 pub mod preset;
 pub mod record;

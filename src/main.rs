@@ -101,8 +101,9 @@ enum Cmd {
         /// DIR/cases/case-K.json.
         #[arg(long, conflicts_with_all = ["collect", "prepare"])]
         case: Option<usize>,
-        /// Only prepare and install the K-th seed of the list (0-based) into the checkpoint
-        /// folder: the first stage of a study split over jobs.
+        /// Only prepare and install the K-th specimen (0-based: each confinement of the
+        /// sweep over the seeds; without a confinement sweep, the K-th seed) into the
+        /// checkpoint folder: the first stage of a study split over jobs.
         #[arg(long, value_name = "K", conflicts_with = "collect")]
         prepare: Option<usize>,
         /// Merge the finished cases of DIR into results.csv, cases.csv, summary.json and
@@ -122,7 +123,7 @@ enum Cmd {
         #[arg(long, value_name = "DIR", conflicts_with = "collect")]
         vtk: Option<PathBuf>,
         /// Submit the study to Slurm as three dependent jobs, their scripts in DIR/slurm/:
-        /// an array task per seed (--prepare), then an array task per case (--case), then
+        /// an array task per specimen (--prepare), then an array task per case (--case), then
         /// --collect. Checkpoints default to DIR/checkpoints. See docs/cluster.md.
         #[arg(long, conflicts_with_all = ["case", "prepare", "collect", "connect", "threads"])]
         slurm: bool,
@@ -468,19 +469,23 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from("results/checkpoints"));
     if let Some(k) = a.prepare {
-        let seeds = study::seeds(&p);
-        let seed = *seeds.get(k).ok_or_else(|| {
+        let specimens = study::specimens(&p);
+        let sp = *specimens.get(k).ok_or_else(|| {
+            let list: Vec<String> = specimens.iter().map(study::Specimen::label).collect();
             anyhow::anyhow!(
-                "--prepare {k}: the study has seeds {seeds:?} (0..{})",
-                seeds.len()
+                "--prepare {k}: the study prepares {} specimen(s) (0..{}): {}",
+                specimens.len(),
+                specimens.len(),
+                list.join("; ")
             )
         })?;
-        let at = cases.iter().position(|c| c.seed == seed).unwrap_or(0);
+        let at = cases.iter().position(|c| c.specimen() == sp).unwrap_or(0);
         let mut setup = presets[at].clone();
         setup.blow = None;
         setup.sweep = None;
         eprintln!(
-            "seed {seed}: specimen and installation into {}",
+            "{}: specimen and installation into {}",
+            sp.label(),
             ckpt.display()
         );
         let opts = RunOptions {
@@ -491,7 +496,7 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
         let s = runner::run(&setup, &opts, &mut sinks, None)?;
         if let Some(f) = &s.run.failure {
-            bail!("seed {seed}: numerical failure: {f}");
+            bail!("{}: numerical failure: {f}", sp.label());
         }
         return Ok(());
     }
@@ -640,15 +645,19 @@ fn slurm_study(
             left.join(" ")
         );
     }
-    let seeds = study::seeds(p);
+    let specimens = study::specimens(p);
     let cases: Vec<usize> = inv.missing.iter().map(|c| c.index).collect();
-    let mut seed_tasks: Vec<(usize, u64)> = inv
+    let mut specimen_tasks: Vec<usize> = inv
         .missing
         .iter()
-        .filter_map(|c| seeds.iter().position(|&x| x == c.seed).map(|k| (k, c.seed)))
+        .filter_map(|c| specimens.iter().position(|&x| x == c.specimen()))
         .collect();
-    seed_tasks.sort_unstable();
-    seed_tasks.dedup();
+    specimen_tasks.sort_unstable();
+    specimen_tasks.dedup();
+    let specimen_tasks: Vec<(usize, String)> = specimen_tasks
+        .into_iter()
+        .map(|k| (k, specimens[k].label()))
+        .collect();
     let exe = std::env::current_exe().context("cannot tell where this spt-vcc is")?;
     // An embedded preset's name stays a name; a file becomes an absolute path.
     let preset = if a.preset.exists() {
@@ -676,7 +685,7 @@ fn slurm_study(
         study: words,
         out: out.clone(),
         task,
-        seeds: seed_tasks,
+        specimens: specimen_tasks,
         cases,
         total_cases: expected.len(),
         res: s.res.clone(),
@@ -693,8 +702,8 @@ fn slurm_study(
     }
     let describe = |sc: &slurm::Script| match sc.stage {
         slurm::Stage::Prepare => format!(
-            "{} seed(s), array {}",
-            plan.seeds.len(),
+            "{} specimen(s), array {}",
+            plan.specimens.len(),
             sc.array.as_deref().unwrap_or("")
         ),
         slurm::Stage::Cases => format!(

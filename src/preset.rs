@@ -499,6 +499,10 @@ pub struct Sweep {
     pub eta_d: Vec<f64>,
     /// Rod lengths, m (Fig. 4 study).
     pub rod_length: Vec<f64>,
+    /// Confinements σ', Pa (the overburden study): each value is its own specimen and
+    /// installation on every seed.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub confinement: Vec<f64>,
     /// Seeds: each has its own specimen and installation, and every sweep point runs on
     /// each (empty: the preset's `seed` alone).
     pub seeds: Vec<u64>,
@@ -874,6 +878,24 @@ impl Preset {
             for (k, l) in sw.rod_length.iter().enumerate() {
                 v.positive(&format!("sweep.rod_length[{k}]"), *l);
             }
+            for (k, c) in sw.confinement.iter().enumerate() {
+                let field = format!("sweep.confinement[{k}]");
+                if v.finite(&field, *c) && *c <= self.specimen.initial_stress {
+                    v.err(
+                        &field,
+                        format!(
+                            "must exceed specimen.initial_stress ({} Pa): the specimen is compressed from there to it, got {c}",
+                            self.specimen.initial_stress
+                        ),
+                    );
+                }
+                if sw.confinement[..k].contains(c) {
+                    v.err(
+                        &field,
+                        format!("repeats {c} Pa: each value is one sweep point"),
+                    );
+                }
+            }
             for (k, s) in sw.seeds.iter().enumerate() {
                 if sw.seeds[..k].contains(s) {
                     v.err(
@@ -1152,6 +1174,24 @@ mod tests {
         assert_eq!(e.fields(), vec!["sand.poisson"]);
         assert!(e.to_string().contains("sand.poisson must lie in (-1, 0.5)"));
         assert!(e.to_string().contains("got 0.52"));
+    }
+
+    #[test]
+    fn a_confinement_sweep_below_the_initial_stress_or_repeated_is_refused_by_index() {
+        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n[sweep]\n";
+        let e = Preset::from_toml_str(text, "x", &["sweep.confinement=[2e3, 100e3, 100e3]".into()])
+            .unwrap_err();
+        assert_eq!(
+            e.fields(),
+            vec!["sweep.confinement[0]", "sweep.confinement[2]"]
+        );
+        assert!(e
+            .to_string()
+            .contains("must exceed specimen.initial_stress"));
+        // An empty list is no sweep and leaves the preset's hash as it was.
+        let a = Preset::from_toml_str(text, "x", &[]).unwrap();
+        let b = Preset::from_toml_str(text, "x", &["sweep.confinement=[]".into()]).unwrap();
+        assert_eq!(a.hash(), b.hash());
     }
 
     #[test]

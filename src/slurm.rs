@@ -1,6 +1,7 @@
 //! Studies on a Slurm cluster. `study --slurm` writes three batch scripts into `DIR/slurm/`
-//! and submits them as dependent jobs: stage 1, an array with a task per seed (`study
-//! --prepare K`: that seed's specimen and installation into the checkpoint folder); stage 2,
+//! and submits them as dependent jobs: stage 1, an array with a task per specimen (`study
+//! --prepare K`: a seed's, at each swept confinement, specimen and installation into the
+//! checkpoint folder); stage 2,
 //! an array with a task per case (`study --case K`), once every stage-1 task succeeded;
 //! stage 3, one job merging the cases (`study --collect`), once every case succeeded.
 //!
@@ -153,8 +154,9 @@ pub struct Plan {
     pub out: PathBuf,
     /// Words only stages 1 and 2 take (`--checkpoints DIR`, `--rrd`, `--vtk DIR`).
     pub task: Vec<String>,
-    /// Stage 1's tasks: (index in the seed list, seed). Empty: no stage 1.
-    pub seeds: Vec<(usize, u64)>,
+    /// Stage 1's tasks: (index in the study's specimen list, its label, e.g. "seed 2").
+    /// Empty: no stage 1.
+    pub specimens: Vec<(usize, String)>,
     /// Stage 2's tasks: case indices. Empty: no stage 2.
     pub cases: Vec<usize>,
     /// Cases in the study (for the scripts' comments).
@@ -216,8 +218,8 @@ impl Plan {
             self.out.display()
         );
         let mut stages = Vec::new();
-        if !self.seeds.is_empty() {
-            let idx: Vec<usize> = self.seeds.iter().map(|s| s.0).collect();
+        if !self.specimens.is_empty() {
+            let idx: Vec<usize> = self.specimens.iter().map(|s| s.0).collect();
             stages.push((
                 Stage::Prepare,
                 Some(array_spec(&idx, self.res.max_parallel)),
@@ -255,12 +257,13 @@ impl Plan {
         let mut s = String::from("#!/bin/bash\n");
         let what = match stage {
             Stage::Prepare => {
-                let seeds: Vec<String> = self.seeds.iter().map(|s| s.1.to_string()).collect();
+                let labels: Vec<&str> = self.specimens.iter().map(|s| s.1.as_str()).collect();
                 format!(
-                    "one array task per seed (seeds {}):\n\
-                     # its specimen and installation into the checkpoint folder, as `study \
-                     --prepare K`\n# (K: the seed's 0-based place in the study's seed list).",
-                    seeds.join(", ")
+                    "one array task per specimen ({}):\n\
+                     # its preparation and installation into the checkpoint folder, as `study \
+                     --prepare K`\n# (K: the specimen's 0-based place in the study's list: \
+                     each confinement over the seeds).",
+                    labels.join("; ")
                 )
             }
             Stage::Cases => format!(
@@ -330,7 +333,7 @@ impl Plan {
                 "--threads",
                 "\"${SLURM_CPUS_PER_TASK:-1}\"",
                 "--prepare",
-                "\"${SLURM_ARRAY_TASK_ID:?the seed index K}\"",
+                "\"${SLURM_ARRAY_TASK_ID:?the specimen index K}\"",
             ],
             Stage::Cases => vec![
                 "--threads",
@@ -543,7 +546,7 @@ mod tests {
                 .collect(),
             out: PathBuf::from("/r/tiny"),
             task: vec!["--checkpoints".into(), "/r/tiny/checkpoints".into()],
-            seeds: vec![(1, 2)],
+            specimens: vec![(1, "seed 2".into())],
             cases: vec![1, 3],
             total_cases: 4,
             res: Resources {

@@ -1,11 +1,13 @@
-//! Studies: a preset's `[sweep]` expands into sweep points (η_d values × rod lengths), each
-//! run once per seed (`[sweep] seeds`), from that seed's own specimen and installation. A
-//! case is one (sweep point, seed); `study --case K` runs one into `DIR/cases/case-K.json`;
-//! `study --collect DIR` checks that every case is there and merges them into
-//! `results.csv` (a row per case and blow), `cases.csv` (a row per sweep point: mean,
-//! standard deviation and 95 % interval over the seeds), `summary.json` and the paper's
-//! plots with error bars (Fig. 3: N, N60 vs ER; Fig. 4a: W_H, U_R, E_blow over m_h g h vs l;
-//! Fig. 4b: N, N60 vs l). A plain `study` runs every case that way in one process.
+//! Studies: a preset's `[sweep]` expands into sweep points (confinements × rod lengths × η_d
+//! values), each run once per seed (`[sweep] seeds`), from its own specimen and installation:
+//! one per (confinement, seed), a [`Specimen`]. A case is one (sweep point, seed); `study
+//! --case K` runs one into `DIR/cases/case-K.json`; `study --collect DIR` checks that every
+//! case is there and merges them into `results.csv` (a row per case and blow), `cases.csv` (a
+//! row per sweep point: mean, standard deviation and 95 % interval over the seeds),
+//! `summary.json` and the paper's plots with error bars (Fig. 3: N, N60 vs ER; Fig. 4a: W_H,
+//! U_R, E_blow over m_h g h vs l; Fig. 4b: N, N60 vs l), and for a confinement sweep the
+//! overburden fit ([`crate::overburden`]: `overburden.json`, Fig. 5). A plain `study` runs
+//! every case that way in one process.
 
 use crate::events::{BlowEnd, BlowResult};
 use crate::output::write_json;
@@ -20,11 +22,14 @@ use std::path::{Path, PathBuf};
 pub struct Case {
     /// Position in the study's case list (points in sweep order, each over the seeds).
     pub index: usize,
-    /// The sweep point (η_d, rod length) this case belongs to.
+    /// The sweep point (σ', rod length, η_d) this case belongs to.
     #[serde(default)]
     pub point: usize,
     pub eta_d: f64,
     pub rod_length: f64,
+    /// The specimen's confinement, Pa, when the study sweeps it (None: the preset's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub confinement: Option<f64>,
     #[serde(default = "one")]
     pub seed: u64,
 }
@@ -35,19 +40,54 @@ fn one() -> u64 {
 
 impl Case {
     pub fn overrides(&self) -> Vec<String> {
-        vec![
+        let mut o = vec![
             format!("blow.eta_d={}", self.eta_d),
             format!("rod.length={}", self.rod_length),
             format!("seed={}", self.seed),
-        ]
+        ];
+        if let Some(c) = self.confinement {
+            o.push(format!("specimen.confinement={c}"));
+        }
+        o
     }
 
-    /// "(η_d = 1, l = 10 m, seed 2)", for messages.
+    /// "case 4 (η_d = 1, l = 10 m, seed 2)", with σ' when the study sweeps it, for messages.
     pub fn label(&self) -> String {
         format!(
-            "case {} (η_d = {}, l = {} m, seed {})",
-            self.index, self.eta_d, self.rod_length, self.seed
+            "case {} (η_d = {}, l = {} m, {}seed {})",
+            self.index,
+            self.eta_d,
+            self.rod_length,
+            self.confinement
+                .map_or(String::new(), |c| format!("σ' = {} kPa, ", c / 1e3)),
+            self.seed
         )
+    }
+
+    /// The specimen (and installation) this case starts from.
+    pub fn specimen(&self) -> Specimen {
+        Specimen {
+            confinement: self.confinement,
+            seed: self.seed,
+        }
+    }
+}
+
+/// What a study prepares and installs once and runs several cases from: a seed, at one
+/// confinement when the study sweeps it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Specimen {
+    pub confinement: Option<f64>,
+    pub seed: u64,
+}
+
+impl Specimen {
+    /// "seed 2" or "σ' = 200 kPa, seed 2".
+    pub fn label(&self) -> String {
+        match self.confinement {
+            Some(c) => format!("σ' = {} kPa, seed {}", c / 1e3, self.seed),
+            None => format!("seed {}", self.seed),
+        }
     }
 }
 
@@ -59,8 +99,29 @@ pub fn seeds(p: &Preset) -> Vec<u64> {
     }
 }
 
-/// The cases of a preset: η_d values × rod lengths (a missing list means the preset's
-/// value), each over the seeds, in that order.
+/// The confinements a study sweeps (None: the preset's own, not swept).
+fn confinements(p: &Preset) -> Vec<Option<f64>> {
+    match &p.sweep {
+        Some(s) if !s.confinement.is_empty() => s.confinement.iter().copied().map(Some).collect(),
+        _ => vec![None],
+    }
+}
+
+/// The specimens a study prepares, in `--prepare K` order: each confinement over the seeds.
+pub fn specimens(p: &Preset) -> Vec<Specimen> {
+    let seeds = seeds(p);
+    confinements(p)
+        .into_iter()
+        .flat_map(|confinement| {
+            seeds
+                .iter()
+                .map(move |&seed| Specimen { confinement, seed })
+        })
+        .collect()
+}
+
+/// The cases of a preset: confinements × rod lengths × η_d values (a missing list means the
+/// preset's value), each over the seeds, in that order.
 pub fn cases(p: &Preset) -> Vec<Case> {
     let sweep = p.sweep.clone().unwrap_or_default();
     let eta0 = p.blow.as_ref().map_or(1.0, |b| b.eta_d);
@@ -78,18 +139,21 @@ pub fn cases(p: &Preset) -> Vec<Case> {
     let seeds = seeds(p);
     let mut out = Vec::new();
     let mut point = 0;
-    for &l in &lens {
-        for &e in &etas {
-            for &seed in &seeds {
-                out.push(Case {
-                    index: out.len(),
-                    point,
-                    eta_d: e,
-                    rod_length: l,
-                    seed,
-                });
+    for confinement in confinements(p) {
+        for &l in &lens {
+            for &e in &etas {
+                for &seed in &seeds {
+                    out.push(Case {
+                        index: out.len(),
+                        point,
+                        eta_d: e,
+                        rod_length: l,
+                        confinement,
+                        seed,
+                    });
+                }
+                point += 1;
             }
-            point += 1;
         }
     }
     out
@@ -197,7 +261,7 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
 /// One row per (case, blow).
 pub fn csv(results: &[CaseResult]) -> String {
     let mut s = String::from(
-        "case,point,seed,blow,eta_d,rod_length,rod_mass,F_max,t_max,walls,t_switch,t_eq,end,seating_sink,W_H,U_R,E_blow,E_blow_switch,ER,\
+        "case,point,seed,blow,eta_d,rod_length,confinement,rod_mass,F_max,t_max,walls,t_switch,t_eq,end,seating_sink,W_H,U_R,E_blow,E_blow_switch,ER,\
 penetration,penetration_peak,penetration_switch,N,N60,R_eff,push_resistance,end_velocity,\
 ledger_input,ledger_kinetic,ledger_strain,ledger_slip,ledger_damping,ledger_wall_work,ledger_confinement_work,ledger_residual,steps,wall_seconds\n",
     );
@@ -212,6 +276,7 @@ ledger_input,ledger_kinetic,ledger_strain,ledger_slip,ledger_damping,ledger_wall
                 b.blow.to_string(),
                 b.eta_d.to_string(),
                 b.rod_length.to_string(),
+                b.confinement.to_string(),
                 b.rod_mass.to_string(),
                 b.f_max.to_string(),
                 b.t_max.to_string(),
@@ -340,6 +405,9 @@ pub struct PointStats {
     pub point: usize,
     pub eta_d: f64,
     pub rod_length: f64,
+    /// The specimens' confinement σ', Pa.
+    #[serde(default)]
+    pub confinement: f64,
     pub seeds: Vec<u64>,
     /// In the order of [`CASE_QUANTITIES`].
     pub stats: Vec<Option<Stats>>,
@@ -372,6 +440,7 @@ pub fn points(results: &[CaseResult]) -> Vec<PointStats> {
                 point: pt,
                 eta_d: rs[0].case.eta_d,
                 rod_length: rs[0].case.rod_length,
+                confinement: first.first().map_or(0.0, |b| b.confinement),
                 seeds: rs.iter().map(|r| r.case.seed).collect(),
                 stats: (0..CASE_QUANTITIES.len())
                     .map(|q| stat(&|b| case_quantity(b, q)))
@@ -383,16 +452,23 @@ pub fn points(results: &[CaseResult]) -> Vec<PointStats> {
         .collect()
 }
 
-/// One row per sweep point: `case,eta_d,rod_length,n_seeds`, then for each of
+/// One row per sweep point: `case,eta_d,rod_length,confinement,n_seeds`, then for each of
 /// [`CASE_QUANTITIES`] its mean, sd and 95 % interval (empty where one seed gives none).
 pub fn cases_csv(points: &[PointStats]) -> String {
-    let mut s = String::from("case,eta_d,rod_length,n_seeds");
+    let mut s = String::from("case,eta_d,rod_length,confinement,n_seeds");
     for q in CASE_QUANTITIES {
         s += &format!(",{q}_mean,{q}_sd,{q}_ci95_low,{q}_ci95_high");
     }
     s.push('\n');
     for p in points {
-        s += &format!("{},{},{},{}", p.point, p.eta_d, p.rod_length, p.seeds.len());
+        s += &format!(
+            "{},{},{},{},{}",
+            p.point,
+            p.eta_d,
+            p.rod_length,
+            p.confinement,
+            p.seeds.len()
+        );
         for st in &p.stats {
             match st {
                 Some(st) => {
@@ -430,10 +506,16 @@ pub fn markdown(s: &StudySummary) -> String {
         },
         None => "–".into(),
     };
-    let mut out = String::from(
-        "| η_d | l (m) | seeds | ER | Δρ (mm) | N | N60 | E_blow (J) | R_eff (kN) | Δρ scatter |\n|---|---|---|---|---|---|---|---|---|---|\n",
-    );
+    let swept = distinct(&s.points, |p| p.confinement) > 1;
+    let mut out = String::from(if swept {
+        "| σ' (kPa) | η_d | l (m) | seeds | ER | Δρ (mm) | N | N60 | E_blow (J) | R_eff (kN) | Δρ scatter |\n|---|---|---|---|---|---|---|---|---|---|---|\n"
+    } else {
+        "| η_d | l (m) | seeds | ER | Δρ (mm) | N | N60 | E_blow (J) | R_eff (kN) | Δρ scatter |\n|---|---|---|---|---|---|---|---|---|---|\n"
+    });
     for p in &s.points {
+        if swept {
+            out += &format!("| {} ", p.confinement / 1e3);
+        }
         let scatter = p
             .get("penetration")
             .and_then(|st| st.sd.map(|sd| 1.96 * sd / ((st.n as f64).sqrt() * st.mean)));
@@ -475,20 +557,36 @@ pub fn markdown(s: &StudySummary) -> String {
             );
         }
     }
+    if let Some(o) = crate::overburden::analyse(s) {
+        out += &crate::overburden::markdown(&o);
+    }
     out
+}
+
+/// How many distinct values `f` takes over the points.
+fn distinct(pts: &[PointStats], f: fn(&PointStats) -> f64) -> usize {
+    let mut v: Vec<f64> = pts.iter().map(f).collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v.len()
 }
 
 /// Each case's first blow: how the protocol reached its set (the deepest point, the switch,
 /// the end and when) and where the energy went (the servo walls' work beside a pressure
 /// boundary's, the ledger's residual).
 pub fn case_table(s: &StudySummary) -> String {
-    let mut out = String::from(
-        "\n| η_d | l (m) | seed | seating sink (mm) | deepest (mm) | Δρ (mm) | t_switch (ms) | end | t_eq (ms) | E_blow (J) | wall work (J) | confinement work (J) | residual / E_blow |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
-    );
+    let swept = s.cases.iter().any(|c| c.case.confinement.is_some());
+    let mut out = String::from(if swept { "\n| σ' (kPa) " } else { "\n" });
+    out += "| η_d | l (m) | seed | seating sink (mm) | deepest (mm) | Δρ (mm) | t_switch (ms) | end | t_eq (ms) | E_blow (J) | wall work (J) | confinement work (J) | residual / E_blow |\n";
+    out += if swept { "|---" } else { "" };
+    out += "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
     for c in &s.cases {
         let Some(b) = c.summary.blows.first() else {
             continue;
         };
+        if let Some(sigma) = c.case.confinement {
+            out += &format!("| {} ", sigma / 1e3);
+        }
         let end = match b.end {
             BlowEnd::Rest => "rest",
             BlowEnd::MaxDuration => "max_duration",
@@ -545,26 +643,30 @@ pub fn collect(
         .iter()
         .filter_map(|r| r.summary.blows.first().cloned())
         .collect();
-    write_json(
-        &dir.join("summary.json"),
-        &StudySummary {
-            preset: preset.into(),
-            cases: results.clone(),
-            blows: first,
-            points: pts.clone(),
-        },
-    )?;
+    let summary = StudySummary {
+        preset: preset.into(),
+        cases: results.clone(),
+        blows: first,
+        points: pts.clone(),
+    };
+    write_json(&dir.join("summary.json"), &summary)?;
     let mut written = vec![
         dir.join("results.csv"),
         dir.join("cases.csv"),
         dir.join("summary.json"),
     ];
-    let distinct = |f: fn(&PointStats) -> f64| {
-        let mut v: Vec<f64> = pts.iter().map(f).collect();
-        v.sort_by(f64::total_cmp);
-        v.dedup();
-        v.len()
-    };
+    if let Some(o) = crate::overburden::analyse(&summary) {
+        let files = [
+            dir.join("overburden.json"),
+            dir.join("fig5_N60_vs_confinement.svg"),
+            dir.join("fig5b_N1_60.svg"),
+        ];
+        write_json(&files[0], &o)?;
+        crate::overburden::plot_n60(&files[1], &o)?;
+        crate::overburden::plot_n1_60(&files[2], &o)?;
+        written.extend(files);
+    }
+    let distinct = |f: fn(&PointStats) -> f64| distinct(&pts, f);
     // A point's value and interval as an error bar at x.
     let bars = |x: &dyn Fn(&PointStats) -> Option<f64>,
                 y: &dyn Fn(&PointStats) -> Option<Stats>,
@@ -769,6 +871,7 @@ mod tests {
             point: 0,
             eta_d: 1.0,
             rod_length: 10.0,
+            confinement: 100e3,
             seeds: vec![1],
             stats: vec![Stats::of(&[3.0]); CASE_QUANTITIES.len()],
             w_h: None,
@@ -776,7 +879,7 @@ mod tests {
         };
         let csv = cases_csv(&[pt]);
         let row = csv.lines().nth(1).unwrap();
-        assert!(row.starts_with("0,1,10,1,3,,,,3,,,"), "{row}");
+        assert!(row.starts_with("0,1,10,100000,1,3,,,,3,,,"), "{row}");
         assert_eq!(
             csv.lines().next().unwrap().split(',').count(),
             row.split(',').count()

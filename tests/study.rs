@@ -216,3 +216,108 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("different preset"));
 }
+
+/// The overburden study: a `tiny` confinement sweep of two values over two seeds (four
+/// specimens). `cases.csv` carries each point's σ', `overburden.json` a finite exponent from
+/// the two means and an interval from the two seeds' own fits, both figures are drawn, and
+/// the study split into `--prepare` (one task per specimen), `--case` and `--collect` gives
+/// the same files to the byte.
+#[test]
+fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = [
+        "--set",
+        "sweep.confinement=[60e3, 150e3]",
+        "--set",
+        "sweep.eta_d=[]",
+        "--seeds",
+        "1,2",
+    ];
+    let whole = tmp.path().join("whole");
+    let mut args = vec![
+        "study",
+        "presets/tiny.toml",
+        "--out",
+        whole.to_str().unwrap(),
+    ];
+    args.extend(sweep);
+    spt(&args, tmp.path());
+    let cases = std::fs::read_to_string(whole.join("cases.csv")).unwrap();
+    assert_eq!(column(&cases, "confinement"), vec![60e3, 150e3], "{cases}");
+    let results = std::fs::read_to_string(whole.join("results.csv")).unwrap();
+    assert_eq!(
+        column(&results, "confinement"),
+        vec![60e3, 60e3, 150e3, 150e3]
+    );
+    let read = |p: PathBuf| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    };
+    let o = read(whole.join("overburden.json"));
+    let n = o["n"].as_f64().unwrap();
+    assert!(n.is_finite(), "{o}");
+    // Two points: the exponent is the slope through the two means.
+    let n60 = column(&cases, "N60_mean");
+    let want = (n60[1] / n60[0]).ln() / (150e3f64 / 60e3).ln();
+    assert!(
+        (n - want).abs() < 1e-9 * want.abs().max(1.0),
+        "{n} vs {want}"
+    );
+    let ci = o["n_ci95"].as_array().unwrap();
+    assert!(ci[0].as_f64().unwrap() <= n && n <= ci[1].as_f64().unwrap());
+    assert_eq!(o["n_per_seed"].as_array().unwrap().len(), 2);
+    assert_eq!(o["forms"].as_array().unwrap().len(), 3);
+    for f in ["fig5_N60_vs_confinement.svg", "fig5b_N1_60.svg"] {
+        let svg = std::fs::read_to_string(whole.join(f)).unwrap();
+        assert!(svg.contains("<svg") && svg.contains("kPa"), "{f}");
+    }
+    // Split: four specimens, then every case alone, then the merge.
+    let split = tmp.path().join("split");
+    let split_s = split.to_str().unwrap();
+    let ck2 = tmp.path().join("split-ck");
+    let run = |extra: &[&str]| {
+        let mut a = vec!["study", "presets/tiny.toml", "--out", split_s];
+        a.extend(sweep);
+        a.extend(extra);
+        let o = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+            .args(&a)
+            .arg("--checkpoints")
+            .arg(&ck2)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        (
+            o.status.success(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    for k in 0..4 {
+        let (ok, err) = run(&["--prepare", &k.to_string()]);
+        assert!(ok, "--prepare {k}: {err}");
+    }
+    let (ok, err) = run(&["--prepare", "4"]);
+    assert!(!ok && err.contains("σ' = 150 kPa, seed 2"), "{err}");
+    for k in [3, 0, 2, 1] {
+        let (ok, err) = run(&["--case", &k.to_string()]);
+        assert!(ok, "--case {k}: {err}");
+        // Each case loads its specimen: nothing is prepared twice.
+        assert!(!err.contains("specimen state saved"), "--case {k}: {err}");
+    }
+    let (ok, err) = run(&["--collect", split_s]);
+    assert!(ok, "{err}");
+    for f in ["cases.csv", "overburden.json"] {
+        assert_eq!(
+            std::fs::read_to_string(split.join(f)).unwrap(),
+            std::fs::read_to_string(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // results.csv too, but for the wall time of each case (its last column).
+    let physics = |dir: &Path| -> Vec<String> {
+        std::fs::read_to_string(dir.join("results.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    };
+    assert_eq!(physics(&split), physics(&whole));
+}

@@ -659,17 +659,18 @@ impl App {
         }
     }
 
-    /// `s`: queue the preset's study cases (η_d values × rod lengths, each over the seeds,
-    /// as `spt-vcc study` runs them), one run per case.
+    /// `s`: queue the preset's study cases (confinements × rod lengths × η_d values, each
+    /// over the seeds, as `spt-vcc study` runs them), one run per case.
     pub fn queue_sweep(&mut self) {
         let Some(preset) = self.preset_to_run() else {
             return;
         };
-        if preset
-            .sweep
-            .as_ref()
-            .is_none_or(|s| s.eta_d.is_empty() && s.rod_length.is_empty() && s.seeds.len() < 2)
-        {
+        if preset.sweep.as_ref().is_none_or(|s| {
+            s.eta_d.is_empty()
+                && s.rod_length.is_empty()
+                && s.confinement.is_empty()
+                && s.seeds.len() < 2
+        }) {
             self.push_log(
                 Level::Warn,
                 format!("{} has no [sweep] values to queue", preset.name),
@@ -685,8 +686,11 @@ impl App {
             }
             match p {
                 Ok(p) => {
+                    let sigma = case
+                        .confinement
+                        .map_or(String::new(), |c| format!(" σ'={}kPa", c / 1e3));
                     let label = format!(
-                        "{} η_d={} l={} seed={}",
+                        "{} η_d={} l={}{sigma} seed={}",
                         preset.name, case.eta_d, case.rod_length, case.seed
                     );
                     self.queue.push_back((label, p));

@@ -238,6 +238,10 @@ fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                     if !sw.rod_length.is_empty() {
                         lines.push(Line::raw(format!("sweep l: {:?} m", sw.rod_length)));
                     }
+                    if !sw.confinement.is_empty() {
+                        let kpa: Vec<f64> = sw.confinement.iter().map(|c| c / 1e3).collect();
+                        lines.push(Line::raw(format!("sweep σ': {kpa:?} kPa")));
+                    }
                 }
                 lines.push(Line::styled(
                     e.path.display().to_string(),
@@ -988,7 +992,10 @@ pub const HELP: &[(&str, &str)] = &[
     ("r", "run the current preset with the edited values"),
     ("Space", "pause / resume the run"),
     ("Esc", "cancel the run and the queue · close"),
-    ("s", "queue the preset's sweep (η_d, l values)"),
+    (
+        "s",
+        "queue the preset's sweep (η_d, l, σ' values over the seeds)",
+    ),
     ("?", "this help"),
     ("q", "quit (asks while a run goes)"),
     ("Ctrl-C", "quit now, cancelling the run"),
