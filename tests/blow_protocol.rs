@@ -5,15 +5,13 @@
 #![allow(clippy::unwrap_used)]
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::spt_vcc;
 
 fn run(preset: &str, out: &Path, ckpt: &Path, set: &[&str]) -> Value {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_spt-vcc"));
+    let mut c = spt_vcc();
     c.args(["run", preset, "--quiet", "--threads", "2", "--out"])
         .arg(out)
         .arg("--checkpoints")
@@ -21,7 +19,7 @@ fn run(preset: &str, out: &Path, ckpt: &Path, set: &[&str]) -> Value {
     for s in set {
         c.args(["--set", s]);
     }
-    let o = c.current_dir(root()).output().unwrap();
+    let o = c.output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }

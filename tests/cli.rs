@@ -3,19 +3,13 @@
 #![allow(clippy::unwrap_used)]
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::Path;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
-}
-
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{root, spt_vcc};
 
 fn run_tiny(out: &Path, ckpt: &Path, threads: usize, extra: &[&str]) -> Value {
-    let st = bin()
+    let st = spt_vcc()
         .args(["run", "presets/tiny.toml", "--quiet", "--threads"])
         .arg(threads.to_string())
         .arg("--out")
@@ -36,7 +30,7 @@ fn run_tiny(out: &Path, ckpt: &Path, threads: usize, extra: &[&str]) -> Value {
 
 /// `tiny` on 2 threads with its progress and log lines: they are returned (stderr).
 fn run_tiny_stderr(out: &Path, ckpt: &Path) -> String {
-    let st = bin()
+    let st = spt_vcc()
         .args(["run", "presets/tiny.toml", "--threads", "2", "--out"])
         .arg(out)
         .arg("--checkpoints")
@@ -194,7 +188,7 @@ fn bad_presets_are_refused_by_field_before_any_work() {
             .unwrap_or_else(|| panic!("{} has no '# expect:' line", path.display()));
         let tmp = tempfile::tempdir().unwrap();
         let out = tmp.path().join("out");
-        let o = bin()
+        let o = spt_vcc()
             .arg("run")
             .arg(&path)
             .arg("--out")
@@ -223,7 +217,7 @@ fn bad_presets_are_refused_by_field_before_any_work() {
 #[test]
 fn set_override_is_validated_like_the_file() {
     let tmp = tempfile::tempdir().unwrap();
-    let o = bin()
+    let o = spt_vcc()
         .args([
             "run",
             "presets/tiny.toml",
@@ -326,7 +320,7 @@ fn installation_has_its_own_overlap_cap() {
         loose["blows"][0]["penetration"]
     );
     // Half the overlap the push reaches: the installation stops and names the field.
-    let out = bin()
+    let out = spt_vcc()
         .args(["run", "presets/tiny.toml", "--quiet", "--out"])
         .arg(tmp.path().join("c"))
         .arg("--checkpoints")

@@ -4,11 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{root, spt_vcc};
 
 /// README.md and every page under docs/.
 fn pages() -> Vec<PathBuf> {
@@ -50,7 +48,7 @@ fn committed_tables_are_what_report_prints() {
     for page in pages() {
         let text = std::fs::read_to_string(&page).unwrap();
         for (dir, body) in marked_tables(&text) {
-            let out = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+            let out = spt_vcc()
                 .current_dir(root())
                 .arg("report")
                 .args(dir.split_whitespace())

@@ -4,12 +4,9 @@
 
 use spt_vcc::explain::{explain, Sinks};
 use spt_vcc::preset::Preset;
-use std::path::PathBuf;
-use std::process::Command;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::{root, spt_vcc};
 
 /// `tiny` without its rod, installation, hammer and blow sections.
 fn specimen_only() -> String {
@@ -39,7 +36,7 @@ fn explain_writes_nothing_and_names_the_parts() {
     for preset in [root().join("presets/tiny.toml"), spec] {
         let out = tmp.path().join("out");
         let ck = tmp.path().join("ck");
-        let o = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+        let o = spt_vcc()
             .arg("run")
             .arg("--explain")
             .arg(&preset)

@@ -11,9 +11,8 @@ use spt_vcc::extreme::{row, run_case, run_case_with, Outcome};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-}
+mod common;
+use common::root;
 
 /// One checkpoint folder for the whole file: blow-only cases share tiny's specimen. A
 /// static is never dropped, so a `TempDir` here would leak one folder per run; instead one

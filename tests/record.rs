@@ -5,6 +5,7 @@
 #![allow(clippy::unwrap_used)]
 
 mod common;
+use common::spt_vcc;
 
 use common::fake;
 use spt_vcc::events::EventSink;
@@ -256,7 +257,7 @@ fn tiny_run_recording_matches_summary() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let rrd = tmp.path().join("tiny.rrd");
-    let out = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+    let out = spt_vcc()
         .args([
             "run",
             "presets/tiny.toml",
@@ -338,7 +339,7 @@ fn sigint_during_a_real_run_leaves_recording_and_summary_readable() {
     }
     let tmp = tempfile::tempdir().unwrap();
     let rrd = tmp.path().join("cut.rrd");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+    let mut child = spt_vcc()
         .args([
             "run",
             "presets/quick.toml",

@@ -10,6 +10,9 @@
 use std::path::Path;
 use std::process::{Command, Output};
 
+mod common;
+use common::spt_vcc;
+
 const STUDY: [&str; 6] = [
     "study",
     "presets/tiny.toml",
@@ -20,7 +23,7 @@ const STUDY: [&str; 6] = [
 ];
 
 fn spt(args: &[&str], path: &str, envs: &[(&str, &str)]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+    spt_vcc()
         .args(STUDY)
         .args(args)
         .env("PATH", path)

@@ -4,10 +4,12 @@
 #![allow(clippy::unwrap_used)]
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
+use common::spt_vcc;
 
 fn spt(args: &[&str], dir: &Path) {
-    let o = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+    let o = spt_vcc()
         .args(args)
         .arg("--checkpoints")
         .arg(dir.join("ck"))
@@ -108,7 +110,7 @@ fn quick_energy_study_trends_and_independent_cases() {
 }
 
 fn spt_status(args: &[&str], dir: &Path) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+    spt_vcc()
         .args(args)
         .arg("--checkpoints")
         .arg(dir.join("ck"))
@@ -161,7 +163,7 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
         a.into_iter().map(String::from).collect::<Vec<_>>()
     };
     let run = |a: Vec<String>| {
-        let o = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+        let o = spt_vcc()
             .args(&a)
             .arg("--checkpoints")
             .arg(&ck2)
@@ -278,7 +280,7 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
         let mut a = vec!["study", "presets/tiny.toml", "--out", split_s];
         a.extend(sweep);
         a.extend(extra);
-        let o = Command::new(env!("CARGO_BIN_EXE_spt-vcc"))
+        let o = spt_vcc()
             .args(&a)
             .arg("--checkpoints")
             .arg(&ck2)

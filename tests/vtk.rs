@@ -10,15 +10,8 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use vtkio::model::{Attribute, DataSet, Piece, UnstructuredGridPiece, Vtk};
 
-fn root() -> &'static Path {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-}
-
-fn spt() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_spt-vcc"));
-    c.current_dir(root());
-    c
-}
+mod common;
+use common::{root, spt_vcc};
 
 /// One `<DataSet …/>` of the collection.
 #[derive(Debug)]
@@ -117,7 +110,7 @@ fn summary(out: &Path) -> serde_json::Value {
 fn tiny_run_writes_one_time_series_for_paraview() {
     let tmp = tempfile::tempdir().unwrap();
     let (out, vtk) = (tmp.path().join("out"), tmp.path().join("vtk"));
-    let o = spt()
+    let o = spt_vcc()
         .args([
             "run",
             "presets/tiny.toml",
@@ -213,7 +206,7 @@ fn tiny_run_writes_one_time_series_for_paraview() {
 fn sigint_leaves_a_collection_of_complete_files() {
     let tmp = tempfile::tempdir().unwrap();
     let (out, vtk) = (tmp.path().join("out"), tmp.path().join("vtk"));
-    let mut child = spt()
+    let mut child = spt_vcc()
         .args([
             "run",
             "presets/quick.toml",
@@ -282,7 +275,7 @@ fn a_used_or_impossible_folder_is_refused_before_any_work() {
     std::fs::write(&file, b"").unwrap();
     for dir in [used.clone(), file.join("sub")] {
         let out = tmp.path().join("out");
-        let o = spt()
+        let o = spt_vcc()
             .args(["run", "presets/tiny.toml", "--no-checkpoints", "--out"])
             .arg(&out)
             .arg("--vtk")
@@ -298,7 +291,7 @@ fn a_used_or_impossible_folder_is_refused_before_any_work() {
     let cases = tmp.path().join("cases");
     std::fs::create_dir_all(cases.join("case-1")).unwrap();
     std::fs::write(cases.join("case-1/old.vtu"), b"").unwrap();
-    let o = spt()
+    let o = spt_vcc()
         .args([
             "study",
             "presets/tiny.toml",
@@ -325,7 +318,7 @@ fn a_used_or_impossible_folder_is_refused_before_any_work() {
 fn study_writes_a_collection_per_case() {
     let tmp = tempfile::tempdir().unwrap();
     let vtk = tmp.path().join("vtk");
-    let o = spt()
+    let o = spt_vcc()
         .args([
             "study",
             "presets/tiny.toml",
