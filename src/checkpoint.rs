@@ -3,13 +3,17 @@
 //! hash, seed or checksum does not match is refused with the reason (and the caller
 //! regenerates it), never silently used.
 
-use crate::sim::world::WorldState;
+use crate::preset::Preset;
+use crate::sim::world::{World, WorldState};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8] = b"SPT-VCC checkpoint\n";
+/// Where checkpoints go unless a command is given `--checkpoints DIR`.
+pub const DEFAULT_DIR: &str = "results/checkpoints";
+
 /// Bump when the payload layout or the physics that produced it changes.
 pub const VERSION: u32 = 5;
 
@@ -29,6 +33,100 @@ pub struct Payload {
     pub state: WorldState,
     /// Chamber summary numbers measured when it was saved (JSON, free form).
     pub info: String,
+}
+
+/// The states a run checkpoints, each keyed by the hash of the preset fields that shape it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    /// The prepared specimen ([`Preset::specimen_hash`]).
+    Specimen,
+    /// The installed rod, with its push figures ([`Preset::install_hash`]).
+    Installed,
+    /// The rod seated under its weight ([`Preset::seating_hash`]).
+    Seated,
+}
+
+impl Kind {
+    /// The name in the file name and the header.
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Specimen => "specimen",
+            Kind::Installed => "installed",
+            Kind::Seated => "seated",
+        }
+    }
+
+    fn hash(self, p: &Preset) -> String {
+        match self {
+            Kind::Specimen => p.specimen_hash(),
+            Kind::Installed => p.install_hash(),
+            Kind::Seated => p.seating_hash(),
+        }
+    }
+}
+
+/// One checkpoint of a preset: its kind, the hash and seed it must match, and its file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Key {
+    pub kind: Kind,
+    pub hash: String,
+    pub seed: u64,
+    pub file: PathBuf,
+}
+
+impl Key {
+    /// `p`'s checkpoint of `kind` in `dir`.
+    pub fn new(kind: Kind, p: &Preset, dir: &Path) -> Key {
+        let hash = kind.hash(p);
+        Key {
+            kind,
+            file: path(dir, kind.name(), &hash),
+            hash,
+            seed: p.seed,
+        }
+    }
+
+    /// Restore `w` from this checkpoint: `Ok(Some(info))` when loaded, `Ok(None)` when there
+    /// is no file, `Err(reason)` when there is one that must not be used (corrupt, from
+    /// another preset or seed, or a state of another scene).
+    pub fn restore(&self, w: &mut World) -> Result<Option<String>, String> {
+        match load(&self.file, self.kind.name(), &self.hash, self.seed)? {
+            Some(payload) => {
+                w.import_state(payload.state)?;
+                Ok(Some(payload.info))
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// Like [`Key::restore`], with a missing file an error too (for tools that start from a
+    /// state a run has made).
+    pub fn restore_existing(&self, w: &mut World) -> anyhow::Result<String> {
+        self.restore(w)
+            .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", self.file.display()))?
+            .ok_or_else(|| {
+                anyhow::anyhow!(
+                    "no {} checkpoint at {}",
+                    self.kind.name(),
+                    self.file.display()
+                )
+            })
+    }
+
+    /// Save `w`'s state with `info` (atomically, see [`save`]).
+    pub fn store(&self, w: &mut World, info: String) -> std::io::Result<()> {
+        let payload = Payload {
+            state: w.export_state(),
+            info,
+        };
+        save(
+            &self.file,
+            self.kind.name(),
+            &self.hash,
+            self.seed,
+            &payload,
+        )
+    }
 }
 
 /// Where a checkpoint of `kind` (e.g. "specimen", "installed") for `hash` lives. The name

@@ -43,7 +43,7 @@ impl Default for Options {
             fractions: vec![0.025, 0.05, 0.1, 0.2, 0.4],
             seeds: 3,
             threads: 0,
-            checkpoint_dir: PathBuf::from("results/checkpoints"),
+            checkpoint_dir: PathBuf::from(crate::checkpoint::DEFAULT_DIR),
         }
     }
 }

@@ -2,7 +2,7 @@
 //! out, read from the preset alone. No world is built and nothing is written; the only
 //! look at the disk is whether the checkpoints exist.
 
-use crate::checkpoint;
+use crate::checkpoint::{Key, Kind};
 use crate::preset::BlowWalls;
 use crate::preset::Preset;
 use crate::scene;
@@ -100,7 +100,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             }
         ),
     );
-    let specimen = checkpoints.map(|d| checkpoint::path(d, "specimen", &p.specimen_hash()));
+    let specimen = checkpoints.map(|d| Key::new(Kind::Specimen, p, d).file);
     match &specimen {
         Some(f) if f.exists() => e.on(
             "specimen from checkpoint",
@@ -157,8 +157,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                     r.diameter
                 ),
             );
-            let installed =
-                checkpoints.map(|d| checkpoint::path(d, "installed", &p.install_hash()));
+            let installed = checkpoints.map(|d| Key::new(Kind::Installed, p, d).file);
             match &installed {
                 Some(f) if f.exists() => e.on(
                     "installed state from checkpoint",

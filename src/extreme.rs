@@ -153,12 +153,7 @@ pub fn installed_world(p: &Preset, checkpoints: &Path) -> anyhow::Result<(World,
     ch.open_hole(&mut w, rod.diameter / 2.0);
     let tip = ch.z_top(&w);
     w.set_rod(scene::rod_part(p, tip));
-    let hash = p.install_hash();
-    let file = checkpoint::path(checkpoints, "installed", &hash);
-    let payload = checkpoint::load(&file, "installed", &hash, p.seed)
-        .map_err(anyhow::Error::msg)?
-        .ok_or_else(|| anyhow::anyhow!("no installed checkpoint at {}", file.display()))?;
-    w.import_state(payload.state).map_err(anyhow::Error::msg)?;
+    checkpoint::Key::new(checkpoint::Kind::Installed, p, checkpoints).restore_existing(&mut w)?;
     ch.update_areas(&mut w);
     Ok((w, ch))
 }

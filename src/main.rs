@@ -265,7 +265,7 @@ fn real_main() -> anyhow::Result<()> {
                 let ckpt = (!no_checkpoints).then(|| {
                     checkpoints
                         .clone()
-                        .unwrap_or_else(|| PathBuf::from("results/checkpoints"))
+                        .unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR))
                 });
                 let sinks = spt_vcc::explain::Sinks {
                     rrd: rrd.is_some(),
@@ -278,8 +278,9 @@ fn real_main() -> anyhow::Result<()> {
                 spt_vcc::vtk::check_dir(dir)?;
             }
             let out = out.unwrap_or_else(|| PathBuf::from("results").join(&p.name));
-            let ckpt = (!no_checkpoints)
-                .then(|| checkpoints.unwrap_or_else(|| PathBuf::from("results/checkpoints")));
+            let ckpt = (!no_checkpoints).then(|| {
+                checkpoints.unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR))
+            });
             let writer = ResultsWriter::new(&out, &p.name)
                 .with_context(|| format!("cannot create {}", out.display()))?;
             let mut sinks: Vec<Box<dyn EventSink>> =
@@ -467,7 +468,7 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
     let ckpt = a
         .checkpoints
         .clone()
-        .unwrap_or_else(|| PathBuf::from("results/checkpoints"));
+        .unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR));
     if let Some(k) = a.prepare {
         let specimens = study::specimens(&p);
         let sp = *specimens.get(k).ok_or_else(|| {
@@ -817,7 +818,8 @@ fn convergence(
         fractions,
         seeds,
         threads,
-        checkpoint_dir: checkpoints.unwrap_or_else(|| PathBuf::from("results/checkpoints")),
+        checkpoint_dir: checkpoints
+            .unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR)),
     };
     let r = cv::run(&p, &o, &mut |line| eprintln!("{line}"))?;
     for f in cv::write(&out, &r)? {
@@ -849,7 +851,7 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
     let opts = TuiOptions {
         run: RunOptions {
             threads,
-            checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
+            checkpoint_dir: Some(PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR)),
             low_priority: true,
             equilibrium_check: None,
         },
@@ -922,22 +924,20 @@ fn bench(
         eprintln!("preparing (or loading) a specimen of ≈{n} particles");
         let opts = RunOptions {
             threads,
-            checkpoint_dir: Some(PathBuf::from("results/checkpoints")),
+            checkpoint_dir: Some(PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR)),
             ..Default::default()
         };
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
         runner::run(&p, &opts, &mut sinks, None)?;
         let w = pool.install(|| -> anyhow::Result<_> {
             let (mut w, ch, _) = spt_vcc::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
-            let ck = spt_vcc::checkpoint::path(
-                std::path::Path::new("results/checkpoints"),
-                "specimen",
-                &p.specimen_hash(),
-            );
-            let payload = spt_vcc::checkpoint::load(&ck, "specimen", &p.specimen_hash(), p.seed)
-                .map_err(anyhow::Error::msg)?
-                .ok_or_else(|| anyhow::anyhow!("no specimen checkpoint at {}", ck.display()))?;
-            w.import_state(payload.state).map_err(anyhow::Error::msg)?;
+            use spt_vcc::checkpoint::{Key, Kind};
+            Key::new(
+                Kind::Specimen,
+                &p,
+                std::path::Path::new(spt_vcc::checkpoint::DEFAULT_DIR),
+            )
+            .restore_existing(&mut w)?;
             w.set_density_scale(1.0);
             w.params.damping = p.damping.blow;
             w.law.friction = p.sand.friction;

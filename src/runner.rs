@@ -1,7 +1,7 @@
 //! Runs a preset: specimen (from checkpoint or prepared), installation (likewise), blows.
 //! Emits [`SimEvent`]s to every sink; the last event is always `Finished`.
 
-use crate::checkpoint::{self, Payload};
+use crate::checkpoint::{Key, Kind};
 use crate::events::{
     BlowSample, Command, EventSink, Frame, FrameRequest, Geometry, Phase, Progress, SimEvent,
 };
@@ -440,55 +440,46 @@ fn run_in_pool(
     Ok(summary)
 }
 
-/// Restore `kind` from its checkpoint if there is a valid one, returning the checkpoint's
-/// info; a refused one is logged with the reason (and the caller regenerates it).
-fn try_restore(
-    w: &mut World,
-    d: &mut Driver,
-    file: Option<&std::path::Path>,
-    kind: &str,
-    hash: &str,
-    seed: u64,
-) -> Option<String> {
-    let f = file?;
-    let refused = match checkpoint::load(f, kind, hash, seed) {
-        Ok(Some(payload)) => match w.import_state(payload.state) {
-            Ok(()) => {
-                d.log(format!("{kind} state loaded from {}", f.display()));
-                return Some(payload.info);
-            }
-            Err(e) => e,
-        },
-        Ok(None) => return None,
-        Err(e) => e,
-    };
-    d.log(format!(
-        "checkpoint {} refused: {refused}; making the {kind} state anew",
-        f.display()
-    ));
-    None
+/// Restore `w` from `key`'s checkpoint if there is a valid one, returning its info; a
+/// refused one is logged with the reason (and the caller makes the state anew).
+fn try_restore(w: &mut World, d: &mut Driver, key: Option<&Key>) -> Option<String> {
+    let key = key?;
+    match key.restore(w) {
+        Ok(Some(info)) => {
+            d.log(format!(
+                "{} state loaded from {}",
+                key.kind.name(),
+                key.file.display()
+            ));
+            Some(info)
+        }
+        Ok(None) => None,
+        Err(why) => {
+            d.log(format!(
+                "checkpoint {} refused: {why}; making the {} state anew",
+                key.file.display(),
+                key.kind.name()
+            ));
+            None
+        }
+    }
 }
 
-/// Save `kind` to its checkpoint (a failure is logged, not fatal: the run goes on).
-fn store(
-    w: &mut World,
-    d: &mut Driver,
-    file: Option<&std::path::Path>,
-    kind: &str,
-    hash: &str,
-    seed: u64,
-    info: String,
-) {
-    let Some(f) = file else {
+/// Save to `key`'s checkpoint (a failure is logged, not fatal: the run goes on).
+fn store(w: &mut World, d: &mut Driver, key: Option<&Key>, info: String) {
+    let Some(key) = key else {
         return;
     };
-    let payload = Payload {
-        state: w.export_state(),
-        info,
-    };
-    match checkpoint::save(f, kind, hash, seed, &payload) {
-        Ok(()) => d.log(format!("{kind} state saved to {}", f.display())),
-        Err(e) => d.log(format!("could not save checkpoint {}: {e}", f.display())),
+    match key.store(w, info) {
+        Ok(()) => d.log(format!(
+            "{} state saved to {}",
+            key.kind.name(),
+            key.file.display()
+        )),
+        Err(e) => d.log(format!(
+            "could not save checkpoint {}: {e}",
+            key.file.display()
+        )),
     }
 }
 
@@ -525,35 +516,20 @@ fn run_phases(
     let mut steps = 0u64;
 
     // Specimen: from checkpoint, or prepared and saved.
-    let spec_hash = p.specimen_hash();
-    let spec_file = opts
-        .checkpoint_dir
-        .as_ref()
-        .map(|dir| checkpoint::path(dir, "specimen", &spec_hash));
-    let loaded = try_restore(
-        &mut w,
-        d,
-        spec_file.as_deref(),
-        "specimen",
-        &spec_hash,
-        p.seed,
-    )
-    .is_some();
+    let key = |kind| {
+        opts.checkpoint_dir
+            .as_deref()
+            .map(|dir| Key::new(kind, p, dir))
+    };
+    let spec_key = key(Kind::Specimen);
+    let loaded = try_restore(&mut w, d, spec_key.as_ref()).is_some();
     let t = Instant::now();
     if !loaded {
         w.law.friction = p.specimen.prep_friction;
         let s0 = steps_at(&w);
         phases::prepare(&mut w, &ch, &final_radii, p, d)?;
         steps += w.step_count - s0;
-        store(
-            &mut w,
-            d,
-            spec_file.as_deref(),
-            "specimen",
-            &spec_hash,
-            p.seed,
-            String::new(),
-        );
+        store(&mut w, d, spec_key.as_ref(), String::new());
     }
     w.law.friction = p.sand.friction;
     ch.update_areas(&mut w);
@@ -578,19 +554,8 @@ fn run_phases(
     ch.open_hole(&mut w, rod_preset.diameter / 2.0);
     let start_tip = ch.z_top(&w);
     w.set_rod(scene::rod_part(p, start_tip));
-    let inst_hash = p.install_hash();
-    let inst_file = opts
-        .checkpoint_dir
-        .as_ref()
-        .map(|dir| checkpoint::path(dir, "installed", &inst_hash));
-    let info = try_restore(
-        &mut w,
-        d,
-        inst_file.as_deref(),
-        "installed",
-        &inst_hash,
-        p.seed,
-    );
+    let inst_key = key(Kind::Installed);
+    let info = try_restore(&mut w, d, inst_key.as_ref());
     let loaded = info.is_some();
     // Wall areas follow the walls a restored state moved.
     ch.update_areas(&mut w);
@@ -626,10 +591,7 @@ fn run_phases(
         store(
             &mut w,
             d,
-            inst_file.as_deref(),
-            "installed",
-            &inst_hash,
-            p.seed,
+            inst_key.as_ref(),
             serde_json::to_string(&push).unwrap_or_default(),
         );
     }
@@ -656,19 +618,8 @@ fn run_phases(
     let mut seating_sink = 0.0;
     if blow_p.seating {
         // Seated states are checkpointed too: every η_d of a rod length seats alike.
-        let seat_hash = p.seating_hash();
-        let seat_file = opts
-            .checkpoint_dir
-            .as_ref()
-            .map(|dir| checkpoint::path(dir, "seated", &seat_hash));
-        let info = try_restore(
-            &mut w,
-            d,
-            seat_file.as_deref(),
-            "seated",
-            &seat_hash,
-            p.seed,
-        );
+        let seat_key = key(Kind::Seated);
+        let info = try_restore(&mut w, d, seat_key.as_ref());
         ch.update_areas(&mut w);
         let restored = info
             .and_then(|i| serde_json::from_str::<crate::summary::SeatingSummary>(&i).ok())
@@ -692,10 +643,7 @@ fn run_phases(
                 store(
                     &mut w,
                     d,
-                    seat_file.as_deref(),
-                    "seated",
-                    &seat_hash,
-                    p.seed,
+                    seat_key.as_ref(),
                     serde_json::to_string(&s).unwrap_or_default(),
                 );
                 s
