@@ -185,7 +185,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
     }
     match (&p.blow, &p.hammer, &p.rod) {
         (Some(b), Some(h), Some(r)) => {
-            let f = Fairhurst::new(h, b.eta_d, r.area, r.density, r.length, g);
+            let f = Fairhurst::new(&h.params(), b.eta_d, r.area, r.density, r.length, g);
             e.on(
                 "hammer (Fairhurst force)",
                 format!(

@@ -16,6 +16,7 @@ pub mod embedded;
 pub mod events;
 pub mod explain;
 pub mod extreme;
+pub mod measures;
 pub mod output;
 pub mod overburden;
 pub mod phases;

@@ -693,7 +693,14 @@ pub fn blow(
     w.set_unbalanced_on_request(true);
     w.params.damping = p.damping.blow;
     blow_walls(w, ch, p, b);
-    let force = Fairhurst::new(h, b.eta_d, rod_p.area, rod_p.density, rod_p.length, g);
+    let force = Fairhurst::new(
+        &h.params(),
+        b.eta_d,
+        rod_p.area,
+        rod_p.density,
+        rod_p.length,
+        g,
+    );
     let t0 = w.time;
     let steps0 = w.step_count;
     let rebuilds0 = w.rebuilds;

@@ -401,6 +401,19 @@ pub struct Hammer {
     pub wave_speed: f64,
 }
 
+impl Hammer {
+    /// The part of the hammer the force history uses.
+    pub fn params(&self) -> crate::sim::driving::HammerParams {
+        crate::sim::driving::HammerParams {
+            drop: self.drop,
+            length: self.length,
+            area: self.area,
+            modulus: self.modulus,
+            wave_speed: self.wave_speed,
+        }
+    }
+}
+
 impl Default for Hammer {
     fn default() -> Self {
         Hammer {
@@ -955,7 +968,7 @@ impl Preset {
         inst.max_force.unwrap_or_else(|| {
             let hammer = self.hammer.clone().unwrap_or_default();
             crate::sim::driving::Fairhurst::new(
-                &hammer,
+                &hammer.params(),
                 1.0,
                 rod.area,
                 rod.density,

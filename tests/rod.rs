@@ -35,7 +35,7 @@ fn rod_in_empty_space_energy_is_exact() {
         params(),
     );
     let m = 161.0;
-    let force = Fairhurst::new(&Hammer::default(), 1.0, 0.002, 8050.0, 10.0, 9.8);
+    let force = Fairhurst::new(&Hammer::default().params(), 1.0, 0.002, 8050.0, 10.0, 9.8);
     let mut rod = Rod::new(0.0254, 1.0, m, rod_law());
     rod.drive = RodDrive::Free {
         force: Some(force),
@@ -93,7 +93,7 @@ fn step_load_on_hertzian_foundation() {
         length: 100.0,
         ..Hammer::default()
     };
-    let force = Fairhurst::new(&hammer, 0.05, 0.002, 8050.0, 500.0, 9.8);
+    let force = Fairhurst::new(&hammer.params(), 0.05, 0.002, 8050.0, 500.0, 9.8);
     let mut rod = Rod::new(0.0254, 0.5 + r, m, rod_law());
     rod.drive = RodDrive::Free {
         force: Some(force),

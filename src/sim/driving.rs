@@ -1,7 +1,20 @@
 //! The Fairhurst driving force of model.md §6 (Table 3): a train of compression pulses of
 //! length 2L/c, each (1−r)/(1+r) of the previous, cut at t_max = 2l/c.
 
-use crate::preset::Hammer;
+/// What the force history needs of the hammer and the rod steel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HammerParams {
+    /// Drop height h, m.
+    pub drop: f64,
+    /// Hammer length L, m.
+    pub length: f64,
+    /// Hammer area A_h, m².
+    pub area: f64,
+    /// Young's modulus E of the steel, Pa.
+    pub modulus: f64,
+    /// Wave speed c, m/s.
+    pub wave_speed: f64,
+}
 
 /// The force history of one blow.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -19,7 +32,7 @@ pub struct Fairhurst {
 impl Fairhurst {
     /// F_max = η_d·a·√(2ghEρ_r)/(1 + a/A_h).
     pub fn new(
-        hammer: &Hammer,
+        hammer: &HammerParams,
         eta_d: f64,
         rod_area: f64,
         rod_density: f64,
@@ -87,7 +100,15 @@ mod tests {
     use super::*;
 
     fn table3(eta: f64, l: f64) -> Fairhurst {
-        Fairhurst::new(&Hammer::default(), eta, 0.002, 8050.0, l, 9.8)
+        // Table 3.
+        let hammer = HammerParams {
+            drop: 0.76,
+            length: 0.97,
+            area: 0.008,
+            modulus: 200e9,
+            wave_speed: 4984.0,
+        };
+        Fairhurst::new(&hammer, eta, 0.002, 8050.0, l, 9.8)
     }
 
     #[test]

@@ -1,0 +1,134 @@
+//! What a blow measured: its [`BlowResult`], how it ended and its energy [`Ledger`]. Both the
+//! event stream ([`crate::events`]) and the run's summary ([`crate::summary`]) carry these,
+//! so they live below both.
+
+use serde::{Deserialize, Serialize};
+
+/// Energy ledger of a blow, J. `residual = input − (kinetic + strain + slip + damping)`,
+/// where kinetic and strain are changes since the blow started.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct Ledger {
+    /// W_H + U_R + wall work + particle gravity work.
+    pub input: f64,
+    pub kinetic: f64,
+    pub strain: f64,
+    pub slip: f64,
+    pub damping: f64,
+    pub wall_work: f64,
+    /// The servo walls' work against their target stress (Σ −σ_target·A·Δx outward): equal
+    /// to `wall_work` when the servo holds the stress.
+    #[serde(default)]
+    pub confinement_work: f64,
+    pub residual: f64,
+}
+
+/// Why a blow ended.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BlowEnd {
+    /// Rod at rest, packing in equilibrium and servo walls still (model.md §5).
+    Rest,
+    /// Hard stop at `blow.max_duration`.
+    MaxDuration,
+    /// The user cancelled.
+    Cancelled,
+}
+
+/// Measures of one blow, model.md §7.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct BlowResult {
+    /// Blow number, 1-based.
+    pub blow: u32,
+    pub eta_d: f64,
+    /// m
+    pub rod_length: f64,
+    /// kg
+    pub rod_mass: f64,
+    /// N
+    pub f_max: f64,
+    /// s
+    pub t_max: f64,
+    /// End of the blow (of its settling stage), s.
+    pub t_eq: f64,
+    pub end: BlowEnd,
+    /// End of the dynamic stage: the first zero of the rod's velocity after t_max, s (None:
+    /// the rod never stopped before the hard stop).
+    #[serde(default)]
+    pub t_switch: Option<f64>,
+    /// J
+    pub w_h: f64,
+    /// J
+    pub u_r: f64,
+    /// J
+    pub e_blow: f64,
+    #[serde(rename = "ER")]
+    pub er: f64,
+    /// Settled set Δρ: the tip's advance relative to the top plate from the seated (or the
+    /// previous blow's settled) position to the end of the settling, m.
+    pub penetration: f64,
+    /// Deepest tip penetration during the blow, m (Δρ plus the rebound, the tip's quake).
+    #[serde(default)]
+    pub penetration_peak: f64,
+    /// The set at t_switch, m.
+    #[serde(default)]
+    pub penetration_switch: f64,
+    /// How far the rod sank under its own weight in seating, before the first blow, m (not
+    /// part of any Δρ; 0 without seating).
+    #[serde(default)]
+    pub seating_sink: f64,
+    /// E_blow at t_switch, J: the settling stage changes E_blow only by the rod's weight
+    /// over the settling's sink.
+    #[serde(default)]
+    pub e_blow_switch: f64,
+    /// Effective resistance E_blow/Δρ, N (None when Δρ ≤ 0).
+    #[serde(default)]
+    pub r_eff: Option<f64>,
+    /// The installation's mean push resistance over the last quarter of the push, N: a
+    /// CPT-like static reference for `r_eff`.
+    #[serde(default)]
+    pub push_resistance: f64,
+    /// Walls in this blow: lid, servo or held.
+    #[serde(default)]
+    pub walls: crate::preset::BlowWalls,
+    /// Rod velocity when the blow ended, m/s (downwards positive): non-zero after the hard
+    /// stop means Δρ was still changing.
+    #[serde(default)]
+    pub end_velocity: f64,
+    /// 0.30 m / Δρ (None when Δρ ≤ 0).
+    #[serde(rename = "N")]
+    pub n: Option<f64>,
+    #[serde(rename = "N60")]
+    pub n60: Option<f64>,
+    pub ledger: Ledger,
+    /// Confinement σ, Pa (for tables).
+    pub confinement: f64,
+    pub steps: u64,
+    /// Neighbour-list rebuilds during the blow (what the skin costs).
+    #[serde(default)]
+    pub rebuilds: u64,
+    pub wall_seconds: f64,
+}
+
+impl BlowResult {
+    /// One line for a log: the settled set, the deepest point, N, ER, N60, the ledger's
+    /// residual and how the blow ended.
+    pub fn describe(&self) -> String {
+        let opt = |x: Option<f64>| x.map_or("∞".into(), |v| format!("{v:.1}"));
+        format!(
+            "blow {} done: Δρ = {:.2} mm (deepest {:.2} mm), N = {}, ER = {:.3}, N60 = {}, residual {:.2e} J, {} at {:.1} ms",
+            self.blow,
+            self.penetration * 1e3,
+            self.penetration_peak * 1e3,
+            opt(self.n),
+            self.er,
+            opt(self.n60),
+            self.ledger.residual,
+            match self.end {
+                BlowEnd::Rest => "at rest",
+                BlowEnd::MaxDuration => "stopped by blow.max_duration",
+                BlowEnd::Cancelled => "cancelled",
+            },
+            self.t_eq * 1e3
+        )
+    }
+}
