@@ -1,0 +1,636 @@
+//! The pair kernel written with AVX2 intrinsics: the auto-vectorised `portable::block` is
+//! fragile (small source changes made LLVM fall back to scalar square roots). Lane for lane
+//! the same IEEE operations in the same order as `portable::block`, without FMA, so both
+//! paths give the same bits (tested). Two 4-lane vectors are carried side by side: one
+//! block's chain of square roots is longer than the out-of-order window can hide, two
+//! interleaved blocks fill it.
+
+use super::*;
+use std::arch::x86_64::*;
+
+/// AVX2 registers per block, carried side by side: one block's chain of square roots
+/// and divisions is longer than the out-of-order window hides; two chains fill it, and a
+/// third spills registers (docs/performance.md).
+const K: usize = 2;
+/// Lanes per block.
+const W: usize = 4 * K;
+
+#[derive(Clone, Copy)]
+struct V([__m256d; K]);
+
+/// `[f(0), …, f(W − 1)]`, as a loop: `array::from_fn` and `array::map` are not
+/// inlined into the AVX2 functions (a call per block).
+macro_rules! lanes_of {
+    ($l:ident => $e:expr) => {{
+        let mut a = [Default::default(); W];
+        for $l in 0..W {
+            a[$l] = $e;
+        }
+        a
+    }};
+}
+
+/// `V` from a function of the register index.
+#[inline(always)]
+fn each(f: impl Fn(usize) -> __m256d) -> V {
+    let mut r = [unsafe { _mm256_setzero_pd() }; K];
+    for (q, x) in r.iter_mut().enumerate() {
+        *x = f(q);
+    }
+    V(r)
+}
+
+// SAFETY (all helpers): called only from functions with AVX2 enabled.
+macro_rules! lift2 {
+    ($name:ident, $op:ident) => {
+        #[inline(always)]
+        fn $name(a: V, b: V) -> V {
+            each(|q| unsafe { $op(a.0[q], b.0[q]) })
+        }
+    };
+}
+lift2!(add, _mm256_add_pd);
+lift2!(sub, _mm256_sub_pd);
+lift2!(mul, _mm256_mul_pd);
+lift2!(div, _mm256_div_pd);
+lift2!(and, _mm256_and_pd);
+lift2!(min, _mm256_min_pd);
+lift2!(max, _mm256_max_pd);
+#[inline(always)]
+fn lt(a: V, b: V) -> V {
+    each(|q| unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(a.0[q], b.0[q]) })
+}
+#[inline(always)]
+fn gt(a: V, b: V) -> V {
+    lt(b, a)
+}
+#[inline(always)]
+fn sqrt(a: V) -> V {
+    each(|q| unsafe { _mm256_sqrt_pd(a.0[q]) })
+}
+/// `mask ? b : a` per lane.
+#[inline(always)]
+fn select(a: V, b: V, mask: V) -> V {
+    each(|q| unsafe { _mm256_blendv_pd(a.0[q], b.0[q], mask.0[q]) })
+}
+/// One bit per lane.
+#[inline(always)]
+fn bits(m: V) -> u32 {
+    (0..K).fold(0, |b, q| {
+        b | (unsafe { _mm256_movemask_pd(m.0[q]) as u32 }) << (4 * q)
+    })
+}
+/// −x exactly (the sign bit flipped; 0 − x would turn −0 into +0).
+#[inline(always)]
+fn neg(a: V) -> V {
+    each(|q| unsafe { _mm256_xor_pd(a.0[q], _mm256_set1_pd(-0.0)) })
+}
+#[inline(always)]
+fn splat(x: f64) -> V {
+    each(|_| unsafe { _mm256_set1_pd(x) })
+}
+#[inline(always)]
+fn zero() -> V {
+    each(|_| unsafe { _mm256_setzero_pd() })
+}
+#[inline(always)]
+fn from(a: [f64; W]) -> V {
+    each(|q| unsafe { _mm256_set_pd(a[4 * q + 3], a[4 * q + 2], a[4 * q + 1], a[4 * q]) })
+}
+#[inline(always)]
+fn lanes(v: V) -> [f64; W] {
+    let mut a = [0.0; W];
+    for q in 0..K {
+        unsafe { _mm256_storeu_pd(a.as_mut_ptr().add(4 * q), v.0[q]) };
+    }
+    a
+}
+/// Four consecutive DVec3 (12 contiguous f64) as x, y, z vectors: three loads and a
+/// 3×4 transpose instead of twelve scalar inserts.
+#[inline(always)]
+unsafe fn load4(p: *const DVec3) -> [__m256d; 3] {
+    let f = p as *const f64;
+    let (a, b, c) = (
+        _mm256_loadu_pd(f),
+        _mm256_loadu_pd(f.add(4)),
+        _mm256_loadu_pd(f.add(8)),
+    );
+    let t0 = _mm256_permute2f128_pd::<0x30>(a, b); // x0 y0 | x2 y2
+    let t1 = _mm256_permute2f128_pd::<0x21>(a, c); // z0 x1 | z2 x3
+    let t2 = _mm256_permute2f128_pd::<0x30>(b, c); // y1 z1 | y3 z3
+    [
+        _mm256_shuffle_pd::<0b1010>(t0, t1),
+        _mm256_shuffle_pd::<0b0101>(t0, t2),
+        _mm256_shuffle_pd::<0b1010>(t1, t2),
+    ]
+}
+/// The inverse of [`load4`].
+#[inline(always)]
+unsafe fn store4(p: *mut DVec3, v: [__m256d; 3]) {
+    let f = p as *mut f64;
+    let t0 = _mm256_shuffle_pd::<0b0000>(v[0], v[1]); // x0 y0 | x2 y2
+    let t1 = _mm256_shuffle_pd::<0b1010>(v[2], v[0]); // z0 x1 | z2 x3
+    let t2 = _mm256_shuffle_pd::<0b1111>(v[1], v[2]); // y1 z1 | y3 z3
+    _mm256_storeu_pd(f, _mm256_permute2f128_pd::<0x20>(t0, t1));
+    _mm256_storeu_pd(f.add(4), _mm256_permute2f128_pd::<0x30>(t2, t0));
+    _mm256_storeu_pd(f.add(8), _mm256_permute2f128_pd::<0x31>(t1, t2));
+}
+/// x, y, z vectors from each register's four lanes (`f(q)`: lanes 4q..4q + 4).
+#[inline(always)]
+fn join(f: impl Fn(usize) -> [__m256d; 3]) -> [V; 3] {
+    let mut v = [zero(); 3];
+    for q in 0..K {
+        let x = f(q);
+        for c in 0..3 {
+            v[c].0[q] = x[c];
+        }
+    }
+    v
+}
+/// Lanes 4q..4q + 4 of x, y, z vectors: the inverse of [`join`].
+#[inline(always)]
+fn part(v: [V; 3], q: usize) -> [__m256d; 3] {
+    [v[0].0[q], v[1].0[q], v[2].0[q]]
+}
+/// x, y, z of the W consecutive DVec3 at p.
+#[inline(always)]
+unsafe fn load(p: *const DVec3) -> [V; 3] {
+    join(|q| unsafe { load4(p.add(4 * q)) })
+}
+/// The inverse of [`load`].
+#[inline(always)]
+unsafe fn store(p: *mut DVec3, v: [V; 3]) {
+    for q in 0..K {
+        store4(p.add(4 * q), part(v, q));
+    }
+}
+/// x, y, z of base[ix[0]], …, base[ix[3]] as vectors, assembled in registers: each (x, y)
+/// one 128-bit load. (Four DVec3 copied to the stack and loaded as one vector stall on
+/// store forwarding: 9 % of the kernel's samples.)
+#[inline(always)]
+unsafe fn gather4(base: *const DVec3, ix: &[usize]) -> [__m256d; 3] {
+    let xy = |l: usize| _mm_loadu_pd(base.add(ix[l]) as *const f64);
+    let z = |l: usize| (*base.add(ix[l])).z;
+    let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(0)), xy(2));
+    let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(xy(1)), xy(3));
+    [
+        _mm256_unpacklo_pd(a, b),
+        _mm256_unpackhi_pd(a, b),
+        _mm256_set_pd(z(3), z(2), z(1), z(0)),
+    ]
+}
+/// x, y, z of base[ix[l]] for the W lanes.
+#[inline(always)]
+unsafe fn gather(base: *const DVec3, ix: [usize; W]) -> [V; 3] {
+    join(|q| unsafe { gather4(base, &ix[4 * q..]) })
+}
+/// The inverse of [`gather4`]: lane l to base[ix[l]], straight from the registers.
+#[inline(always)]
+unsafe fn scatter4(base: *mut DVec3, ix: &[usize], v: [__m256d; 3]) {
+    let lo = _mm256_unpacklo_pd(v[0], v[1]); // x0 y0 | x2 y2
+    let hi = _mm256_unpackhi_pd(v[0], v[1]); // x1 y1 | x3 y3
+    let xy = [
+        _mm256_castpd256_pd128(lo),
+        _mm256_castpd256_pd128(hi),
+        _mm256_extractf128_pd::<1>(lo),
+        _mm256_extractf128_pd::<1>(hi),
+    ];
+    let (z0, z2) = (
+        _mm256_castpd256_pd128(v[2]),
+        _mm256_extractf128_pd::<1>(v[2]),
+    );
+    let z = [z0, _mm_unpackhi_pd(z0, z0), z2, _mm_unpackhi_pd(z2, z2)];
+    for l in 0..4 {
+        let p = base.add(ix[l]) as *mut f64;
+        _mm_storeu_pd(p, xy[l]);
+        _mm_store_sd(p.add(2), z[l]);
+    }
+}
+/// The inverse of [`gather`].
+#[inline(always)]
+unsafe fn scatter(base: *mut DVec3, ix: [usize; W], v: [V; 3]) {
+    for q in 0..K {
+        scatter4(base, &ix[4 * q..], part(v, q));
+    }
+}
+/// x, y, z of base[j] − base[i] for the W pairs.
+#[inline(always)]
+unsafe fn diff(base: *const DVec3, pp: &[(usize, usize); W]) -> [V; 3] {
+    let j = gather(base, lanes_of!(l => pp[l].1));
+    let i = gather(base, lanes_of!(l => pp[l].0));
+    [sub(j[0], i[0]), sub(j[1], i[1]), sub(j[2], i[2])]
+}
+#[inline(always)]
+fn dot(a: [V; 3], b: [V; 3]) -> V {
+    add(add(mul(a[0], b[0]), mul(a[1], b[1])), mul(a[2], b[2]))
+}
+/// x, y, z lanes of W vectors.
+#[inline(always)]
+fn soa(v: [DVec3; W]) -> [V; 3] {
+    [
+        from(lanes_of!(l => v[l].x)),
+        from(lanes_of!(l => v[l].y)),
+        from(lanes_of!(l => v[l].z)),
+    ]
+}
+
+#[target_feature(enable = "avx2")]
+pub(super) fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    mut s: PairSlots,
+) -> PairStats {
+    let mut st = PairStats::default();
+    let n = super::portable::check_chunk::<ROT>(&b, &s);
+    let full = n - n % W;
+    let mut kmax = zero();
+    // A third or more of the listed pairs are within the skin but not touching. A cheap
+    // first pass finds the touching ones (and clears the others' slots); the contact law
+    // then runs on blocks of touching pairs only, in pair order, so every touching pair
+    // gets the same operations as in the portable kernel and the stats fold in the same
+    // order.
+    const BATCH: usize = 256;
+    // Touching pairs left over from the last batch's blocks (fewer than W): they lead
+    // the next batch's list, so the law keeps pair order and runs one at a time only
+    // at the chunk's end. A batch's list holds them and at most BATCH more.
+    let mut touching = [0usize; BATCH + W];
+    let mut carried = 0;
+    let mut k0 = 0;
+    while k0 < n {
+        let k1 = (k0 + BATCH).min(n);
+        let mut m = carried;
+        let mut k = k0;
+        while k + W <= k1.min(full) {
+            if k + PREFETCH + W <= n {
+                // SAFETY: k + PREFETCH + W <= n; prefetching reads nothing.
+                unsafe { prefetch_j(b, &s, k + PREFETCH) };
+            }
+            // SAFETY: k + W <= n and every particle index is in bounds (asserted above).
+            let t = unsafe { sift::<ROT>(b, &mut s, k) };
+            for l in 0..W {
+                touching[m] = k + l;
+                m += ((t >> l) & 1) as usize;
+            }
+            k += W;
+        }
+        // The chunk's last few pairs go to the law unsifted (it masks non-touching ones).
+        while k < k1 {
+            touching[m] = k;
+            m += 1;
+            k += 1;
+        }
+        let mfull = m - m % W;
+        let mut q = 0;
+        while q < mfull {
+            let ks: [usize; W] = lanes_of!(l => touching[q + l]);
+            // SAFETY: every index in `touching` is below n.
+            unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
+            q += W;
+        }
+        if k1 < n {
+            touching.copy_within(mfull..m, 0);
+            carried = m - mfull;
+        } else {
+            for &k in &touching[mfull..m] {
+                super::portable::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+            }
+        }
+        k0 = k1;
+    }
+    st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
+    st
+}
+
+/// [`super::pair_chunk_listed`]: the law on blocks of W listed pairs, then one at a
+/// time.
+#[target_feature(enable = "avx2")]
+pub(super) fn listed<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    mut s: PairSlots,
+    list: &[u32],
+) -> PairStats {
+    let mut st = PairStats::default();
+    let n = super::portable::check_chunk::<ROT>(&b, &s);
+    assert!(
+        list.iter().all(|&k| (k as usize) < n),
+        "listed pair outside the chunk"
+    );
+    let mut kmax = zero();
+    let full = list.len() - list.len() % W;
+    let mut q = 0;
+    while q < full {
+        if let Some(&k) = list.get(q + PREFETCH / 2) {
+            if k as usize + W <= n {
+                // SAFETY: k + W <= n; prefetching reads nothing.
+                unsafe { prefetch_j(b, &s, k as usize) };
+            }
+        }
+        let ks: [usize; W] = lanes_of!(l => list[q + l] as usize);
+        // SAFETY: every listed offset is below n (asserted above), and so are the
+        // pairs' particle indices (checked by check_chunk).
+        unsafe { block::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, ks, &mut kmax, &mut st) };
+        q += W;
+    }
+    for &k in &list[full..] {
+        super::portable::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k as usize, &mut st);
+    }
+    st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
+    st
+}
+
+/// Pairs this far ahead have their j's position, velocity and radius prefetched: the
+/// j side is a scattered read (i is sequential, which the hardware prefetches itself).
+const PREFETCH: usize = 32;
+
+/// Prefetch the j-side particle data of pairs k..k+W, and the slots of pairs further
+/// on. Safety: k + W <= pairs' length.
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn prefetch_j(b: Bodies, s: &PairSlots, k: usize) {
+    let pr = s.pairs.as_ptr().add(k);
+    for l in 0..W {
+        let j = (*pr.add(l)).1 as usize;
+        // wrapping_add: a prefetch never faults, and j is in bounds anyway.
+        _mm_prefetch::<_MM_HINT_T0>(b.pos.as_ptr().wrapping_add(j) as *const i8);
+        _mm_prefetch::<_MM_HINT_T0>(b.vel.as_ptr().wrapping_add(j) as *const i8);
+        _mm_prefetch::<_MM_HINT_T0>(b.rad.as_ptr().wrapping_add(j) as *const i8);
+    }
+    // The per-pair streams further ahead: their shear and force slots (1.5 cache lines
+    // each per 4 pairs; the force for writing). The hardware prefetcher alone left the
+    // sift's shear loads waiting: 16 % of the kernel's samples.
+    let sh = s.shear.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
+    let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
+    let kept_force = k + STREAM_AHEAD < s.kept_forces();
+    for line in (0..W * size_of::<DVec3>()).step_by(64) {
+        _mm_prefetch::<_MM_HINT_T0>(sh.wrapping_add(line));
+        if kept_force {
+            _mm_prefetch::<_MM_HINT_ET0>(fo.wrapping_add(line));
+        }
+    }
+}
+/// Pairs ahead for the per-pair streams (6 KiB of shear): in `l1` bench runs 256 beat
+/// 128 and 512.
+const STREAM_AHEAD: usize = 256;
+
+/// Pairs k..k+W: a bit per touching pair (d² < (r_i + r_j)², the law's own test, with
+/// the same operations); the others' shear history, force and torque are cleared as the
+/// law would. Safety: as for [`block`].
+#[inline(always)]
+unsafe fn sift<const ROT: bool>(b: Bodies, s: &mut PairSlots, k: usize) -> u32 {
+    let pr = s.pairs.as_ptr().add(k);
+    let p = |l: usize| {
+        let (i, j) = *pr.add(l);
+        (i as usize, j as usize)
+    };
+    let pp: [(usize, usize); W] = lanes_of!(l => p(l));
+    let d = diff(b.pos.as_ptr(), &pp);
+    let r = |i: usize| *b.rad.get_unchecked(i);
+    let ri = from(lanes_of!(l => r(pp[l].0)));
+    let rj = from(lanes_of!(l => r(pp[l].1)));
+    let reach = add(ri, rj);
+    let touch = lt(dot(d, d), mul(reach, reach));
+    let sh = s.shear.as_mut_ptr().add(k);
+    let t = load(sh);
+    // Most non-touching pairs' histories are cleared already: store only when a bit is
+    // left to clear, so their cache lines stay clean.
+    let left = (0..K).fold(_mm256_setzero_pd(), |m, q| {
+        let [x, y, z] = part(t, q);
+        _mm256_or_pd(
+            m,
+            _mm256_andnot_pd(touch.0[q], _mm256_or_pd(_mm256_or_pd(x, y), z)),
+        )
+    });
+    let left = _mm256_castpd_si256(left);
+    if _mm256_testz_si256(left, left) == 0 {
+        store(sh, [and(t[0], touch), and(t[1], touch), and(t[2], touch)]);
+    }
+    let z = [zero(); 3];
+    // Touching pairs' forces are written by the law. Slots nobody reads are left alone,
+    // which spares the pass a third of its memory traffic.
+    if k < s.kept_forces() {
+        store(s.force.as_mut_ptr().add(k), z);
+    }
+    if ROT {
+        store(s.torque.as_mut_ptr().add(k), z);
+    }
+    bits(touch)
+}
+
+/// Pairs ks (increasing). Safety: every ks is below the slots' length and the pairs'
+/// particle indices are below the length of pos, vel, rad (and omega with ROT).
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: &mut PairSlots,
+    ks: [usize; W],
+    kmax: &mut V,
+    st: &mut PairStats,
+) {
+    let pr = s.pairs.as_ptr();
+    let p = |l: usize| {
+        let (i, j) = *pr.add(ks[l]);
+        (i as usize, j as usize)
+    };
+    let pp: [(usize, usize); W] = lanes_of!(l => p(l));
+    let (pos, vel, rad) = (b.pos, b.vel, b.rad);
+    let d = diff(pos.as_ptr(), &pp);
+    let v = diff(vel.as_ptr(), &pp);
+    let r = |i: usize| *rad.get_unchecked(i);
+    let ri = from(lanes_of!(l => r(pp[l].0)));
+    let rj = from(lanes_of!(l => r(pp[l].1)));
+    let shp = s.shear.as_mut_ptr();
+    let mut t = gather(shp, ks);
+    let rsp = s.rs.as_ptr();
+    let rs = from(lanes_of!(l => *rsp.add(ks[l])));
+
+    let reach = add(ri, rj);
+    let rmin = min(ri, rj);
+    let h = mul(splat(law.c_n), rs);
+    let d2 = dot(d, d);
+    let touch = lt(d2, mul(reach, reach));
+    let touch_bits = bits(touch);
+    let dist = sqrt(d2);
+    let nrm = [div(d[0], dist), div(d[1], dist), div(d[2], dist)];
+    let delta = sub(reach, dist);
+    let sqrt_d = sqrt(delta);
+    let f_n = mul(mul(h, delta), sqrt_d);
+    let k_n = mul(mul(splat(1.5), h), sqrt_d);
+    let mut slp = zero();
+    let mut slide_bits = 0;
+    let k_s = mul(splat(law.shear_ratio), k_n);
+    if FRIC {
+        // Rotate the stored force into the contact plane, keeping its magnitude.
+        let on = dot(t, nrm);
+        let m_old2 = dot(t, t);
+        t = [
+            sub(t[0], mul(on, nrm[0])),
+            sub(t[1], mul(on, nrm[1])),
+            sub(t[2], mul(on, nrm[2])),
+        ];
+        if !law.shear.project_only {
+            let m_new2 = dot(t, t);
+            let sc = select(splat(1.0), sqrt(div(m_old2, m_new2)), gt(m_new2, zero()));
+            t = [mul(t[0], sc), mul(t[1], sc), mul(t[2], sc)];
+        }
+        if law.shear.total {
+            t = [mul(t[0], k_s), mul(t[1], k_s), mul(t[2], k_s)];
+        }
+        let r = t;
+        let mut a = v;
+        if ROT {
+            let om = b.omega;
+            let wl = |l: usize| {
+                let (i, j) = pp[l];
+                *om.get_unchecked(i) * *rad.get_unchecked(i)
+                    + *om.get_unchecked(j) * *rad.get_unchecked(j)
+            };
+            let w = soa(lanes_of!(l => wl(l)));
+            // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
+            a = [
+                sub(a[0], sub(mul(w[1], nrm[2]), mul(w[2], nrm[1]))),
+                sub(a[1], sub(mul(w[2], nrm[0]), mul(w[0], nrm[2]))),
+                sub(a[2], sub(mul(w[0], nrm[1]), mul(w[1], nrm[0]))),
+            ];
+        }
+        let vn = dot(a, nrm);
+        let dtv = splat(dt);
+        let u = [
+            mul(sub(a[0], mul(vn, nrm[0])), dtv),
+            mul(sub(a[1], mul(vn, nrm[1])), dtv),
+            mul(sub(a[2], mul(vn, nrm[2])), dtv),
+        ];
+        t = [
+            sub(t[0], mul(k_s, u[0])),
+            sub(t[1], mul(k_s, u[1])),
+            sub(t[2], mul(k_s, u[2])),
+        ];
+        let cap = mul(splat(law.friction), f_n);
+        let m2 = dot(t, t);
+        let slide = and(touch, gt(m2, mul(cap, cap)));
+        // Sliding contacts are few in a packing: the cap's square root and division
+        // run only for a block that has one.
+        slide_bits = bits(slide);
+        if slide_bits != 0 {
+            let c = div(cap, sqrt(m2));
+            let capped = [mul(t[0], c), mul(t[1], c), mul(t[2], c)];
+            if LEDGER {
+                let e = [
+                    add(u[0], div(sub(capped[0], r[0]), k_s)),
+                    add(u[1], div(sub(capped[1], r[1]), k_s)),
+                    add(u[2], div(sub(capped[2], r[2]), k_s)),
+                ];
+                let sum = [
+                    add(r[0], capped[0]),
+                    add(r[1], capped[1]),
+                    add(r[2], capped[2]),
+                ];
+                slp = and(mul(splat(-0.5), dot(sum, e)), slide);
+            }
+            t = [
+                select(t[0], capped[0], slide),
+                select(t[1], capped[1], slide),
+                select(t[2], capped[2], slide),
+            ];
+        }
+    }
+    let g = [
+        add(mul(f_n, nrm[0]), t[0]),
+        add(mul(f_n, nrm[1]), t[1]),
+        add(mul(f_n, nrm[2]), t[2]),
+    ];
+    *kmax = max(*kmax, and(k_n, touch));
+    // Non-touching lanes (only among a chunk's last pairs) store zeros (the mask clears
+    // their NaNs).
+    let store = |p: *mut DVec3, v: [V; 3]| {
+        scatter(
+            p,
+            ks,
+            [and(v[0], touch), and(v[1], touch), and(v[2], touch)],
+        );
+    };
+    let kept = match (FRIC, law.shear.total) {
+        (false, _) => [zero(); 3],
+        (true, false) => t,
+        (true, true) => [div(t[0], k_s), div(t[1], k_s), div(t[2], k_s)],
+    };
+    store(shp, kept);
+    // Force on i; j gets the opposite.
+    match &mut s.sums {
+        None => store(s.force.as_mut_ptr(), [neg(g[0]), neg(g[1]), neg(g[2])]),
+        Some(sums) => {
+            let m = |c: usize| lanes(and(neg(g[c]), touch));
+            let (fx, fy, fz) = (m(0), m(1), m(2));
+            for l in 0..W {
+                let f = DVec3::new(fx[l], fy[l], fz[l]);
+                sums.add(ks[l], pp[l], f, s.force);
+            }
+        }
+    }
+    if ROT {
+        // Torque on either end is −r·(n × F_s).
+        store(
+            s.torque.as_mut_ptr(),
+            [
+                sub(mul(nrm[1], t[2]), mul(nrm[2], t[1])),
+                sub(mul(nrm[2], t[0]), mul(nrm[0], t[2])),
+                sub(mul(nrm[0], t[1]), mul(nrm[1], t[0])),
+            ],
+        );
+    }
+    if touch_bits == 0 {
+        return;
+    }
+    // strain_energy's operations, lane by lane: 0.4·F_n·δ + |F_s|²/(2k_s).
+    let energy = if s.strain {
+        let normal = mul(mul(splat(0.4), f_n), delta);
+        let e = if FRIC {
+            let ks2 = mul(splat(2.0 * law.shear_ratio), k_n);
+            select(normal, add(normal, div(dot(t, t), ks2)), gt(k_n, zero()))
+        } else {
+            normal
+        };
+        and(e, gt(delta, zero()))
+    } else {
+        zero()
+    };
+    st.contacts += touch_bits.count_ones() as usize;
+    // The sums in pair order, branch-free: a non-touching lane adds +0, which leaves a
+    // sum of non-negative terms (from +0) as it is.
+    if s.force_sum {
+        let fl = lanes(and(sqrt(dot(g, g)), touch));
+        st.sum_force = fl.iter().fold(st.sum_force, |a, &x| a + x);
+    }
+    if s.strain {
+        let e = lanes(and(energy, touch));
+        st.strain = e.iter().fold(st.strain, |a, &x| a + x);
+    }
+    // The overlap ratio's division only for a block that may hold a new maximum M: a
+    // ratio fl(δ/r) > M needs δ > M·r > fl(M(1 − 1e-12)·r), so none is missed.
+    let beat = mul(splat(st.overlap_ratio * (1.0 - 1e-12)), rmin);
+    if bits(and(touch, gt(delta, beat))) != 0 {
+        let ratio = lanes(div(delta, rmin));
+        for l in 0..W {
+            if touch_bits & (1 << l) != 0 && ratio[l] > st.overlap_ratio {
+                st.overlap_ratio = ratio[l];
+                st.worst = pp[l].0;
+            }
+        }
+    }
+    // Only sliding contacts dissipate: the others' slip terms are +0, and a slip sum
+    // never holds −0 (it starts at +0, and x + y = −0 needs both −0), so skipping them
+    // changes no bit and saves a read and a write per contact.
+    if LEDGER && slide_bits != 0 {
+        let sl = lanes(slp);
+        for l in 0..W {
+            if slide_bits & (1 << l) != 0 {
+                *s.slip.get_unchecked_mut(ks[l]) += sl[l];
+            }
+        }
+    }
+}

@@ -1,0 +1,293 @@
+//! The portable pair kernel: blocks of pairs with the branches turned into selects, for the
+//! compiler to vectorise. The AVX2 kernel shares its precondition check and its pair step.
+
+use super::{shear_force, strain_energy, Bodies, ContactLaw, PairSlots, PairStats};
+use glam::DVec3;
+
+/// Lanes per block: one AVX2 register of f64.
+const LANES: usize = 4;
+
+/// The portable [`pair_chunk_listed`](super::pair_chunk_listed): the listed pairs one at a
+/// time.
+pub(super) fn listed_generic(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    mut s: PairSlots,
+    list: &[u32],
+    ledger: bool,
+) -> PairStats {
+    fn go<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+        law: &ContactLaw,
+        dt: f64,
+        b: Bodies,
+        s: &mut PairSlots,
+        list: &[u32],
+    ) -> PairStats {
+        let mut st = PairStats::default();
+        check_chunk::<ROT>(&b, s);
+        for &k in list {
+            pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k as usize, &mut st);
+        }
+        st
+    }
+    let rot = !s.torque.is_empty();
+    with_flags!(law, ledger, rot, go(law, dt, b, &mut s, list))
+}
+
+#[inline(always)]
+pub(super) fn pair_chunk_generic(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: PairSlots,
+    ledger: bool,
+) -> PairStats {
+    let rot = !s.torque.is_empty();
+    with_flags!(law, ledger, rot, chunk(law, dt, b, s))
+}
+
+#[inline(always)]
+fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    mut s: PairSlots,
+) -> PairStats {
+    let mut st = PairStats::default();
+    let n = check_chunk::<ROT>(&b, &s);
+    let full = n - n % LANES;
+    for k in (0..full).step_by(LANES) {
+        pairs_at::<LANES, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+    }
+    tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
+    st
+}
+
+/// The precondition of both kernels' unchecked gathers, checked once per chunk: the per-pair
+/// slots match the pairs and every particle index is in bounds. Returns the pair count.
+#[inline(always)]
+pub(super) fn check_chunk<const ROT: bool>(b: &Bodies, s: &PairSlots) -> usize {
+    let n = s.pairs.len();
+    assert!(s.rs.len() == n && s.shear.len() == n && s.force.len() == n && s.slip.len() == n);
+    assert!(!ROT || (s.torque.len() == n && b.omega.len() == b.pos.len()));
+    let top = s.pairs.iter().fold(0, |m, &(i, j)| m.max(i).max(j)) as usize;
+    assert!(n == 0 || (top < b.pos.len() && top < b.vel.len() && top < b.rad.len()));
+    n
+}
+
+/// The pairs of a chunk from `from` on, one at a time (what is left after the full blocks);
+/// both kernels end with it.
+#[inline(always)]
+fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: &mut PairSlots,
+    from: usize,
+    st: &mut PairStats,
+) {
+    for k in from..s.pairs.len() {
+        pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k, st);
+    }
+}
+
+/// Pairs k..k + L as one block (L = 1: a pair alone).
+#[inline(always)]
+pub(super) fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    s: &mut PairSlots,
+    k: usize,
+    st: &mut PairStats,
+) {
+    let r = k..k + L;
+    let tq = if ROT {
+        &mut s.torque[r.clone()]
+    } else {
+        &mut []
+    };
+    block::<L, FRIC, LEDGER, ROT>(
+        law,
+        dt,
+        b,
+        &s.pairs[r.clone()],
+        &s.rs[r.clone()],
+        &mut s.shear[r.clone()],
+        &mut s.force[r.clone()],
+        &mut s.slip[r],
+        tq,
+        (s.strain, s.force_sum),
+        st,
+    );
+    if let Some(sums) = &mut s.sums {
+        for q in k..k + L {
+            let (i, j) = s.pairs[q];
+            sums.add(q, (i as usize, j as usize), s.force[q], s.force);
+        }
+    }
+}
+
+/// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+    law: &ContactLaw,
+    dt: f64,
+    b: Bodies,
+    pp: &[(u32, u32)],
+    rs: &[f64],
+    sh: &mut [DVec3],
+    pf: &mut [DVec3],
+    slip: &mut [f64],
+    tq: &mut [DVec3],
+    (strain, force_sum): (bool, bool),
+    st: &mut PairStats,
+) {
+    let z = [0.0f64; L];
+    let (mut dx, mut dy, mut dz) = (z, z, z);
+    let (mut vx, mut vy, mut vz) = (z, z, z);
+    let (mut ox, mut oy, mut oz) = (z, z, z);
+    let (mut reach, mut rmin, mut h) = (z, z, z);
+    let (mut wx, mut wy, mut wz) = (z, z, z);
+    for l in 0..L {
+        let (i, j) = (pp[l].0 as usize, pp[l].1 as usize);
+        // SAFETY: `chunk` checked that every index of the chunk is below the length of
+        // pos, vel and rad (the gathers are most of the kernel's bounds checks).
+        let (d, v, ri, rj) = unsafe {
+            (
+                *b.pos.get_unchecked(j) - *b.pos.get_unchecked(i),
+                *b.vel.get_unchecked(j) - *b.vel.get_unchecked(i),
+                *b.rad.get_unchecked(i),
+                *b.rad.get_unchecked(j),
+            )
+        };
+        (dx[l], dy[l], dz[l]) = (d.x, d.y, d.z);
+        (vx[l], vy[l], vz[l]) = (v.x, v.y, v.z);
+        (ox[l], oy[l], oz[l]) = (sh[l].x, sh[l].y, sh[l].z);
+        reach[l] = ri + rj;
+        rmin[l] = ri.min(rj);
+        h[l] = law.c_n * rs[l];
+        if ROT {
+            let w = b.omega[i] * ri + b.omega[j] * rj;
+            (wx[l], wy[l], wz[l]) = (w.x, w.y, w.z);
+        }
+    }
+    let (mut cx_, mut cy_, mut cz_) = (z, z, z);
+    let mut touch = [false; L];
+    let (mut fx, mut fy, mut fz) = (z, z, z);
+    let (mut sx, mut sy, mut sz) = (z, z, z);
+    let (mut kn, mut flen, mut ratio, mut slp) = (z, z, z, z);
+    let (mut fnl, mut dl) = (z, z);
+    for l in 0..L {
+        let d2 = (dx[l] * dx[l] + dy[l] * dy[l]) + dz[l] * dz[l];
+        touch[l] = d2 < reach[l] * reach[l];
+        let dist = d2.sqrt();
+        let (nx, ny, nz) = (dx[l] / dist, dy[l] / dist, dz[l] / dist);
+        let delta = reach[l] - dist;
+        let sqrt_d = delta.sqrt();
+        let f_n = h[l] * delta * sqrt_d;
+        let k_n = 1.5 * h[l] * sqrt_d;
+        let (mut tx, mut ty, mut tz) = (ox[l], oy[l], oz[l]);
+        let k_s = law.shear_ratio * k_n;
+        if FRIC {
+            // Rotate the stored force into the contact plane, keeping its magnitude.
+            let on = (tx * nx + ty * ny) + tz * nz;
+            let m_old2 = (tx * tx + ty * ty) + tz * tz;
+            (tx, ty, tz) = (tx - on * nx, ty - on * ny, tz - on * nz);
+            if !law.shear.project_only {
+                let m_new2 = (tx * tx + ty * ty) + tz * tz;
+                let sc = if m_new2 > 0.0 {
+                    (m_old2 / m_new2).sqrt()
+                } else {
+                    1.0
+                };
+                (tx, ty, tz) = (tx * sc, ty * sc, tz * sc);
+            }
+            if law.shear.total {
+                (tx, ty, tz) = (tx * k_s, ty * k_s, tz * k_s);
+            }
+            let (rx, ry, rz) = (tx, ty, tz);
+            let (mut ax, mut ay, mut az) = (vx[l], vy[l], vz[l]);
+            if ROT {
+                // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
+                ax -= wy[l] * nz - wz[l] * ny;
+                ay -= wz[l] * nx - wx[l] * nz;
+                az -= wx[l] * ny - wy[l] * nx;
+            }
+            let vn = (ax * nx + ay * ny) + az * nz;
+            let (ux, uy, uz) = (
+                (ax - vn * nx) * dt,
+                (ay - vn * ny) * dt,
+                (az - vn * nz) * dt,
+            );
+            (tx, ty, tz) = (tx - k_s * ux, ty - k_s * uy, tz - k_s * uz);
+            let cap = law.friction * f_n;
+            let m2 = (tx * tx + ty * ty) + tz * tz;
+            let slide = m2 > cap * cap;
+            let c = cap / m2.sqrt();
+            let (cx, cy, cz) = (tx * c, ty * c, tz * c);
+            if LEDGER {
+                let (ex, ey, ez) = (
+                    ux + (cx - rx) / k_s,
+                    uy + (cy - ry) / k_s,
+                    uz + (cz - rz) / k_s,
+                );
+                let e = -0.5 * (((rx + cx) * ex + (ry + cy) * ey) + (rz + cz) * ez);
+                slp[l] = if slide { e } else { 0.0 };
+            }
+            if slide {
+                (tx, ty, tz) = (cx, cy, cz);
+            }
+        }
+        (sx[l], sy[l], sz[l]) = if FRIC && law.shear.total {
+            (tx / k_s, ty / k_s, tz / k_s)
+        } else {
+            (tx, ty, tz)
+        };
+        if ROT {
+            // Torque on either end is −r·(n × F_s).
+            (cx_[l], cy_[l], cz_[l]) = (ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx);
+        }
+        let (gx, gy, gz) = (f_n * nx + tx, f_n * ny + ty, f_n * nz + tz);
+        (fx[l], fy[l], fz[l]) = (gx, gy, gz);
+        kn[l] = k_n;
+        (fnl[l], dl[l]) = (f_n, delta);
+        flen[l] = ((gx * gx + gy * gy) + gz * gz).sqrt();
+        ratio[l] = delta / rmin[l];
+    }
+    for l in 0..L {
+        if !touch[l] {
+            sh[l] = DVec3::ZERO;
+            pf[l] = DVec3::ZERO;
+            if ROT {
+                tq[l] = DVec3::ZERO;
+            }
+            continue;
+        }
+        if ROT {
+            tq[l] = DVec3::new(cx_[l], cy_[l], cz_[l]);
+        }
+        if FRIC {
+            sh[l] = DVec3::new(sx[l], sy[l], sz[l]);
+        }
+        // Force on i; j gets the opposite.
+        pf[l] = DVec3::new(-fx[l], -fy[l], -fz[l]);
+        st.contacts += 1;
+        st.k_max = st.k_max.max(kn[l]);
+        if strain && dl[l] > 0.0 {
+            st.strain += strain_energy(law, fnl[l], dl[l], kn[l], shear_force(law, kn[l], sh[l]));
+        }
+        if force_sum {
+            st.sum_force += flen[l];
+        }
+        if ratio[l] > st.overlap_ratio {
+            st.overlap_ratio = ratio[l];
+            st.worst = pp[l].0 as usize;
+        }
+        if LEDGER {
+            slip[l] += slp[l];
+        }
+    }
+}
