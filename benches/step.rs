@@ -2,7 +2,7 @@
 //! assertions: `cargo bench --bench step`. Whole-scene figures come from `spt-vcc bench`.
 
 use glam::DVec3;
-use spt_vcc::bench::{peer_world, Container};
+use spt_vcc::run::bench::{peer_world, Container};
 use spt_vcc::sim::contact::{self, mix, Bodies, ContactLaw, PairSlots};
 use spt_vcc::sim::World;
 

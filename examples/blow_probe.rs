@@ -4,9 +4,9 @@
 //! `cargo run --release --example blow_probe -- PRESET CHECKPOINTS [--set K=V ...]`
 mod common;
 
-use spt_vcc::events::{BlowSample, Phase};
-use spt_vcc::phases::{self, Monitor};
-use spt_vcc::scene::Chamber;
+use spt_vcc::model::phases::{self, Monitor};
+use spt_vcc::model::scene::Chamber;
+use spt_vcc::protocol::events::{BlowSample, Phase};
 use spt_vcc::sim::World;
 
 struct Probe {

@@ -13,7 +13,7 @@ use anyhow::{bail, ensure, Context, Result};
 use clap::{Parser, Subcommand};
 use glam::DVec3;
 use plotters::prelude::*;
-use spt_vcc::bench::read_xyzr;
+use spt_vcc::run::bench::read_xyzr;
 use spt_vcc::sim::contact::{mix, ContactLaw, ShearHistory};
 use spt_vcc::sim::{Servo, Shape, Wall, World, WorldParams};
 use std::io::Write;

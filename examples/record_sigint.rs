@@ -8,9 +8,9 @@
 #[path = "../tests/common/fake.rs"]
 mod fake;
 
-use spt_vcc::events::{EventSink, Phase, SimEvent};
-use spt_vcc::preset::Record;
-use spt_vcc::record::RerunSink;
+use spt_vcc::model::preset::Record;
+use spt_vcc::protocol::events::{EventSink, Phase, SimEvent};
+use spt_vcc::sinks::record::RerunSink;
 use std::io::Write;
 use std::sync::{Arc, Mutex};
 

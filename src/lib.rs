@@ -1,32 +1,22 @@
 //! spt-vcc: the Standard Penetration Test as a 3-D DEM simulation in a virtual
-//! calibration chamber.
+//! calibration chamber. Each folder is a layer; dependencies point one way:
 //!
-//! - [`sim`]: the DEM core (particles, contacts, walls, rod, driving force), no I/O.
-//! - [`scene`] and [`phases`]: a world composed from a preset, and the phases run on it.
-//! - [`runner`]: runs a preset's phases (preparation, installation, blows), emitting
-//!   [`events::SimEvent`]s to [`events::EventSink`]s.
-//! - Front ends are sinks: the progress printer and results writer ([`output`]), the TUI,
-//!   the rerun recorder ([`record`]), the ParaView writer ([`vtk`]).
+//! - [`sim`]: the DEM core (particles, contacts, walls, rod, driving force): plain
+//!   parameters in, no I/O, nothing of presets or front ends.
+//! - [`protocol`]: what a run says ([`protocol::events::SimEvent`]) and measures
+//!   ([`protocol::measures::BlowResult`], [`protocol::summary::Summary`]).
+//! - [`model`]: the preset schema, the scene composed from it and the phases run on it
+//!   (built on [`sim`], speaking [`protocol`]).
+//! - [`run`]: orchestration: the runner with its checkpoints, studies, the convergence
+//!   ladder, the extreme suite, the explainer, the bench and the Slurm path.
+//! - [`sinks`] and [`tui`]: front ends fed by the event stream: the progress printer and
+//!   results writer, the rerun recorder, the ParaView writer and the terminal UI.
+//! - [`alloc`]: system glue (the allocator, with huge pages for big blocks).
 
 pub mod alloc;
-pub mod bench;
-pub mod checkpoint;
-pub mod convergence;
-pub mod embedded;
-pub mod events;
-pub mod explain;
-pub mod extreme;
-pub mod measures;
-pub mod output;
-pub mod overburden;
-pub mod phases;
-pub mod preset;
-pub mod record;
-pub mod runner;
-pub mod scene;
+pub mod model;
+pub mod protocol;
+pub mod run;
 pub mod sim;
-pub mod slurm;
-pub mod study;
-pub mod summary;
+pub mod sinks;
 pub mod tui;
-pub mod vtk;

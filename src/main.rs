@@ -2,10 +2,10 @@
 
 use anyhow::{bail, Context};
 use clap::{Parser, Subcommand};
-use spt_vcc::events::{Command as SimCommand, EventSink};
-use spt_vcc::output::{ResultsWriter, StderrProgress};
-use spt_vcc::preset::Preset;
-use spt_vcc::runner::{self, RunOptions};
+use spt_vcc::model::preset::Preset;
+use spt_vcc::protocol::events::{Command as SimCommand, EventSink};
+use spt_vcc::run::runner::{self, RunOptions};
+use spt_vcc::sinks::output::{ResultsWriter, StderrProgress};
 use std::path::PathBuf;
 use std::sync::mpsc;
 
@@ -216,7 +216,7 @@ enum Cmd {
         #[arg(long, default_value_t = 0)]
         threads: usize,
         #[command(flatten)]
-        layout: spt_vcc::bench::Layout,
+        layout: spt_vcc::run::bench::Layout,
     },
 }
 
@@ -260,14 +260,14 @@ fn real_main() -> anyhow::Result<()> {
                 set.push(format!("seed={s}"));
             }
             // Validate everything before any work or any file is written.
-            let p = spt_vcc::embedded::load(&preset, &set)?;
+            let p = spt_vcc::model::embedded::load(&preset, &set)?;
             if explain {
                 let ckpt = (!no_checkpoints).then(|| {
                     checkpoints
                         .clone()
-                        .unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR))
+                        .unwrap_or_else(|| PathBuf::from(spt_vcc::run::checkpoint::DEFAULT_DIR))
                 });
-                let sinks = spt_vcc::explain::Sinks {
+                let sinks = spt_vcc::run::explain::Sinks {
                     rrd: rrd.is_some(),
                     connect: connect.is_some(),
                     vtk: vtk.is_some(),
@@ -275,11 +275,11 @@ fn real_main() -> anyhow::Result<()> {
                 return explain_run(&p, sinks, ckpt);
             }
             if let Some(dir) = &vtk {
-                spt_vcc::vtk::check_dir(dir)?;
+                spt_vcc::sinks::vtk::check_dir(dir)?;
             }
             let out = out.unwrap_or_else(|| PathBuf::from("results").join(&p.name));
             let ckpt = (!no_checkpoints).then(|| {
-                checkpoints.unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR))
+                checkpoints.unwrap_or_else(|| PathBuf::from(spt_vcc::run::checkpoint::DEFAULT_DIR))
             });
             let writer = ResultsWriter::new(&out, &p.name)
                 .with_context(|| format!("cannot create {}", out.display()))?;
@@ -287,16 +287,20 @@ fn real_main() -> anyhow::Result<()> {
                 vec![Box::new(StderrProgress::new(quiet)), Box::new(writer)];
             // Recording sinks exist only when asked for: no sink, no rerun cost.
             if let Some(path) = &rrd {
-                sinks.push(Box::new(spt_vcc::record::RerunSink::save(path, &p.record)?));
+                sinks.push(Box::new(spt_vcc::sinks::record::RerunSink::save(
+                    path, &p.record,
+                )?));
             }
             if let Some(addr) = &connect {
                 let addr = (!addr.is_empty()).then_some(addr.as_str());
-                sinks.push(Box::new(spt_vcc::record::RerunSink::connect(
+                sinks.push(Box::new(spt_vcc::sinks::record::RerunSink::connect(
                     addr, &p.record,
                 )?));
             }
             if let Some(dir) = &vtk {
-                sinks.push(Box::new(spt_vcc::vtk::VtkSink::create(dir, &p.record)?));
+                sinks.push(Box::new(spt_vcc::sinks::vtk::VtkSink::create(
+                    dir, &p.record,
+                )?));
             }
             let (tx, rx) = mpsc::channel();
             // Ctrl-C cancels cleanly: the run ends its phase, writes its summary and returns.
@@ -353,7 +357,7 @@ fn real_main() -> anyhow::Result<()> {
             connect,
             vtk,
             slurm: slurm.then_some(SlurmArgs {
-                res: spt_vcc::slurm::Resources {
+                res: spt_vcc::run::slurm::Resources {
                     partition,
                     time,
                     cpus_per_task,
@@ -368,11 +372,11 @@ fn real_main() -> anyhow::Result<()> {
             let path = dir.join("summary.json");
             let text = std::fs::read_to_string(&path)
                 .with_context(|| format!("cannot read {}", path.display()))?;
-            let s: spt_vcc::study::StudySummary = serde_json::from_str(&text)
+            let s: spt_vcc::run::study::StudySummary = serde_json::from_str(&text)
                 .with_context(|| format!("{} is not a study summary", path.display()))?;
-            print!("{}", spt_vcc::study::markdown(&s));
+            print!("{}", spt_vcc::run::study::markdown(&s));
             if cases {
-                print!("{}", spt_vcc::study::case_table(&s));
+                print!("{}", spt_vcc::run::study::case_table(&s));
             }
             Ok(())
         }
@@ -419,20 +423,20 @@ struct StudyArgs {
 
 /// `study --slurm`'s own arguments.
 struct SlurmArgs {
-    res: spt_vcc::slurm::Resources,
+    res: spt_vcc::run::slurm::Resources,
     dry_run: bool,
     resume: bool,
 }
 
 fn study(a: StudyArgs) -> anyhow::Result<()> {
-    use spt_vcc::study;
+    use spt_vcc::run::study;
     let mut set = a.set.clone();
     if let Some(seeds) = &a.seeds {
         anyhow::ensure!(!seeds.is_empty(), "--seeds: give at least one seed");
         let list: Vec<String> = seeds.iter().map(u64::to_string).collect();
         set.push(format!("sweep.seeds=[{}]", list.join(",")));
     }
-    let p = spt_vcc::embedded::load(&a.preset, &set)?;
+    let p = spt_vcc::model::embedded::load(&a.preset, &set)?;
     anyhow::ensure!(
         p.blow.is_some(),
         "{}: a study needs [blow], [rod] and [hammer]",
@@ -451,7 +455,7 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
         .map(|c| {
             let mut o = set.clone();
             o.extend(c.overrides());
-            spt_vcc::embedded::load(&a.preset, &o)
+            spt_vcc::model::embedded::load(&a.preset, &o)
         })
         .collect::<Result<_, _>>()?;
     let expected: Vec<(study::Case, String)> = cases
@@ -468,7 +472,7 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
     let ckpt = a
         .checkpoints
         .clone()
-        .unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR));
+        .unwrap_or_else(|| PathBuf::from(spt_vcc::run::checkpoint::DEFAULT_DIR));
     if let Some(k) = a.prepare {
         let specimens = study::specimens(&p);
         let sp = *specimens.get(k).ok_or_else(|| {
@@ -514,7 +518,7 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
     };
     let vtk_dir = |c: &study::Case| a.vtk.as_ref().map(|d| d.join(format!("case-{}", c.index)));
     for dir in selected.iter().filter_map(|&k| vtk_dir(&cases[k])) {
-        spt_vcc::vtk::check_dir(&dir)?;
+        spt_vcc::sinks::vtk::check_dir(&dir)?;
     }
     // Ctrl-C cancels the case that is running.
     let current: std::sync::Arc<std::sync::Mutex<Option<mpsc::Sender<SimCommand>>>> =
@@ -546,18 +550,20 @@ fn study(a: StudyArgs) -> anyhow::Result<()> {
         if a.rrd {
             std::fs::create_dir_all(&out)?;
             let path = out.join(format!("case-{}.rrd", c.index));
-            sinks.push(Box::new(spt_vcc::record::RerunSink::save(
+            sinks.push(Box::new(spt_vcc::sinks::record::RerunSink::save(
                 path, &cp.record,
             )?));
         }
         if let Some(addr) = &a.connect {
             let addr = (!addr.is_empty()).then_some(addr.as_str());
-            sinks.push(Box::new(spt_vcc::record::RerunSink::connect(
+            sinks.push(Box::new(spt_vcc::sinks::record::RerunSink::connect(
                 addr, &cp.record,
             )?));
         }
         if let Some(dir) = vtk_dir(c) {
-            sinks.push(Box::new(spt_vcc::vtk::VtkSink::create(dir, &cp.record)?));
+            sinks.push(Box::new(spt_vcc::sinks::vtk::VtkSink::create(
+                dir, &cp.record,
+            )?));
         }
         let (ctx, crx) = mpsc::channel();
         if let Ok(mut guard) = current.lock() {
@@ -600,9 +606,9 @@ fn slurm_study(
     s: &SlurmArgs,
     p: &Preset,
     out: &std::path::Path,
-    expected: &[(spt_vcc::study::Case, String)],
+    expected: &[(spt_vcc::run::study::Case, String)],
 ) -> anyhow::Result<()> {
-    use spt_vcc::{slurm, study};
+    use spt_vcc::run::{slurm, study};
     s.res.check()?;
     if !s.dry_run {
         slurm::check_sbatch()?;
@@ -757,10 +763,10 @@ fn slurm_study(
 fn collect_study(
     dir: &std::path::Path,
     name: &str,
-    expected: &[(spt_vcc::study::Case, String)],
+    expected: &[(spt_vcc::run::study::Case, String)],
     hammer_energy: f64,
 ) -> anyhow::Result<()> {
-    use spt_vcc::study;
+    use spt_vcc::run::study;
     let inv = study::inventory(dir, expected)?;
     if !inv.foreign.is_empty() {
         bail!(
@@ -792,10 +798,10 @@ fn collect_study(
 /// `run --explain`: the scene's parts, without building a world or writing a file.
 fn explain_run(
     p: &Preset,
-    sinks: spt_vcc::explain::Sinks,
+    sinks: spt_vcc::run::explain::Sinks,
     ckpt: Option<PathBuf>,
 ) -> anyhow::Result<()> {
-    use spt_vcc::explain;
+    use spt_vcc::run::explain;
     let e = explain::explain(p, sinks, ckpt.as_deref());
     print!("{}", explain::render(p, &e));
     Ok(())
@@ -810,8 +816,8 @@ fn convergence(
     threads: usize,
     checkpoints: Option<PathBuf>,
 ) -> anyhow::Result<()> {
-    use spt_vcc::convergence as cv;
-    let p = spt_vcc::embedded::load(&preset, &set)?;
+    use spt_vcc::run::convergence as cv;
+    let p = spt_vcc::model::embedded::load(&preset, &set)?;
     let out =
         out.unwrap_or_else(|| PathBuf::from("results").join(format!("{}-convergence", p.name)));
     let o = cv::Options {
@@ -819,7 +825,7 @@ fn convergence(
         seeds,
         threads,
         checkpoint_dir: checkpoints
-            .unwrap_or_else(|| PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR)),
+            .unwrap_or_else(|| PathBuf::from(spt_vcc::run::checkpoint::DEFAULT_DIR)),
     };
     let r = cv::run(&p, &o, &mut |line| eprintln!("{line}"))?;
     for f in cv::write(&out, &r)? {
@@ -851,7 +857,7 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
     let opts = TuiOptions {
         run: RunOptions {
             threads,
-            checkpoint_dir: Some(PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR)),
+            checkpoint_dir: Some(PathBuf::from(spt_vcc::run::checkpoint::DEFAULT_DIR)),
             low_priority: true,
             equilibrium_check: None,
         },
@@ -861,18 +867,18 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
             let mut v: Vec<Box<dyn EventSink>> = vec![Box::new(ResultsWriter::new(&dir, &p.name)?)];
             match rec {
                 Recording::Off => {}
-                Recording::Save(path) => {
-                    v.push(Box::new(spt_vcc::record::RerunSink::save(path, &p.record)?))
-                }
+                Recording::Save(path) => v.push(Box::new(spt_vcc::sinks::record::RerunSink::save(
+                    path, &p.record,
+                )?)),
                 Recording::Connect(addr) => {
                     let addr = (!addr.is_empty()).then_some(addr.as_str());
-                    v.push(Box::new(spt_vcc::record::RerunSink::connect(
+                    v.push(Box::new(spt_vcc::sinks::record::RerunSink::connect(
                         addr, &p.record,
                     )?))
                 }
                 // One folder choice serves many runs: each gets the next run-N in it.
-                Recording::Vtk(base) => v.push(Box::new(spt_vcc::vtk::VtkSink::create(
-                    spt_vcc::vtk::next_run_dir(base),
+                Recording::Vtk(base) => v.push(Box::new(spt_vcc::sinks::vtk::VtkSink::create(
+                    spt_vcc::sinks::vtk::next_run_dir(base),
                     &p.record,
                 )?)),
             }
@@ -880,7 +886,7 @@ fn tui(preset: Option<PathBuf>, presets_dir: PathBuf, threads: usize) -> anyhow:
         })),
         recording: Recording::Off,
     };
-    let presets_dir = spt_vcc::embedded::presets_dir(&presets_dir)?;
+    let presets_dir = spt_vcc::model::embedded::presets_dir(&presets_dir)?;
     spt_vcc::tui::run(&presets_dir, preset, opts)
 }
 
@@ -893,9 +899,9 @@ fn bench(
     steps: u64,
     relax: u64,
     threads: usize,
-    layout: spt_vcc::bench::Layout,
+    layout: spt_vcc::run::bench::Layout,
 ) -> anyhow::Result<()> {
-    use spt_vcc::bench::{self, Container};
+    use spt_vcc::run::bench::{self, Container};
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;
@@ -924,18 +930,19 @@ fn bench(
         eprintln!("preparing (or loading) a specimen of ≈{n} particles");
         let opts = RunOptions {
             threads,
-            checkpoint_dir: Some(PathBuf::from(spt_vcc::checkpoint::DEFAULT_DIR)),
+            checkpoint_dir: Some(PathBuf::from(spt_vcc::run::checkpoint::DEFAULT_DIR)),
             ..Default::default()
         };
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
         runner::run(&p, &opts, &mut sinks, None)?;
         let w = pool.install(|| -> anyhow::Result<_> {
-            let (mut w, ch, _) = spt_vcc::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
-            use spt_vcc::checkpoint::{Key, Kind};
+            let (mut w, ch, _) =
+                spt_vcc::model::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
+            use spt_vcc::run::checkpoint::{Key, Kind};
             Key::new(
                 Kind::Specimen,
                 &p,
-                std::path::Path::new(spt_vcc::checkpoint::DEFAULT_DIR),
+                std::path::Path::new(spt_vcc::run::checkpoint::DEFAULT_DIR),
             )
             .restore_existing(&mut w)?;
             w.set_density_scale(1.0);

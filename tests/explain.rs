@@ -2,8 +2,8 @@
 //! writes nothing.
 #![allow(clippy::unwrap_used)]
 
-use spt_vcc::explain::{explain, Sinks};
-use spt_vcc::preset::Preset;
+use spt_vcc::model::preset::Preset;
+use spt_vcc::run::explain::{explain, Sinks};
 
 mod common;
 use common::{root, spt_vcc};

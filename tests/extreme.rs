@@ -7,7 +7,7 @@
 //! row (`cargo test --release --test extreme -- --nocapture`).
 #![allow(clippy::unwrap_used)]
 
-use spt_vcc::extreme::{row, run_case, run_case_with, Outcome};
+use spt_vcc::run::extreme::{row, run_case, run_case_with, Outcome};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 

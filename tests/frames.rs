@@ -2,9 +2,9 @@
 //! (spatial sort), and a recording or the TUI must still see each particle as itself.
 #![allow(clippy::unwrap_used)]
 
-use spt_vcc::events::{BlowSample, EventSink, Frame, FrameRequest, SimEvent};
-use spt_vcc::preset::{ColorBy, Preset, Subset};
-use spt_vcc::runner::{self, RunOptions};
+use spt_vcc::model::preset::{ColorBy, Preset, Subset};
+use spt_vcc::protocol::events::{BlowSample, EventSink, Frame, FrameRequest, SimEvent};
+use spt_vcc::run::runner::{self, RunOptions};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 

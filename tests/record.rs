@@ -8,9 +8,9 @@ mod common;
 use common::spt_vcc;
 
 use common::fake;
-use spt_vcc::events::EventSink;
-use spt_vcc::preset::{ColorBy, Record, Subset};
-use spt_vcc::record::{entity_paths, frame_request, RerunSink};
+use spt_vcc::model::preset::{ColorBy, Record, Subset};
+use spt_vcc::protocol::events::EventSink;
+use spt_vcc::sinks::record::{entity_paths, frame_request, RerunSink};
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};

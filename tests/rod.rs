@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)]
 
 use glam::DVec3;
-use spt_vcc::preset::Hammer;
+use spt_vcc::model::preset::Hammer;
 use spt_vcc::sim::contact::{mix, ContactLaw};
 use spt_vcc::sim::driving::Fairhurst;
 use spt_vcc::sim::{Rod, RodDrive, World, WorldParams};

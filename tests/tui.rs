@@ -5,7 +5,7 @@
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use ratatui::backend::TestBackend;
 use ratatui::Terminal;
-use spt_vcc::events::SimEvent;
+use spt_vcc::protocol::events::SimEvent;
 use spt_vcc::tui::app::{Overlay, RunState, Screen};
 use spt_vcc::tui::{App, Event, FakeEngine, FnEngine};
 use std::path::PathBuf;
@@ -546,7 +546,7 @@ fn frames_are_requested_as_a_slice_and_drawn() {
     press(&mut app, KeyCode::Char('r'));
     pump(&mut app, &rx, 20, |a| !a.is_running());
     let req = seen.lock().unwrap().unwrap();
-    assert_eq!(req.subset, spt_vcc::preset::Subset::Slice);
+    assert_eq!(req.subset, spt_vcc::model::preset::Subset::Slice);
     assert!(req.every_steps >= 50 && req.subset_width > 0.0);
 
     let (mut app, rx) = app_with(FakeEngine::instant());

@@ -3,7 +3,7 @@
 //! meshio those checks are skipped with a note.
 #![allow(clippy::unwrap_used)]
 
-use spt_vcc::preset::Preset;
+use spt_vcc::model::preset::Preset;
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -152,7 +152,7 @@ fn tiny_run_writes_one_time_series_for_paraview() {
 
     // The specimen's radii by particle id.
     let p = Preset::load(&root().join("presets/tiny.toml"), &[]).unwrap();
-    let (_, _, radii) = spt_vcc::scene::specimen_world(&p).unwrap();
+    let (_, _, radii) = spt_vcc::model::scene::specimen_world(&p).unwrap();
     let mut reached = None;
     for (k, e) in grains.iter().enumerate() {
         let piece = read_piece(&vtk.join(&e.file));

@@ -1,7 +1,7 @@
 //! What the diagnostic examples share: `PRESET CHECKPOINTS [--set K=V ...]` on the command
 //! line, read into the preset and its installed world.
-use spt_vcc::preset::Preset;
-use spt_vcc::scene::Chamber;
+use spt_vcc::model::preset::Preset;
+use spt_vcc::model::scene::Chamber;
 use spt_vcc::sim::World;
 use std::path::PathBuf;
 
@@ -21,6 +21,6 @@ pub fn installed_from_args(name: &str) -> anyhow::Result<(Preset, World, Chamber
         .map(|c| c[1].clone())
         .collect();
     let p = Preset::load(&preset, &sets).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let (w, ch) = spt_vcc::extreme::installed_world(&p, &dir)?;
+    let (w, ch) = spt_vcc::run::extreme::installed_world(&p, &dir)?;
     Ok((p, w, ch))
 }

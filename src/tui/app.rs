@@ -5,10 +5,10 @@ use super::engine::{Engine, Recording, RunRequest};
 use super::event::Event;
 use super::params::{self, Param};
 use super::stats::FrameStats;
-use crate::events::{
+use crate::model::preset::{ColorBy, Preset, Subset};
+use crate::protocol::events::{
     BlowResult, BlowSample, Command, Frame, FrameRequest, Phase, Progress, SimEvent,
 };
-use crate::preset::{ColorBy, Preset, Subset};
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -678,7 +678,7 @@ impl App {
             return;
         }
         let mut added = 0;
-        for case in crate::study::cases(&preset) {
+        for case in crate::run::study::cases(&preset) {
             let mut p = Ok(preset.clone());
             for o in case.overrides() {
                 let (k, v) = o.split_once('=').unwrap_or((&o, ""));

@@ -7,13 +7,13 @@
 //! channel before joining, `RunEnded` is always the last event of a run.
 
 use super::event::Event;
-use crate::events::{
+use crate::model::preset::Preset;
+use crate::protocol::events::{
     BlowEnd, BlowResult, BlowSample, ChannelSink, Command, EventSink, Frame, FrameRequest,
     Geometry, Ledger, Phase, Progress, SimEvent,
 };
-use crate::preset::Preset;
-use crate::runner::RunOptions;
-use crate::summary::Summary;
+use crate::protocol::summary::Summary;
+use crate::run::runner::RunOptions;
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::Arc;
@@ -149,7 +149,7 @@ impl Engine for RunnerEngine {
             events,
             self.sinks.clone(),
             Box::new(move |preset, sinks, commands| {
-                crate::runner::run(preset, &options, sinks, Some(commands)).map(|_| ())
+                crate::run::runner::run(preset, &options, sinks, Some(commands)).map(|_| ())
             }),
         )
     }
@@ -475,7 +475,7 @@ fn fake_run(
                 e_blow_switch: last.e_blow,
                 r_eff: Some(last.e_blow / pen_final),
                 push_resistance: 0.0,
-                walls: crate::preset::BlowWalls::Lid,
+                walls: crate::model::preset::BlowWalls::Lid,
                 end_velocity: 0.0,
                 n: Some(n_blows),
                 n60: Some(n_blows * er / 0.6),

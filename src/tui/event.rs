@@ -1,6 +1,6 @@
 //! The one channel the UI thread listens on, and the input thread that feeds it.
 
-use crate::events::SimEvent;
+use crate::protocol::events::SimEvent;
 use crossterm::event::{KeyEvent, KeyEventKind};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;

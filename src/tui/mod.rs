@@ -3,7 +3,7 @@
 //!
 //! Threads: the UI thread owns the [`App`] and draws; an input thread polls crossterm and
 //! sends [`Event::Input`]/[`Event::Tick`]; each run has an engine thread (the runner, fed
-//! [`Command`](crate::events::Command)s) whose `SimEvent`s arrive as [`Event::Sim`] on the
+//! [`Command`](crate::protocol::events::Command)s) whose `SimEvent`s arrive as [`Event::Sim`] on the
 //! same channel. The UI never waits on the engine.
 //!
 //! `tui::run(presets_dir, initial, opts)` opens it; `examples/tui_fake.rs` runs it with a
@@ -35,7 +35,7 @@ pub use app::App;
 pub use engine::{Engine, FakeEngine, FnEngine, Recording, RunRequest, RunnerEngine, SinkFactory};
 pub use event::Event;
 
-use crate::runner::RunOptions;
+use crate::run::runner::RunOptions;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};

@@ -2,7 +2,7 @@
 //! through `Preset::with_override`, so the editor enforces exactly the preset's limits.
 
 use super::engine::Recording;
-use crate::preset::{Preset, PresetError};
+use crate::model::preset::{Preset, PresetError};
 use std::path::PathBuf;
 
 /// One editable parameter.

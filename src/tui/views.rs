@@ -3,7 +3,7 @@
 
 use super::app::{App, Level, Overlay, Pane, RunState, Screen};
 use super::params::Param;
-use crate::events::{BlowEnd, BlowSample, Frame};
+use crate::protocol::events::{BlowEnd, BlowSample, Frame};
 use ratatui::buffer::Buffer;
 use ratatui::layout::{Alignment, Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};
@@ -838,7 +838,7 @@ fn seed_rows(app: &App) -> Vec<Row<'static>> {
     /// (η_d, l, σ), the first blows, the seeds they came from.
     type Group<'a> = (
         (f64, f64, f64),
-        Vec<&'a crate::events::BlowResult>,
+        Vec<&'a crate::protocol::events::BlowResult>,
         Vec<u64>,
     );
     let mut groups: Vec<Group> = Vec::new();
@@ -863,7 +863,7 @@ fn seed_rows(app: &App) -> Vec<Row<'static>> {
         } else {
             1
         };
-        match crate::study::Stats::of(&x) {
+        match crate::run::study::Stats::of(&x) {
             Some(s) => match s.ci95 {
                 Some((lo, hi)) => format!("{:.p$}±{:.p$}", s.mean * scale, 0.5 * (hi - lo) * scale),
                 None => format!("{:.p$}", s.mean * scale),

@@ -3,8 +3,10 @@
 
 #![allow(dead_code)]
 
-use spt_vcc::events::{BlowEnd, BlowResult, BlowSample, Frame, Geometry, Ledger, Phase, SimEvent};
-use spt_vcc::summary::Summary;
+use spt_vcc::protocol::events::{
+    BlowEnd, BlowResult, BlowSample, Frame, Geometry, Ledger, Phase, SimEvent,
+};
+use spt_vcc::protocol::summary::Summary;
 use std::sync::Arc;
 
 /// Chamber of the default preset: D = 0.76 m, H = 0.5 m; rod radius 25.4 mm.
@@ -145,7 +147,7 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         e_blow_switch: e,
         r_eff: Some(e / 0.02),
         push_resistance: 0.0,
-        walls: spt_vcc::preset::BlowWalls::Lid,
+        walls: spt_vcc::model::preset::BlowWalls::Lid,
         end_velocity: 0.0,
         n: Some(15.0),
         n60: Some(15.0 * e / 473.0 / 0.6),

@@ -2,7 +2,7 @@
 //! near list, the spatial sort and the unbalanced ratio on request; the servo's time scale.
 
 use super::*;
-use crate::bench::{peer_world, Container};
+use crate::run::bench::{peer_world, Container};
 use crate::sim::contact;
 
 /// The bit patterns of vectors, for exact comparisons.

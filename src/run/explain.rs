@@ -2,10 +2,10 @@
 //! out, read from the preset alone. No world is built and nothing is written; the only
 //! look at the disk is whether the checkpoints exist.
 
-use crate::checkpoint::{Key, Kind};
-use crate::preset::BlowWalls;
-use crate::preset::Preset;
-use crate::scene;
+use crate::model::preset::BlowWalls;
+use crate::model::preset::Preset;
+use crate::model::scene;
+use crate::run::checkpoint::{Key, Kind};
 use crate::sim::driving::Fairhurst;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;

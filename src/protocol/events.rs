@@ -5,7 +5,7 @@
 //! recorder logs them from its own thread, the results writer serialises the summary.
 //! Particle frames are built only when some sink asks for them ([`EventSink::frames`]).
 
-pub use crate::measures::{BlowEnd, BlowResult, Ledger};
+pub use crate::protocol::measures::{BlowEnd, BlowResult, Ledger};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
@@ -159,10 +159,10 @@ pub struct FrameRequest {
     pub every_steps: u64,
     /// Or, if > 0, every this much sim time, s.
     pub every_sim_time: f64,
-    pub subset: crate::preset::Subset,
+    pub subset: crate::model::preset::Subset,
     /// Half-width of a slice or radius around the axis, m.
     pub subset_width: f64,
-    pub color_by: crate::preset::ColorBy,
+    pub color_by: crate::model::preset::ColorBy,
     /// Also velocity and displacement vectors ([`Frame::velocities`],
     /// [`Frame::displacements`]); off, they are not built.
     pub vectors: bool,
@@ -176,7 +176,7 @@ impl FrameRequest {
         let (subset, subset_width) = if self.subset == other.subset {
             (self.subset, self.subset_width.max(other.subset_width))
         } else {
-            (crate::preset::Subset::All, self.subset_width)
+            (crate::model::preset::Subset::All, self.subset_width)
         };
         FrameRequest {
             every_steps: self.every_steps.min(other.every_steps),
@@ -210,7 +210,7 @@ pub enum SimEvent {
     /// A line for a log pane.
     Log(String),
     /// The run ended (finished, cancelled or failed); the summary is complete.
-    Finished(Box<crate::summary::Summary>),
+    Finished(Box<crate::protocol::summary::Summary>),
 }
 
 /// A consumer of events. Called on the engine thread: keep it cheap (forward to a channel).

@@ -15,8 +15,8 @@
 //! Usage: `RerunSink::save("run.rrd", &preset.record)?` or `RerunSink::connect(None, …)`,
 //! hand it to the runner as an [`EventSink`], then call [`RerunSink::finish`].
 
-use crate::events::{EventSink, Frame, FrameRequest, Geometry, Phase, SimEvent};
-use crate::preset::{ColorBy, Record};
+use crate::model::preset::{ColorBy, Record};
+use crate::protocol::events::{EventSink, Frame, FrameRequest, Geometry, Phase, SimEvent};
 use std::path::Path;
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::Arc;
@@ -42,7 +42,7 @@ pub const PATH_LOG: &str = "log";
 pub const PATH_COLOR_SCALE: &str = "plots/sand/color_scale";
 
 /// Scalar series: entity path, legend name with unit, colour; in the order of
-/// [`BlowSample::quantities`](crate::events::BlowSample::quantities).
+/// [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities).
 const SERIES: [(&str, &str, [u8; 3]); 14] = [
     ("plots/force/F_drv", "F_drv (N)", [230, 85, 13]),
     ("plots/force/F_soil", "F_soil (N)", [49, 130, 189]),

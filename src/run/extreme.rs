@@ -5,12 +5,12 @@
 //! f·min(Δt_Rayleigh, 2√(m_min/k_max)) recomputed from the public state, and (from the
 //! engine's own cap) no contact overlap beyond `numerics.overlap_cap`.
 
-use crate::checkpoint;
-use crate::events::{BlowResult, BlowSample, Phase};
-use crate::phases::{self, Monitor, Stop};
-use crate::preset::Preset;
-use crate::runner::{self, RunOptions};
-use crate::scene::{self, Chamber};
+use crate::model::phases::{self, Monitor, Stop};
+use crate::model::preset::Preset;
+use crate::model::scene::{self, Chamber};
+use crate::protocol::events::{BlowResult, BlowSample, Phase};
+use crate::run::checkpoint;
+use crate::run::runner::{self, RunOptions};
 use crate::sim::World;
 use std::path::Path;
 use std::time::Instant;

@@ -2,7 +2,7 @@
 //! `shared/anchors/peer-bench` (floor + cylinder or square box, open top, gravity, Δt = 1e-6 s,
 //! G = 9 GPa, ν = 0.2, μ = 0.28), or of a specimen prepared with N particles.
 
-use crate::preset::Preset;
+use crate::model::preset::Preset;
 use crate::sim::contact::{mix, ContactLaw};
 use crate::sim::{Shape, Wall, World, WorldParams};
 use glam::DVec3;

@@ -1,5 +1,5 @@
 //! What a blow measured: its [`BlowResult`], how it ended and its energy [`Ledger`]. Both the
-//! event stream ([`crate::events`]) and the run's summary ([`crate::summary`]) carry these,
+//! event stream ([`crate::protocol::events`]) and the run's summary ([`crate::protocol::summary`]) carry these,
 //! so they live below both.
 
 use serde::{Deserialize, Serialize};
@@ -89,7 +89,7 @@ pub struct BlowResult {
     pub push_resistance: f64,
     /// Walls in this blow: lid, servo or held.
     #[serde(default)]
-    pub walls: crate::preset::BlowWalls,
+    pub walls: crate::model::preset::BlowWalls,
     /// Rod velocity when the blow ended, m/s (downwards positive): non-zero after the hard
     /// stop means Δρ was still changing.
     #[serde(default)]

@@ -1,8 +1,8 @@
 //! Sinks for the non-interactive modes: progress with ETA on stderr, and the results
 //! writer that keeps `summary.json` current (so an interrupted run leaves it readable).
 
-use crate::events::{EventSink, SimEvent};
-use crate::summary::Summary;
+use crate::protocol::events::{EventSink, SimEvent};
+use crate::protocol::summary::Summary;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -73,12 +73,12 @@ pub struct ResultsWriter {
     path: PathBuf,
     series_path: PathBuf,
     series: Option<std::io::BufWriter<std::fs::File>>,
-    blows: Vec<crate::events::BlowResult>,
+    blows: Vec<crate::protocol::events::BlowResult>,
     preset: String,
 }
 
 /// Header of `blows.csv`: SI units, downwards positive for force, velocity and penetration.
-/// Between `t_s` and `unbalanced` the columns are [`BlowSample::quantities`](crate::events::BlowSample::quantities).
+/// Between `t_s` and `unbalanced` the columns are [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities).
 pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,input_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced";
 
 impl ResultsWriter {
@@ -93,7 +93,7 @@ impl ResultsWriter {
         })
     }
 
-    fn sample(&mut self, s: &crate::events::BlowSample) -> std::io::Result<()> {
+    fn sample(&mut self, s: &crate::protocol::events::BlowSample) -> std::io::Result<()> {
         let f = match &mut self.series {
             Some(f) => f,
             None => {

@@ -9,8 +9,8 @@
 //! way, so an interrupted run leaves a valid collection listing complete files only, and
 //! [`VtkSink::finish`] (or drop, e.g. after Ctrl-C) leaves one listing every file written.
 
-use crate::events::{EventSink, Frame, FrameRequest, Geometry, SimEvent};
-use crate::preset::Record;
+use crate::model::preset::Record;
+use crate::protocol::events::{EventSink, Frame, FrameRequest, Geometry, SimEvent};
 use std::fmt::Write as _;
 use std::fs;
 use std::io::{self, BufWriter, Write};
@@ -134,7 +134,7 @@ impl VtkSink {
             thread: Some(thread),
             request: FrameRequest {
                 vectors: true,
-                ..crate::record::frame_request(record)
+                ..crate::sinks::record::frame_request(record)
             },
         })
     }

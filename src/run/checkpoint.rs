@@ -3,7 +3,7 @@
 //! hash, seed or checksum does not match is refused with the reason (and the caller
 //! regenerates it), never silently used.
 
-use crate::preset::Preset;
+use crate::model::preset::Preset;
 use crate::sim::world::{World, WorldState};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};

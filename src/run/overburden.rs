@@ -9,7 +9,7 @@
 //! The chamber's confinement is isotropic (every wall servo-controlled to σ' before the
 //! installation), so σ' is the vertical and the mean effective stress at once.
 
-use crate::study::{t95, PointStats, Stats, StudySummary};
+use crate::run::study::{t95, PointStats, Stats, StudySummary};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -510,9 +510,9 @@ pub fn plot_n1_60(path: &Path, o: &Overburden) -> anyhow::Result<()> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::events::BlowResult;
-    use crate::study::{points, Case, CaseResult};
-    use crate::summary::Summary;
+    use crate::protocol::events::BlowResult;
+    use crate::protocol::summary::Summary;
+    use crate::run::study::{points, Case, CaseResult};
     use rand::{Rng, SeedableRng};
 
     #[test]
@@ -543,7 +543,7 @@ mod tests {
             f_max: 0.0,
             t_max: 0.0,
             t_eq: 0.0,
-            end: crate::events::BlowEnd::Rest,
+            end: crate::protocol::events::BlowEnd::Rest,
             t_switch: None,
             w_h: 0.0,
             u_r: 0.0,
@@ -556,11 +556,11 @@ mod tests {
             e_blow_switch: 0.0,
             r_eff: None,
             push_resistance: 0.0,
-            walls: crate::preset::BlowWalls::Lid,
+            walls: crate::model::preset::BlowWalls::Lid,
             end_velocity: 0.0,
             n: None,
             n60: None,
-            ledger: crate::events::Ledger::default(),
+            ledger: crate::protocol::events::Ledger::default(),
             confinement: 0.0,
             steps: 0,
             rebuilds: 0,

@@ -1,7 +1,7 @@
 //! Scene assembly: a [`World`] composed from the parts a preset names (walls with servos,
 //! rod, gravity on particles only when asked), and the chamber's stress bookkeeping.
 
-use crate::preset::Preset;
+use crate::model::preset::Preset;
 use crate::sim::contact::{mix, ContactLaw};
 use crate::sim::{Rod, Servo, Shape, Wall, World, WorldParams};
 use glam::DVec3;

@@ -6,13 +6,13 @@
 //! row per sweep point: mean, standard deviation and 95 % interval over the seeds),
 //! `summary.json` and the paper's plots with error bars (Fig. 3: N, N60 vs ER; Fig. 4a: W_H,
 //! U_R, E_blow over m_h g h vs l; Fig. 4b: N, N60 vs l), and for a confinement sweep the
-//! overburden fit ([`crate::overburden`]: `overburden.json`, Fig. 5). A plain `study` runs
+//! overburden fit ([`crate::run::overburden`]: `overburden.json`, Fig. 5). A plain `study` runs
 //! every case that way in one process.
 
-use crate::events::{BlowEnd, BlowResult};
-use crate::output::write_json;
-use crate::preset::Preset;
-use crate::summary::Summary;
+use crate::model::preset::Preset;
+use crate::protocol::events::{BlowEnd, BlowResult};
+use crate::protocol::summary::Summary;
+use crate::sinks::output::write_json;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -557,8 +557,8 @@ pub fn markdown(s: &StudySummary) -> String {
             );
         }
     }
-    if let Some(o) = crate::overburden::analyse(s) {
-        out += &crate::overburden::markdown(&o);
+    if let Some(o) = crate::run::overburden::analyse(s) {
+        out += &crate::run::overburden::markdown(&o);
     }
     out
 }
@@ -655,15 +655,15 @@ pub fn collect(
         dir.join("cases.csv"),
         dir.join("summary.json"),
     ];
-    if let Some(o) = crate::overburden::analyse(&summary) {
+    if let Some(o) = crate::run::overburden::analyse(&summary) {
         let files = [
             dir.join("overburden.json"),
             dir.join("fig5_N60_vs_confinement.svg"),
             dir.join("fig5b_N1_60.svg"),
         ];
         write_json(&files[0], &o)?;
-        crate::overburden::plot_n60(&files[1], &o)?;
-        crate::overburden::plot_n1_60(&files[2], &o)?;
+        crate::run::overburden::plot_n60(&files[1], &o)?;
+        crate::run::overburden::plot_n1_60(&files[2], &o)?;
         written.extend(files);
     }
     let distinct = |f: fn(&PointStats) -> f64| distinct(&pts, f);

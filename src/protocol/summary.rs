@@ -1,7 +1,7 @@
 //! `summary.json`: what a run measured. Written by the results writer; read by tests,
 //! `study --collect` and scripts.
 
-use crate::measures::BlowResult;
+use crate::protocol::measures::BlowResult;
 use serde::{Deserialize, Serialize};
 
 /// The prepared specimen.
@@ -62,7 +62,7 @@ pub struct SeatingSummary {
     /// Sim time it took, s.
     pub duration: f64,
     /// `rest`, or `max_duration` when the hard stop ended it.
-    pub end: Option<crate::measures::BlowEnd>,
+    pub end: Option<crate::protocol::measures::BlowEnd>,
     /// Wall stresses (top, bottom, lateral) at the end, Pa.
     pub stresses: [f64; 3],
     /// Unbalanced-force ratio at the end.

@@ -4,12 +4,12 @@
 //!
 //! Phases report through a [`Monitor`]; they know nothing of sinks or files.
 
-use crate::events::{BlowEnd, BlowResult, BlowSample, Ledger, Phase};
-use crate::preset::{Blow, BlowWalls, Preset};
-use crate::scene::Chamber;
+use crate::model::preset::{Blow, BlowWalls, Preset};
+use crate::model::scene::Chamber;
+use crate::protocol::events::{BlowEnd, BlowResult, BlowSample, Ledger, Phase};
+use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
 use crate::sim::driving::Fairhurst;
 use crate::sim::{RodDrive, World};
-use crate::summary::{EquilibriumCheck, SeatingSummary};
 
 /// What phases report to.
 pub trait Monitor {

@@ -6,9 +6,9 @@
 //! The reference is the finest f at the preset's seed. Errors are relative to it; the
 //! observed order is the least-squares slope of log(error) against log(f).
 
-use crate::events::BlowResult;
-use crate::preset::Preset;
-use crate::runner::{self, RunOptions};
+use crate::model::preset::Preset;
+use crate::protocol::events::BlowResult;
+use crate::run::runner::{self, RunOptions};
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -43,7 +43,7 @@ impl Default for Options {
             fractions: vec![0.025, 0.05, 0.1, 0.2, 0.4],
             seeds: 3,
             threads: 0,
-            checkpoint_dir: PathBuf::from(crate::checkpoint::DEFAULT_DIR),
+            checkpoint_dir: PathBuf::from(crate::run::checkpoint::DEFAULT_DIR),
         }
     }
 }

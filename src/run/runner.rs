@@ -1,15 +1,15 @@
 //! Runs a preset: specimen (from checkpoint or prepared), installation (likewise), blows.
 //! Emits [`SimEvent`]s to every sink; the last event is always `Finished`.
 
-use crate::checkpoint::{Key, Kind};
-use crate::events::{
+use crate::model::phases::{self, Monitor, Stop};
+use crate::model::preset::{ColorBy, Preset, Subset};
+use crate::model::scene::{self, Chamber};
+use crate::protocol::events::{
     BlowSample, Command, EventSink, Frame, FrameRequest, Geometry, Phase, Progress, SimEvent,
 };
-use crate::phases::{self, Monitor, Stop};
-use crate::preset::{ColorBy, Preset, Subset};
-use crate::scene::{self, Chamber};
+use crate::protocol::summary::{InstallSummary, SpecimenSummary, Summary};
+use crate::run::checkpoint::{Key, Kind};
 use crate::sim::World;
-use crate::summary::{InstallSummary, SpecimenSummary, Summary};
 use glam::DVec3;
 use std::path::PathBuf;
 use std::sync::mpsc::Receiver;
@@ -622,8 +622,8 @@ fn run_phases(
         let info = try_restore(&mut w, d, seat_key.as_ref());
         ch.update_areas(&mut w);
         let restored = info
-            .and_then(|i| serde_json::from_str::<crate::summary::SeatingSummary>(&i).ok())
-            .map(|s| crate::summary::SeatingSummary {
+            .and_then(|i| serde_json::from_str::<crate::protocol::summary::SeatingSummary>(&i).ok())
+            .map(|s| crate::protocol::summary::SeatingSummary {
                 from_checkpoint: true,
                 wall_seconds: 0.0,
                 ..s
@@ -676,14 +676,14 @@ fn run_phases(
         steps += w.step_count - s0;
         summary.run.steps = steps;
         summary.run.dt = w.dt;
-        let attach = |mut res: crate::events::BlowResult| {
+        let attach = |mut res: crate::protocol::events::BlowResult| {
             res.seating_sink = seating_sink;
             res.push_resistance = push.final_mean;
             res
         };
         match r.map(attach) {
             Ok(res) => {
-                if res.end == crate::events::BlowEnd::MaxDuration {
+                if res.end == crate::protocol::events::BlowEnd::MaxDuration {
                     d.log(format!(
                         "blow {k}: the rod was still moving at {:.2} mm/s when blow.max_duration = {} s stopped it (deepest {:.2} mm): Δρ had not settled",
                         res.end_velocity * 1e3,

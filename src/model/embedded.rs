@@ -2,31 +2,37 @@
 //! argument that is not a file is looked up here by name, and the TUI falls back to these
 //! when `presets/` is missing.
 
-use crate::preset::{Preset, PresetError};
+use crate::model::preset::{Preset, PresetError};
 use std::path::{Path, PathBuf};
 
 /// (name, TOML text) of every shipped preset.
 pub const PRESETS: &[(&str, &str)] = &[
-    ("tiny", include_str!("../presets/tiny.toml")),
-    ("quick", include_str!("../presets/quick.toml")),
-    ("quick-energy", include_str!("../presets/quick-energy.toml")),
+    ("tiny", include_str!("../../presets/tiny.toml")),
+    ("quick", include_str!("../../presets/quick.toml")),
+    (
+        "quick-energy",
+        include_str!("../../presets/quick-energy.toml"),
+    ),
     (
         "quick-rod-length",
-        include_str!("../presets/quick-rod-length.toml"),
+        include_str!("../../presets/quick-rod-length.toml"),
     ),
-    ("paper", include_str!("../presets/paper.toml")),
-    ("paper-energy", include_str!("../presets/paper-energy.toml")),
+    ("paper", include_str!("../../presets/paper.toml")),
+    (
+        "paper-energy",
+        include_str!("../../presets/paper-energy.toml"),
+    ),
     (
         "paper-rod-length",
-        include_str!("../presets/paper-rod-length.toml"),
+        include_str!("../../presets/paper-rod-length.toml"),
     ),
     (
         "quick-confinement",
-        include_str!("../presets/quick-confinement.toml"),
+        include_str!("../../presets/quick-confinement.toml"),
     ),
     (
         "paper-confinement",
-        include_str!("../presets/paper-confinement.toml"),
+        include_str!("../../presets/paper-confinement.toml"),
     ),
 ];
 
