@@ -4,7 +4,7 @@
 //! regenerates it), never silently used.
 
 use crate::model::preset::Preset;
-use crate::sim::world::{World, WorldState};
+use crate::sim::world::{StateMismatch, World, WorldState};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use std::io::Write;
@@ -89,7 +89,7 @@ impl Key {
     /// Restore `w` from this checkpoint: `Ok(Some(info))` when loaded, `Ok(None)` when there
     /// is no file, `Err(reason)` when there is one that must not be used (corrupt, from
     /// another preset or seed, or a state of another scene).
-    pub fn restore(&self, w: &mut World) -> Result<Option<String>, String> {
+    pub fn restore(&self, w: &mut World) -> Result<Option<String>, Refused> {
         match load(&self.file, self.kind.name(), &self.hash, self.seed)? {
             Some(payload) => {
                 w.import_state(payload.state)?;
@@ -182,46 +182,70 @@ pub fn save(
     std::fs::rename(tmp, file)
 }
 
+/// Why a checkpoint file is not used (the caller makes the state anew).
+#[derive(Debug, thiserror::Error)]
+pub enum Refused {
+    #[error("cannot read: {0}")]
+    Unreadable(std::io::Error),
+    #[error("not a spt-vcc checkpoint (bad magic)")]
+    BadMagic,
+    #[error("truncated header")]
+    TruncatedHeader,
+    #[error("corrupt header: {0}")]
+    CorruptHeader(serde_json::Error),
+    #[error("format version {0} (this build reads {VERSION})")]
+    Version(u32),
+    #[error("holds a '{found}' state, expected '{expected}'")]
+    Kind { found: String, expected: String },
+    #[error("made from a different preset (hash mismatch)")]
+    Hash,
+    #[error("made with seed {found}, expected {expected}")]
+    Seed { found: u64, expected: u64 },
+    #[error("corrupt payload (checksum mismatch)")]
+    Checksum,
+    #[error("corrupt payload: {0}")]
+    Payload(bincode::Error),
+    #[error(transparent)]
+    Scene(#[from] StateMismatch),
+}
+
 /// Load a checkpoint, checking everything. `Ok(None)` when there is no file; `Err(reason)`
 /// when there is one that must not be used.
-pub fn load(file: &Path, kind: &str, hash: &str, seed: u64) -> Result<Option<Payload>, String> {
+pub fn load(file: &Path, kind: &str, hash: &str, seed: u64) -> Result<Option<Payload>, Refused> {
     let bytes = match std::fs::read(file) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
-        Err(e) => return Err(format!("cannot read: {e}")),
+        Err(e) => return Err(Refused::Unreadable(e)),
     };
-    let rest = bytes
-        .strip_prefix(MAGIC)
-        .ok_or("not a spt-vcc checkpoint (bad magic)")?;
+    let rest = bytes.strip_prefix(MAGIC).ok_or(Refused::BadMagic)?;
     let nl = rest
         .iter()
         .position(|&b| b == b'\n')
-        .ok_or("truncated header")?;
-    let header: Header =
-        serde_json::from_slice(&rest[..nl]).map_err(|e| format!("corrupt header: {e}"))?;
+        .ok_or(Refused::TruncatedHeader)?;
+    let header: Header = serde_json::from_slice(&rest[..nl]).map_err(Refused::CorruptHeader)?;
     if header.version != VERSION {
-        return Err(format!(
-            "format version {} (this build reads {VERSION})",
-            header.version
-        ));
+        return Err(Refused::Version(header.version));
     }
     if header.kind != kind {
-        return Err(format!(
-            "holds a '{}' state, expected '{kind}'",
-            header.kind
-        ));
+        return Err(Refused::Kind {
+            found: header.kind,
+            expected: kind.into(),
+        });
     }
     if header.hash != hash {
-        return Err("made from a different preset (hash mismatch)".into());
+        return Err(Refused::Hash);
     }
     if header.seed != seed {
-        return Err(format!("made with seed {}, expected {seed}", header.seed));
+        return Err(Refused::Seed {
+            found: header.seed,
+            expected: seed,
+        });
     }
     let body = &rest[nl + 1..];
     if body.len() as u64 != header.payload_len || sha(body) != header.payload_sha256 {
-        return Err("corrupt payload (checksum mismatch)".into());
+        return Err(Refused::Checksum);
     }
     bincode::deserialize(body)
         .map(Some)
-        .map_err(|e| format!("corrupt payload: {e}"))
+        .map_err(Refused::Payload)
 }

@@ -41,7 +41,7 @@ mod tests;
 
 pub use ledger::{det_sum, LedgerAcc};
 pub use rod::{Rod, RodDrive};
-pub use state::WorldState;
+pub use state::{StateMismatch, WorldState};
 pub use walls::{Servo, Shape, Wall};
 
 use kick::PendingKick;

@@ -70,15 +70,15 @@ impl World {
     }
 
     /// Restore a state saved from a world built the same way (same walls, rod or not).
-    pub fn import_state(&mut self, s: WorldState) -> Result<(), String> {
+    pub fn import_state(&mut self, s: WorldState) -> Result<(), StateMismatch> {
         if s.positions.len() != s.radii.len() || s.walls.len() != self.walls.len() {
-            return Err("state does not match the scene (particles or walls)".into());
+            return Err(StateMismatch::Bodies);
         }
         if s.rod.is_some() != self.rod.is_some() {
-            return Err("state does not match the scene (rod)".into());
+            return Err(StateMismatch::Rod);
         }
         if s.ids.len() != s.positions.len() {
-            return Err("state does not match the scene (particle ids)".into());
+            return Err(StateMismatch::Ids);
         }
         self.pending = None;
         self.ids = s.ids;
@@ -112,7 +112,7 @@ impl World {
         self.shear = Vec::new();
         self.rebuild();
         if self.pairs.sorted() != s.pairs || s.shear.len() != s.pairs.len() {
-            return Err("pair list differs from the saved one".into());
+            return Err(StateMismatch::Pairs);
         }
         for (&k, sh) in self.pairs.by_i.iter().zip(s.shear) {
             self.shear[k as usize] = sh;
@@ -121,4 +121,17 @@ impl World {
         self.dt = s.dt;
         Ok(())
     }
+}
+
+/// Why a saved state cannot be restored into a world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum StateMismatch {
+    #[error("state does not match the scene (particles or walls)")]
+    Bodies,
+    #[error("state does not match the scene (rod)")]
+    Rod,
+    #[error("state does not match the scene (particle ids)")]
+    Ids,
+    #[error("pair list differs from the saved one")]
+    Pairs,
 }
