@@ -992,10 +992,7 @@ pub const HELP: &[(&str, &str)] = &[
     ("r", "run the current preset with the edited values"),
     ("Space", "pause / resume the run"),
     ("Esc", "cancel the run and the queue · close"),
-    (
-        "s",
-        "queue the preset's sweep (η_d, l, σ' values over the seeds)",
-    ),
+    ("s", "queue the preset's sweep (η_d, l, σ', seeds)"),
     ("?", "this help"),
     ("q", "quit (asks while a run goes)"),
     ("Ctrl-C", "quit now, cancelling the run"),
