@@ -329,8 +329,8 @@ pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> 
     };
     chamber.update_areas(&mut w);
     // Renumber the particles along a Morton curve at every rebuild: the sampling places them
-    // in random order, and the pair kernel's gathers would miss the cache (1.7× at full
-    // scale). The returned radii are by particle id (see `World::ids`).
+    // in random order, and the pair kernel's gathers would miss the cache (the figure is in
+    // docs/performance.md). The returned radii are by particle id (see `World::ids`).
     w.set_spatial_sort(true);
     Ok((w, chamber, radii))
 }

@@ -127,7 +127,7 @@ pub struct World {
     cache_radii: Vec<f64>,
     /// Smallest radius, as of `cache_radii`, and smallest base mass, as of the last
     /// `set_density_scale`: Δt needs both every step, and a fold over all particles on one
-    /// thread was ≈ 3 % of a full-scale blow's step.
+    /// thread is a serial pass the step should not make.
     min_radius: f64,
     min_base_mass: f64,
     /// Largest radius growth since the last rebuild, as of `cache_radii`.
@@ -353,9 +353,8 @@ impl World {
 
     /// Measure the unbalanced-force ratio only on the steps after
     /// [`World::measure_unbalanced_next_step`] (off: every step). Its two sums, Σ|F| over
-    /// contacts and over particles, cost a square root per contact block and per particle,
-    /// ≈ 5 % of a step on `l1`; a scene that never reads the ratio, or reads it every few
-    /// steps, need not pay them.
+    /// contacts and over particles, cost a square root per contact block and per particle; a
+    /// scene that never reads the ratio, or reads it every few steps, need not pay them.
     /// The dynamics do not depend on it: every other bit is the same.
     pub fn set_unbalanced_on_request(&mut self, on: bool) {
         self.unbalanced_on_request = on;
