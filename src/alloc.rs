@@ -38,23 +38,25 @@ fn advise(ptr: *mut u8, size: usize) {
 // kernel hint on memory the caller now owns.
 unsafe impl GlobalAlloc for HugePageAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        // SAFETY: forwarded unchanged.
+        // SAFETY: forwarded unchanged, under the caller's `GlobalAlloc::alloc` contract.
         let p = unsafe { System.alloc(layout) };
         advise(p, layout.size());
         p
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        // SAFETY: forwarded unchanged.
+        // SAFETY: forwarded unchanged, under the caller's `alloc_zeroed` contract.
         let p = unsafe { System.alloc_zeroed(layout) };
         advise(p, layout.size());
         p
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged.
+        // SAFETY: forwarded unchanged: `ptr` came from `System` (every block here does) with
+        // this `layout`, by the caller's `dealloc` contract.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        // SAFETY: forwarded unchanged.
+        // SAFETY: forwarded unchanged: `ptr` came from `System` with `layout`, and
+        // `new_size` is valid, by the caller's `realloc` contract.
         let p = unsafe { System.realloc(ptr, layout, new_size) };
         advise(p, new_size);
         p

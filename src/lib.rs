@@ -13,6 +13,9 @@
 //!   results writer, the rerun recorder, the ParaView writer and the terminal UI.
 //! - [`alloc`]: system glue (the allocator, with huge pages for big blocks).
 
+#![deny(unsafe_op_in_unsafe_fn)]
+#![warn(clippy::undocumented_unsafe_blocks)]
+
 pub mod alloc;
 pub mod model;
 pub mod protocol;

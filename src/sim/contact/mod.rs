@@ -174,6 +174,11 @@ pub fn pair_chunk_listed(
     listed_generic(law, dt, b, s, list, ledger)
 }
 
+/// [`pair_chunk_listed`] with AVX2.
+///
+/// # Safety
+///
+/// The CPU has AVX2 (a caller compiled without it must check).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn listed_avx2(
@@ -188,6 +193,11 @@ fn listed_avx2(
     with_flags!(law, ledger, rot, avx2::listed(law, dt, b, s, list))
 }
 
+/// [`pair_chunk`] with AVX2.
+///
+/// # Safety
+///
+/// The CPU has AVX2 (a caller compiled without it must check).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn pair_chunk_avx2(law: &ContactLaw, dt: f64, b: Bodies, s: PairSlots, ledger: bool) -> PairStats {

@@ -153,8 +153,9 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let (mut wx, mut wy, mut wz) = (z, z, z);
     for l in 0..L {
         let (i, j) = (pp[l].0 as usize, pp[l].1 as usize);
-        // SAFETY: `chunk` checked that every index of the chunk is below the length of
-        // pos, vel and rad (the gathers are most of the kernel's bounds checks).
+        // SAFETY: every caller of `pairs_at` ran `check_chunk` on these bodies and slots, so
+        // i and j (from `s.pairs`) are below the length of pos, vel and rad (the gathers are
+        // most of the kernel's bounds checks).
         let (d, v, ri, rj) = unsafe {
             (
                 *b.pos.get_unchecked(j) - *b.pos.get_unchecked(i),

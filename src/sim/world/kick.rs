@@ -258,6 +258,11 @@ fn kick_chunk(
     }
 }
 
+/// [`kick_generic`] compiled with AVX2.
+///
+/// # Safety
+///
+/// The CPU has AVX2 (a caller compiled without it must check).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn kick_avx2<const GRAVITY: bool, const DAMP: bool, const LEDGER: bool, const DRIFT: bool>(

@@ -89,7 +89,8 @@ impl World {
         let shear = SegSlices::new(&mut self.shear, bounds);
         let force = SegSlices::new(&mut self.pair_force, bounds);
         near.len.par_iter_mut().enumerate().for_each(|(c, len)| {
-            // SAFETY: each segment is taken by its own task only.
+            // SAFETY: `enumerate` gives each segment index c to one task only, and the task
+            // takes its own c once from each array.
             let (off, sh, pf) = unsafe { (offsets.take(c), shear.take(c), force.take(c)) };
             let pp = &pl.pairs[bounds[c] as usize..bounds[c + 1] as usize];
             let mut m = 0;
@@ -162,7 +163,12 @@ impl<'a, T> SegSlices<'a, T> {
         }
     }
 
-    /// Segment c's view. Safety: no other view of segment c is alive.
+    /// Segment c's view.
+    ///
+    /// # Safety
+    ///
+    /// No other view of segment c from this `SegSlices` is in use: each c is taken at most
+    /// once while the views live.
     pub(super) unsafe fn take(&self, c: usize) -> &'a mut [T] {
         if self.empty {
             return &mut [];

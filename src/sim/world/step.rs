@@ -266,7 +266,8 @@ impl World {
             .zip(self.body_force.par_chunks_mut(CHUNK))
             .for_each(|((c, out_st), acc)| {
                 let p0 = c * CHUNK;
-                // SAFETY: each segment is taken by its own task only.
+                // SAFETY: `(0..segments).into_par_iter()` gives each c to one task only, and
+                // the task takes its own c once.
                 let ws = unsafe { wall_slots.take(c) };
                 for (k, w) in walls.iter().enumerate() {
                     let (q0, q1) = (w.cand_chunk[c] as usize, w.cand_chunk[c + 1] as usize);
@@ -283,7 +284,8 @@ impl World {
                     }
                 }
                 let (a, b) = (bounds[c] as usize, bounds[c + 1] as usize);
-                // SAFETY: each segment is taken by its own task only.
+                // SAFETY: as for `wall_slots`: segment c of each array is taken once, by c's
+                // task.
                 let (sh, pf, sl, tq) =
                     unsafe { (shear.take(c), force.take(c), slip.take(c), torque.take(c)) };
                 let slots = contact::PairSlots {
