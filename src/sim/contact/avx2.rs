@@ -212,7 +212,7 @@ unsafe fn store(p: *mut DVec3, v: [V; 3]) {
 }
 /// x, y, z of base[ix[0]], …, base[ix[3]] as vectors, assembled in registers: each (x, y)
 /// one 128-bit load. (Four DVec3 copied to the stack and loaded as one vector stall on
-/// store forwarding: 9 % of the kernel's samples.)
+/// store forwarding.)
 ///
 /// # Safety
 ///
@@ -467,7 +467,7 @@ unsafe fn prefetch_j(b: Bodies, s: &PairSlots, k: usize) {
     }
     // The per-pair streams further ahead: their shear and force slots (1.5 cache lines
     // each per 4 pairs; the force for writing). The hardware prefetcher alone left the
-    // sift's shear loads waiting: 16 % of the kernel's samples.
+    // sift's shear loads waiting.
     let sh = s.shear.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
     let fo = s.force.as_ptr().wrapping_add(k + STREAM_AHEAD) as *const i8;
     let kept_force = k + STREAM_AHEAD < s.kept_forces();
