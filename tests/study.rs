@@ -8,14 +8,19 @@ use std::path::{Path, PathBuf};
 mod common;
 use common::spt_vcc;
 
-fn spt(args: &[&str], dir: &Path) {
-    let o = spt_vcc()
+/// `spt-vcc ARGS --checkpoints CK`.
+fn spt_in(args: &[&str], ck: &Path) -> std::process::Output {
+    spt_vcc()
         .args(args)
         .arg("--checkpoints")
-        .arg(dir.join("ck"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .arg(ck)
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+/// `spt-vcc ARGS` with the checkpoints in DIR/ck; it must succeed.
+fn spt(args: &[&str], dir: &Path) {
+    let o = spt_in(args, &dir.join("ck"));
     assert!(
         o.status.success(),
         "{args:?}: {}",
@@ -110,13 +115,7 @@ fn quick_energy_study_trends_and_independent_cases() {
 }
 
 fn spt_status(args: &[&str], dir: &Path) -> std::process::Output {
-    spt_vcc()
-        .args(args)
-        .arg("--checkpoints")
-        .arg(dir.join("ck"))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap()
+    spt_in(args, &dir.join("ck"))
 }
 
 /// Seeds: a two-point η_d sweep of `tiny` over seeds 1, 2, 3 (six cases, each seed its own
@@ -163,13 +162,8 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
         a.into_iter().map(String::from).collect::<Vec<_>>()
     };
     let run = |a: Vec<String>| {
-        let o = spt_vcc()
-            .args(&a)
-            .arg("--checkpoints")
-            .arg(&ck2)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        let o = spt_in(&a, &ck2);
         assert!(
             o.status.success(),
             "{a:?}: {}",
@@ -280,13 +274,7 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
         let mut a = vec!["study", "presets/tiny.toml", "--out", split_s];
         a.extend(sweep);
         a.extend(extra);
-        let o = spt_vcc()
-            .args(&a)
-            .arg("--checkpoints")
-            .arg(&ck2)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
+        let o = spt_in(&a, &ck2);
         (
             o.status.success(),
             String::from_utf8_lossy(&o.stderr).into_owned(),

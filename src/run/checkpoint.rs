@@ -71,6 +71,8 @@ pub struct Key {
     pub kind: Kind,
     pub hash: String,
     pub seed: u64,
+    /// Named by kind and hash alone, so presets that differ only in their blows or sweep
+    /// (`quick`, `quick-energy`, `quick-rod-length`) share one specimen and one installed state.
     pub file: PathBuf,
 }
 
@@ -80,7 +82,11 @@ impl Key {
         let hash = kind.hash(p);
         Key {
             kind,
-            file: path(dir, kind.name(), &hash),
+            file: dir.join(format!(
+                "{}-{}.ckpt",
+                kind.name(),
+                &hash[..24.min(hash.len())]
+            )),
             hash,
             seed: p.seed,
         }
@@ -90,7 +96,7 @@ impl Key {
     /// is no file, `Err(reason)` when there is one that must not be used (corrupt, from
     /// another preset or seed, or a state of another scene).
     pub fn restore(&self, w: &mut World) -> Result<Option<String>, Refused> {
-        match load(&self.file, self.kind.name(), &self.hash, self.seed)? {
+        match load(&self.file, self.kind, &self.hash, self.seed)? {
             Some(payload) => {
                 w.import_state(payload.state)?;
                 Ok(Some(payload.info))
@@ -113,27 +119,14 @@ impl Key {
             })
     }
 
-    /// Save `w`'s state with `info` (atomically, see [`save`]).
+    /// Save `w`'s state with `info`, atomically: a reader sees a whole checkpoint or none.
     pub fn store(&self, w: &mut World, info: String) -> std::io::Result<()> {
         let payload = Payload {
             state: w.export_state(),
             info,
         };
-        save(
-            &self.file,
-            self.kind.name(),
-            &self.hash,
-            self.seed,
-            &payload,
-        )
+        save(&self.file, self.kind, &self.hash, self.seed, &payload)
     }
-}
-
-/// Where a checkpoint of `kind` (e.g. "specimen", "installed") for `hash` lives. The name
-/// is the hash alone, so presets that differ only in their blows or sweep (`quick`,
-/// `quick-energy`, `quick-rod-length`) share one specimen and one installed state.
-pub fn path(dir: &Path, kind: &str, hash: &str) -> PathBuf {
-    dir.join(format!("{kind}-{}.ckpt", &hash[..24.min(hash.len())]))
 }
 
 fn sha(bytes: &[u8]) -> String {
@@ -147,17 +140,11 @@ fn sha(bytes: &[u8]) -> String {
 /// file's name is the writer's own (process id and clock): tasks of a study that save the
 /// same state at once, on one machine or over a shared filesystem, never write into one
 /// temp file, and a reader sees a whole checkpoint or none.
-pub fn save(
-    file: &Path,
-    kind: &str,
-    hash: &str,
-    seed: u64,
-    payload: &Payload,
-) -> std::io::Result<()> {
+fn save(file: &Path, kind: Kind, hash: &str, seed: u64, payload: &Payload) -> std::io::Result<()> {
     let body = bincode::serialize(payload).map_err(std::io::Error::other)?;
     let header = Header {
         version: VERSION,
-        kind: kind.into(),
+        kind: kind.name().into(),
         hash: hash.into(),
         seed,
         payload_sha256: sha(&body),
@@ -211,7 +198,7 @@ pub enum Refused {
 
 /// Load a checkpoint, checking everything. `Ok(None)` when there is no file; `Err(reason)`
 /// when there is one that must not be used.
-pub fn load(file: &Path, kind: &str, hash: &str, seed: u64) -> Result<Option<Payload>, Refused> {
+fn load(file: &Path, kind: Kind, hash: &str, seed: u64) -> Result<Option<Payload>, Refused> {
     let bytes = match std::fs::read(file) {
         Ok(b) => b,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
@@ -226,10 +213,10 @@ pub fn load(file: &Path, kind: &str, hash: &str, seed: u64) -> Result<Option<Pay
     if header.version != VERSION {
         return Err(Refused::Version(header.version));
     }
-    if header.kind != kind {
+    if header.kind != kind.name() {
         return Err(Refused::Kind {
             found: header.kind,
-            expected: kind.into(),
+            expected: kind.name().into(),
         });
     }
     if header.hash != hash {

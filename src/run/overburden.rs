@@ -9,7 +9,7 @@
 //! The chamber's confinement is isotropic (every wall servo-controlled to σ' before the
 //! installation), so σ' is the vertical and the mean effective stress at once.
 
-use crate::run::study::{t95, PointStats, Stats, StudySummary};
+use crate::run::study::{plot_error as err, t95, PointStats, Stats, StudySummary};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -332,10 +332,6 @@ pub fn markdown(o: &Overburden) -> String {
     }
     s.push('\n');
     s
-}
-
-fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("{e}")
 }
 
 /// Fig. 5: N60 against σ' in log–log with its interval, the fitted line and the σ'^0.5

@@ -731,6 +731,12 @@ pub fn collect(
     Ok(written)
 }
 
+/// A plotting backend's error as an anyhow error (the figures of a study and of the
+/// overburden fit).
+pub(super) fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}
+
 /// A mean with its interval, at x.
 #[derive(Debug, Clone, Copy)]
 struct Bar {
@@ -765,7 +771,7 @@ fn plot(
         }
     };
     let (px, py) = (pad(x0, x1), pad(y0, y1));
-    let e = |e: DrawingAreaErrorKind<_>| anyhow::anyhow!("{e}");
+    let e = plot_error;
     let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
     let mut chart = ChartBuilder::on(&root)
