@@ -1,0 +1,77 @@
+//! `spt-vcc convergence` (error against run time) and `spt-vcc report` (a study as Markdown).
+
+use super::args::{CheckpointArgs, OutArgs, PresetArgs, ThreadArgs};
+use anyhow::Context;
+use clap::Args;
+use std::path::PathBuf;
+
+/// `convergence`'s arguments.
+#[derive(Args)]
+pub struct ConvergenceArgs {
+    #[command(flatten)]
+    preset: PresetArgs,
+    #[command(flatten)]
+    out: OutArgs,
+    /// Blow Δt fractions f of the ladder; the smallest is the reference.
+    #[arg(long, value_delimiter = ',', default_value = "0.025,0.05,0.1,0.2,0.4")]
+    fractions: Vec<f64>,
+    /// Seeds in all at the reference f, for the noise floor (at least 3).
+    #[arg(long, default_value_t = 3)]
+    seeds: usize,
+    #[command(flatten)]
+    threads: ThreadArgs,
+    #[command(flatten)]
+    checkpoints: CheckpointArgs,
+}
+
+/// `report`'s arguments.
+#[derive(Args)]
+pub struct ReportArgs {
+    /// A study's output folder.
+    dir: PathBuf,
+    /// Add a table of every case's first blow: how it reached its set and where its
+    /// energy went.
+    #[arg(long)]
+    cases: bool,
+}
+
+pub fn report(a: ReportArgs) -> anyhow::Result<()> {
+    let path = a.dir.join("summary.json");
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    let s: spt_vcc::run::study::StudySummary = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a study summary", path.display()))?;
+    print!("{}", spt_vcc::run::study::markdown(&s));
+    if a.cases {
+        print!("{}", spt_vcc::run::study::case_table(&s));
+    }
+    Ok(())
+}
+
+pub fn convergence(a: ConvergenceArgs) -> anyhow::Result<()> {
+    use spt_vcc::run::convergence as cv;
+    let p = spt_vcc::model::embedded::load(&a.preset.preset, &a.preset.set)?;
+    let out = a.out.dir(&format!("{}-convergence", p.name));
+    let o = cv::Options {
+        fractions: a.fractions,
+        seeds: a.seeds,
+        threads: a.threads.threads,
+        checkpoint_dir: a.checkpoints.dir(),
+    };
+    let r = cv::run(&p, &o, &mut |line| eprintln!("{line}"))?;
+    for f in cv::write(&out, &r)? {
+        eprintln!("wrote {}", f.display());
+    }
+    let reference = &r.rows[r.reference];
+    println!(
+        "reference: f = {} at seed {} (the finest of the ladder)",
+        reference.fraction, reference.seed
+    );
+    print!("{}", cv::markdown(&r));
+    match r.recommended {
+        Some(f) => println!("cheapest f with every error under the seed noise floor: {f}"),
+        None => println!("no f of the ladder has every error under the seed noise floor"),
+    }
+    Ok(())
+}
+

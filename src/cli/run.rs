@@ -1,0 +1,93 @@
+//! `spt-vcc run`: one preset, non-interactively; `--explain` shows the scene instead.
+
+use super::args::{CheckpointArgs, OutArgs, PresetArgs, RecordArgs, ThreadArgs};
+use anyhow::{bail, Context};
+use clap::Args;
+use spt_vcc::protocol::events::{Command as SimCommand, EventSink};
+use spt_vcc::run::runner::{self, RunOptions};
+use spt_vcc::sinks::output::{ResultsWriter, StderrProgress};
+use std::sync::mpsc;
+
+/// `run`'s arguments.
+#[derive(Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    preset: PresetArgs,
+    #[command(flatten)]
+    out: OutArgs,
+    #[command(flatten)]
+    threads: ThreadArgs,
+    /// Seed (overrides the preset's).
+    #[arg(long)]
+    seed: Option<u64>,
+    #[command(flatten)]
+    checkpoints: CheckpointArgs,
+    /// Do not read or write checkpoints.
+    #[arg(long, conflicts_with = "checkpoints")]
+    no_checkpoints: bool,
+    /// Only progress lines of phases and results, no periodic progress.
+    #[arg(long)]
+    quiet: bool,
+    #[command(flatten)]
+    record: RecordArgs,
+    /// Print the parts of the scene that would run and those left out; run nothing.
+    #[arg(long)]
+    explain: bool,
+    /// After seating, hold every wall and the rod on a copy of the state for this much
+    /// sim time (default 0.02 s) at the blow's damping and report the wall stresses'
+    /// largest change (summary.json: seating.equilibrium).
+    #[arg(long, value_name = "SECONDS", num_args = 0..=1, default_missing_value = "0.02")]
+    check_equilibrium: Option<f64>,
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<()> {
+    let mut set = a.preset.set.clone();
+    if let Some(s) = a.seed {
+        set.push(format!("seed={s}"));
+    }
+    // Validate everything before any work or any file is written.
+    let p = spt_vcc::model::embedded::load(&a.preset.preset, &set)?;
+    let ckpt = (!a.no_checkpoints).then(|| a.checkpoints.dir());
+    if a.explain {
+        use spt_vcc::run::explain;
+        let sinks = explain::Sinks {
+            rrd: a.record.rrd.is_some(),
+            connect: a.record.connect.is_some(),
+            vtk: a.record.vtk.is_some(),
+        };
+        let e = explain::explain(&p, sinks, ckpt.as_deref());
+        print!("{}", explain::render(&p, &e));
+        return Ok(());
+    }
+    if let Some(dir) = &a.record.vtk {
+        spt_vcc::sinks::vtk::check_dir(dir)?;
+    }
+    let out = a.out.dir(&p.name);
+    let writer = ResultsWriter::new(&out, &p.name)
+        .with_context(|| format!("cannot create {}", out.display()))?;
+    let mut sinks: Vec<Box<dyn EventSink>> =
+        vec![Box::new(StderrProgress::new(a.quiet)), Box::new(writer)];
+    sinks.extend(
+        a.record
+            .sinks(a.record.rrd.as_deref(), a.record.vtk.as_deref(), &p.record)?,
+    );
+    let (tx, rx) = mpsc::channel();
+    // Ctrl-C cancels cleanly: the run ends its phase, writes its summary and returns.
+    let _ = ctrlc::set_handler(move || {
+        let _ = tx.send(SimCommand::Cancel);
+    });
+    let opts = RunOptions {
+        threads: a.threads.threads,
+        checkpoint_dir: ckpt,
+        equilibrium_check: a.check_equilibrium,
+        ..Default::default()
+    };
+    let summary = runner::run(&p, &opts, &mut sinks, Some(rx))?;
+    // Dropping the sinks flushes and closes any recording.
+    drop(sinks);
+    eprintln!("summary written to {}", out.join("summary.json").display());
+    if let Some(f) = &summary.run.failure {
+        bail!("run stopped by a numerical failure: {f}");
+    }
+    Ok(())
+}
