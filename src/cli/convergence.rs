@@ -74,4 +74,3 @@ pub fn convergence(a: ConvergenceArgs) -> anyhow::Result<()> {
     }
     Ok(())
 }
-

@@ -188,7 +188,8 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
             .map(|d| d.join(format!("case-{}.rrd", c.index)))
     };
     if let Some(d) = &a.record.rrd {
-        std::fs::create_dir_all(d).with_context(|| format!("--rrd: cannot create {}", d.display()))?;
+        std::fs::create_dir_all(d)
+            .with_context(|| format!("--rrd: cannot create {}", d.display()))?;
     }
     for dir in selected.iter().filter_map(|&k| vtk_dir(&cases[k])) {
         spt_vcc::sinks::vtk::check_dir(&dir)?;
@@ -220,11 +221,10 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
             selected.len()
         );
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
-        sinks.extend(a.record.sinks(
-            rrd_file(c).as_deref(),
-            vtk_dir(c).as_deref(),
-            &cp.record,
-        )?);
+        sinks.extend(
+            a.record
+                .sinks(rrd_file(c).as_deref(), vtk_dir(c).as_deref(), &cp.record)?,
+        );
         let (ctx, crx) = mpsc::channel();
         if let Ok(mut guard) = current.lock() {
             *guard = Some(ctx);
@@ -452,4 +452,3 @@ pub fn collect_study(
     }
     Ok(())
 }
-

@@ -65,4 +65,3 @@ pub fn tui(a: TuiArgs) -> anyhow::Result<()> {
     let presets_dir = spt_vcc::model::embedded::presets_dir(&a.presets_dir)?;
     spt_vcc::tui::run(&presets_dir, a.preset, opts)
 }
-

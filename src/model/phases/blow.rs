@@ -1,0 +1,449 @@
+//! Seating and blows (model.md §5–7): the rod freed under its weight, then each blow's
+//! dynamic and settling stages with the energy ledger and the settled set.
+
+use super::*;
+use crate::model::preset::{Blow, BlowWalls, Preset};
+use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
+use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
+use crate::sim::driving::Fairhurst;
+
+/// Energies at the start of a blow, to measure changes against.
+struct Baseline {
+    kinetic: f64,
+    strain: f64,
+    moment_z: f64,
+}
+
+fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
+    let kinetic = w.kinetic_energy() - base.kinetic;
+    let strain = w.strain_energy() - base.strain;
+    let slip = w.slip_energy();
+    let damping = w.damping_energy() + w.ledger.rod_damping;
+    let gravity = if w.params.particle_gravity > 0.0 {
+        g * (base.moment_z - w.mass_moment_z())
+    } else {
+        0.0
+    };
+    let l = &w.ledger;
+    let input = l.w_h + l.u_r + l.wall_work + gravity;
+    Ledger {
+        input,
+        kinetic,
+        strain,
+        slip,
+        damping,
+        wall_work: l.wall_work,
+        confinement_work: l.confinement_work,
+        residual: input - (kinetic + strain + slip + damping),
+    }
+}
+
+/// Walls from seating on, as `blow.walls` says, with the servo's response fixed in sim time
+/// (so that Δρ does not depend on Δt). Call after Δt is set: the servo's speed cap follows it.
+fn blow_walls(w: &mut World, ch: &Chamber, p: &Preset, b: &Blow) {
+    let target = p.specimen.confinement;
+    match b.walls {
+        BlowWalls::Servo => ch.set_servo(w, Some(target)),
+        BlowWalls::Held => ch.set_servo(w, None),
+        BlowWalls::Lid => {
+            ch.set_servo(w, Some(target));
+            ch.hold(w, ch.top);
+        }
+    }
+    let tau = b.servo_response.unwrap_or_else(|| w.rayleigh_dt());
+    ch.set_servo_response(w, tau);
+    // A servo wall in a blow follows a packing whose grains move at up to the rod's speed:
+    // the quasi-static cap would hold it back and let its stress run above the target.
+    let r_min = w.radii.iter().cloned().fold(f64::INFINITY, f64::min);
+    let cap = BLOW_WALL_STEP * r_min / w.dt;
+    for wall in &mut w.walls {
+        if let Some(s) = &mut wall.servo {
+            s.max_speed = cap;
+        }
+    }
+}
+
+/// How far a servo wall may move in one step of seating or a blow, as a fraction of the
+/// smallest radius (ten times the quasi-static phases' cap, and no cap in m/s).
+const BLOW_WALL_STEP: f64 = 2e-3;
+
+/// The settling criterion of model.md §5: the rod slower than `blow.rest_velocity`, the mean
+/// unbalanced-force ratio below `blow.rest_unbalanced` and every servo wall slower than
+/// `blow.rest_wall_speed`, all for `blow.rest_duration`.
+struct RestWatch {
+    since: Option<f64>,
+    /// The rod was within REST_WATCH × rest_velocity after the last step: the next step
+    /// measures the unbalanced-force ratio.
+    slow: bool,
+}
+
+impl RestWatch {
+    fn new() -> Self {
+        RestWatch {
+            since: None,
+            slow: false,
+        }
+    }
+
+    /// After a step at time `t` (which measured the unbalanced ratio if `measured`): whether
+    /// rest has now held for the whole `rest_duration`.
+    fn update(&mut self, w: &World, b: &Blow, t: f64, measured: bool) -> bool {
+        let v = w.rod.as_ref().map_or(0.0, |r| r.velocity.abs());
+        self.slow = v < REST_WATCH * b.rest_velocity;
+        let walls_still = w
+            .walls
+            .iter()
+            .all(|wall| wall.servo.is_none() || wall.speed.abs() < b.rest_wall_speed);
+        let ok = measured && v < b.rest_velocity && w.unbalanced < b.rest_unbalanced && walls_still;
+        if !ok {
+            self.since = None;
+            return false;
+        }
+        let since = *self.since.get_or_insert(t);
+        t - since >= b.rest_duration
+    }
+}
+
+/// Free the rod (mass from the preset) under gravity and an optional driving force, with
+/// local damping `alpha` on its net force.
+fn free_rod(w: &mut World, mass: f64, force: Option<Fairhurst>, alpha: f64) {
+    let t0 = w.time;
+    if let Some(r) = &mut w.rod {
+        r.mass = mass;
+        r.drive = RodDrive::Free { force, t0 };
+        r.damping = alpha;
+    }
+}
+
+/// Seating (model.md §5.1): the rod, freed from the installation's hold, sinks under its
+/// own weight (no driving force) at the settling damping, with the blows' walls, until at
+/// rest by the settling criterion or `blow.max_duration`.
+pub fn seat(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<SeatingSummary, Stop> {
+    settled(w, |w| seat_steps(w, ch, p, mon))
+}
+
+fn seat_steps(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<SeatingSummary, Stop> {
+    let (Some(b), Some(rod_p)) = (&p.blow, &p.rod) else {
+        return Err(Stop::Failed("seating needs [blow] and [rod]".into()));
+    };
+    let wall_clock = std::time::Instant::now();
+    w.params.dt_fraction = p.numerics.blow_fraction();
+    w.set_density_scale(1.0);
+    w.set_unbalanced_on_request(true);
+    w.params.damping = p.damping.settle();
+    blow_walls(w, ch, p, b);
+    free_rod(w, rod_p.mass(), None, p.damping.settle());
+    // As the blow does: the lists rebuilt here, so seating starts from the same lists
+    // whether the installed state came from a checkpoint (whose save rebuilds) or not.
+    w.set_spatial_sort(true);
+    let depth = |w: &World| ch.z_top(w) - w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+    let depth0 = depth(w);
+    let (t0, steps0) = (w.time, w.step_count);
+    let mut watch = RestWatch::new();
+    let end;
+    loop {
+        let measured = watch.slow;
+        if measured {
+            w.measure_unbalanced_next_step();
+        }
+        step(w, ch)?;
+        let t = w.time - t0;
+        if !tick(mon, w, ch, Phase::Seating, (t / b.max_duration).min(0.99)) {
+            return Err(Stop::Cancelled);
+        }
+        if watch.update(w, b, t, measured) {
+            end = BlowEnd::Rest;
+            break;
+        }
+        if t >= b.max_duration {
+            end = BlowEnd::MaxDuration;
+            break;
+        }
+    }
+    let s = SeatingSummary {
+        sink: depth(w) - depth0,
+        duration: w.time - t0,
+        end: Some(end),
+        stresses: ch.stresses(w),
+        unbalanced: w.unbalanced,
+        steps: w.step_count - steps0,
+        wall_seconds: wall_clock.elapsed().as_secs_f64(),
+        from_checkpoint: false,
+        equilibrium: None,
+    };
+    mon.log(format!(
+        "seating: the rod sank {:.3} mm under its weight in {:.1} ms ({}), stresses {:.1} / {:.1} / {:.1} kPa, unbalanced {:.1e}",
+        s.sink * 1e3,
+        s.duration * 1e3,
+        match end {
+            BlowEnd::Rest => "at rest".to_string(),
+            _ => format!("stopped by blow.max_duration = {} s before rest", b.max_duration),
+        },
+        s.stresses[0] / 1e3,
+        s.stresses[1] / 1e3,
+        s.stresses[2] / 1e3,
+        s.unbalanced
+    ));
+    Ok(s)
+}
+
+/// The pre-blow equilibrium check: a copy of the state with every wall and the rod held,
+/// stepped at the blow's damping for `duration`. A state in equilibrium keeps its wall
+/// stresses; one still contracting loses them.
+pub fn equilibrium_check(
+    w: &World,
+    ch: &Chamber,
+    p: &Preset,
+    duration: f64,
+) -> Result<EquilibriumCheck, Stop> {
+    let mut w = w.clone();
+    w.settle();
+    ch.update_areas(&mut w);
+    ch.set_servo(&mut w, None);
+    set_drive(&mut w, RodDrive::Velocity(0.0));
+    w.params.damping = p.damping.blow;
+    w.params.dt_fraction = p.numerics.blow_fraction();
+    w.set_density_scale(1.0);
+    let start = ch.stresses(&w);
+    let t0 = w.time;
+    let mut max_rel: f64 = 0.0;
+    while w.time - t0 < duration {
+        step(&mut w, ch)?;
+        for (s, s0) in ch.stresses(&w).iter().zip(&start) {
+            max_rel = max_rel.max((s / s0 - 1.0).abs());
+        }
+    }
+    Ok(EquilibriumCheck {
+        duration: w.time - t0,
+        start,
+        end: ch.stresses(&w),
+        max_relative_change: max_rel,
+    })
+}
+
+/// Run one blow from the current state and measure it (model.md §5–7): the dynamic stage
+/// at `damping.blow` until the rod's velocity first falls to zero after t_max (t_switch),
+/// then the settling stage at the settling damping (on the rod too) until at rest. Δρ is
+/// the set relative to the top plate.
+pub fn blow(
+    w: &mut World,
+    ch: &Chamber,
+    p: &Preset,
+    number: u32,
+    mon: &mut dyn Monitor,
+) -> Result<BlowResult, Box<(Stop, Option<BlowResult>)>> {
+    let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
+        return Err(Box::new((
+            Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()),
+            None,
+        )));
+    };
+    let g = p.gravity.acceleration;
+    let wall_clock = std::time::Instant::now();
+    // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
+    w.params.dt_fraction = p.numerics.blow_fraction();
+    w.set_density_scale(1.0);
+    // The unbalanced-force ratio is measured for the samples, the last step and, while
+    // the rod is slow in the settling, the rest test (see the loop).
+    w.set_unbalanced_on_request(true);
+    w.params.damping = p.damping.blow;
+    blow_walls(w, ch, p, b);
+    let force = Fairhurst::new(
+        &h.params(),
+        b.eta_d,
+        rod_p.area,
+        rod_p.density,
+        rod_p.length,
+        g,
+    );
+    let t0 = w.time;
+    let steps0 = w.step_count;
+    let rebuilds0 = w.rebuilds;
+    free_rod(w, rod_p.mass(), Some(force), 0.0);
+    // The scene renumbers particles along a Morton curve from the start; turning it on again
+    // rebuilds the lists here, so a blow starts from the same lists whether the state came
+    // from a checkpoint or not.
+    w.set_spatial_sort(true);
+    w.set_ledger(true);
+    let base = Baseline {
+        kinetic: w.kinetic_energy(),
+        strain: w.strain_energy(),
+        moment_z: w.mass_moment_z(),
+    };
+    let tip0 = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+    let top0 = ch.z_top(w);
+    // The set relative to the top plate (held with `lid`; with `servo` it moves too).
+    let set = |w: &World| {
+        let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+        (tip0 - tip) - (top0 - ch.z_top(w))
+    };
+    let mut peak = 0.0f64;
+    let sample_dt = 2e-5;
+    let mut next_sample = 0.0;
+    let mut sampled_last = false;
+    let mut settling = false;
+    let mut switch: Option<(f64, f64, f64)> = None;
+    let sample_now = |w: &World, settling: bool| {
+        let rod = w
+            .rod
+            .as_ref()
+            .map(|r| (r.velocity, r.soil_force, r.last_drive));
+        let (vz, soil, drv) = rod.unwrap_or_default();
+        BlowSample {
+            blow: number,
+            t: w.time - t0,
+            sim_time: w.time,
+            f_drv: drv,
+            f_soil: soil,
+            velocity: -vz,
+            penetration: set(w),
+            w_h: w.ledger.w_h,
+            u_r: w.ledger.u_r,
+            e_blow: w.ledger.w_h + w.ledger.u_r,
+            ledger: ledger_now(w, &base, g),
+            unbalanced: w.unbalanced,
+            settling,
+        }
+    };
+    let end;
+    let mut stop: Option<Stop> = None;
+    let mut watch = RestWatch::new();
+    loop {
+        // The step that reaches the next sample time sums the strain energy and the
+        // unbalanced force on the way (the same test as `sampled_last` below, in the same
+        // floating-point operations), and so does the last one.
+        let ahead = w.time + w.dt - t0;
+        if ahead >= next_sample {
+            w.measure_strain_next_step();
+        }
+        // The rest test needs the ratio only on steps that end with the rod slower than
+        // rest_velocity: measured after every settling step that ended below REST_WATCH
+        // times it.
+        let measured = ahead >= next_sample || ahead >= b.max_duration || (settling && watch.slow);
+        if measured {
+            w.measure_unbalanced_next_step();
+        }
+        if let Err(s) = step(w, ch) {
+            stop = Some(s);
+            end = BlowEnd::Cancelled;
+            break;
+        }
+        let t = w.time - t0;
+        let vz = w.rod.as_ref().map_or(0.0, |r| r.velocity);
+        let now = set(w);
+        peak = peak.max(now);
+        sampled_last = t >= next_sample;
+        if sampled_last {
+            next_sample = t + sample_dt;
+            w.settle();
+            mon.sample(w, ch, &sample_now(w, settling));
+        }
+        if !tick(
+            mon,
+            w,
+            ch,
+            Phase::Blow(number),
+            // Against the hard stop: the ETA is then an upper bound.
+            (t / b.max_duration).min(0.99),
+        ) {
+            stop = Some(Stop::Cancelled);
+            end = BlowEnd::Cancelled;
+            break;
+        }
+        if settling {
+            if watch.update(w, b, t, measured) {
+                end = BlowEnd::Rest;
+                break;
+            }
+        } else {
+            // The deepest point: the rod's velocity first falls to zero after t_max.
+            if switch.is_none() && t > force.t_max && vz >= 0.0 {
+                switch = Some((t, now, w.ledger.w_h + w.ledger.u_r));
+                mon.log(format!(
+                    "blow {number}: deepest at {:.2} ms, {:.3} mm; settling{}",
+                    t * 1e3,
+                    now * 1e3,
+                    if b.switch_delay > 0.0 {
+                        format!(" from {:.2} ms", (t + b.switch_delay) * 1e3)
+                    } else {
+                        String::new()
+                    }
+                ));
+            }
+            if let Some((t_switch, _, _)) = switch {
+                if t >= t_switch + b.switch_delay {
+                    settling = true;
+                    w.params.damping = p.damping.settle();
+                    if let Some(r) = &mut w.rod {
+                        r.damping = p.damping.settle();
+                    }
+                }
+            }
+        }
+        if t >= b.max_duration {
+            end = BlowEnd::MaxDuration;
+            break;
+        }
+    }
+    w.settle();
+    // The series ends on the blow's final state, so its last row is the summary's.
+    if !sampled_last && !matches!(end, BlowEnd::Cancelled) {
+        mon.sample(w, ch, &sample_now(w, settling));
+    }
+    if let Some(r) = &mut w.rod {
+        r.damping = 0.0;
+    }
+    let t_eq = w.time - t0;
+    let ledger = ledger_now(w, &base, g);
+    let (w_h, u_r) = (w.ledger.w_h, w.ledger.u_r);
+    let e_blow = w_h + u_r;
+    let er = e_blow / (h.mass * g * h.drop);
+    let penetration = set(w);
+    let n = (penetration > 0.0).then(|| 0.30 / penetration);
+    let result = BlowResult {
+        blow: number,
+        eta_d: b.eta_d,
+        rod_length: rod_p.length,
+        rod_mass: rod_p.mass(),
+        f_max: force.f_max,
+        t_max: force.t_max,
+        t_eq,
+        end,
+        t_switch: switch.map(|s| s.0),
+        w_h,
+        u_r,
+        e_blow,
+        er,
+        penetration,
+        penetration_peak: peak,
+        penetration_switch: switch.map_or(0.0, |s| s.1),
+        seating_sink: 0.0,
+        e_blow_switch: switch.map_or(e_blow, |s| s.2),
+        r_eff: (penetration > 0.0).then(|| e_blow / penetration),
+        push_resistance: 0.0,
+        walls: b.walls,
+        end_velocity: -w.rod.as_ref().map_or(0.0, |r| r.velocity),
+        n,
+        n60: n.map(|n| n * er / 0.6),
+        ledger,
+        confinement: p.specimen.confinement,
+        steps: w.step_count - steps0,
+        rebuilds: w.rebuilds - rebuilds0,
+        wall_seconds: wall_clock.elapsed().as_secs_f64(),
+    };
+    w.set_ledger(false);
+    match stop {
+        Some(s) => Err(Box::new((s, Some(result)))),
+        None => Ok(result),
+    }
+}

@@ -1,0 +1,635 @@
+//! Presets: the TOML description of a scene, with the canonical dotted names of
+//! `model.md` §10, SI units, and validation that names the field, the reason and the value.
+//!
+//! A section maps onto a scene part: an absent `[rod]` means no rod, no installation and
+//! no blow; an absent `[blow]` means specimen (and installation) only. Inside a present
+//! section every missing field takes the model default.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+mod keys;
+mod load;
+mod validate;
+
+/// One bad field: its dotted name, why it is bad, and the value given.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FieldError {
+    pub field: String,
+    pub message: String,
+}
+
+impl fmt::Display for FieldError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{} {}", self.field, self.message)
+    }
+}
+
+/// Why a preset could not be used. Every variant names the file (or `--set`) it came from.
+#[derive(Debug, thiserror::Error)]
+pub enum PresetError {
+    #[error("{path}: cannot read: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {message}")]
+    Syntax { path: String, message: String },
+    #[error("{path}: invalid preset:\n{}", list(.errors))]
+    Invalid {
+        path: String,
+        errors: Vec<FieldError>,
+    },
+}
+
+fn list(errors: &[FieldError]) -> String {
+    errors
+        .iter()
+        .map(|e| format!("  - {e}"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+impl PresetError {
+    /// The dotted names of the bad fields (empty for I/O and syntax errors).
+    pub fn fields(&self) -> Vec<&str> {
+        match self {
+            PresetError::Invalid { errors, .. } => {
+                errors.iter().map(|e| e.field.as_str()).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+}
+
+/// A whole scene. Field docs give units and the model default.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    /// Short name, used for the default output folder `results/<name>/`.
+    pub name: String,
+    /// One line shown in the TUI's preset picker.
+    #[serde(default)]
+    pub description: String,
+    /// RNG seed for grading sampling and placement (default: 1).
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    #[serde(default)]
+    pub sand: Sand,
+    #[serde(default)]
+    pub chamber: Chamber,
+    #[serde(default)]
+    pub specimen: Specimen,
+    #[serde(default)]
+    pub numerics: Numerics,
+    #[serde(default)]
+    pub damping: Damping,
+    #[serde(default)]
+    pub gravity: Gravity,
+    /// The rod (absent: specimen only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rod: Option<Rod>,
+    /// Installation of the rod (needed with a rod).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub install: Option<Install>,
+    /// The hammer that defines the driving force (needed with a blow).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hammer: Option<Hammer>,
+    /// Blows (absent: no blow).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blow: Option<Blow>,
+    /// A study's sweep (used by `spt-vcc study`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sweep: Option<Sweep>,
+    /// Recording settings (used only when a recording sink is asked for).
+    #[serde(default)]
+    pub record: Record,
+}
+
+fn d_seed() -> u64 {
+    1
+}
+
+/// Particles (the sand analogue), model.md §1–2.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sand {
+    /// Particle shear modulus G, Pa (default: 9e9).
+    pub shear_modulus: f64,
+    /// Particle Poisson ratio ν (default: 0.2).
+    pub poisson: f64,
+    /// Inter-particle friction μ (default: 0.28).
+    pub friction: f64,
+    /// Particle density ρ_s, kg/m³ (default: 2650).
+    pub density: f64,
+    /// Grading: (diameter m, % passing by mass), increasing (default: NE34 ×79).
+    pub grading: Vec<[f64; 2]>,
+}
+
+impl Default for Sand {
+    fn default() -> Self {
+        Sand {
+            shear_modulus: 9e9,
+            poisson: 0.2,
+            friction: 0.28,
+            density: 2650.0,
+            grading: ne34_scaled(),
+        }
+    }
+}
+
+/// Fontainebleau NE34 grading scaled by 79 (assumed; model.md §1): D10 ≈ 11.9 mm,
+/// D50 = 16.6 mm, D60 ≈ 18.2 mm.
+pub fn ne34_scaled() -> Vec<[f64; 2]> {
+    vec![
+        [0.0095, 0.0],
+        [0.0119, 10.0],
+        [0.0166, 50.0],
+        [0.0182, 60.0],
+        [0.0210, 85.0],
+        [0.0240, 100.0],
+    ]
+}
+
+/// Chamber geometry and wall material, model.md §4.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Chamber {
+    /// Chamber diameter D_c, m (default: 0.76).
+    pub diameter: f64,
+    /// Chamber height H, m (default: 0.5).
+    pub height: f64,
+    /// Wall shear modulus, Pa (assumed: the rod's, 77e9).
+    pub wall_shear_modulus: f64,
+    /// Wall Poisson ratio (assumed: the rod's, 0.3).
+    pub wall_poisson: f64,
+    /// Wall friction (assumed: 0, frictionless).
+    pub wall_friction: f64,
+}
+
+impl Default for Chamber {
+    fn default() -> Self {
+        Chamber {
+            diameter: 0.76,
+            height: 0.5,
+            wall_shear_modulus: 77e9,
+            wall_poisson: 0.3,
+            wall_friction: 0.0,
+        }
+    }
+}
+
+/// Specimen preparation, model.md §4.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Specimen {
+    /// Target porosity (default: 0.382).
+    pub porosity: f64,
+    /// Isotropic confinement σ on every wall, Pa (default: 100e3).
+    pub confinement: f64,
+    /// Stress of the first isotropic compression, Pa (default: 5e3).
+    pub initial_stress: f64,
+    /// Friction during radius expansion and the first compression (default: 0.0).
+    pub prep_friction: f64,
+    /// Radius factor at which particles are placed before expansion (default: 0.6).
+    pub initial_radius_factor: f64,
+    /// Relative wall-stress tolerance that ends a servo stage (default: 0.01).
+    pub stress_tolerance: f64,
+    /// Unbalanced-force ratio that counts as equilibrium (default: 0.01).
+    pub unbalanced_ratio: f64,
+}
+
+impl Default for Specimen {
+    fn default() -> Self {
+        Specimen {
+            porosity: 0.382,
+            confinement: 100e3,
+            initial_stress: 5e3,
+            prep_friction: 0.0,
+            initial_radius_factor: 0.6,
+            stress_tolerance: 0.01,
+            unbalanced_ratio: 0.01,
+        }
+    }
+}
+
+/// Time stepping, model.md §3.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Numerics {
+    /// f in Δt = f·Δt_crit (default: 0.2).
+    pub dt_fraction: f64,
+    /// Density scaling factor for specimen preparation (default: 1).
+    pub density_scale: f64,
+    /// Density scaling factor for the rod installation (default: 1). Pushing at 0.4 m/s into
+    /// particles k times heavier resists like a k-times-denser sand: keep it small.
+    pub install_density_scale: f64,
+    /// Neighbour-list skin as a fraction of the smallest radius (default: 0.4).
+    pub skin_fraction: f64,
+    /// Overlap cap: a contact overlap beyond this fraction of the smaller radius stops the run (default: 0.1).
+    pub overlap_cap: f64,
+    /// Step budget of each quasi-static stage before it is declared stalled (default: 400000).
+    pub max_stage_steps: u64,
+    /// f used during blows only (default: `dt_fraction`). Left out of the checkpoint hashes,
+    /// so a time-step ladder (`spt-vcc convergence`) reuses one prepared and installed state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blow_dt_fraction: Option<f64>,
+}
+
+impl Numerics {
+    /// The fraction f a blow runs at.
+    pub fn blow_fraction(&self) -> f64 {
+        self.blow_dt_fraction.unwrap_or(self.dt_fraction)
+    }
+}
+
+impl Default for Numerics {
+    fn default() -> Self {
+        Numerics {
+            dt_fraction: 0.2,
+            density_scale: 1.0,
+            install_density_scale: 1.0,
+            skin_fraction: 0.4,
+            overlap_cap: 0.1,
+            max_stage_steps: 400_000,
+            blow_dt_fraction: None,
+        }
+    }
+}
+
+/// Local (Cundall) damping per phase, model.md §3.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Damping {
+    /// α while preparing and installing (default: 0.7).
+    pub prepare: f64,
+    /// α during a blow's dynamic stage (default: 0.05).
+    pub blow: f64,
+    /// α in seating and in a blow's settling stage, on the particles and on the rod's net
+    /// force (default: `prepare`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub settle: Option<f64>,
+}
+
+impl Damping {
+    /// The α of seating and settling.
+    pub fn settle(&self) -> f64 {
+        self.settle.unwrap_or(self.prepare)
+    }
+}
+
+impl Default for Damping {
+    fn default() -> Self {
+        Damping {
+            prepare: 0.7,
+            blow: 0.05,
+            settle: None,
+        }
+    }
+}
+
+/// Gravity. On the rod it is always on; on particles it is optional (model.md §1).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Gravity {
+    /// g, m/s² (default: 9.8, Table 3).
+    pub acceleration: f64,
+    /// Gravity on particles (default: false).
+    pub on_particles: bool,
+}
+
+impl Default for Gravity {
+    fn default() -> Self {
+        Gravity {
+            acceleration: 9.8,
+            on_particles: false,
+        }
+    }
+}
+
+/// The rod (macro-element), model.md §5.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Rod {
+    /// Rod shear modulus, Pa (default: 77e9).
+    pub shear_modulus: f64,
+    /// Rod Poisson ratio (default: 0.3; the paper's 0.52 is impossible and refused).
+    pub poisson: f64,
+    /// Sand–rod friction (default: 0.3).
+    pub friction: f64,
+    /// Rod density ρ_r, kg/m³ (default: 8050).
+    pub density: f64,
+    /// Rod length l, m (default: 10).
+    pub length: f64,
+    /// Outside diameter, m (default: 0.0508).
+    pub diameter: f64,
+    /// Steel area a, m² (default: 0.002).
+    pub area: f64,
+}
+
+impl Default for Rod {
+    fn default() -> Self {
+        Rod {
+            shear_modulus: 77e9,
+            poisson: 0.3,
+            friction: 0.3,
+            density: 8050.0,
+            length: 10.0,
+            diameter: 0.0508,
+            area: 0.002,
+        }
+    }
+}
+
+impl Rod {
+    /// m_r = ρ_r·a·l, kg.
+    pub fn mass(&self) -> f64 {
+        self.density * self.area * self.length
+    }
+}
+
+/// Installation, model.md §5.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Install {
+    /// Tip depth below the top surface, m (default: 0.15).
+    pub depth: f64,
+    /// Push speed, m/s (default: 0.4).
+    pub speed: f64,
+    /// Pull-back, m (assumed default: 0.002).
+    pub pullback: f64,
+    /// Push capacity, N: the push stops where the soil resistance reaches it (refusal) and
+    /// the blows start from there. Default: the peak hammer force F_max at η_d = 1 of this
+    /// preset's hammer and rod; a static resistance above it means a blow cannot advance
+    /// the rod either (SPT refusal).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_force: Option<f64>,
+    /// The overlap cap (of the smaller radius) while pushing, pulling back and holding.
+    /// Default: `numerics.overlap_cap`. The push is kinematic and quasi-static, and Δt
+    /// follows the stiffest contact, so a grain locked under the flat tip (no rotation, no
+    /// crushing) is integrated stably past 0.1 R; the blows keep `numerics.overlap_cap`, and
+    /// the installation fails if a contact still exceeds that after the hold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overlap_cap: Option<f64>,
+}
+
+impl Default for Install {
+    fn default() -> Self {
+        Install {
+            depth: 0.15,
+            speed: 0.4,
+            pullback: 0.002,
+            max_force: None,
+            overlap_cap: None,
+        }
+    }
+}
+
+/// Hammer and rod wave data for the Fairhurst force, model.md §6 (Table 3).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Hammer {
+    /// m_h, kg (default: 63.5).
+    pub mass: f64,
+    /// Drop height h, m (default: 0.76).
+    pub drop: f64,
+    /// Hammer length L, m (default: 0.97).
+    pub length: f64,
+    /// Hammer area A_h, m² (default: 0.008).
+    pub area: f64,
+    /// Young's modulus of the rod steel E, Pa (default: 200e9).
+    pub modulus: f64,
+    /// Wave speed c, m/s (default: 4984).
+    pub wave_speed: f64,
+}
+
+impl Hammer {
+    /// The part of the hammer the force history uses.
+    pub fn params(&self) -> crate::sim::driving::HammerParams {
+        crate::sim::driving::HammerParams {
+            drop: self.drop,
+            length: self.length,
+            area: self.area,
+            modulus: self.modulus,
+            wave_speed: self.wave_speed,
+        }
+    }
+}
+
+impl Default for Hammer {
+    fn default() -> Self {
+        Hammer {
+            mass: 63.5,
+            drop: 0.76,
+            length: 0.97,
+            area: 0.008,
+            modulus: 200e9,
+            wave_speed: 4984.0,
+        }
+    }
+}
+
+/// Which chamber walls keep their servo from seating on (model.md §4, "Walls during a blow").
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BlowWalls {
+    /// Top plate held still, bottom plate and lateral wall servo-controlled: a rigid lid
+    /// over a pressurised base, so something carries the rod's weight.
+    #[default]
+    Lid,
+    /// Every wall servo-controlled (BC1 throughout): nothing carries the difference between
+    /// the rod's load and σ·a, and the specimen slides down with the rod.
+    Servo,
+    /// Every wall held where the installation left it.
+    Held,
+}
+
+impl BlowWalls {
+    /// Name as written in a preset.
+    pub fn name(self) -> &'static str {
+        match self {
+            BlowWalls::Lid => "lid",
+            BlowWalls::Servo => "servo",
+            BlowWalls::Held => "held",
+        }
+    }
+}
+
+/// Seating, blows and their two stages with the settling criterion, model.md §5.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Blow {
+    /// Dynamic efficiency η_d (default: 1.0).
+    pub eta_d: f64,
+    /// Blows in sequence (default: 1).
+    pub count: u32,
+    /// Walls from seating on: `lid`, `servo` or `held` (default: lid).
+    pub walls: BlowWalls,
+    /// Time constant of the servo walls from seating on, s (default: the Rayleigh step).
+    /// Fixed in sim time, so that Δρ does not depend on Δt.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub servo_response: Option<f64>,
+    /// Let the rod sink under its own weight until at rest before the first blow (default:
+    /// true). Its sink is reported as `seating_sink` and is not part of any Δρ.
+    pub seating: bool,
+    /// The settling stage starts this long after t_switch, s (default: 0). A sensitivity
+    /// knob: the settled Δρ should not depend on it.
+    pub switch_delay: f64,
+    /// Rod speed below which it counts as at rest, m/s (default: 1e-4).
+    pub rest_velocity: f64,
+    /// How long rest must hold, s (default: 2e-3).
+    pub rest_duration: f64,
+    /// Mean unbalanced-force ratio that counts as rest (default: 1e-3).
+    pub rest_unbalanced: f64,
+    /// Servo wall speed below which a wall counts as at rest, m/s (default: 1e-4).
+    pub rest_wall_speed: f64,
+    /// Hard stop of seating and of each blow, s after it starts (default: 0.3); reported.
+    pub max_duration: f64,
+}
+
+impl Default for Blow {
+    fn default() -> Self {
+        Blow {
+            eta_d: 1.0,
+            count: 1,
+            walls: BlowWalls::Lid,
+            servo_response: None,
+            seating: true,
+            switch_delay: 0.0,
+            rest_velocity: 1e-4,
+            rest_duration: 2e-3,
+            rest_unbalanced: 1e-3,
+            rest_wall_speed: 1e-4,
+            max_duration: 0.3,
+        }
+    }
+}
+
+/// A study's sweep: each listed value is one sweep point; each point runs once per seed,
+/// from that seed's installed state.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+#[serde(deny_unknown_fields, default)]
+pub struct Sweep {
+    /// η_d values (Fig. 3 study).
+    pub eta_d: Vec<f64>,
+    /// Rod lengths, m (Fig. 4 study).
+    pub rod_length: Vec<f64>,
+    /// Confinements σ', Pa (the overburden study): each value is its own specimen and
+    /// installation on every seed.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub confinement: Vec<f64>,
+    /// Seeds: each has its own specimen and installation, and every sweep point runs on
+    /// each (empty: the preset's `seed` alone).
+    pub seeds: Vec<u64>,
+}
+
+/// Which particles a recording frame holds.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Subset {
+    #[default]
+    All,
+    /// Particles within `subset_width` of the x = 0 plane.
+    Slice,
+    /// Particles within `subset_width` of the rod axis.
+    NearRod,
+}
+
+/// How particles are coloured in a recording.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorBy {
+    #[default]
+    Speed,
+    Displacement,
+}
+
+/// Recording decimation (used only when a sink is asked for).
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Record {
+    /// A particle frame every this many steps (default: 200).
+    pub every_steps: u64,
+    /// Or every this much sim time, s, if > 0 (default: 0, off).
+    pub every_sim_time: f64,
+    /// Particle subset (default: all).
+    pub subset: Subset,
+    /// Half-width of the slice or radius around the rod, m (default: 0.05).
+    pub subset_width: f64,
+    /// Colour particles by speed or by displacement since the blow started (default: speed).
+    pub color_by: ColorBy,
+}
+
+impl Default for Record {
+    fn default() -> Self {
+        Record {
+            every_steps: 200,
+            every_sim_time: 0.0,
+            subset: Subset::All,
+            subset_width: 0.05,
+            color_by: ColorBy::Speed,
+        }
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = "name = \"t\"\n";
+
+    #[test]
+    fn poisson_052_is_refused_by_name() {
+        let e = Preset::from_toml_str(MIN, "x", &["sand.poisson=0.52".into()]).unwrap_err();
+        assert_eq!(e.fields(), vec!["sand.poisson"]);
+        assert!(e.to_string().contains("sand.poisson must lie in (-1, 0.5)"));
+        assert!(e.to_string().contains("got 0.52"));
+    }
+
+    #[test]
+    fn a_confinement_sweep_below_the_initial_stress_or_repeated_is_refused_by_index() {
+        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n[sweep]\n";
+        let e = Preset::from_toml_str(text, "x", &["sweep.confinement=[2e3, 100e3, 100e3]".into()])
+            .unwrap_err();
+        assert_eq!(
+            e.fields(),
+            vec!["sweep.confinement[0]", "sweep.confinement[2]"]
+        );
+        assert!(e
+            .to_string()
+            .contains("must exceed specimen.initial_stress"));
+        // An empty list is no sweep and leaves the preset's hash as it was.
+        let a = Preset::from_toml_str(text, "x", &[]).unwrap();
+        let b = Preset::from_toml_str(text, "x", &["sweep.confinement=[]".into()]).unwrap();
+        assert_eq!(a.hash(), b.hash());
+    }
+
+    #[test]
+    fn unknown_field_is_named_with_section() {
+        let e =
+            Preset::from_toml_str("name=\"t\"\n[sand]\nshear_mod = 1.0\n", "x", &[]).unwrap_err();
+        assert_eq!(e.fields(), vec!["sand.shear_mod"]);
+    }
+
+    #[test]
+    fn syntax_error_has_line_and_column() {
+        let e = Preset::from_toml_str("name = \"t\"\n[sand\n", "x", &[]).unwrap_err();
+        assert!(e.to_string().contains("line 2"), "{e}");
+    }
+
+    #[test]
+    fn set_creates_section_and_hash_ignores_blow() {
+        let a = Preset::from_toml_str(MIN, "x", &[]).unwrap();
+        let b = Preset::from_toml_str(
+            MIN,
+            "x",
+            &["rod.length=5".into(), "install.depth=0.1".into()],
+        )
+        .unwrap();
+        assert_eq!(b.rod.as_ref().unwrap().length, 5.0);
+        assert_eq!(a.specimen_hash(), b.specimen_hash());
+        let c = Preset::from_toml_str(MIN, "x", &["seed=2".into()]).unwrap();
+        assert_ne!(a.specimen_hash(), c.specimen_hash());
+    }
+}

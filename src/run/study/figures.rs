@@ -1,0 +1,97 @@
+//! The study's figures: means with 95 % error bars (plotters, SVG).
+
+use super::*;
+
+/// A plotting backend's error as an anyhow error (the figures of a study and of the
+/// overburden fit).
+pub(crate) fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
+    anyhow::anyhow!("{e}")
+}
+
+/// A mean with its interval, at x.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Bar {
+    pub(super) x: f64,
+    pub(super) y: f64,
+    pub(super) lo: f64,
+    pub(super) hi: f64,
+}
+
+/// Lines through the means, with markers and 95 % error bars, of several series.
+pub(super) fn plot(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(&str, Vec<Bar>)],
+) -> anyhow::Result<()> {
+    let all: Vec<Bar> = series.iter().flat_map(|s| s.1.iter().copied()).collect();
+    anyhow::ensure!(!all.is_empty(), "nothing to plot for {}", path.display());
+    let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, f64::MIN, 0.0f64, f64::MIN);
+    for b in &all {
+        x0 = x0.min(b.x);
+        x1 = x1.max(b.x);
+        y0 = y0.min(b.lo);
+        y1 = y1.max(b.hi);
+    }
+    let pad = |a: f64, b: f64| {
+        if b > a {
+            0.08 * (b - a)
+        } else {
+            0.5f64.max(a.abs() * 0.1)
+        }
+    };
+    let (px, py) = (pad(x0, x1), pad(y0, y1));
+    let e = plot_error;
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py).min(0.0)..(y1 + py))
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()
+        .map_err(e)?;
+    for (k, (name, bars)) in series.iter().enumerate() {
+        let color = Palette99::pick(k).to_rgba();
+        let mut bars = bars.clone();
+        bars.sort_by(|a, b| a.x.total_cmp(&b.x));
+        chart
+            .draw_series(LineSeries::new(
+                bars.iter().map(|b| (b.x, b.y)),
+                color.stroke_width(2),
+            ))
+            .map_err(e)?
+            .label(*name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(
+                bars.iter()
+                    .map(|b| Circle::new((b.x, b.y), 4, color.filled())),
+            )
+            .map_err(e)?;
+        chart
+            .draw_series(
+                bars.iter().filter(|b| b.hi > b.lo).map(|b| {
+                    ErrorBar::new_vertical(b.x, b.lo, b.y, b.hi, color.stroke_width(2), 8)
+                }),
+            )
+            .map_err(e)?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(e)?;
+    root.present().map_err(e)?;
+    Ok(())
+}

@@ -1,0 +1,401 @@
+//! The run screen: progress, the blow charts, the blow table and the log around the chamber.
+
+use super::chamber::render_chamber;
+use super::*;
+
+pub(super) fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
+    let [gauge_area, info_area, main] = Layout::vertical([
+        Constraint::Length(1),
+        Constraint::Length(1),
+        Constraint::Min(0),
+    ])
+    .areas(area);
+    render_gauge(app, gauge_area, buf);
+    render_info(app, info_area, buf);
+    if app.zoomed {
+        render_pane(app, app.focus, main, buf);
+        return;
+    }
+    let tall = area.height >= WIDE.1;
+    let bottom_h = if tall {
+        main.height * 35 / 100
+    } else {
+        7.min(main.height / 2)
+    };
+    let [middle, bottom] =
+        Layout::vertical([Constraint::Min(0), Constraint::Length(bottom_h)]).areas(main);
+    let [charts, chamber] =
+        Layout::horizontal([Constraint::Percentage(62), Constraint::Percentage(38)]).areas(middle);
+    render_pane(app, Pane::Charts, charts, buf);
+    render_pane(app, Pane::Chamber, chamber, buf);
+    if area.width >= WIDE.0 {
+        // The table needs ~64 columns; the log gets the rest.
+        let table_w = (bottom.width * 60 / 100).clamp(64, 96);
+        let [table, log] =
+            Layout::horizontal([Constraint::Length(table_w), Constraint::Min(0)]).areas(bottom);
+        render_pane(app, Pane::Blows, table, buf);
+        render_pane(app, Pane::Log, log, buf);
+    } else {
+        render_pane(app, Pane::Blows, bottom, buf);
+    }
+}
+
+fn render_pane(app: &App, pane: Pane, area: Rect, buf: &mut Buffer) {
+    let focused = app.focus == pane;
+    match pane {
+        Pane::Charts => render_charts(&app.live.samples, focused, area, buf),
+        Pane::Chamber => render_chamber(app, focused, area, buf),
+        Pane::Blows => render_blows(app, focused, area, buf),
+        Pane::Log => render_log(app, focused, area, buf),
+    }
+}
+
+fn render_gauge(app: &App, area: Rect, buf: &mut Buffer) {
+    let (ratio, label) = match (&app.run, &app.live.progress) {
+        (_, Some(p)) => {
+            let eta = p
+                .eta_seconds
+                .map_or("ETA —".into(), |s| format!("ETA {}", fmt_duration(s)));
+            let paused = if app
+                .run
+                .as_ref()
+                .is_some_and(|r| r.state == RunState::Paused)
+            {
+                "PAUSED · "
+            } else {
+                ""
+            };
+            (
+                p.fraction.clamp(0.0, 1.0),
+                format!(
+                    "{paused}{} · {:.1}% · {eta} · {} particle-steps/s",
+                    p.phase.label(),
+                    p.fraction * 100.0,
+                    fmt_sig(p.particle_steps_per_second, 3)
+                ),
+            )
+        }
+        (Some(_), None) => (0.0, "starting…".into()),
+        (None, None) => (0.0, "idle: press r to run the current preset".into()),
+    };
+    Gauge::default()
+        .ratio(ratio)
+        .label(label)
+        .gauge_style(Style::new().fg(Color::Blue).bg(Color::Black))
+        .use_unicode(true)
+        .render(area, buf);
+}
+
+fn render_info(app: &App, area: Rect, buf: &mut Buffer) {
+    let mut parts = vec![];
+    if let Some(run) = &app.run {
+        parts.push(format!("run {} {}", run.id, run.label));
+    }
+    if let Some(p) = &app.live.progress {
+        parts.push(format!("step {}", p.step));
+        parts.push(format!("t {} s", fmt_sig(p.sim_time, 4)));
+        parts.push(format!("Δt {:.2e} s", p.dt));
+        parts.push(format!(
+            "σ t/b/l {:.0}/{:.0}/{:.0} kPa",
+            p.wall_stress[0] / 1e3,
+            p.wall_stress[1] / 1e3,
+            p.wall_stress[2] / 1e3
+        ));
+        parts.push(format!("unbal {:.3}", p.unbalanced));
+    }
+    if !app.queue.is_empty() {
+        parts.push(format!("queue {}", app.queue.len()));
+    }
+    if parts.is_empty() {
+        parts.push("no run yet · r run · s queue sweep · ←/→ pane · z zoom".into());
+    }
+    Paragraph::new(parts.join(" │ "))
+        .style(Style::new().fg(Color::Gray))
+        .render(area, buf);
+}
+
+/// A chart line: label, colour, points.
+type Series<'a> = (&'a str, Color, Vec<(f64, f64)>);
+
+/// One small chart of a few series.
+fn chart(
+    title: &str,
+    series: &[Series<'_>],
+    x_max: f64,
+    focused: bool,
+    area: Rect,
+    buf: &mut Buffer,
+) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for (_, _, pts) in series {
+        for (_, y) in pts {
+            if y.is_finite() {
+                lo = lo.min(*y);
+                hi = hi.max(*y);
+            }
+        }
+    }
+    if !lo.is_finite() {
+        (lo, hi) = (0.0, 1.0);
+    }
+    if hi - lo < 1e-12 * (1.0 + hi.abs()) {
+        (lo, hi) = (lo - 1.0, hi + 1.0);
+    }
+    // A bound within a thousandth of the range of zero is zero (not "6.36e-6" on an axis
+    // in mm).
+    let range = hi - lo;
+    if lo.abs() < 1e-3 * range {
+        lo = 0.0;
+    }
+    if hi.abs() < 1e-3 * range {
+        hi = 0.0;
+    }
+    let datasets = series
+        .iter()
+        .map(|(name, color, pts)| {
+            Dataset::default()
+                .name(*name)
+                .marker(Marker::Braille)
+                .graph_type(GraphType::Line)
+                .style(Style::new().fg(*color))
+                .data(pts)
+        })
+        .collect();
+    let block = Block::new()
+        .borders(Borders::TOP)
+        .title(title.to_string())
+        .border_style(focus_style(focused));
+    Chart::new(datasets)
+        .block(block)
+        .x_axis(
+            Axis::default()
+                .bounds([0.0, x_max])
+                .labels(["0".to_string(), format!("{} ms", fmt_sig(x_max, 3))])
+                .style(Style::new().fg(Color::DarkGray)),
+        )
+        .y_axis(
+            Axis::default()
+                .bounds([lo, hi])
+                .labels([fmt_sig(lo, 3), fmt_sig(hi, 3)])
+                .style(Style::new().fg(Color::DarkGray)),
+        )
+        .legend_position(if series.len() > 1 {
+            Some(ratatui::widgets::LegendPosition::TopLeft)
+        } else {
+            None
+        })
+        .hidden_legend_constraints((Constraint::Percentage(60), Constraint::Percentage(60)))
+        .render(area, buf);
+}
+
+fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Buffer) {
+    let blow = samples.last().map(|s| s.blow);
+    let outer = Block::bordered()
+        .title(match blow {
+            Some(b) => format!(" Blow {b} time series "),
+            None => " Blow time series (no samples yet) ".into(),
+        })
+        .border_style(focus_style(focused));
+    let inner = outer.inner(area);
+    outer.render(area, buf);
+    let series = |f: fn(&BlowSample) -> f64| -> Vec<(f64, f64)> {
+        samples.iter().map(|s| (s.t * 1e3, f(s))).collect()
+    };
+    let x_max = samples.last().map_or(1.0, |s| (s.t * 1e3).max(1e-6));
+    let [top, bot] =
+        Layout::vertical([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(inner);
+    let [a, b] =
+        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(top);
+    let [c, d] =
+        Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(bot);
+    chart(
+        "F_drv kN",
+        &[("F_drv", Color::Red, series(|s| s.f_drv / 1e3))],
+        x_max,
+        focused,
+        a,
+        buf,
+    );
+    chart(
+        "v rod m/s",
+        &[("v", Color::Cyan, series(|s| s.velocity))],
+        x_max,
+        focused,
+        b,
+        buf,
+    );
+    // The settling stage in its own colour: where it starts is the blow's switch.
+    let stage = |settling: bool| -> Vec<(f64, f64)> {
+        samples
+            .iter()
+            .filter(|s| s.settling == settling)
+            .map(|s| (s.t * 1e3, s.penetration * 1e3))
+            .collect()
+    };
+    chart(
+        "penetration mm",
+        &[
+            ("dynamic", Color::Green, stage(false)),
+            ("settling", Color::Blue, stage(true)),
+        ],
+        x_max,
+        focused,
+        c,
+        buf,
+    );
+    chart(
+        "W_H U_R E_blow J",
+        &[
+            ("W_H", Color::Yellow, series(|s| s.w_h)),
+            ("U_R", Color::Magenta, series(|s| s.u_r)),
+            ("E_blow", Color::White, series(|s| s.e_blow)),
+        ],
+        x_max,
+        focused,
+        d,
+        buf,
+    );
+}
+
+/// A row per case (η_d, l, σ) that ran on two seeds or more: the mean and the 95 %
+/// interval's half-width over the seeds' first blows.
+fn seed_rows(app: &App) -> Vec<Row<'static>> {
+    /// (η_d, l, σ), the first blows, the seeds they came from.
+    type Group<'a> = (
+        (f64, f64, f64),
+        Vec<&'a crate::protocol::events::BlowResult>,
+        Vec<u64>,
+    );
+    let mut groups: Vec<Group> = Vec::new();
+    for r in app.blows.iter().filter(|r| r.result.blow == 1) {
+        let b = &r.result;
+        let key = (b.eta_d, b.rod_length, b.confinement);
+        match groups.iter_mut().find(|g| g.0 == key) {
+            Some(g) if g.2.contains(&r.seed) => {}
+            Some(g) => {
+                g.1.push(b);
+                g.2.push(r.seed);
+            }
+            None => groups.push((key, vec![b], vec![r.seed])),
+        }
+    }
+    let pm = |x: Vec<f64>, scale: f64| -> String {
+        // mm with two decimals, ER (given in %, scaled back) with three, N with one.
+        let p = if scale == 1e3 {
+            2
+        } else if scale == 0.01 {
+            3
+        } else {
+            1
+        };
+        match crate::run::study::Stats::of(&x) {
+            Some(s) => match s.ci95 {
+                Some((lo, hi)) => format!("{:.p$}±{:.p$}", s.mean * scale, 0.5 * (hi - lo) * scale),
+                None => format!("{:.p$}", s.mean * scale),
+            },
+            None => "—".into(),
+        }
+    };
+    groups
+        .into_iter()
+        .filter(|g| g.2.len() >= 2)
+        .map(|((eta, l, _sigma), bs, seeds)| {
+            Row::new(vec![
+                "μ".to_string(),
+                format!("{}s", seeds.len()),
+                format!("{eta:.3}"),
+                format!("{l:.1}"),
+                pm(bs.iter().map(|b| b.penetration).collect(), 1e3),
+                pm(bs.iter().map(|b| b.penetration_peak).collect(), 1e3),
+                pm(bs.iter().filter_map(|b| b.n).collect(), 1.0),
+                pm(bs.iter().map(|b| b.er * 100.0).collect(), 0.01),
+                pm(bs.iter().filter_map(|b| b.n60).collect(), 1.0),
+                "±95%".to_string(),
+                String::new(),
+            ])
+            .style(Style::new().fg(Color::Yellow))
+        })
+        .collect()
+}
+
+fn render_blows(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
+    let header = Row::new([
+        "run", "#", "η_d", "l m", "Δρ mm", "peak", "N", "ER", "N60", "end", "resid J",
+    ])
+    .style(Style::new().bold().underlined());
+    let opt = |x: Option<f64>| x.map_or("—".into(), |v| format!("{v:.1}"));
+    let mut rows: Vec<Row<'_>> = app
+        .blows
+        .iter()
+        .map(|r| {
+            let b = &r.result;
+            Row::new(vec![
+                r.run.to_string(),
+                b.blow.to_string(),
+                format!("{:.3}", b.eta_d),
+                format!("{:.1}", b.rod_length),
+                format!("{:.2}", b.penetration * 1e3),
+                format!("{:.2}", b.penetration_peak * 1e3),
+                opt(b.n),
+                format!("{:.3}", b.er),
+                opt(b.n60),
+                match b.end {
+                    BlowEnd::Rest => "rest".into(),
+                    BlowEnd::MaxDuration => "max".into(),
+                    BlowEnd::Cancelled => "cncl".into(),
+                },
+                fmt_sig(b.ledger.residual, 3),
+            ])
+        })
+        .collect();
+    rows.extend(seed_rows(app));
+    // Fits a 62-column pane; the seeds' "mean ± CI" rows need a wider one.
+    let widths = [
+        Constraint::Length(3),
+        Constraint::Length(2),
+        Constraint::Length(5),
+        Constraint::Length(4),
+        Constraint::Length(6),
+        Constraint::Length(6),
+        Constraint::Length(5),
+        Constraint::Length(5),
+        Constraint::Length(5),
+        Constraint::Length(4),
+        Constraint::Min(6),
+    ];
+    let table = Table::new(rows, widths)
+        .header(header)
+        .row_highlight_style(if focused {
+            Style::new().bg(Color::DarkGray)
+        } else {
+            Style::new()
+        })
+        .block(
+            Block::bordered()
+                .title(format!(" Blows ({}) ", app.blows.len()))
+                .border_style(focus_style(focused)),
+        );
+    let mut state =
+        TableState::default().with_selected((!app.blows.is_empty()).then_some(app.blow_scroll));
+    StatefulWidget::render(table, area, buf, &mut state);
+}
+
+fn render_log(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
+    let visible = area.height.saturating_sub(2) as usize;
+    let end = app.log.len().saturating_sub(app.log_scroll);
+    let start = end.saturating_sub(visible);
+    let lines: Vec<Line<'_>> = app
+        .log
+        .range(start..end)
+        .map(|(lvl, l)| Line::styled(l.as_str(), level_style(*lvl)))
+        .collect();
+    Paragraph::new(lines)
+        .block(
+            Block::bordered()
+                .title(" Log ")
+                .border_style(focus_style(focused)),
+        )
+        .render(area, buf);
+}
+
+// ---------------------------------------------------------------- overlays
