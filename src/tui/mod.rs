@@ -27,13 +27,17 @@
 pub mod app;
 pub mod engine;
 pub mod event;
+#[cfg(any(test, feature = "testing"))]
+pub mod fake;
 pub mod params;
 pub mod stats;
 pub mod views;
 
 pub use app::App;
-pub use engine::{Engine, FakeEngine, FnEngine, Recording, RunRequest, RunnerEngine, SinkFactory};
+pub use engine::{Engine, FnEngine, Recording, RunRequest, RunnerEngine, SinkFactory};
 pub use event::Event;
+#[cfg(any(test, feature = "testing"))]
+pub use fake::FakeEngine;
 
 use crate::run::runner::RunOptions;
 use std::path::{Path, PathBuf};

@@ -1,0 +1,375 @@
+//! A scripted engine for tests and the `tui_fake` example (feature `testing`): plausible
+//! phases, progress, samples, frames and blow results from the preset's values, with no
+//! physics.
+
+use super::engine::{spawn_run, Engine, RunRequest};
+use super::event::Event;
+use crate::model::preset::Preset;
+use crate::protocol::events::{
+    BlowEnd, BlowResult, BlowSample, Command, EventSink, Frame, Geometry, Ledger, Phase, Progress,
+    SimEvent,
+};
+use crate::protocol::summary::Summary;
+use std::sync::mpsc::{Receiver, Sender};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// A scripted engine: emits plausible phases, progress, samples, frames and blow results
+/// from the preset's values, obeying Pause/Resume/Cancel like the runner.
+#[derive(Debug, Clone)]
+pub struct FakeEngine {
+    /// Wall time between emitted samples/progress events (zero in tests).
+    pub step_delay: Duration,
+    /// Samples per blow.
+    pub samples_per_blow: usize,
+    /// Progress events per preparation phase.
+    pub progress_per_phase: usize,
+}
+
+impl FakeEngine {
+    /// As fast as possible (tests).
+    pub fn instant() -> Self {
+        FakeEngine {
+            step_delay: Duration::ZERO,
+            samples_per_blow: 50,
+            progress_per_phase: 3,
+        }
+    }
+    /// No delays and many samples: floods the UI channel (stress test).
+    pub fn flood() -> Self {
+        FakeEngine {
+            step_delay: Duration::ZERO,
+            samples_per_blow: 2_000_000,
+            progress_per_phase: 100_000,
+        }
+    }
+    /// Roughly a second per phase and per blow (manual testing).
+    pub fn realtime() -> Self {
+        FakeEngine {
+            step_delay: Duration::from_millis(5),
+            samples_per_blow: 400,
+            progress_per_phase: 200,
+        }
+    }
+}
+
+impl Engine for FakeEngine {
+    fn start(
+        &mut self,
+        request: RunRequest,
+        events: Sender<Event>,
+    ) -> anyhow::Result<Sender<Command>> {
+        let me = self.clone();
+        spawn_run(
+            request,
+            events,
+            None,
+            Box::new(move |preset, sinks, commands| {
+                fake_run(&me, preset, sinks, &commands);
+                Ok(())
+            }),
+        )
+    }
+}
+
+/// Outcome of polling the command channel.
+enum Flow {
+    Go,
+    Stop,
+}
+
+fn poll(commands: &Receiver<Command>) -> Flow {
+    loop {
+        match commands.try_recv() {
+            Ok(Command::Pause) => loop {
+                // Paused: block until told otherwise (a dropped sender counts as cancel).
+                match commands.recv() {
+                    Ok(Command::Resume) => break,
+                    Ok(Command::Cancel) | Err(_) => return Flow::Stop,
+                    Ok(Command::Pause) => {}
+                }
+            },
+            Ok(Command::Resume) => {}
+            Ok(Command::Cancel) => return Flow::Stop,
+            Err(_) => return Flow::Go,
+        }
+    }
+}
+
+fn emit(sinks: &mut [Box<dyn EventSink>], ev: SimEvent) {
+    for s in sinks.iter_mut() {
+        s.event(&ev);
+    }
+}
+
+fn fake_run(
+    cfg: &FakeEngine,
+    preset: &Preset,
+    sinks: &mut [Box<dyn EventSink>],
+    commands: &Receiver<Command>,
+) {
+    let started = Instant::now();
+    let want_frames = sinks.iter().any(|s| s.frames().is_some());
+    let blows = preset.blow.as_ref().map_or(0, |b| b.count);
+    let eta_d = preset.blow.as_ref().map_or(1.0, |b| b.eta_d);
+    let rod_length = preset.rod.as_ref().map_or(0.0, |r| r.length);
+    let rod_mass = preset.rod.as_ref().map_or(0.0, |r| r.mass());
+    let sigma = preset.specimen.confinement;
+    let radius = preset.chamber.diameter / 2.0;
+    let height = preset.chamber.height;
+    let depth = preset.install.as_ref().map_or(0.0, |i| i.depth);
+    let rod_radius = preset.rod.as_ref().map_or(0.0, |r| r.diameter / 2.0);
+    let mut summary = Summary {
+        preset: preset.name.clone(),
+        seed: preset.seed,
+        threads: 1,
+        particles: 600,
+        ..Summary::default()
+    };
+    let total_units = (4 * cfg.progress_per_phase + blows as usize * cfg.samples_per_blow).max(1);
+    let mut done_units = 0usize;
+    let mut step = 0u64;
+    let mut sim_time = 0.0;
+    let mut tip_z = height - depth;
+    let mut cancelled = false;
+    let mut last_frame: Option<Instant> = None;
+
+    'run: {
+        for phase in [
+            Phase::Expand,
+            Phase::Compress,
+            Phase::Confine,
+            Phase::Install,
+        ] {
+            if phase == Phase::Install && preset.rod.is_none() {
+                break;
+            }
+            emit(sinks, SimEvent::PhaseStarted { phase, sim_time });
+            for _ in 0..cfg.progress_per_phase {
+                if let Flow::Stop = poll(commands) {
+                    cancelled = true;
+                    break 'run;
+                }
+                std::thread::sleep(cfg.step_delay);
+                done_units += 1;
+                step += 100;
+                sim_time += 1e-4;
+                let fraction = done_units as f64 / total_units as f64;
+                let elapsed = started.elapsed().as_secs_f64();
+                emit(
+                    sinks,
+                    SimEvent::Progress(Progress {
+                        phase,
+                        fraction,
+                        eta_seconds: (fraction > 0.0)
+                            .then(|| elapsed * (1.0 - fraction) / fraction),
+                        particle_steps_per_second: 600.0 * 100.0
+                            / cfg.step_delay.as_secs_f64().max(1e-3),
+                        step,
+                        sim_time,
+                        dt: 1e-6,
+                        wall_stress: [sigma * fraction.min(1.0); 3],
+                        unbalanced: 0.01 / (1.0 + done_units as f64),
+                    }),
+                );
+            }
+            emit(
+                sinks,
+                SimEvent::PhaseEnded {
+                    phase,
+                    sim_time,
+                    note: format!("{} done (fake)", phase.label()),
+                },
+            );
+        }
+        emit(
+            sinks,
+            SimEvent::Log(format!("fake engine: {blows} blow(s), η_d = {eta_d}")),
+        );
+        let w_h_total = 63.5 * 9.8 * 0.76 * eta_d;
+        for k in 1..=blows {
+            let phase = Phase::Blow(k);
+            emit(sinks, SimEvent::PhaseStarted { phase, sim_time });
+            let duration = 0.02;
+            let pen_final = 0.01 * eta_d;
+            let n = cfg.samples_per_blow.max(2);
+            let mut last = BlowSample::default();
+            for i in 0..n {
+                if let Flow::Stop = poll(commands) {
+                    cancelled = true;
+                    break 'run;
+                }
+                std::thread::sleep(cfg.step_delay);
+                let s = i as f64 / (n - 1) as f64;
+                let t = s * duration;
+                // A half-sine force pulse over the first 30 % and a smooth settling penetration.
+                let pulse = if s < 0.3 {
+                    (s / 0.3 * std::f64::consts::PI).sin()
+                } else {
+                    0.0
+                };
+                let settle = 1.0 - (-s * 8.0).exp();
+                let w_h = w_h_total * settle;
+                let u_r = 0.05 * w_h_total * settle;
+                last = BlowSample {
+                    blow: k,
+                    t,
+                    sim_time: sim_time + t,
+                    f_drv: 2.0e5 * eta_d * pulse,
+                    f_soil: 1.0e5 * pulse,
+                    velocity: 4.0 * eta_d * pulse * (1.0 - s),
+                    penetration: pen_final * settle,
+                    w_h,
+                    u_r,
+                    e_blow: w_h + u_r,
+                    ledger: Ledger {
+                        input: w_h + u_r,
+                        residual: 1e-3 * (w_h + u_r),
+                        ..Ledger::default()
+                    },
+                    unbalanced: 0.5 * (1.0 - s),
+                    settling: s > 0.3,
+                };
+                emit(sinks, SimEvent::Sample(last));
+                done_units += 1;
+                step += 10;
+                // Frames at most 20/s of wall time, like a modest recording cadence.
+                if want_frames
+                    && last_frame.is_none_or(|t| t.elapsed() >= Duration::from_millis(50))
+                {
+                    last_frame = Some(Instant::now());
+                    emit(
+                        sinks,
+                        SimEvent::Frame(Arc::new(fake_frame(
+                            step,
+                            sim_time + t,
+                            k,
+                            radius,
+                            height,
+                            (tip_z - last.penetration, rod_radius),
+                            preset.rod.is_some(),
+                        ))),
+                    );
+                }
+                if i % 10 == 0 {
+                    let fraction = done_units as f64 / total_units as f64;
+                    emit(
+                        sinks,
+                        SimEvent::Progress(Progress {
+                            phase,
+                            fraction,
+                            eta_seconds: Some(
+                                started.elapsed().as_secs_f64() * (1.0 - fraction) / fraction,
+                            ),
+                            particle_steps_per_second: 6.0e6,
+                            step,
+                            sim_time: sim_time + t,
+                            dt: 1e-7,
+                            wall_stress: [sigma; 3],
+                            unbalanced: 0.1 * pulse,
+                        }),
+                    );
+                }
+            }
+            sim_time += duration;
+            tip_z -= pen_final;
+            let n_blows = 0.3 / pen_final;
+            let er = last.e_blow / (63.5 * 9.8 * 0.76);
+            let result = BlowResult {
+                blow: k,
+                eta_d,
+                rod_length,
+                rod_mass,
+                f_max: 2.0e5 * eta_d,
+                t_max: 0.15 * duration,
+                t_eq: duration,
+                end: BlowEnd::Rest,
+                w_h: last.w_h,
+                u_r: last.u_r,
+                e_blow: last.e_blow,
+                er,
+                penetration: pen_final,
+                penetration_peak: 1.1 * pen_final,
+                penetration_switch: 1.05 * pen_final,
+                t_switch: Some(0.3 * duration),
+                seating_sink: 0.0,
+                e_blow_switch: last.e_blow,
+                r_eff: Some(last.e_blow / pen_final),
+                push_resistance: 0.0,
+                walls: crate::model::preset::BlowWalls::Lid,
+                end_velocity: 0.0,
+                n: Some(n_blows),
+                n60: Some(n_blows * er / 0.6),
+                ledger: last.ledger,
+                confinement: sigma,
+                steps: n as u64 * 10,
+                rebuilds: n as u64,
+                wall_seconds: 0.0,
+            };
+            summary.blows.push(result.clone());
+            emit(sinks, SimEvent::BlowDone(result));
+            emit(
+                sinks,
+                SimEvent::PhaseEnded {
+                    phase,
+                    sim_time,
+                    note: format!("Δρ = {:.1} mm", pen_final * 1e3),
+                },
+            );
+        }
+    }
+    summary.run.cancelled = cancelled;
+    summary.run.steps = step;
+    summary.run.wall_seconds = started.elapsed().as_secs_f64();
+    emit(sinks, SimEvent::Finished(Box::new(summary)));
+}
+
+/// A lattice of particles in the x = 0 slice, faster near the rod tip.
+fn fake_frame(
+    step: u64,
+    sim_time: f64,
+    blow: u32,
+    radius: f64,
+    height: f64,
+    rod: (f64, f64),
+    with_rod: bool,
+) -> Frame {
+    let r = 0.0083f32;
+    let mut positions = Vec::new();
+    let mut scalars = Vec::new();
+    let d = 2.0 * f64::from(r);
+    let mut z = d / 2.0;
+    let mut row = 0;
+    while z < height - d / 2.0 {
+        let mut y = -radius + d / 2.0 + if row % 2 == 1 { d / 2.0 } else { 0.0 };
+        while y < radius - d / 2.0 {
+            let inside_rod = with_rod && y.abs() < rod.1 + d / 2.0 && z > rod.0;
+            if !inside_rod {
+                positions.push([0.0, y as f32, z as f32]);
+                let dist = (y * y + (z - rod.0) * (z - rod.0)).sqrt();
+                scalars.push((0.5 / (1.0 + 20.0 * dist)) as f32);
+            }
+            y += d;
+        }
+        z += d * 0.87;
+        row += 1;
+    }
+    let count = positions.len();
+    Frame {
+        step,
+        sim_time,
+        blow: Some(blow),
+        ids: Arc::new((0..count as u32).collect()),
+        positions,
+        radii: Arc::new(vec![r; count]),
+        scalars,
+        velocities: None,
+        displacements: None,
+        geometry: Geometry {
+            radius,
+            z_bottom: 0.0,
+            z_top: height,
+            rod: with_rod.then_some(rod),
+        },
+    }
+}
