@@ -5,7 +5,7 @@
 mod common;
 
 use spt_vcc::model::phases::{self, Monitor};
-use spt_vcc::model::scene::Chamber;
+use spt_vcc::model::scene::ChamberWalls;
 use spt_vcc::protocol::events::{BlowSample, Phase};
 use spt_vcc::sim::World;
 
@@ -15,7 +15,7 @@ struct Probe {
 }
 
 impl Monitor for Probe {
-    fn tick(&mut self, w: &World, ch: &Chamber, phase: Phase, _f: f64) -> bool {
+    fn tick(&mut self, w: &World, ch: &ChamberWalls, phase: Phase, _f: f64) -> bool {
         if !matches!(phase, Phase::Blow(_)) {
             return true;
         }
@@ -27,13 +27,13 @@ impl Monitor for Probe {
         }
         true
     }
-    fn sample(&mut self, _w: &World, _c: &Chamber, _s: &BlowSample) {}
+    fn sample(&mut self, _w: &World, _c: &ChamberWalls, _s: &BlowSample) {}
     fn log(&mut self, line: String) {
         eprintln!("{line}");
     }
 }
 
-fn report(w: &World, ch: &Chamber, t: f64) {
+fn report(w: &World, ch: &ChamberWalls, t: f64) {
     let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let top = ch.z_top(w);
     let mut ke: Vec<(f64, usize)> = (0..w.len())

@@ -5,7 +5,7 @@
 mod common;
 
 use spt_vcc::model::phases::{self, Monitor};
-use spt_vcc::model::scene::Chamber;
+use spt_vcc::model::scene::ChamberWalls;
 use spt_vcc::protocol::events::{BlowSample, Phase};
 use spt_vcc::sim::World;
 
@@ -21,7 +21,7 @@ struct Probe {
 }
 
 impl Monitor for Probe {
-    fn tick(&mut self, w: &World, ch: &Chamber, phase: Phase, _f: f64) -> bool {
+    fn tick(&mut self, w: &World, ch: &ChamberWalls, phase: Phase, _f: f64) -> bool {
         if !matches!(phase, Phase::Blow(_)) {
             return true;
         }
@@ -59,7 +59,7 @@ impl Monitor for Probe {
         }
         true
     }
-    fn sample(&mut self, _w: &World, _c: &Chamber, _s: &BlowSample) {}
+    fn sample(&mut self, _w: &World, _c: &ChamberWalls, _s: &BlowSample) {}
     fn log(&mut self, line: String) {
         eprintln!("{line}");
     }

@@ -1,13 +1,13 @@
 //! What the diagnostic examples share: `PRESET CHECKPOINTS [--set K=V ...]` on the command
 //! line, read into the preset and its installed world.
 use spt_vcc::model::preset::Preset;
-use spt_vcc::model::scene::Chamber;
+use spt_vcc::model::scene::ChamberWalls;
 use spt_vcc::sim::World;
 use std::path::PathBuf;
 
 /// The preset (with its `--set` overrides) and its installed world from the checkpoint
 /// folder; `name` is the example's, for the usage line.
-pub fn installed_from_args(name: &str) -> anyhow::Result<(Preset, World, Chamber)> {
+pub fn installed_from_args(name: &str) -> anyhow::Result<(Preset, World, ChamberWalls)> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     anyhow::ensure!(
         args.len() >= 2,

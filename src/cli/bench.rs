@@ -80,8 +80,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
         runner::run(&p, &opts, &mut sinks, None)?;
         let w = pool.install(|| -> anyhow::Result<_> {
-            let (mut w, ch, _) =
-                spt_vcc::model::scene::specimen_world(&p).map_err(anyhow::Error::msg)?;
+            let (mut w, ch, _) = spt_vcc::model::scene::specimen_world(&p)?;
             use spt_vcc::run::checkpoint::{Key, Kind};
             Key::new(
                 Kind::Specimen,

@@ -9,9 +9,31 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 
+/// Why a preset's scene cannot be built; each names the preset field to change.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    /// Two materials whose mixed Poisson ratio leaves (−1, 0.5).
+    #[error("{field}: {pair} mixed Poisson ratio {nu} outside (-1, 0.5)")]
+    Mix {
+        field: &'static str,
+        pair: &'static str,
+        nu: f64,
+    },
+    /// Random placement found no free spot for a particle.
+    #[error(
+        "could not place particle {particle} of {count} at radius factor {factor}: lower \
+         specimen.initial_radius_factor"
+    )]
+    Placement {
+        particle: usize,
+        count: usize,
+        factor: f64,
+    },
+}
+
 /// Indices of the chamber walls in `World::walls`.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Chamber {
+pub struct ChamberWalls {
     pub bottom: usize,
     pub top: usize,
     pub lateral: usize,
@@ -19,7 +41,7 @@ pub struct Chamber {
     pub hole: f64,
 }
 
-impl Chamber {
+impl ChamberWalls {
     pub fn radius(&self, w: &World) -> f64 {
         w.walls[self.lateral].position
     }
@@ -121,11 +143,12 @@ pub struct Laws {
     pub rod: Option<ContactLaw>,
 }
 
-pub fn laws(p: &Preset) -> Result<Laws, String> {
+pub fn laws(p: &Preset) -> Result<Laws, SceneError> {
+    let mixed = |field, pair| move |nu| SceneError::Mix { field, pair, nu };
     let s = &p.sand;
     let sand = ContactLaw::new(
         mix(s.shear_modulus, s.poisson, s.shear_modulus, s.poisson)
-            .map_err(|nu| format!("sand: mixed Poisson ratio {nu} outside (-1, 0.5)"))?,
+            .map_err(mixed("sand.poisson", "sand–sand"))?,
         s.friction,
     );
     let c = &p.chamber;
@@ -136,16 +159,13 @@ pub fn laws(p: &Preset) -> Result<Laws, String> {
             c.wall_shear_modulus,
             c.wall_poisson,
         )
-        .map_err(|nu| {
-            format!("chamber.wall_poisson: sand–wall mixed Poisson ratio {nu} outside (-1, 0.5)")
-        })?,
+        .map_err(mixed("chamber.wall_poisson", "sand–wall"))?,
         c.wall_friction,
     );
     let rod = match &p.rod {
         Some(r) => Some(ContactLaw::new(
-            mix(s.shear_modulus, s.poisson, r.shear_modulus, r.poisson).map_err(|nu| {
-                format!("rod.poisson: sand–rod mixed Poisson ratio {nu} outside (-1, 0.5)")
-            })?,
+            mix(s.shear_modulus, s.poisson, r.shear_modulus, r.poisson)
+                .map_err(mixed("rod.poisson", "sand–rod"))?,
             r.friction,
         )),
         None => None,
@@ -213,7 +233,7 @@ pub fn place(
     radii: &[f64],
     factor: f64,
     rng: &mut ChaCha8Rng,
-) -> Result<Vec<DVec3>, String> {
+) -> Result<Vec<DVec3>, SceneError> {
     let r_c = p.chamber.diameter / 2.0;
     let h = p.chamber.height;
     let r_max = radii.iter().cloned().fold(0.0, f64::max) * factor;
@@ -263,10 +283,11 @@ pub fn place(
             }
         }
         if !placed {
-            return Err(format!(
-                "could not place particle {k} of {} at radius factor {factor}: lower specimen.initial_radius_factor",
-                radii.len()
-            ));
+            return Err(SceneError::Placement {
+                particle: k,
+                count: radii.len(),
+                factor,
+            });
         }
     }
     Ok(out)
@@ -274,7 +295,7 @@ pub fn place(
 
 /// The specimen scene: particles at their placed positions (radii × factor), chamber walls
 /// at the preset geometry, no rod. Masses are those of the final radii.
-pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> {
+pub fn specimen_world(p: &Preset) -> Result<(World, ChamberWalls, Vec<f64>), SceneError> {
     let laws = laws(p)?;
     let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
     let radii = sample_radii(p, &mut rng);
@@ -297,7 +318,7 @@ pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> 
         .map(|r| s.density * 4.0 / 3.0 * PI * r * r * r)
         .collect();
     w.set_base_masses(final_masses);
-    // The top plate's hole opens when the rod arrives (see `Chamber::open_hole`); during
+    // The top plate's hole opens when the rod arrives (see `ChamberWalls::open_hole`); during
     // preparation it is closed so the specimen does not depend on the rod.
     let hole = 0.0;
     let bottom = w.add_wall(Wall::new(
@@ -321,7 +342,7 @@ pub fn specimen_world(p: &Preset) -> Result<(World, Chamber, Vec<f64>), String> 
         p.chamber.diameter / 2.0,
         laws.wall,
     ));
-    let chamber = Chamber {
+    let chamber = ChamberWalls {
         bottom,
         top,
         lateral,

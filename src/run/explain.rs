@@ -14,7 +14,7 @@ use std::path::Path;
 
 /// One part of the scene and why it runs or is left out.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Part {
+pub struct ScenePart {
     pub name: &'static str,
     pub why: String,
 }
@@ -22,8 +22,8 @@ pub struct Part {
 /// The scene's parts, split.
 #[derive(Debug, Clone, Default)]
 pub struct Explanation {
-    pub runs: Vec<Part>,
-    pub left_out: Vec<Part>,
+    pub runs: Vec<ScenePart>,
+    pub left_out: Vec<ScenePart>,
 }
 
 /// Sinks the run would have (they decide whether frames are built).
@@ -36,10 +36,10 @@ pub struct Sinks {
 
 impl Explanation {
     fn on(&mut self, name: &'static str, why: String) {
-        self.runs.push(Part { name, why });
+        self.runs.push(ScenePart { name, why });
     }
     fn off(&mut self, name: &'static str, why: String) {
-        self.left_out.push(Part { name, why });
+        self.left_out.push(ScenePart { name, why });
     }
     /// Whether a part of this name runs.
     pub fn runs(&self, name: &str) -> bool {

@@ -7,7 +7,7 @@
 
 use crate::model::phases::{self, Monitor, Stop};
 use crate::model::preset::Preset;
-use crate::model::scene::{self, Chamber};
+use crate::model::scene::{self, ChamberWalls};
 use crate::protocol::events::{BlowResult, BlowSample, Phase};
 use crate::run::checkpoint;
 use crate::run::runner::{self, RunOptions};
@@ -82,7 +82,7 @@ struct Watch {
 }
 
 impl Monitor for Watch {
-    fn tick(&mut self, w: &World, _ch: &Chamber, _phase: Phase, _f: f64) -> bool {
+    fn tick(&mut self, w: &World, _ch: &ChamberWalls, _phase: Phase, _f: f64) -> bool {
         let dt = w.dt;
         let rayleigh = w.rayleigh_dt();
         let contact = if w.k_max > 0.0 {
@@ -112,7 +112,7 @@ impl Monitor for Watch {
         }
         self.problem.is_none()
     }
-    fn sample(&mut self, _w: &World, _ch: &Chamber, _s: &BlowSample) {}
+    fn sample(&mut self, _w: &World, _ch: &ChamberWalls, _s: &BlowSample) {}
     fn log(&mut self, _line: String) {}
 }
 
@@ -143,8 +143,8 @@ pub fn run_case_with(
 
 /// The installed state of `p` from its checkpoint in `checkpoints`, in the scene the runner
 /// builds (rod in the opened top plate, calibrated friction), ready for a blow.
-pub fn installed_world(p: &Preset, checkpoints: &Path) -> anyhow::Result<(World, Chamber)> {
-    let (mut w, mut ch, _) = scene::specimen_world(p).map_err(anyhow::Error::msg)?;
+pub fn installed_world(p: &Preset, checkpoints: &Path) -> anyhow::Result<(World, ChamberWalls)> {
+    let (mut w, mut ch, _) = scene::specimen_world(p)?;
     w.law.friction = p.sand.friction;
     let rod = p
         .rod

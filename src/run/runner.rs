@@ -3,7 +3,7 @@
 
 use crate::model::phases::{self, Monitor, Stop};
 use crate::model::preset::{ColorBy, Preset, Subset};
-use crate::model::scene::{self, Chamber};
+use crate::model::scene::{self, ChamberWalls};
 use crate::protocol::events::{
     BlowSample, Command, EventSink, Frame, FrameRequest, Geometry, Phase, Progress, SimEvent,
 };
@@ -164,7 +164,7 @@ impl Driver<'_> {
         })
     }
 
-    fn frame(&mut self, w: &World, ch: &Chamber, req: FrameRequest) -> Frame {
+    fn frame(&mut self, w: &World, ch: &ChamberWalls, req: FrameRequest) -> Frame {
         assert!(
             w.is_settled(),
             "a frame reads velocities: settle the world first"
@@ -254,7 +254,7 @@ impl Driver<'_> {
 
     /// A frame of the state a blow ended on, unless the last frame already shows it: the
     /// frames' time series then ends where the summary's numbers are measured.
-    fn closing_frame(&mut self, w: &World, ch: &Chamber) {
+    fn closing_frame(&mut self, w: &World, ch: &ChamberWalls) {
         let Some(req) = self.frames else {
             return;
         };
@@ -269,7 +269,7 @@ impl Driver<'_> {
     }
 }
 
-fn geometry(w: &World, ch: &Chamber) -> Geometry {
+fn geometry(w: &World, ch: &ChamberWalls) -> Geometry {
     Geometry {
         radius: ch.radius(w),
         z_bottom: ch.z_bottom(w),
@@ -279,7 +279,7 @@ fn geometry(w: &World, ch: &Chamber) -> Geometry {
 }
 
 impl Monitor for Driver<'_> {
-    fn tick(&mut self, w: &World, ch: &Chamber, phase: Phase, stage_fraction: f64) -> bool {
+    fn tick(&mut self, w: &World, ch: &ChamberWalls, phase: Phase, stage_fraction: f64) -> bool {
         self.sim_time = w.time;
         self.enter(phase, w);
         if let Some(req) = self.frames {
@@ -337,7 +337,7 @@ impl Monitor for Driver<'_> {
         self.frame_is_due(w, phase)
     }
 
-    fn sample(&mut self, _w: &World, _ch: &Chamber, s: &BlowSample) {
+    fn sample(&mut self, _w: &World, _ch: &ChamberWalls, s: &BlowSample) {
         self.sim_time = s.sim_time;
         self.emit(SimEvent::Sample(*s));
     }
@@ -483,7 +483,7 @@ fn store(w: &mut World, d: &mut Driver, key: Option<&Key>, info: String) {
     }
 }
 
-fn specimen_info(w: &World, ch: &Chamber) -> SpecimenSummary {
+fn specimen_info(w: &World, ch: &ChamberWalls) -> SpecimenSummary {
     let [top, bottom, lateral] = ch.stresses(w);
     SpecimenSummary {
         porosity: ch.porosity(w),
@@ -504,7 +504,8 @@ fn run_phases(
     d: &mut Driver,
     summary: &mut Summary,
 ) -> Result<(), Stop> {
-    let (mut w, mut ch, final_radii) = scene::specimen_world(p).map_err(Stop::Failed)?;
+    let (mut w, mut ch, final_radii) =
+        scene::specimen_world(p).map_err(|e| Stop::Failed(e.to_string()))?;
     summary.particles = w.len();
     d.log(format!(
         "{} particles in a {:.3} m × {:.3} m chamber",

@@ -5,7 +5,7 @@
 
 /// The parts of `World::step`, in step order.
 #[derive(Debug, Clone, Copy)]
-pub enum Part {
+pub enum StepPart {
     /// First half-kick and drift.
     Drift,
     /// The radius check and, when due, the neighbour-list rebuild.
@@ -38,11 +38,11 @@ mod imp {
         Clock(Instant::now())
     }
 
-    pub fn lap(c: &mut Clock, part: super::Part) {
+    pub fn lap(c: &mut Clock, part: super::StepPart) {
         let now = Instant::now();
         NANOS[part as usize].fetch_add((now - c.0).as_nanos() as u64, Ordering::Relaxed);
         c.0 = now;
-        if matches!(part, super::Part::Tail) {
+        if matches!(part, super::StepPart::Tail) {
             STEPS.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -73,7 +73,7 @@ mod imp {
     }
 
     #[inline(always)]
-    pub fn lap(_: &mut Clock, _: super::Part) {}
+    pub fn lap(_: &mut Clock, _: super::StepPart) {}
 
     #[inline(always)]
     pub fn report() {}

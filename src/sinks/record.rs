@@ -316,7 +316,7 @@ fn record_loop(
         Flush::Timeout(t) => r.rec.flush_with_timeout(t),
     };
     if let Err(e) = flushed {
-        r.note(Err(e.to_string()));
+        r.note(Err(e));
     }
     // Dropping the last handle closes the sink (the file gets its footer).
     r.stats
@@ -339,17 +339,13 @@ struct Recorder {
     geometry: Option<Geometry>,
 }
 
-type LogResult = Result<(), String>;
-
-fn err(e: impl std::fmt::Display) -> String {
-    e.to_string()
-}
+type LogResult = Result<(), rerun::RecordingStreamError>;
 
 impl Recorder {
-    fn note(&mut self, result: LogResult) {
+    fn note<E: std::fmt::Display>(&mut self, result: Result<(), E>) {
         if let Err(e) = result {
             self.stats.errors += 1;
-            self.stats.first_error.get_or_insert(e);
+            self.stats.first_error.get_or_insert(e.to_string());
         }
     }
 
@@ -376,7 +372,7 @@ impl Recorder {
                 &rerun::SeriesLines::new().with_names([scale_name]),
             )
         })();
-        self.note(result.map_err(err));
+        self.note(result);
     }
 
     /// Set the timelines; the blow timelines only inside a blow.
@@ -397,12 +393,10 @@ impl Recorder {
     }
 
     fn text(&self, level: &str, text: String) -> LogResult {
-        self.rec
-            .log(
-                PATH_LOG,
-                &rerun::TextLog::new(text).with_level(rerun::TextLogLevel::from(level)),
-            )
-            .map_err(err)
+        self.rec.log(
+            PATH_LOG,
+            &rerun::TextLog::new(text).with_level(rerun::TextLogLevel::from(level)),
+        )
     }
 
     fn event(&mut self, event: &SimEvent) -> LogResult {
@@ -448,9 +442,7 @@ impl Recorder {
                 self.blow_start = s.sim_time - s.t;
                 self.set_time(s.sim_time, Some(s.blow));
                 for ((path, _, _), v) in SERIES.iter().zip(s.quantities()) {
-                    self.rec
-                        .log(*path, &rerun::Scalars::single(v))
-                        .map_err(err)?;
+                    self.rec.log(*path, &rerun::Scalars::single(v))?;
                 }
                 Ok(())
             }
@@ -536,10 +528,9 @@ impl Recorder {
             self.radii = Some(frame.radii.clone());
             self.ids = Some(frame.ids.clone());
         }
-        self.rec.log(PATH_PARTICLES, &points).map_err(err)?;
+        self.rec.log(PATH_PARTICLES, &points)?;
         self.rec
             .log(PATH_COLOR_SCALE, &rerun::Scalars::single(f64::from(scale)))
-            .map_err(err)
     }
 
     /// Chamber outline and rod.
@@ -560,14 +551,12 @@ impl Recorder {
             let (x, y) = (r * a.cos(), r * a.sin());
             strips.push(vec![[x, y, zb], [x, y, zt]]);
         }
-        self.rec
-            .log(
-                PATH_CHAMBER,
-                &rerun::LineStrips3D::new(strips)
-                    .with_colors([[150, 150, 150]])
-                    .with_radii([rerun::Radius::new_ui_points(1.0)]),
-            )
-            .map_err(err)?;
+        self.rec.log(
+            PATH_CHAMBER,
+            &rerun::LineStrips3D::new(strips)
+                .with_colors([[150, 150, 150]])
+                .with_radii([rerun::Radius::new_ui_points(1.0)]),
+        )?;
 
         match g.rod {
             Some((tip, rod_radius)) => {
@@ -575,17 +564,15 @@ impl Recorder {
                 let top = g.z_top + 0.4 * (g.z_top - g.z_bottom);
                 let length = (top - tip).max(0.0) as f32;
                 let center = [0.0, 0.0, tip as f32 + 0.5 * length];
-                self.rec
-                    .log(
-                        PATH_ROD,
-                        &rerun::Cylinders3D::from_lengths_and_radii([length], [rod_radius as f32])
-                            .with_centers([center])
-                            .with_colors([[200, 60, 60]])
-                            .with_fill_mode(rerun::components::FillMode::Solid),
-                    )
-                    .map_err(err)
+                self.rec.log(
+                    PATH_ROD,
+                    &rerun::Cylinders3D::from_lengths_and_radii([length], [rod_radius as f32])
+                        .with_centers([center])
+                        .with_colors([[200, 60, 60]])
+                        .with_fill_mode(rerun::components::FillMode::Solid),
+                )
             }
-            None => self.rec.log(PATH_ROD, &rerun::Clear::flat()).map_err(err),
+            None => self.rec.log(PATH_ROD, &rerun::Clear::flat()),
         }
     }
 }

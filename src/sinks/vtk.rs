@@ -53,6 +53,14 @@ pub enum VtkError {
     },
     #[error("ParaView writer: {0}")]
     Close(String),
+    #[error("frame at sim time {0} s is not after the previous one; skipped")]
+    OutOfOrder(f64),
+    #[error("{file}: {source}")]
+    Frame {
+        file: String,
+        #[source]
+        source: io::Error,
+    },
 }
 
 /// Make `dir` ready for a run's files: create it if absent; refuse it if it holds anything
@@ -196,7 +204,7 @@ impl Writer {
     fn run(mut self, frames: Receiver<Arc<Frame>>) -> VtkStats {
         while let Ok(frame) = frames.recv() {
             if let Err(e) = self.frame(&frame) {
-                self.fail(e);
+                self.fail(e.to_string());
             }
             let due = self
                 .last_listed
@@ -223,13 +231,10 @@ impl Writer {
         }
     }
 
-    fn frame(&mut self, f: &Frame) -> Result<(), String> {
+    fn frame(&mut self, f: &Frame) -> Result<(), VtkError> {
         if self.steps.last().is_some_and(|s| f.sim_time <= s.time) {
             self.stats.skipped += 1;
-            return Err(format!(
-                "frame at sim time {} s is not after the previous one; skipped",
-                f.sim_time
-            ));
+            return Err(VtkError::OutOfOrder(f.sim_time));
         }
         let k = self.stats.frames;
         let grids = [particles(f), walls(&f.geometry), rod(&f.geometry)];
@@ -239,9 +244,9 @@ impl Writer {
                 continue;
             }
             let name = format!("{}_{k:06}.vtu", PARTS[part]);
-            if let Err(e) = self.write_vtu(&name, grid) {
+            if let Err(source) = self.write_vtu(&name, grid) {
                 self.stats.skipped += 1;
-                return Err(format!("{name}: {e}"));
+                return Err(VtkError::Frame { file: name, source });
             }
             files.push((part, name));
         }
@@ -253,7 +258,7 @@ impl Writer {
         Ok(())
     }
 
-    fn write_vtu(&self, name: &str, piece: UnstructuredGridPiece) -> Result<(), String> {
+    fn write_vtu(&self, name: &str, piece: UnstructuredGridPiece) -> io::Result<()> {
         let vtk = Vtk {
             version: Version::new((1, 0)),
             title: String::new(),
@@ -265,7 +270,6 @@ impl Writer {
             vtk.write_xml(w)
                 .map_err(|e| io::Error::other(e.to_string()))
         })
-        .map_err(|e| e.to_string())
     }
 
     /// The collection of every step written so far.

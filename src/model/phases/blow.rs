@@ -40,7 +40,7 @@ fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
 
 /// Walls from seating on, as `blow.walls` says, with the servo's response fixed in sim time
 /// (so that Δρ does not depend on Δt). Call after Δt is set: the servo's speed cap follows it.
-fn blow_walls(w: &mut World, ch: &Chamber, p: &Preset, b: &Blow) {
+fn blow_walls(w: &mut World, ch: &ChamberWalls, p: &Preset, b: &Blow) {
     let target = p.specimen.confinement;
     match b.walls {
         BlowWalls::Servo => ch.set_servo(w, Some(target)),
@@ -120,7 +120,7 @@ fn free_rod(w: &mut World, mass: f64, force: Option<Fairhurst>, alpha: f64) {
 /// rest by the settling criterion or `blow.max_duration`.
 pub fn seat(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     mon: &mut dyn Monitor,
 ) -> Result<SeatingSummary, Stop> {
@@ -129,7 +129,7 @@ pub fn seat(
 
 fn seat_steps(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     mon: &mut dyn Monitor,
 ) -> Result<SeatingSummary, Stop> {
@@ -202,7 +202,7 @@ fn seat_steps(
 /// stresses; one still contracting loses them.
 pub fn equilibrium_check(
     w: &World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     duration: f64,
 ) -> Result<EquilibriumCheck, Stop> {
@@ -237,7 +237,7 @@ pub fn equilibrium_check(
 /// the set relative to the top plate.
 pub fn blow(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     number: u32,
     mon: &mut dyn Monitor,

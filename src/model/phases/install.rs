@@ -20,7 +20,7 @@ pub struct PushForce {
 /// must already have the rod, tip just above the top wall.
 pub fn install(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     mon: &mut dyn Monitor,
 ) -> Result<PushForce, Stop> {
@@ -29,7 +29,7 @@ pub fn install(
 
 fn install_steps(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     mon: &mut dyn Monitor,
 ) -> Result<PushForce, Stop> {

@@ -5,7 +5,7 @@
 //! Phases report through a [`Monitor`]; they know nothing of sinks or files.
 
 use crate::model::preset::Preset;
-use crate::model::scene::Chamber;
+use crate::model::scene::ChamberWalls;
 use crate::protocol::events::{BlowSample, Phase};
 use crate::sim::{RodDrive, World};
 
@@ -20,10 +20,15 @@ pub use prepare::prepare;
 /// What phases report to.
 pub trait Monitor {
     /// Called every step (keep it cheap); return false to stop the run (cancel).
-    fn tick(&mut self, world: &World, chamber: &Chamber, phase: Phase, stage_fraction: f64)
-        -> bool;
+    fn tick(
+        &mut self,
+        world: &World,
+        chamber: &ChamberWalls,
+        phase: Phase,
+        stage_fraction: f64,
+    ) -> bool;
     /// A blow time-series sample.
-    fn sample(&mut self, world: &World, chamber: &Chamber, sample: &BlowSample);
+    fn sample(&mut self, world: &World, chamber: &ChamberWalls, sample: &BlowSample);
     /// A line for the log.
     fn log(&mut self, line: String);
     /// Whether the coming tick in `phase` reads particle velocities or forces: the world
@@ -34,7 +39,13 @@ pub trait Monitor {
 }
 
 /// The monitor's tick, on a settled world if it reads particles.
-fn tick(mon: &mut dyn Monitor, w: &mut World, ch: &Chamber, phase: Phase, fraction: f64) -> bool {
+fn tick(
+    mon: &mut dyn Monitor,
+    w: &mut World,
+    ch: &ChamberWalls,
+    phase: Phase,
+    fraction: f64,
+) -> bool {
     if mon.reads_particles(w, phase) {
         w.settle();
     }
@@ -85,7 +96,7 @@ fn check(w: &World) -> Result<(), Stop> {
 
 /// One step with the chamber's areas kept current. Its second half-kick is left for the
 /// next step's drift (one pass fewer over the particles) unless the checks read velocities.
-fn step(w: &mut World, ch: &Chamber) -> Result<(), Stop> {
+fn step(w: &mut World, ch: &ChamberWalls) -> Result<(), Stop> {
     ch.update_areas(w);
     w.step_deferred();
     if w.divergence.is_some() || w.step_count.is_multiple_of(64) {
@@ -118,7 +129,7 @@ const REST_WATCH: f64 = 10.0;
 /// is in equilibrium. Returns the steps used.
 fn hold_stress(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     p: &Preset,
     mon: &mut dyn Monitor,
     phase: Phase,

@@ -7,7 +7,7 @@ use super::*;
 /// the initial stress, friction reset, ramp to the confinement and equilibrium.
 pub fn prepare(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     final_radii: &[f64],
     p: &Preset,
     mon: &mut dyn Monitor,
@@ -17,7 +17,7 @@ pub fn prepare(
 
 fn prepare_steps(
     w: &mut World,
-    ch: &Chamber,
+    ch: &ChamberWalls,
     final_radii: &[f64],
     p: &Preset,
     mon: &mut dyn Monitor,

@@ -88,7 +88,7 @@ pub struct Preset {
     pub gravity: Gravity,
     /// The rod (absent: specimen only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub rod: Option<Rod>,
+    pub rod: Option<RodSpec>,
     /// Installation of the rod (needed with a rod).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub install: Option<Install>,
@@ -307,10 +307,11 @@ impl Default for Gravity {
     }
 }
 
-/// The rod (macro-element), model.md §5.
+/// The rod (macro-element), model.md §5, as the preset describes it; the part in the world is
+/// [`crate::sim::Rod`].
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
-pub struct Rod {
+pub struct RodSpec {
     /// Rod shear modulus, Pa (default: 77e9).
     pub shear_modulus: f64,
     /// Rod Poisson ratio (default: 0.3; the paper's 0.52 is impossible and refused).
@@ -327,9 +328,9 @@ pub struct Rod {
     pub area: f64,
 }
 
-impl Default for Rod {
+impl Default for RodSpec {
     fn default() -> Self {
-        Rod {
+        RodSpec {
             shear_modulus: 77e9,
             poisson: 0.3,
             friction: 0.3,
@@ -341,7 +342,7 @@ impl Default for Rod {
     }
 }
 
-impl Rod {
+impl RodSpec {
     /// m_r = ρ_r·a·l, kg.
     pub fn mass(&self) -> f64 {
         self.density * self.area * self.length

@@ -9,7 +9,7 @@ use super::walls::{wall_chunk, BodyStats, Shape};
 use super::{Divergence, World};
 use crate::sim::contact::{self, PairStats};
 use crate::sim::neighbors::CHUNK;
-use crate::sim::phase_timers::{self, Part};
+use crate::sim::phase_timers::{self, StepPart};
 use rayon::prelude::*;
 
 impl World {
@@ -130,7 +130,7 @@ impl World {
             self.drift_bodies(dt);
         }
         self.spin_kick(0.5 * dt, false);
-        phase_timers::lap(&mut clock, Part::Drift);
+        phase_timers::lap(&mut clock, StepPart::Drift);
         // 2. Rebuild if needed (radii may have been changed between steps).
         if !radii_unchanged {
             self.refresh_pair_cache();
@@ -139,7 +139,7 @@ impl World {
             self.rebuild();
         }
         self.update_near();
-        phase_timers::lap(&mut clock, Part::Rebuild);
+        phase_timers::lap(&mut clock, StepPart::Rebuild);
         // 3. Contact forces at the new positions: the rod's, then, chunk by chunk, the
         // walls' and the pairs' into the particles' sums; the bodies' own sums after.
         let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
@@ -155,11 +155,11 @@ impl World {
             self.layout_body_slots();
         }
         self.rod_contacts(dt);
-        phase_timers::lap(&mut clock, Part::BodySums);
+        phase_timers::lap(&mut clock, StepPart::BodySums);
         let mut stats = self.pair_forces(dt, measure);
-        phase_timers::lap(&mut clock, Part::Contacts);
+        phase_timers::lap(&mut clock, StepPart::Contacts);
         let (body_k, body_sum, body_contacts) = self.body_sums(dt);
-        phase_timers::lap(&mut clock, Part::BodySums);
+        phase_timers::lap(&mut clock, StepPart::BodySums);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
         if self.body_overlap.0 > stats.overlap_ratio {
@@ -183,7 +183,7 @@ impl World {
             self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
         }
         self.spin_kick(0.5 * dt, true);
-        phase_timers::lap(&mut clock, Part::Kick);
+        phase_timers::lap(&mut clock, StepPart::Kick);
         if let Some(rod) = &mut self.rod {
             let half = 0.5 * dt;
             let t = self.time - half;
@@ -225,7 +225,7 @@ impl World {
         }
         self.dt = dt_next;
         self.step_count += 1;
-        phase_timers::lap(&mut clock, Part::Tail);
+        phase_timers::lap(&mut clock, StepPart::Tail);
     }
 
     fn pair_forces(&mut self, dt: f64, force_sum: bool) -> PairStats {
