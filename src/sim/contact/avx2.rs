@@ -389,7 +389,12 @@ pub(super) fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             carried = m - mfull;
         } else {
             for &k in &touching[mfull..m] {
-                super::portable::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+                // SAFETY: `check_chunk` passed on b and s above.
+                unsafe {
+                    super::portable::pairs_at::<1, FRIC, LEDGER, ROT>(
+                        law, dt, b, &mut s, k, &mut st,
+                    )
+                };
             }
         }
         k0 = k1;
@@ -436,7 +441,12 @@ pub(super) fn listed<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
         q += W;
     }
     for &k in &list[full..] {
-        super::portable::pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k as usize, &mut st);
+        // SAFETY: `check_chunk` passed on b and s above.
+        unsafe {
+            super::portable::pairs_at::<1, FRIC, LEDGER, ROT>(
+                law, dt, b, &mut s, k as usize, &mut st,
+            )
+        };
     }
     st.k_max = lanes(kmax).iter().fold(st.k_max, |m, &x| m.max(x));
     st

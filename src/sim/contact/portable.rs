@@ -27,7 +27,8 @@ pub(super) fn listed_generic(
         let mut st = PairStats::default();
         check_chunk::<ROT>(&b, s);
         for &k in list {
-            pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k as usize, &mut st);
+            // SAFETY: `check_chunk` passed on b and s just above.
+            unsafe { pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k as usize, &mut st) };
         }
         st
     }
@@ -58,9 +59,11 @@ fn chunk<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let n = check_chunk::<ROT>(&b, &s);
     let full = n - n % LANES;
     for k in (0..full).step_by(LANES) {
-        pairs_at::<LANES, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st);
+        // SAFETY: `check_chunk` passed on b and s just above.
+        unsafe { pairs_at::<LANES, FRIC, LEDGER, ROT>(law, dt, b, &mut s, k, &mut st) };
     }
-    tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st);
+    // SAFETY: as above.
+    unsafe { tail::<FRIC, LEDGER, ROT>(law, dt, b, &mut s, full, &mut st) };
     st
 }
 
@@ -78,8 +81,12 @@ pub(super) fn check_chunk<const ROT: bool>(b: &Bodies, s: &PairSlots) -> usize {
 
 /// The pairs of a chunk from `from` on, one at a time (what is left after the full blocks);
 /// both kernels end with it.
+///
+/// # Safety
+///
+/// `check_chunk::<ROT>` passed on `b` and `s`.
 #[inline(always)]
-fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+unsafe fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
@@ -88,13 +95,25 @@ fn tail<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     st: &mut PairStats,
 ) {
     for k in from..s.pairs.len() {
-        pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k, st);
+        // SAFETY: the contract is pairs_at's own.
+        unsafe { pairs_at::<1, FRIC, LEDGER, ROT>(law, dt, b, s, k, st) };
     }
 }
 
-/// Pairs k..k + L as one block (L = 1: a pair alone).
+/// Pairs k..k + L as one block (L = 1: a pair alone). The slots are indexed with checks; the
+/// bodies are gathered without them.
+///
+/// # Safety
+///
+/// `check_chunk::<ROT>` passed on `b` and `s`: every particle index in `s.pairs` is below the
+/// length of `b.pos`, `b.vel` and `b.rad`.
 #[inline(always)]
-pub(super) fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+pub(super) unsafe fn pairs_at<
+    const L: usize,
+    const FRIC: bool,
+    const LEDGER: bool,
+    const ROT: bool,
+>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
@@ -108,19 +127,22 @@ pub(super) fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, con
     } else {
         &mut []
     };
-    block::<L, FRIC, LEDGER, ROT>(
-        law,
-        dt,
-        b,
-        &s.pairs[r.clone()],
-        &s.rs[r.clone()],
-        &mut s.shear[r.clone()],
-        &mut s.force[r.clone()],
-        &mut s.slip[r],
-        tq,
-        (s.strain, s.force_sum),
-        st,
-    );
+    // SAFETY: pp is a slice of s.pairs, whose indices are in bounds (the contract).
+    unsafe {
+        block::<L, FRIC, LEDGER, ROT>(
+            law,
+            dt,
+            b,
+            &s.pairs[r.clone()],
+            &s.rs[r.clone()],
+            &mut s.shear[r.clone()],
+            &mut s.force[r.clone()],
+            &mut s.slip[r],
+            tq,
+            (s.strain, s.force_sum),
+            st,
+        )
+    };
     if let Some(sums) = &mut s.sums {
         for q in k..k + L {
             let (i, j) = s.pairs[q];
@@ -130,9 +152,13 @@ pub(super) fn pairs_at<const L: usize, const FRIC: bool, const LEDGER: bool, con
 }
 
 /// One block of `L` pairs: gather, branch-free arithmetic lane by lane, scatter.
+///
+/// # Safety
+///
+/// Every particle index in `pp` is below the length of `b.pos`, `b.vel` and `b.rad`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
+unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     law: &ContactLaw,
     dt: f64,
     b: Bodies,
@@ -153,9 +179,9 @@ fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let (mut wx, mut wy, mut wz) = (z, z, z);
     for l in 0..L {
         let (i, j) = (pp[l].0 as usize, pp[l].1 as usize);
-        // SAFETY: every caller of `pairs_at` ran `check_chunk` on these bodies and slots, so
-        // i and j (from `s.pairs`) are below the length of pos, vel and rad (the gathers are
-        // most of the kernel's bounds checks).
+        // SAFETY: i and j come from pp, whose indices are below the length of pos, vel and
+        // rad (the contract; unchecked because the gathers are most of the kernel's bounds
+        // checks).
         let (d, v, ri, rj) = unsafe {
             (
                 *b.pos.get_unchecked(j) - *b.pos.get_unchecked(i),
