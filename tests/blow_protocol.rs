@@ -135,4 +135,21 @@ fn a_blow_switches_at_its_deepest_point_and_settles() {
     );
     let csv = |d: &str| std::fs::read_to_string(tmp.path().join(d).join("blows.csv")).unwrap();
     assert_eq!(csv("a"), csv("b"));
+
+    // `switch_at = rebound` from the same seated state: the same dynamic stage up to the
+    // deepest point, then the switch waits while the rod rises (upward velocity beyond the
+    // rest velocity) until its velocity is back to zero, above the deepest point.
+    let out = tmp.path().join("rebound");
+    let r = run("presets/tiny.toml", &out, &ck, &["blow.switch_at=rebound"]);
+    let rb = &r["blows"][0];
+    assert_eq!(rb["penetration_peak"], b["penetration_peak"]);
+    let t_top = rb["t_switch"].as_f64().unwrap();
+    assert!(t_top > t_switch, "{t_top} after {t_switch}");
+    assert!(rb["penetration_switch"].as_f64().unwrap() < peak);
+    assert_eq!(rb["end"], "rest");
+    let rising = velocities(&out)
+        .into_iter()
+        .filter(|(t, _)| *t > t_switch && *t < t_top)
+        .any(|(_, v)| v < -1e-4);
+    assert!(rising, "the rod rose between the deepest point and the switch");
 }

@@ -2,7 +2,7 @@
 //! dynamic and settling stages with the energy ledger and the settled set.
 
 use super::*;
-use crate::model::preset::{Blow, BlowWalls, Preset};
+use crate::model::preset::{Blow, BlowWalls, Preset, SwitchAt};
 use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
 use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
 use crate::sim::driving::Fairhurst;
@@ -293,6 +293,8 @@ pub fn blow(
     let mut sampled_last = false;
     let mut settling = false;
     let mut switch: Option<(f64, f64, f64)> = None;
+    let mut deepest: Option<f64> = None;
+    let mut rose = false;
     let sample_now = |w: &World, settling: bool| {
         let rod = w
             .rod
@@ -367,10 +369,31 @@ pub fn blow(
             }
         } else {
             // The deepest point: the rod's velocity first falls to zero after t_max.
-            if switch.is_none() && t > force.t_max && vz >= 0.0 {
+            if deepest.is_none() && t > force.t_max && vz >= 0.0 {
+                deepest = Some(t);
+            }
+            // With `rebound`, the switch waits for the top of the rod's rise (vz is upwards
+            // positive), unless it does not rise within the rest duration.
+            let at_switch = match (deepest, b.switch_at) {
+                (None, _) => false,
+                (Some(_), SwitchAt::Deepest) => true,
+                (Some(t_deep), SwitchAt::Rebound) => {
+                    rose |= vz > b.rest_velocity;
+                    if rose {
+                        vz <= 0.0
+                    } else {
+                        t >= t_deep + b.rest_duration
+                    }
+                }
+            };
+            if switch.is_none() && at_switch {
                 switch = Some((t, now, w.ledger.w_h + w.ledger.u_r));
                 mon.log(format!(
-                    "blow {number}: deepest at {:.2} ms, {:.3} mm; settling{}",
+                    "blow {number}: {} at {:.2} ms, {:.3} mm; settling{}",
+                    match b.switch_at {
+                        SwitchAt::Deepest => "deepest",
+                        SwitchAt::Rebound => "rebound's top",
+                    },
                     t * 1e3,
                     now * 1e3,
                     if b.switch_delay > 0.0 {

@@ -456,6 +456,34 @@ impl BlowWalls {
     }
 }
 
+/// Where the dynamic stage of a blow ends and settling begins.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum SwitchAt {
+    /// The deepest point: the rod's velocity first falls to zero after t_max (model.md §5).
+    #[default]
+    Deepest,
+    /// The top of the rod's elastic rebound: after the deepest point the rod rises and its
+    /// velocity returns to zero (at the deepest point if it does not rise faster than
+    /// `blow.rest_velocity` within `blow.rest_duration`). The rebound then happens at the
+    /// blow's damping, not the settling stage's.
+    Rebound,
+}
+
+impl SwitchAt {
+    /// Name as written in a preset.
+    pub fn name(self) -> &'static str {
+        match self {
+            SwitchAt::Deepest => "deepest",
+            SwitchAt::Rebound => "rebound",
+        }
+    }
+
+    fn is_deepest(&self) -> bool {
+        *self == SwitchAt::Deepest
+    }
+}
+
 /// Seating, blows and their two stages with the settling criterion, model.md §5.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -473,6 +501,10 @@ pub struct Blow {
     /// Let the rod sink under its own weight until at rest before the first blow (default:
     /// true). Its sink is reported as `seating_sink` and is not part of any Δρ.
     pub seating: bool,
+    /// Where settling begins: `deepest` or `rebound` (default: deepest). Left out of the
+    /// written preset at its default, so existing presets keep their hashes.
+    #[serde(skip_serializing_if = "SwitchAt::is_deepest")]
+    pub switch_at: SwitchAt,
     /// The settling stage starts this long after t_switch, s (default: 0). A sensitivity
     /// knob: the settled Δρ should not depend on it.
     pub switch_delay: f64,
@@ -496,6 +528,7 @@ impl Default for Blow {
             walls: BlowWalls::Lid,
             servo_response: None,
             seating: true,
+            switch_at: SwitchAt::Deepest,
             switch_delay: 0.0,
             rest_velocity: 1e-4,
             rest_duration: 2e-3,
