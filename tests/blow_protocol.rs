@@ -151,5 +151,8 @@ fn a_blow_switches_at_its_deepest_point_and_settles() {
         .into_iter()
         .filter(|(t, _)| *t > t_switch && *t < t_top)
         .any(|(_, v)| v < -1e-4);
-    assert!(rising, "the rod rose between the deepest point and the switch");
+    assert!(
+        rising,
+        "the rod rose between the deepest point and the switch"
+    );
 }

@@ -176,6 +176,12 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     for k in [5, 0, 3, 1, 4, 2] {
         run(with(&["--case", &k.to_string()]));
     }
+    // `--rrd DIR` gives a case its recording as DIR/case-K.rrd (the folder is made), and the
+    // case file it writes again is the same case.
+    let rrd = tmp.path().join("recordings");
+    run(with(&["--case", "5", "--rrd", rrd.to_str().unwrap()]));
+    let size = std::fs::metadata(rrd.join("case-5.rrd")).unwrap().len();
+    assert!(size > 1000, "case-5.rrd has {size} bytes");
     std::fs::rename(
         split.join("cases/case-4.json"),
         tmp.path().join("case-4.json"),
