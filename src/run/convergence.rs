@@ -293,7 +293,7 @@ pub fn csv(r: &Report) -> String {
 /// line per quantity over the ladder, the noise floor of each as a dashed vertical line.
 #[allow(clippy::needless_range_loop)] // q indexes errors, noise and names together
 fn plot(path: &Path, r: &Report) -> anyhow::Result<()> {
-    let e = |e: plotters::drawing::DrawingAreaErrorKind<_>| anyhow::anyhow!("{e}");
+    let e = crate::run::figure::plot_error;
     let mut ladder: Vec<&RunRow> = r
         .rows
         .iter()
@@ -373,14 +373,7 @@ fn plot(path: &Path, r: &Report) -> anyhow::Result<()> {
                 .map_err(e)?;
         }
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)?;
-    root.present().map_err(e)?;
-    Ok(())
+    crate::run::figure::finish(&mut chart, &root, None)
 }
 
 /// A Markdown table of the ladder for the README and the terminal.

@@ -5,6 +5,7 @@ pub mod checkpoint;
 pub mod convergence;
 pub mod explain;
 pub mod extreme;
+mod figure;
 pub mod overburden;
 pub mod runner;
 pub mod slurm;

@@ -9,7 +9,8 @@
 //! The chamber's confinement is isotropic (every wall servo-controlled to σ' before the
 //! installation), so σ' is the vertical and the mean effective stress at once.
 
-use crate::run::study::{plot_error as err, t95, PointStats, Stats, StudySummary};
+use crate::run::figure::{finish, plot_error as err};
+use crate::run::study::{t95, PointStats, Stats, StudySummary};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -417,15 +418,7 @@ pub fn plot_n60(path: &Path, o: &Overburden) -> anyhow::Result<()> {
             ))
         }))
         .map_err(err)?;
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)?;
-    Ok(())
+    finish(&mut chart, &root, Some(SeriesLabelPosition::UpperLeft))
 }
 
 /// Fig. 5b: (N1)60 per form against σ' (log x): a flat series normalises the DEM.
@@ -491,15 +484,7 @@ pub fn plot_n1_60(path: &Path, o: &Overburden) -> anyhow::Result<()> {
             }))
             .map_err(err)?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(err)?;
-    root.present().map_err(err)?;
-    Ok(())
+    finish(&mut chart, &root, Some(SeriesLabelPosition::LowerRight))
 }
 
 #[cfg(test)]

@@ -1,12 +1,7 @@
 //! The study's figures: means with 95 % error bars (plotters, SVG).
 
 use super::*;
-
-/// A plotting backend's error as an anyhow error (the figures of a study and of the
-/// overburden fit).
-pub(crate) fn plot_error<E: std::fmt::Display>(e: E) -> anyhow::Error {
-    anyhow::anyhow!("{e}")
-}
+use crate::run::figure::{finish, plot_error};
 
 /// A mean with its interval, at x.
 #[derive(Debug, Clone, Copy)]
@@ -86,12 +81,5 @@ pub(super) fn plot(
             )
             .map_err(e)?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(e)?;
-    root.present().map_err(e)?;
-    Ok(())
+    finish(&mut chart, &root, None)
 }

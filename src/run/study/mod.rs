@@ -21,7 +21,6 @@ mod figures;
 mod report;
 mod stats;
 
-pub(crate) use figures::plot_error;
 use figures::{plot, Bar};
 use report::distinct;
 pub use report::{case_table, markdown};
