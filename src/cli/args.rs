@@ -2,7 +2,7 @@
 //! resolves to, so a default is written once.
 
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// A preset and its overrides.
 #[derive(Args)]
@@ -82,14 +82,28 @@ impl RecordArgs {
         self.connect.as_deref().filter(|a| !a.is_empty())
     }
 
-    /// The sinks for one run; `rrd` and `vtk` are the paths this run writes to.
+    /// Where a run writes its recording and its ParaView frames: `run` (no case) at the paths
+    /// given, a study's case K at `RRD/case-K.rrd` and `VTK/case-K/`.
+    pub fn paths(&self, case: Option<usize>) -> (Option<PathBuf>, Option<PathBuf>) {
+        let rrd = self.rrd.as_ref().map(|p| match case {
+            None => p.clone(),
+            Some(k) => p.join(format!("case-{k}.rrd")),
+        });
+        let vtk = self.vtk.as_ref().map(|p| match case {
+            None => p.clone(),
+            Some(k) => p.join(format!("case-{k}")),
+        });
+        (rrd, vtk)
+    }
+
+    /// The sinks for one run (see [`RecordArgs::paths`]).
     pub fn sinks(
         &self,
-        rrd: Option<&Path>,
-        vtk: Option<&Path>,
+        case: Option<usize>,
         record: &spt_vcc::model::preset::Record,
     ) -> anyhow::Result<Vec<Box<dyn spt_vcc::protocol::events::EventSink>>> {
         use spt_vcc::sinks::{record::RerunSink, vtk::VtkSink};
+        let (rrd, vtk) = self.paths(case);
         let mut v: Vec<Box<dyn spt_vcc::protocol::events::EventSink>> = Vec::new();
         if let Some(path) = rrd {
             v.push(Box::new(RerunSink::save(path, record)?));

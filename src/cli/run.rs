@@ -67,10 +67,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", out.display()))?;
     let mut sinks: Vec<Box<dyn EventSink>> =
         vec![Box::new(StderrProgress::new(a.quiet)), Box::new(writer)];
-    sinks.extend(
-        a.record
-            .sinks(a.record.rrd.as_deref(), a.record.vtk.as_deref(), &p.record)?,
-    );
+    sinks.extend(a.record.sinks(None, &p.record)?);
     let (tx, rx) = mpsc::channel();
     // Ctrl-C cancels cleanly: the run ends its phase, writes its summary and returns.
     let _ = ctrlc::set_handler(move || {

@@ -175,23 +175,14 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         }
         None => (0..cases.len()).collect(),
     };
-    let vtk_dir = |c: &study::Case| {
-        a.record
-            .vtk
-            .as_ref()
-            .map(|d| d.join(format!("case-{}", c.index)))
-    };
-    let rrd_file = |c: &study::Case| {
-        a.record
-            .rrd
-            .as_ref()
-            .map(|d| d.join(format!("case-{}.rrd", c.index)))
-    };
     if let Some(d) = &a.record.rrd {
         std::fs::create_dir_all(d)
             .with_context(|| format!("--rrd: cannot create {}", d.display()))?;
     }
-    for dir in selected.iter().filter_map(|&k| vtk_dir(&cases[k])) {
+    for dir in selected
+        .iter()
+        .filter_map(|&k| a.record.paths(Some(cases[k].index)).1)
+    {
         spt_vcc::sinks::vtk::check_dir(&dir)?;
     }
     // Ctrl-C cancels the case that is running.
@@ -221,10 +212,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
             selected.len()
         );
         let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
-        sinks.extend(
-            a.record
-                .sinks(rrd_file(c).as_deref(), vtk_dir(c).as_deref(), &cp.record)?,
-        );
+        sinks.extend(a.record.sinks(Some(c.index), &cp.record)?);
         let (ctx, crx) = mpsc::channel();
         if let Ok(mut guard) = current.lock() {
             *guard = Some(ctx);
