@@ -218,16 +218,17 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             e.on(
                 "blows",
                 format!(
-                    "{} blow(s), walls \"{}\": dynamic stage at damping α = {} to {}{}, then settling at α = {} (rod too) until at rest (|v| < {:e} m/s for {:e} s, unbalanced < {:e}, servo walls < {:e} m/s) or blow.max_duration = {} s; no density scaling, Δt = {}·min(Δt_R ≈ {:.3e} s, 2√(m_min/k_max)) recomputed every step; {}",
+                    "{} blow(s), walls \"{}\": dynamic stage at damping α = {} to {} (blow.switch_at = \"{}\"){}, then settling at α = {} (rod too) until at rest (|v| < {:e} m/s for {:e} s, unbalanced < {:e}, servo walls < {:e} m/s) or blow.max_duration = {} s; no density scaling, Δt = {}·min(Δt_R ≈ {:.3e} s, 2√(m_min/k_max)) recomputed every step; {}",
                     b.count,
                     b.walls.name(),
                     p.damping.blow,
                     match b.switch_at {
                         crate::model::preset::SwitchAt::Deepest =>
-                            "the rod's first stop after t_max (blow.switch_at = \"deepest\")",
+                            "the rod's first stop after t_max",
                         crate::model::preset::SwitchAt::Rebound =>
-                            "the top of the rod's rebound after its deepest point (blow.switch_at = \"rebound\")",
+                            "the top of the rod's rebound after its deepest point",
                     },
+                    b.switch_at.name(),
                     if b.switch_delay > 0.0 {
                         format!(" + {} s", b.switch_delay)
                     } else {

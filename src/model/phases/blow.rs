@@ -368,40 +368,42 @@ pub fn blow(
                 break;
             }
         } else {
-            // The deepest point: the rod's velocity first falls to zero after t_max.
-            if deepest.is_none() && t > force.t_max && vz >= 0.0 {
-                deepest = Some(t);
-            }
-            // With `rebound`, the switch waits for the top of the rod's rise (vz is upwards
-            // positive), unless it does not rise within the rest duration.
-            let at_switch = match (deepest, b.switch_at) {
-                (None, _) => false,
-                (Some(_), SwitchAt::Deepest) => true,
-                (Some(t_deep), SwitchAt::Rebound) => {
-                    rose |= vz > b.rest_velocity;
-                    if rose {
-                        vz <= 0.0
-                    } else {
-                        t >= t_deep + b.rest_duration
-                    }
+            if switch.is_none() {
+                // The deepest point: the rod's velocity first falls to zero after t_max.
+                if deepest.is_none() && t > force.t_max && vz >= 0.0 {
+                    deepest = Some(t);
                 }
-            };
-            if switch.is_none() && at_switch {
-                switch = Some((t, now, w.ledger.w_h + w.ledger.u_r));
-                mon.log(format!(
-                    "blow {number}: {} at {:.2} ms, {:.3} mm; settling{}",
-                    match b.switch_at {
-                        SwitchAt::Deepest => "deepest",
-                        SwitchAt::Rebound => "rebound's top",
-                    },
-                    t * 1e3,
-                    now * 1e3,
-                    if b.switch_delay > 0.0 {
-                        format!(" from {:.2} ms", (t + b.switch_delay) * 1e3)
-                    } else {
-                        String::new()
+                // With `rebound`, the switch waits for the top of the rod's rise (vz is
+                // upwards positive), unless it does not rise within the rest duration.
+                let at_switch = match (deepest, b.switch_at) {
+                    (None, _) => false,
+                    (Some(_), SwitchAt::Deepest) => true,
+                    (Some(t_deep), SwitchAt::Rebound) => {
+                        rose |= vz > b.rest_velocity;
+                        if rose {
+                            vz <= 0.0
+                        } else {
+                            t >= t_deep + b.rest_duration
+                        }
                     }
-                ));
+                };
+                if at_switch {
+                    switch = Some((t, now, w.ledger.w_h + w.ledger.u_r));
+                    mon.log(format!(
+                        "blow {number}: {} at {:.2} ms, {:.3} mm; settling{}",
+                        match b.switch_at {
+                            SwitchAt::Deepest => "deepest",
+                            SwitchAt::Rebound => "rebound's top",
+                        },
+                        t * 1e3,
+                        now * 1e3,
+                        if b.switch_delay > 0.0 {
+                            format!(" from {:.2} ms", (t + b.switch_delay) * 1e3)
+                        } else {
+                            String::new()
+                        }
+                    ));
+                }
             }
             if let Some((t_switch, _, _)) = switch {
                 if t >= t_switch + b.switch_delay {
