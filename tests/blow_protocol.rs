@@ -101,22 +101,23 @@ fn seating_sink_is_reported_and_kept_out_of_the_set() {
     assert_eq!(unseated["blows"][0]["seating_sink"].as_f64(), Some(0.0));
 }
 
-/// The full blow on `tiny`: the dynamic stage ends at the deepest point after t_max, the
-/// settling stage ends at rest; the set at the switch is the deepest point, the settled
-/// set no deeper; the seated state loaded from its checkpoint gives the same blow to the
-/// bit as the one seated in the run.
+/// The full blow on `tiny`: the dynamic stage runs through the rod's elastic rebound to its
+/// top (after the deepest point, after t_max), the settling stage ends at rest, the set at
+/// the switch lies above the deepest point; the seated state loaded from its checkpoint
+/// gives the same blow to the bit as the one seated in the run. With `switch_at = deepest`
+/// the switch is the deepest point itself.
 #[test]
-fn a_blow_switches_at_its_deepest_point_and_settles() {
+fn a_blow_switches_at_the_top_of_its_rebound_and_settles() {
     let tmp = tempfile::tempdir().unwrap();
     let ck = tmp.path().join("ck");
     let a = run("presets/tiny.toml", &tmp.path().join("a"), &ck, &[]);
     let b = &a["blows"][0];
-    let t_switch = b["t_switch"].as_f64().unwrap();
-    assert!(t_switch > b["t_max"].as_f64().unwrap());
-    assert!(b["t_eq"].as_f64().unwrap() > t_switch);
+    let t_top = b["t_switch"].as_f64().unwrap();
+    assert!(t_top > b["t_max"].as_f64().unwrap());
+    assert!(b["t_eq"].as_f64().unwrap() > t_top);
     assert_eq!(b["end"], "rest");
     let peak = b["penetration_peak"].as_f64().unwrap();
-    assert!((b["penetration_switch"].as_f64().unwrap() - peak).abs() < 1e-6 * peak);
+    assert!(b["penetration_switch"].as_f64().unwrap() < peak);
     assert!(b["penetration"].as_f64().unwrap() <= peak);
     let r_eff = b["r_eff"].as_f64().unwrap();
     let want = b["e_blow"].as_f64().unwrap() / b["penetration"].as_f64().unwrap();
@@ -136,20 +137,24 @@ fn a_blow_switches_at_its_deepest_point_and_settles() {
     let csv = |d: &str| std::fs::read_to_string(tmp.path().join(d).join("blows.csv")).unwrap();
     assert_eq!(csv("a"), csv("b"));
 
-    // `switch_at = rebound` from the same seated state: the same dynamic stage up to the
-    // deepest point, then the switch waits while the rod rises (upward velocity beyond the
-    // rest velocity) until its velocity is back to zero, above the deepest point.
-    let out = tmp.path().join("rebound");
-    let r = run("presets/tiny.toml", &out, &ck, &["blow.switch_at=rebound"]);
-    let rb = &r["blows"][0];
-    assert_eq!(rb["penetration_peak"], b["penetration_peak"]);
-    let t_top = rb["t_switch"].as_f64().unwrap();
-    assert!(t_top > t_switch, "{t_top} after {t_switch}");
-    assert!(rb["penetration_switch"].as_f64().unwrap() < peak);
-    assert_eq!(rb["end"], "rest");
-    let rising = velocities(&out)
+    // `switch_at = deepest` from the same seated state: the same dynamic stage up to the
+    // deepest point, where it switches; with the default the rod rose (upward velocity
+    // beyond the rest velocity) between that point and the switch.
+    let d = run(
+        "presets/tiny.toml",
+        &tmp.path().join("deepest"),
+        &ck,
+        &["blow.switch_at=deepest"],
+    );
+    let db = &d["blows"][0];
+    assert_eq!(db["penetration_peak"], b["penetration_peak"]);
+    let t_deep = db["t_switch"].as_f64().unwrap();
+    assert!(t_top > t_deep, "{t_top} after {t_deep}");
+    assert!((db["penetration_switch"].as_f64().unwrap() - peak).abs() < 1e-6 * peak);
+    assert_eq!(db["end"], "rest");
+    let rising = velocities(&tmp.path().join("a"))
         .into_iter()
-        .filter(|(t, _)| *t > t_switch && *t < t_top)
+        .filter(|(t, _)| *t > t_deep && *t < t_top)
         .any(|(_, v)| v < -1e-4);
     assert!(
         rising,

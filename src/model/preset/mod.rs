@@ -461,12 +461,14 @@ impl BlowWalls {
 #[serde(rename_all = "snake_case")]
 pub enum SwitchAt {
     /// The deepest point: the rod's velocity first falls to zero after t_max (model.md §5).
-    #[default]
+    /// The settling stage's damping then suppresses the elastic rebound still to come, so
+    /// the set depends on where it starts; kept for comparison.
     Deepest,
     /// The top of the rod's elastic rebound: after the deepest point the rod rises and its
     /// velocity returns to zero (at the deepest point if it does not rise faster than
     /// `blow.rest_velocity` within `blow.rest_duration`). The rebound then happens at the
     /// blow's damping, not the settling stage's.
+    #[default]
     Rebound,
 }
 
@@ -479,9 +481,6 @@ impl SwitchAt {
         }
     }
 
-    fn is_deepest(&self) -> bool {
-        *self == SwitchAt::Deepest
-    }
 }
 
 /// Seating, blows and their two stages with the settling criterion, model.md §5.
@@ -501,9 +500,7 @@ pub struct Blow {
     /// Let the rod sink under its own weight until at rest before the first blow (default:
     /// true). Its sink is reported as `seating_sink` and is not part of any Δρ.
     pub seating: bool,
-    /// Where settling begins: `deepest` or `rebound` (default: deepest). Left out of the
-    /// written preset at its default, so existing presets keep their hashes.
-    #[serde(skip_serializing_if = "SwitchAt::is_deepest")]
+    /// Where settling begins: `rebound` or `deepest` (default: rebound).
     pub switch_at: SwitchAt,
     /// The settling stage starts this long after t_switch, s (default: 0). A sensitivity
     /// knob: the settled Δρ should not depend on it.
@@ -528,7 +525,7 @@ impl Default for Blow {
             walls: BlowWalls::Lid,
             servo_response: None,
             seating: true,
-            switch_at: SwitchAt::Deepest,
+            switch_at: SwitchAt::Rebound,
             switch_delay: 0.0,
             rest_velocity: 1e-4,
             rest_duration: 2e-3,
