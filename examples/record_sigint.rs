@@ -107,7 +107,7 @@ fn main() -> anyhow::Result<()> {
             t += dt / 4.0;
         }
         let frame = particles.frame(step, t, Some(1), Some(0.35));
-        if !send(SimEvent::Frame(Arc::new(frame)), None) {
+        if !send(SimEvent::Snapshot(Arc::new(frame)), None) {
             // The handler has the sink; it exits the process.
             std::thread::park();
         }

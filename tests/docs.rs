@@ -115,7 +115,7 @@ fn readme_is_short() {
     );
 }
 
-/// Work-history markers: a numbered work period, a date, a clock time in UTC.
+/// Work-history markers: a numbered work period, an issue number, a date, a clock time in UTC.
 fn history_marker(line: &str) -> Option<&'static str> {
     let lower = line.to_lowercase();
     let words: Vec<&str> = lower
@@ -127,6 +127,12 @@ fn history_marker(line: &str) -> Option<&'static str> {
             && !w[1].is_empty()
         {
             return Some("a numbered work period");
+        }
+        if (w[0] == "issue" || w[0] == "issues")
+            && !w[1].is_empty()
+            && w[1].chars().all(|c| c.is_ascii_digit())
+        {
+            return Some("an issue number");
         }
     }
     let bytes = line.as_bytes();
@@ -195,6 +201,8 @@ fn history_markers_are_recognised() {
     assert!(history_marker("**Session 4 (x)**").is_some());
     assert!(history_marker("on 2026-12-12 it ran").is_some());
     assert!(history_marker("at 14:25 UTC").is_some());
+    assert!(history_marker("# Cross-check against LIGGGHTS (issue 28)").is_some());
     assert!(history_marker("a session of the TUI").is_none());
+    assert!(history_marker("an open issue, 28 cases").is_none());
     assert!(history_marker("seeds 1-3, 0.30 m").is_none());
 }

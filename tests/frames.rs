@@ -3,23 +3,23 @@
 #![allow(clippy::unwrap_used)]
 
 use spt_vcc::model::preset::{ColorBy, Preset, Subset};
-use spt_vcc::protocol::events::{BlowSample, EventSink, Frame, FrameRequest, SimEvent};
+use spt_vcc::protocol::events::{BlowSample, EventSink, Snapshot, SnapshotRequest, SimEvent};
 use spt_vcc::run::runner::{self, RunOptions};
 use std::path::Path;
 use std::sync::{Arc, Mutex};
 
 struct Collect {
-    frames: Arc<Mutex<Vec<Arc<Frame>>>>,
+    frames: Arc<Mutex<Vec<Arc<Snapshot>>>>,
 }
 
 impl EventSink for Collect {
     fn event(&mut self, event: &SimEvent) {
-        if let SimEvent::Frame(f) = event {
+        if let SimEvent::Snapshot(f) = event {
             self.frames.lock().unwrap().push(f.clone());
         }
     }
-    fn frames(&self) -> Option<FrameRequest> {
-        Some(FrameRequest {
+    fn frames(&self) -> Option<SnapshotRequest> {
+        Some(SnapshotRequest {
             every_steps: 100,
             every_sim_time: 0.0,
             subset: Subset::All,
@@ -93,12 +93,12 @@ impl EventSink for Samples {
         let mut seen = self.seen.lock().unwrap();
         match event {
             SimEvent::Sample(x) => seen.0.push(*x),
-            SimEvent::Frame(_) => seen.1 += 1,
+            SimEvent::Snapshot(_) => seen.1 += 1,
             _ => {}
         }
     }
-    fn frames(&self) -> Option<FrameRequest> {
-        self.every.map(|every_steps| FrameRequest {
+    fn frames(&self) -> Option<SnapshotRequest> {
+        self.every.map(|every_steps| SnapshotRequest {
             every_steps,
             every_sim_time: 0.0,
             subset: Subset::All,

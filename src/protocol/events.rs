@@ -129,9 +129,10 @@ pub struct Geometry {
     pub rod: Option<(f64, f64)>,
 }
 
-/// Particle snapshot for drawing (f32: it is for display only).
+/// The particles at one step, for drawing and for ParaView frames (f32: it is for display
+/// only). Named apart from `ratatui::Frame`, the terminal frame the TUI draws into.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Frame {
+pub struct Snapshot {
     pub step: u64,
     pub sim_time: f64,
     /// Blow number if inside a blow.
@@ -154,7 +155,7 @@ pub struct Frame {
 
 /// Which particles a frame holds, and how often frames come.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct FrameRequest {
+pub struct SnapshotRequest {
     /// A frame every this many steps.
     pub every_steps: u64,
     /// Or, if > 0, every this much sim time, s.
@@ -163,22 +164,22 @@ pub struct FrameRequest {
     /// Half-width of a slice or radius around the axis, m.
     pub subset_width: f64,
     pub color_by: crate::model::preset::ColorBy,
-    /// Also velocity and displacement vectors ([`Frame::velocities`],
-    /// [`Frame::displacements`]); off, they are not built.
+    /// Also velocity and displacement vectors ([`Snapshot::velocities`],
+    /// [`Snapshot::displacements`]); off, they are not built.
     pub vectors: bool,
 }
 
-impl FrameRequest {
+impl SnapshotRequest {
     /// One request that serves both: the finer cadence, the wider subset (every particle
     /// when the two differ in kind), vectors if either wants them, and `self`'s colour.
     /// A sink may thus get more particles or frames than it asked for, never fewer.
-    pub fn merge(self, other: FrameRequest) -> FrameRequest {
+    pub fn merge(self, other: SnapshotRequest) -> SnapshotRequest {
         let (subset, subset_width) = if self.subset == other.subset {
             (self.subset, self.subset_width.max(other.subset_width))
         } else {
             (crate::model::preset::Subset::All, self.subset_width)
         };
-        FrameRequest {
+        SnapshotRequest {
             every_steps: self.every_steps.min(other.every_steps),
             every_sim_time: self.every_sim_time.min(other.every_sim_time),
             subset,
@@ -205,7 +206,7 @@ pub enum SimEvent {
     },
     Progress(Progress),
     Sample(BlowSample),
-    Frame(Arc<Frame>),
+    Snapshot(Arc<Snapshot>),
     BlowDone(BlowResult),
     /// A line for a log pane.
     Log(String),
@@ -217,7 +218,7 @@ pub enum SimEvent {
 pub trait EventSink: Send {
     fn event(&mut self, event: &SimEvent);
     /// Particle frames this sink wants; `None` (the default) means none are built for it.
-    fn frames(&self) -> Option<FrameRequest> {
+    fn frames(&self) -> Option<SnapshotRequest> {
         None
     }
 }
@@ -225,7 +226,7 @@ pub trait EventSink: Send {
 /// A sink that forwards every event to a channel (for the TUI).
 pub struct ChannelSink {
     pub sender: std::sync::mpsc::Sender<SimEvent>,
-    pub frames: Option<FrameRequest>,
+    pub frames: Option<SnapshotRequest>,
 }
 
 impl EventSink for ChannelSink {
@@ -233,7 +234,7 @@ impl EventSink for ChannelSink {
         // A closed channel means the UI is gone; the run is cancelled through Command.
         let _ = self.sender.send(event.clone());
     }
-    fn frames(&self) -> Option<FrameRequest> {
+    fn frames(&self) -> Option<SnapshotRequest> {
         self.frames
     }
 }

@@ -5,7 +5,7 @@ use crate::model::phases::{self, Monitor, Stop};
 use crate::model::preset::{ColorBy, Preset, Subset};
 use crate::model::scene::{self, ChamberWalls};
 use crate::protocol::events::{
-    BlowSample, Command, EventSink, Frame, FrameRequest, Geometry, Phase, Progress, SimEvent,
+    BlowSample, Command, EventSink, Snapshot, SnapshotRequest, Geometry, Phase, Progress, SimEvent,
 };
 use crate::protocol::summary::{InstallSummary, SpecimenSummary, Summary};
 use crate::run::checkpoint::{Key, Kind};
@@ -67,7 +67,7 @@ fn phase_span(phase: Phase, blows: u32, has_rod: bool) -> (f64, f64) {
 struct Driver<'a> {
     sinks: &'a mut [Box<dyn EventSink>],
     commands: Option<&'a Receiver<Command>>,
-    frames: Option<FrameRequest>,
+    frames: Option<SnapshotRequest>,
     /// Overall fraction and time of the first progress report: phases restored from
     /// checkpoints are skipped, so the ETA extrapolates only the work done in this run.
     progress0: Option<(f64, Instant)>,
@@ -164,7 +164,7 @@ impl Driver<'_> {
         })
     }
 
-    fn frame(&mut self, w: &World, ch: &ChamberWalls, req: FrameRequest) -> Frame {
+    fn frame(&mut self, w: &World, ch: &ChamberWalls, req: SnapshotRequest) -> Snapshot {
         assert!(
             w.is_settled(),
             "a frame reads velocities: settle the world first"
@@ -235,7 +235,7 @@ impl Driver<'_> {
         } else {
             (None, None)
         };
-        Frame {
+        Snapshot {
             step: w.step_count,
             sim_time: w.time,
             blow: match self.phase {
@@ -265,7 +265,7 @@ impl Driver<'_> {
         self.last_frame_time = w.time;
         let f = self.frame(w, ch, req);
         self.frames_sent += 1;
-        self.emit(SimEvent::Frame(Arc::new(f)));
+        self.emit(SimEvent::Snapshot(Arc::new(f)));
     }
 }
 
@@ -290,7 +290,7 @@ impl Monitor for Driver<'_> {
                 self.last_frame_time = w.time;
                 let f = self.frame(w, ch, req);
                 self.frames_sent += 1;
-                self.emit(SimEvent::Frame(Arc::new(f)));
+                self.emit(SimEvent::Snapshot(Arc::new(f)));
             }
         }
         if !w.step_count.is_multiple_of(32) {
@@ -379,7 +379,7 @@ fn run_in_pool(
     let frames = sinks
         .iter()
         .filter_map(|s| s.frames())
-        .reduce(FrameRequest::merge);
+        .reduce(SnapshotRequest::merge);
     let blows = p.blow.as_ref().map_or(0, |b| b.count);
     let mut d = Driver {
         sinks,

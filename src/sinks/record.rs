@@ -16,7 +16,7 @@
 //! hand it to the runner as an [`EventSink`], then call [`RerunSink::finish`].
 
 use crate::model::preset::{ColorBy, Record};
-use crate::protocol::events::{EventSink, Frame, FrameRequest, Geometry, Phase, SimEvent};
+use crate::protocol::events::{EventSink, Snapshot, SnapshotRequest, Geometry, Phase, SimEvent};
 use std::path::Path;
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::Arc;
@@ -75,8 +75,8 @@ pub fn entity_paths() -> Vec<&'static str> {
 }
 
 /// The frames a recording asks for, from the preset's `[record]` section.
-pub fn frame_request(record: &Record) -> FrameRequest {
-    FrameRequest {
+pub fn frame_request(record: &Record) -> SnapshotRequest {
+    SnapshotRequest {
         every_steps: record.every_steps.max(1),
         every_sim_time: record.every_sim_time.max(0.0),
         subset: record.subset,
@@ -125,7 +125,7 @@ impl MemoryRecording {
 pub struct RerunSink {
     sender: Option<Sender<SimEvent>>,
     thread: Option<JoinHandle<RecordStats>>,
-    request: FrameRequest,
+    request: SnapshotRequest,
 }
 
 impl RerunSink {
@@ -191,7 +191,7 @@ impl RerunSink {
     }
 
     /// The frames this sink asks for.
-    pub fn request(&self) -> FrameRequest {
+    pub fn request(&self) -> SnapshotRequest {
         self.request
     }
 
@@ -227,7 +227,7 @@ impl EventSink for RerunSink {
         }
     }
 
-    fn frames(&self) -> Option<FrameRequest> {
+    fn frames(&self) -> Option<SnapshotRequest> {
         Some(self.request)
     }
 }
@@ -291,7 +291,7 @@ enum Flush {
 fn record_loop(
     rec: rerun::RecordingStream,
     receiver: Receiver<SimEvent>,
-    request: FrameRequest,
+    request: SnapshotRequest,
     flush: Flush,
 ) -> RecordStats {
     let mut r = Recorder {
@@ -446,7 +446,7 @@ impl Recorder {
                 }
                 Ok(())
             }
-            SimEvent::Frame(frame) => {
+            SimEvent::Snapshot(frame) => {
                 self.stats.frames += 1;
                 self.set_time(frame.sim_time, frame.blow);
                 self.frame(frame)
@@ -495,7 +495,7 @@ impl Recorder {
         }
     }
 
-    fn frame(&mut self, frame: &Frame) -> LogResult {
+    fn frame(&mut self, frame: &Snapshot) -> LogResult {
         let changed = |a: &Option<Geometry>, b: &Geometry| match a {
             None => true,
             Some(a) => geometry_moved(a, b),

@@ -10,7 +10,7 @@
 //! [`VtkSink::finish`] (or drop, e.g. after Ctrl-C) leaves one listing every file written.
 
 use crate::model::preset::Record;
-use crate::protocol::events::{EventSink, Frame, FrameRequest, Geometry, SimEvent};
+use crate::protocol::events::{EventSink, Snapshot, SnapshotRequest, Geometry, SimEvent};
 use std::fmt::Write as _;
 use std::fs;
 use std::io::{self, BufWriter, Write};
@@ -108,9 +108,9 @@ pub struct VtkStats {
 
 /// The ParaView sink. Create it only when asked for: no sink, no frames built for it.
 pub struct VtkSink {
-    sender: Option<SyncSender<Arc<Frame>>>,
+    sender: Option<SyncSender<Arc<Snapshot>>>,
     thread: Option<JoinHandle<VtkStats>>,
-    request: FrameRequest,
+    request: SnapshotRequest,
 }
 
 impl VtkSink {
@@ -140,7 +140,7 @@ impl VtkSink {
         Ok(VtkSink {
             sender: Some(sender),
             thread: Some(thread),
-            request: FrameRequest {
+            request: SnapshotRequest {
                 vectors: true,
                 ..crate::sinks::record::frame_request(record)
             },
@@ -173,7 +173,7 @@ impl Drop for VtkSink {
 
 impl EventSink for VtkSink {
     fn event(&mut self, event: &SimEvent) {
-        if let (SimEvent::Frame(frame), Some(sender)) = (event, &self.sender) {
+        if let (SimEvent::Snapshot(frame), Some(sender)) = (event, &self.sender) {
             // A gone writer only loses the files, never the run.
             if sender.send(frame.clone()).is_err() {
                 self.sender = None;
@@ -181,7 +181,7 @@ impl EventSink for VtkSink {
         }
     }
 
-    fn frames(&self) -> Option<FrameRequest> {
+    fn frames(&self) -> Option<SnapshotRequest> {
         Some(self.request)
     }
 }
@@ -201,7 +201,7 @@ struct Writer {
 }
 
 impl Writer {
-    fn run(mut self, frames: Receiver<Arc<Frame>>) -> VtkStats {
+    fn run(mut self, frames: Receiver<Arc<Snapshot>>) -> VtkStats {
         while let Ok(frame) = frames.recv() {
             if let Err(e) = self.frame(&frame) {
                 self.fail(e.to_string());
@@ -231,7 +231,7 @@ impl Writer {
         }
     }
 
-    fn frame(&mut self, f: &Frame) -> Result<(), VtkError> {
+    fn frame(&mut self, f: &Snapshot) -> Result<(), VtkError> {
         if self.steps.last().is_some_and(|s| f.sim_time <= s.time) {
             self.stats.skipped += 1;
             return Err(VtkError::OutOfOrder(f.sim_time));
@@ -315,7 +315,7 @@ fn flat(v: &[[f32; 3]]) -> Vec<f32> {
 
 /// The particles as points with one vertex cell each (what ParaView's surface and glyph
 /// representations draw).
-fn particles(f: &Frame) -> UnstructuredGridPiece {
+fn particles(f: &Snapshot) -> UnstructuredGridPiece {
     let n = f.positions.len();
     let mut point = vec![Attribute::scalars("radius", 1).with_data(f.radii.to_vec())];
     if let Some(v) = &f.velocities {

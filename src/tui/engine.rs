@@ -9,7 +9,7 @@
 
 use super::event::Event;
 use crate::model::preset::Preset;
-use crate::protocol::events::{ChannelSink, Command, EventSink, FrameRequest, SimEvent};
+use crate::protocol::events::{ChannelSink, Command, EventSink, SnapshotRequest, SimEvent};
 use crate::run::runner::RunOptions;
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver, Sender};
@@ -58,7 +58,7 @@ pub struct RunRequest {
     pub preset: Preset,
     pub recording: Recording,
     /// Frames for the chamber view.
-    pub frames: Option<FrameRequest>,
+    pub frames: Option<SnapshotRequest>,
 }
 
 /// Starts runs in the background. Implementations must not block the caller.

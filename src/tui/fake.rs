@@ -6,7 +6,7 @@ use super::engine::{spawn_run, Engine, RunRequest};
 use super::event::Event;
 use crate::model::preset::Preset;
 use crate::protocol::events::{
-    BlowEnd, BlowResult, BlowSample, Command, EventSink, Frame, Geometry, Ledger, Phase, Progress,
+    BlowEnd, BlowResult, BlowSample, Command, EventSink, Snapshot, Geometry, Ledger, Phase, Progress,
     SimEvent,
 };
 use crate::protocol::summary::Summary;
@@ -240,7 +240,7 @@ fn fake_run(
                     last_frame = Some(Instant::now());
                     emit(
                         sinks,
-                        SimEvent::Frame(Arc::new(fake_frame(
+                        SimEvent::Snapshot(Arc::new(fake_frame(
                             step,
                             sim_time + t,
                             k,
@@ -333,7 +333,7 @@ fn fake_frame(
     height: f64,
     rod: (f64, f64),
     with_rod: bool,
-) -> Frame {
+) -> Snapshot {
     let r = 0.0083f32;
     let mut positions = Vec::new();
     let mut scalars = Vec::new();
@@ -355,7 +355,7 @@ fn fake_frame(
         row += 1;
     }
     let count = positions.len();
-    Frame {
+    Snapshot {
         step,
         sim_time,
         blow: Some(blow),

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use spt_vcc::protocol::events::{
-    BlowEnd, BlowResult, BlowSample, Frame, Geometry, Ledger, Phase, SimEvent,
+    BlowEnd, BlowResult, BlowSample, Snapshot, Geometry, Ledger, Phase, SimEvent,
 };
 use spt_vcc::protocol::summary::Summary;
 use std::sync::Arc;
@@ -50,7 +50,7 @@ impl Particles {
     }
 
     /// A frame at `sim_time`, particles swaying a little, the rod tip at `tip`.
-    pub fn frame(&self, step: u64, sim_time: f64, blow: Option<u32>, tip: Option<f64>) -> Frame {
+    pub fn frame(&self, step: u64, sim_time: f64, blow: Option<u32>, tip: Option<f64>) -> Snapshot {
         let s = (sim_time * 40.0).sin() as f32 * 0.004;
         let positions: Vec<[f32; 3]> = self
             .base
@@ -70,7 +70,7 @@ impl Particles {
                 (0.5 / (0.05 + d)) * (1.0 + s * 100.0).abs()
             })
             .collect();
-        Frame {
+        Snapshot {
             step,
             sim_time,
             blow,
@@ -185,7 +185,7 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
     for k in 0..2 {
         let mut f = p.frame(step, t, None, None);
         f.radii = Arc::new(p.radii.iter().map(|r| r * (0.8 + 0.1 * k as f32)).collect());
-        events.push(SimEvent::Frame(Arc::new(f)));
+        events.push(SimEvent::Snapshot(Arc::new(f)));
         frames += 1;
         t += dt;
         step += 10;
@@ -202,7 +202,7 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
     });
     for k in 0..install_frames {
         let tip = HEIGHT - 0.15 * (k + 1) as f64 / install_frames as f64;
-        events.push(SimEvent::Frame(Arc::new(p.frame(step, t, None, Some(tip)))));
+        events.push(SimEvent::Snapshot(Arc::new(p.frame(step, t, None, Some(tip)))));
         frames += 1;
         t += dt;
         step += 10;
@@ -229,7 +229,7 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
             t += dt / 4.0;
         }
         let tip = HEIGHT - 0.15 - 0.02 * (1.0 - (-(t - t0) / 3e-3).exp());
-        events.push(SimEvent::Frame(Arc::new(p.frame(
+        events.push(SimEvent::Snapshot(Arc::new(p.frame(
             step,
             t,
             Some(1),

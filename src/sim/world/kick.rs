@@ -32,7 +32,7 @@ impl World {
     ) -> Option<f64> {
         self.kick_pass(pk, measure.is_some(), None);
         let (contact_force_sum, contacts) = measure?;
-        let unbalanced: f64 = self.kick_parts.iter().sum();
+        let unbalanced: f64 = self.scratch.kick_parts.iter().sum();
         let n = self.len().max(1) as f64;
         Some(if contacts == 0 || contact_force_sum == 0.0 {
             0.0
@@ -68,8 +68,8 @@ impl World {
         let shared = KickShared {
             ext_start: &self.pairs.ext_start,
             ext: &self.pairs.ext,
-            pair_force: &self.pair_force,
-            inv_m: &self.inv_masses,
+            pair_force: &self.scratch.pair_force,
+            inv_m: &self.scratch.inv_masses,
             base: &self.base_masses,
             scale: self.density_scale,
             g: pk.g,
@@ -79,7 +79,7 @@ impl World {
             measure,
         };
         let flags = (pk.gravity, pk.alpha > 0.0);
-        let (radii, cached) = (&self.radii, &self.cache_radii);
+        let (radii, cached) = (&self.radii, &self.scratch.cache_radii);
         let chunk = |c: usize, k: KickChunk, x: &mut [DVec3], xb: &[DVec3], u: &mut f64| {
             let m = x.len();
             let dr = drift.map(|dt| DriftChunk {
@@ -99,9 +99,9 @@ impl World {
         let max3 =
             |a: (f64, f64, bool), b: (f64, f64, bool)| (a.0.max(b.0), a.1.max(b.1), a.2 && b.2);
         let (build, body, parts) = (
-            &self.build_positions,
-            &mut self.body_force,
-            &mut self.kick_parts,
+            &self.scratch.build_positions,
+            &mut self.scratch.body_force,
+            &mut self.scratch.kick_parts,
         );
         if pk.ledger {
             self.positions

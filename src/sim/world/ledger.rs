@@ -42,7 +42,7 @@ impl World {
     pub fn set_ledger(&mut self, on: bool) {
         self.settle();
         let n = self.len();
-        self.pair_slip.iter_mut().for_each(|s| *s = 0.0);
+        self.scratch.pair_slip.iter_mut().for_each(|s| *s = 0.0);
         self.ledger = LedgerAcc {
             enabled: on,
             damping: if on { vec![0.0; n] } else { Vec::new() },
@@ -64,7 +64,7 @@ impl World {
         let parts: Vec<f64> = self
             .velocities
             .par_chunks(CHUNK)
-            .zip(self.inv_masses.par_chunks(CHUNK))
+            .zip(self.scratch.inv_masses.par_chunks(CHUNK))
             .map(|(v, im)| {
                 v.iter()
                     .zip(im)
@@ -122,7 +122,7 @@ impl World {
 
     /// Slip dissipation since the ledger was enabled.
     pub fn slip_energy(&self) -> f64 {
-        self.ledger.slip_retired + det_sum(&self.pair_slip) + det_sum(&self.ledger.body_slip)
+        self.ledger.slip_retired + det_sum(&self.scratch.pair_slip) + det_sum(&self.ledger.body_slip)
     }
 
     /// Local-damping dissipation since the ledger was enabled.
@@ -139,7 +139,7 @@ impl World {
         let parts: Vec<f64> = self
             .positions
             .par_chunks(CHUNK)
-            .zip(self.inv_masses.par_chunks(CHUNK))
+            .zip(self.scratch.inv_masses.par_chunks(CHUNK))
             .map(|(x, im)| x.iter().zip(im).map(|(x, im)| x.z / im).sum::<f64>())
             .collect();
         parts.iter().sum()

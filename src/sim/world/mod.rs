@@ -76,7 +76,8 @@ pub struct WorldParams {
     pub overlap_cap: f64,
 }
 
-/// The DEM world.
+/// The DEM world: the state a step advances (particles, walls, rod, contact history,
+/// clock, ledger) and the last step's outputs, beside the [`StepScratch`] it works in.
 #[derive(Debug, Clone)]
 pub struct World {
     /// Moved by `step` only; after an edit by hand call [`World::rebuild`] (the near list
@@ -88,7 +89,6 @@ pub struct World {
     pub radii: Vec<f64>,
     /// Mass without density scaling, kg.
     pub base_masses: Vec<f64>,
-    inv_masses: Vec<f64>,
     /// Density scaling factor in use.
     pub density_scale: f64,
     /// Viscous drag on every particle, −c·v with c in N·s/m (0: none; see
@@ -107,6 +107,49 @@ pub struct World {
     pub dt: f64,
     pairs: PairList,
     shear: Vec<DVec3>,
+    /// Sum the pair contacts' strain energy in the next step's kernel.
+    strain_request: bool,
+    /// Compute the unbalanced-force ratio only on steps that ask for it.
+    unbalanced_on_request: bool,
+    unbalanced_request: bool,
+    /// (step count after that step, the pairs' strain energy then).
+    pair_strain: Option<(u64, f64)>,
+    pub rebuilds: u64,
+    /// Near-list refreshes (the pairs within a thin skin of touching, which the kernel
+    /// evaluates while particles are slow; see `World::refresh_near`).
+    pub near_refreshes: u64,
+    /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
+    spatial_sort: bool,
+    /// Index each particle had when the world was made (identity unless sorted).
+    ids: Vec<u32>,
+    spin: Option<Spin>,
+    pub ledger: LedgerAcc,
+    /// Largest k_n of the last step, N/m.
+    pub k_max: f64,
+    /// Pair contacts of the last step.
+    pub pair_contacts: usize,
+    /// Mean unbalanced-force ratio of the last step (with
+    /// [`World::set_unbalanced_on_request`], of the last step that measured it).
+    pub unbalanced: f64,
+    /// Largest contact overlap of the last step over the smaller radius (walls and rod too).
+    pub overlap_ratio: f64,
+    pub divergence: Option<Divergence>,
+    /// The last step's second half-kick, when [`World::step_deferred`] left it for the next
+    /// drift (one pass over the particles instead of two).
+    pending: Option<PendingKick>,
+    /// Caches and buffers of the step, rebuilt from the state.
+    scratch: StepScratch,
+}
+
+/// What the step derives from the world's state and works in: inverse masses, the pair
+/// kernel's buffers, the walls' contact slots, the rebuild's reference positions and
+/// radii, the near list and the per-chunk partial sums. None of it is state: a world
+/// rebuilt from its state (a checkpoint) rebuilds it, and a step leaves it as the next
+/// step needs it. Kept apart so the state reads as data (rapier's split of world and
+/// pipeline).
+#[derive(Debug, Clone, Default)]
+struct StepScratch {
+    inv_masses: Vec<f64>,
     pair_force: Vec<DVec3>,
     pair_slip: Vec<f64>,
     /// Each particle's force sum of the step: walls and rod, then pairs (see `PairList`);
@@ -139,36 +182,6 @@ pub struct World {
     /// Per-chunk partial results, reused every step (no allocation in the step loop).
     pair_parts: Vec<PairStats>,
     kick_parts: Vec<f64>,
-    /// Sum the pair contacts' strain energy in the next step's kernel.
-    strain_request: bool,
-    /// Compute the unbalanced-force ratio only on steps that ask for it.
-    unbalanced_on_request: bool,
-    unbalanced_request: bool,
-    /// (step count after that step, the pairs' strain energy then).
-    pair_strain: Option<(u64, f64)>,
-    pub rebuilds: u64,
-    /// Near-list refreshes (the pairs within a thin skin of touching, which the kernel
-    /// evaluates while particles are slow; see `World::refresh_near`).
-    pub near_refreshes: u64,
-    /// Renumber particles in Morton order at every rebuild (see [`World::set_spatial_sort`]).
-    spatial_sort: bool,
-    /// Index each particle had when the world was made (identity unless sorted).
-    ids: Vec<u32>,
-    spin: Option<Spin>,
-    pub ledger: LedgerAcc,
-    /// Largest k_n of the last step, N/m.
-    pub k_max: f64,
-    /// Pair contacts of the last step.
-    pub pair_contacts: usize,
-    /// Mean unbalanced-force ratio of the last step (with
-    /// [`World::set_unbalanced_on_request`], of the last step that measured it).
-    pub unbalanced: f64,
-    /// Largest contact overlap of the last step over the smaller radius (walls and rod too).
-    pub overlap_ratio: f64,
-    pub divergence: Option<Divergence>,
-    /// The last step's second half-kick, when [`World::step_deferred`] left it for the next
-    /// drift (one pass over the particles instead of two).
-    pending: Option<PendingKick>,
 }
 
 impl World {
@@ -192,28 +205,11 @@ impl World {
         let mut w = World {
             velocities: vec![DVec3::ZERO; n],
             forces: vec![DVec3::ZERO; n],
-            build_positions: positions.clone(),
-            build_radii: radii.clone(),
-            pair_rs: Vec::new(),
-            cache_radii: Vec::new(),
-            min_radius: fold_min(&radii),
-            min_base_mass,
-            grow: 0.0,
-            disp2: 0.0,
-            near: Near {
-                skin_fraction: NEAR_SKIN,
-                ..Near::default()
-            },
-            pair_parts: Vec::new(),
-            kick_parts: Vec::new(),
             strain_request: false,
             unbalanced_on_request: false,
             unbalanced_request: false,
             pair_strain: None,
-            positions,
-            radii,
             base_masses,
-            inv_masses,
             density_scale: 1.0,
             viscous_drag: 0.0,
             law,
@@ -228,13 +224,6 @@ impl World {
             dt: 0.0,
             pairs: PairList::empty(n),
             shear: Vec::new(),
-            pair_force: Vec::new(),
-            pair_slip: Vec::new(),
-            body_force: vec![DVec3::ZERO; n],
-            body_overlap: (0.0, 0),
-            wall_slots: Vec::new(),
-            wall_seg: Vec::new(),
-            wall_at: Vec::new(),
             rebuilds: 0,
             near_refreshes: 0,
             spatial_sort: false,
@@ -247,6 +236,21 @@ impl World {
             overlap_ratio: 0.0,
             divergence: None,
             pending: None,
+            scratch: StepScratch {
+                inv_masses,
+                body_force: vec![DVec3::ZERO; n],
+                build_positions: positions.clone(),
+                build_radii: radii.clone(),
+                min_radius: fold_min(&radii),
+                min_base_mass,
+                near: Near {
+                    skin_fraction: NEAR_SKIN,
+                    ..Near::default()
+                },
+                ..StepScratch::default()
+            },
+            positions,
+            radii,
         };
         w.rebuild();
         w.dt = w.next_dt();
@@ -274,11 +278,11 @@ impl World {
     pub fn set_density_scale(&mut self, s: f64) {
         self.settle();
         self.density_scale = s;
-        self.min_base_mass = fold_min(&self.base_masses);
-        self.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
+        self.scratch.min_base_mass = fold_min(&self.base_masses);
+        self.scratch.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
         // Radii may have been edited since the pair cache (expansion): fold them afresh.
         let r_min = fold_min(&self.radii);
-        self.dt = self.params.dt_fraction * self.critical_dt_for(r_min, self.min_base_mass);
+        self.dt = self.params.dt_fraction * self.critical_dt_for(r_min, self.scratch.min_base_mass);
     }
 
     /// Recompute masses after a radius change (radius expansion keeps final masses).
@@ -328,7 +332,7 @@ impl World {
 
     /// Δt for the next step, from the cached minima (the same bits as `critical_dt`).
     pub(super) fn next_dt(&self) -> f64 {
-        self.params.dt_fraction * self.critical_dt_for(self.min_radius, self.min_base_mass)
+        self.params.dt_fraction * self.critical_dt_for(self.scratch.min_radius, self.scratch.min_base_mass)
     }
 
     /// For each particle slot, the index the particle had when the world was made.

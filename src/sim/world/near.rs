@@ -50,8 +50,8 @@ impl World {
     /// above 0.1 the list is off). It changes no result, only the cost: a thinner one lists
     /// fewer pairs and is refreshed more often.
     pub fn set_near_skin(&mut self, fraction: f64) {
-        self.near.skin_fraction = fraction;
-        self.near.stale = true;
+        self.scratch.near.skin_fraction = fraction;
+        self.scratch.near.stale = true;
     }
 
     /// Use the near list when it can be thin: its skin is the set fraction of the
@@ -62,11 +62,11 @@ impl World {
     /// rotation experiment (the near list does not clear torque slots).
     pub(super) fn update_near(&mut self) {
         let skin = self.params.skin;
-        let by_speed = 2.0 * self.near.speed * self.dt * NEAR_STEPS / 0.9;
-        let want = (self.near.skin_fraction * skin).max(by_speed);
+        let by_speed = 2.0 * self.scratch.near.speed * self.dt * NEAR_STEPS / 0.9;
+        let want = (self.scratch.near.skin_fraction * skin).max(by_speed);
         if self.spin.is_some() || want > NEAR_MAX * skin {
-            self.near.active = false;
-        } else if !self.near.active || self.near_is_stale() {
+            self.scratch.near.active = false;
+        } else if !self.scratch.near.active || self.near_is_stale() {
             self.refresh_near(want);
         }
     }
@@ -81,13 +81,13 @@ impl World {
     fn refresh_near(&mut self, skin: f64) {
         let (pos, rad) = (&self.positions, &self.radii);
         let pl = &self.pairs;
-        let near = &mut self.near;
+        let near = &mut self.scratch.near;
         near.offsets.resize(pl.pairs.len(), 0);
         near.len.resize(pl.segments(), 0);
         let bounds = &pl.seg[..];
         let offsets = SegSlices::new(&mut near.offsets, bounds);
         let shear = SegSlices::new(&mut self.shear, bounds);
-        let force = SegSlices::new(&mut self.pair_force, bounds);
+        let force = SegSlices::new(&mut self.scratch.pair_force, bounds);
         near.len.par_iter_mut().enumerate().for_each(|(c, len)| {
             // SAFETY: `enumerate` gives each segment index c to one task only, and the task
             // takes its own c once from each array.
@@ -119,7 +119,7 @@ impl World {
     /// Whether a pair outside the near list may touch: particles moved at most `moved`
     /// each (Σ max|v|·Δt over the steps since the refresh) and grew at most `grow`.
     fn near_is_stale(&self) -> bool {
-        let n = &self.near;
+        let n = &self.scratch.near;
         // A 10 % margin for the rounding of the gap test and of the sums.
         n.stale || 2.0 * (n.moved + n.grow) >= 0.9 * n.skin
     }

@@ -26,10 +26,10 @@ impl World {
         let new = neighbors::build(&self.positions, &self.radii, skin);
         self.shear = neighbors::carry(&self.pairs, &self.shear, &new.pairs, order.as_deref());
         if self.ledger.enabled {
-            self.ledger.slip_retired += det_sum(&self.pair_slip);
+            self.ledger.slip_retired += det_sum(&self.scratch.pair_slip);
         }
-        self.pair_slip = vec![0.0; new.pairs.len()];
-        self.pair_force = vec![DVec3::ZERO; new.pairs.len()];
+        self.scratch.pair_slip = vec![0.0; new.pairs.len()];
+        self.scratch.pair_force = vec![DVec3::ZERO; new.pairs.len()];
         self.pairs = new;
         let n = self.len();
         if let Some(sp) = &mut self.spin {
@@ -56,15 +56,15 @@ impl World {
             rod.moved = 0.0;
         }
         self.layout_body_slots();
-        self.build_positions.clone_from(&self.positions);
-        self.build_radii.clone_from(&self.radii);
-        self.disp2 = 0.0;
+        self.scratch.build_positions.clone_from(&self.positions);
+        self.scratch.build_radii.clone_from(&self.radii);
+        self.scratch.disp2 = 0.0;
         // The near list follows at the next pair pass (a restore sets the shear first).
-        self.near.stale = true;
+        self.scratch.near.stale = true;
         self.refresh_pair_cache();
-        self.pair_parts
+        self.scratch.pair_parts
             .resize(self.pairs.segments(), PairStats::default());
-        self.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
+        self.scratch.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
         self.rebuilds += 1;
     }
 
@@ -98,8 +98,8 @@ impl World {
         apply(&mut self.forces, order);
         apply(&mut self.radii, order);
         apply(&mut self.base_masses, order);
-        apply(&mut self.inv_masses, order);
-        apply(&mut self.body_force, order);
+        apply(&mut self.scratch.inv_masses, order);
+        apply(&mut self.scratch.body_force, order);
         apply(&mut self.ids, order);
         apply(&mut self.ledger.damping, order);
         apply(&mut self.ledger.body_slip, order);
@@ -140,49 +140,49 @@ impl World {
             rod.slots.resize(rod.candidates.len(), Slot::default());
         }
         let nw = self.walls.len();
-        self.wall_at = vec![0; nseg * nw + 1];
-        self.wall_seg = vec![0; nseg + 1];
+        self.scratch.wall_at = vec![0; nseg * nw + 1];
+        self.scratch.wall_seg = vec![0; nseg + 1];
         let mut at = 0;
         for c in 0..nseg {
-            self.wall_seg[c] = at;
+            self.scratch.wall_seg[c] = at;
             for (k, w) in self.walls.iter().enumerate() {
-                self.wall_at[c * nw + k] = at;
+                self.scratch.wall_at[c * nw + k] = at;
                 at += w.cand_chunk[c + 1] - w.cand_chunk[c];
             }
         }
-        self.wall_seg[nseg] = at;
-        self.wall_at[nseg * nw] = at;
-        self.wall_slots.resize(at as usize, Slot::default());
+        self.scratch.wall_seg[nseg] = at;
+        self.scratch.wall_at[nseg * nw] = at;
+        self.scratch.wall_slots.resize(at as usize, Slot::default());
     }
 
     /// Recompute the per-pair radius terms and the radius growth for the current radii.
     pub(super) fn refresh_pair_cache(&mut self) {
         let rad = &self.radii;
-        self.pair_rs.resize(self.pairs.pairs.len(), 0.0);
+        self.scratch.pair_rs.resize(self.pairs.pairs.len(), 0.0);
         self.pairs
             .pairs
             .par_chunks(CHUNK)
-            .zip(self.pair_rs.par_chunks_mut(CHUNK))
+            .zip(self.scratch.pair_rs.par_chunks_mut(CHUNK))
             .for_each(|(pp, rs)| {
                 for (r, &(i, j)) in rs.iter_mut().zip(pp) {
                     *r = (2.0 * contact::r_bar(rad[i as usize], rad[j as usize])).sqrt();
                 }
             });
-        self.grow = max_growth(rad, &self.build_radii);
-        self.near.grow = if rad.len() == self.near.radii.len() {
-            max_growth(rad, &self.near.radii)
+        self.scratch.grow = max_growth(rad, &self.scratch.build_radii);
+        self.scratch.near.grow = if rad.len() == self.scratch.near.radii.len() {
+            max_growth(rad, &self.scratch.near.radii)
         } else {
-            self.near.stale = true;
+            self.scratch.near.stale = true;
             0.0
         };
-        self.cache_radii.clone_from(&self.radii);
-        self.min_radius = fold_min(&self.radii);
+        self.scratch.cache_radii.clone_from(&self.radii);
+        self.scratch.min_radius = fold_min(&self.radii);
     }
 
     /// Whether the pair list may have missed a contact (displacements from the drift).
     pub(super) fn needs_rebuild(&self) -> bool {
         let skin = self.params.skin;
-        let (disp2, grow) = (self.disp2, self.grow);
+        let (disp2, grow) = (self.scratch.disp2, self.scratch.grow);
         let particle = disp2.sqrt() + grow;
         let body = self
             .walls

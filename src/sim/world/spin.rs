@@ -23,7 +23,7 @@ impl World {
     /// torque here); needs friction and the ledger off. The bench's `--rotation` uses it.
     pub fn set_rotation_experiment(&mut self, on: bool) {
         self.settle();
-        self.near.stale = true;
+        self.scratch.near.stale = true;
         self.spin = on.then(|| {
             let inv_inertia = self
                 .base_masses

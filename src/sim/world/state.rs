@@ -87,7 +87,7 @@ impl World {
         self.forces = s.forces;
         self.radii = s.radii;
         self.base_masses = s.base_masses;
-        self.body_force = vec![DVec3::ZERO; self.positions.len()];
+        self.scratch.body_force = vec![DVec3::ZERO; self.positions.len()];
         self.pair_strain = None;
         self.set_density_scale(self.density_scale);
         self.time = s.time;

@@ -48,9 +48,9 @@ impl World {
         // 1. First half-kick and drift (and the last step's second half-kick, if deferred).
         if let Some(pk) = self.pending.take() {
             let (disp2, speed2, unchanged) = self.kick_pass(pk, false, Some(dt));
-            self.disp2 = disp2;
-            self.near.speed = speed2.sqrt();
-            self.near.moved += self.near.speed * dt;
+            self.scratch.disp2 = disp2;
+            self.scratch.near.speed = speed2.sqrt();
+            self.scratch.near.moved += self.scratch.near.speed * dt;
             radii_unchanged = unchanged;
             self.drift_bodies(dt);
         } else {
@@ -62,12 +62,12 @@ impl World {
                 &mut self.positions,
                 &mut self.velocities,
                 &self.forces,
-                &self.inv_masses,
+                &self.scratch.inv_masses,
             );
-            let build = &self.build_positions;
+            let build = &self.scratch.build_positions;
             // Radii changed since the pair cache (radius expansion edits them between
             // steps)? Checked inside the drift's parallel pass rather than in one of its own.
-            let (radii, cached) = (&self.radii, &self.cache_radii);
+            let (radii, cached) = (&self.radii, &self.scratch.cache_radii);
             let same = |c: usize, m: usize| radii_unchanged_in(radii, cached, c, m);
             // The largest displacement since the rebuild comes out of the drift (max is
             // exact, so any reduction order gives the same value).
@@ -123,9 +123,9 @@ impl World {
                         |a, b| (a.0.max(b.0), a.1.max(b.1), a.2 && b.2),
                     )
             };
-            self.disp2 = disp2;
-            self.near.speed = speed2.sqrt();
-            self.near.moved += self.near.speed * dt;
+            self.scratch.disp2 = disp2;
+            self.scratch.near.speed = speed2.sqrt();
+            self.scratch.near.moved += self.scratch.near.speed * dt;
             radii_unchanged = unchanged;
             self.drift_bodies(dt);
         }
@@ -144,7 +144,7 @@ impl World {
         // walls' and the pairs' into the particles' sums; the bodies' own sums after.
         let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
         let nseg = self.len().div_ceil(CHUNK);
-        if self.wall_at.len() != nseg * self.walls.len() + 1
+        if self.scratch.wall_at.len() != nseg * self.walls.len() + 1
             || self
                 .rod
                 .as_ref()
@@ -162,9 +162,9 @@ impl World {
         phase_timers::lap(&mut clock, StepPart::BodySums);
         self.k_max = stats.k_max.max(body_k);
         self.pair_contacts = stats.contacts;
-        if self.body_overlap.0 > stats.overlap_ratio {
-            stats.overlap_ratio = self.body_overlap.0;
-            stats.worst = self.body_overlap.1;
+        if self.scratch.body_overlap.0 > stats.overlap_ratio {
+            stats.overlap_ratio = self.scratch.body_overlap.0;
+            stats.worst = self.scratch.body_overlap.1;
         }
         // 4. The pairs across chunks, gravity, damping, second half-kick: now, or in the
         // next drift. The divergence report below reads the forces.
@@ -243,27 +243,27 @@ impl World {
         };
         let pl = &self.pairs;
         let np = pl.pairs.len();
-        if self.pair_slip.len() != np {
-            self.pair_slip = vec![0.0; np];
+        if self.scratch.pair_slip.len() != np {
+            self.scratch.pair_slip = vec![0.0; np];
         }
         let strain = std::mem::take(&mut self.strain_request);
         let bounds = &pl.seg[..];
         let shear = SegSlices::new(&mut self.shear, bounds);
-        let force = SegSlices::new(&mut self.pair_force, bounds);
-        let slip = SegSlices::new(&mut self.pair_slip, bounds);
+        let force = SegSlices::new(&mut self.scratch.pair_force, bounds);
+        let slip = SegSlices::new(&mut self.scratch.pair_slip, bounds);
         let torque = SegSlices::new(spin_pair.map_or(&mut [][..], |t| &mut t[..]), bounds);
-        let (near, rs) = (&self.near, &self.pair_rs);
+        let (near, rs) = (&self.scratch.near, &self.scratch.pair_rs);
         let (walls, rod) = (&self.walls[..], self.rod.as_ref());
-        let (wall_seg, wall_at) = (&self.wall_seg[..], &self.wall_at[..]);
-        let wall_slots = SegSlices::new(&mut self.wall_slots, wall_seg);
+        let (wall_seg, wall_at) = (&self.scratch.wall_seg[..], &self.scratch.wall_at[..]);
+        let wall_slots = SegSlices::new(&mut self.scratch.wall_slots, wall_seg);
         // Segment c's task owns particle chunk c's force sums (see `PairList`). A sum
         // starts with the walls' forces (in wall order), then the rod's, as a serial pass
         // over the bodies would add them; the walls' contacts are computed here, among the
         // pairs' tasks (on their own they were too little work to wake a second thread).
         (0..pl.segments())
             .into_par_iter()
-            .zip(self.pair_parts.par_iter_mut())
-            .zip(self.body_force.par_chunks_mut(CHUNK))
+            .zip(self.scratch.pair_parts.par_iter_mut())
+            .zip(self.scratch.body_force.par_chunks_mut(CHUNK))
             .for_each(|((c, out_st), acc)| {
                 let p0 = c * CHUNK;
                 // SAFETY: `(0..segments).into_par_iter()` gives each c to one task only, and
@@ -313,11 +313,11 @@ impl World {
         self.pair_strain = strain.then(|| {
             (
                 self.step_count + 1,
-                self.pair_parts.iter().map(|p| p.strain).sum(),
+                self.scratch.pair_parts.iter().map(|p| p.strain).sum(),
             )
         });
         let mut total = PairStats::default();
-        for p in &self.pair_parts {
+        for p in &self.scratch.pair_parts {
             total.k_max = total.k_max.max(p.k_max);
             total.contacts += p.contacts;
             total.sum_force += p.sum_force;
@@ -341,7 +341,7 @@ impl World {
         let mut overlap: (f64, usize) = (0.0, 0);
         let mut wall_work = 0.0;
         let mut confinement_work = 0.0;
-        let (nw, nseg) = (self.walls.len(), self.wall_seg.len().saturating_sub(1));
+        let (nw, nseg) = (self.walls.len(), self.scratch.wall_seg.len().saturating_sub(1));
         for (k, w) in self.walls.iter_mut().enumerate() {
             let old_force = w.force;
             let fric = w.law.friction > 0.0;
@@ -350,9 +350,9 @@ impl World {
                 .resize(w.candidates.len().div_ceil(CHUNK), BodyStats::default());
             let mut q = 0;
             for c in 0..nseg {
-                let at = self.wall_at[c * nw + k] as usize;
+                let at = self.scratch.wall_at[c * nw + k] as usize;
                 let cands = &w.candidates[w.cand_chunk[c] as usize..w.cand_chunk[c + 1] as usize];
-                for (&i, slot) in cands.iter().zip(&self.wall_slots[at..at + cands.len()]) {
+                for (&i, slot) in cands.iter().zip(&self.scratch.wall_slots[at..at + cands.len()]) {
                     let i = i as usize;
                     if fric {
                         w.shear[i] = slot.shear;
@@ -429,7 +429,7 @@ impl World {
             rod.stiffness = stiff;
             rod.contacts = count;
         }
-        self.body_overlap = overlap;
+        self.scratch.body_overlap = overlap;
         self.ledger.wall_work += wall_work;
         self.ledger.confinement_work += confinement_work;
         (k_max, sum_force, contacts)

@@ -274,7 +274,7 @@ fn run_near(threads: usize, fraction: f64) -> (World, usize) {
             }
             w.dt = 1e-6;
             w.step();
-            if w.near.active {
+            if w.scratch.near.active {
                 touching_while_listed = touching_while_listed.max(w.pair_contacts);
             }
         }

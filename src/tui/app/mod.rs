@@ -7,7 +7,7 @@ use super::params::{self, Param};
 use super::stats::FrameStats;
 use crate::model::preset::{ColorBy, Preset, Subset};
 use crate::protocol::events::{
-    BlowResult, BlowSample, Command, Frame, FrameRequest, Phase, Progress, SimEvent,
+    BlowResult, BlowSample, Command, Snapshot, SnapshotRequest, Phase, Progress, SimEvent,
 };
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::collections::VecDeque;
@@ -170,7 +170,7 @@ pub struct Live {
     pub samples: Vec<BlowSample>,
     stride: usize,
     seen: usize,
-    pub frame: Option<Arc<Frame>>,
+    pub frame: Option<Arc<Snapshot>>,
 }
 
 impl Live {
@@ -473,7 +473,7 @@ impl App {
         let seed = preset.seed;
         self.runs_started += 1;
         let id = self.runs_started;
-        let frames = Some(FrameRequest {
+        let frames = Some(SnapshotRequest {
             every_steps: preset.record.every_steps.max(50),
             every_sim_time: 0.0,
             subset: Subset::Slice,
@@ -558,7 +558,7 @@ impl App {
                 self.live.progress = Some(p);
             }
             SimEvent::Sample(s) => self.live.push_sample(s),
-            SimEvent::Frame(f) => self.live.frame = Some(f),
+            SimEvent::Snapshot(f) => self.live.frame = Some(f),
             SimEvent::BlowDone(b) => {
                 self.push_log(Level::Info, b.describe());
                 self.blows.push(BlowRow {

@@ -1,7 +1,7 @@
 //! The chamber pane: a cross-section of the particles, coloured by speed, with the rod.
 
 use super::*;
-use crate::protocol::events::Frame;
+use crate::protocol::events::Snapshot;
 use ratatui::widgets::canvas::{Canvas, Line as CLine, Painter, Points, Shape};
 
 const SPEED_COLORS: [Color; 5] = [
@@ -77,7 +77,7 @@ impl Shape for Ring {
 
 /// Particles of the slice on the (y, z) plane, the walls and the rod.
 fn draw_chamber(
-    frame: &Frame,
+    frame: &Snapshot,
     half_width: f64,
     title: String,
     focused: bool,
