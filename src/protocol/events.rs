@@ -160,10 +160,10 @@ pub struct SnapshotRequest {
     pub every_steps: u64,
     /// Or, if > 0, every this much sim time, s.
     pub every_sim_time: f64,
-    pub subset: crate::model::preset::Subset,
+    pub subset: Subset,
     /// Half-width of a slice or radius around the axis, m.
     pub subset_width: f64,
-    pub color_by: crate::model::preset::ColorBy,
+    pub color_by: ColorBy,
     /// Also velocity and displacement vectors ([`Snapshot::velocities`],
     /// [`Snapshot::displacements`]); off, they are not built.
     pub vectors: bool,
@@ -177,7 +177,7 @@ impl SnapshotRequest {
         let (subset, subset_width) = if self.subset == other.subset {
             (self.subset, self.subset_width.max(other.subset_width))
         } else {
-            (crate::model::preset::Subset::All, self.subset_width)
+            (Subset::All, self.subset_width)
         };
         SnapshotRequest {
             every_steps: self.every_steps.min(other.every_steps),
@@ -245,4 +245,25 @@ pub enum Command {
     Pause,
     Resume,
     Cancel,
+}
+
+/// Which particles a recording frame holds.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Subset {
+    #[default]
+    All,
+    /// Particles within `subset_width` of the x = 0 plane.
+    Slice,
+    /// Particles within `subset_width` of the rod axis.
+    NearRod,
+}
+
+/// How particles are coloured in a recording.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorBy {
+    #[default]
+    Speed,
+    Displacement,
 }

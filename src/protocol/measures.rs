@@ -89,7 +89,7 @@ pub struct BlowResult {
     pub push_resistance: f64,
     /// Walls in this blow: lid, servo or held.
     #[serde(default)]
-    pub walls: crate::model::preset::BlowWalls,
+    pub walls: BlowWalls,
     /// Rod velocity when the blow ended, m/s (downwards positive): non-zero after the hard
     /// stop means Δρ was still changing.
     #[serde(default)]
@@ -130,5 +130,31 @@ impl BlowResult {
             },
             self.t_eq * 1e3
         )
+    }
+}
+
+/// Which chamber walls keep their servo from seating on (model.md §4, "Walls during a blow").
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BlowWalls {
+    /// Top plate held still, bottom plate and lateral wall servo-controlled: a rigid lid
+    /// over a pressurised base, so something carries the rod's weight.
+    #[default]
+    Lid,
+    /// Every wall servo-controlled (BC1 throughout): nothing carries the difference between
+    /// the rod's load and σ·a, and the specimen slides down with the rod.
+    Servo,
+    /// Every wall held where the installation left it.
+    Held,
+}
+
+impl BlowWalls {
+    /// Name as written in a preset.
+    pub fn name(self) -> &'static str {
+        match self {
+            BlowWalls::Lid => "lid",
+            BlowWalls::Servo => "servo",
+            BlowWalls::Held => "held",
+        }
     }
 }

@@ -3,6 +3,7 @@
 
 use crate::protocol::measures::BlowResult;
 use serde::{Deserialize, Serialize};
+use std::path::Path;
 
 /// The prepared specimen.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
@@ -120,4 +121,12 @@ pub struct Summary {
     pub seating: Option<SeatingSummary>,
     pub run: RunStats,
     pub blows: Vec<BlowResult>,
+}
+
+/// Write JSON atomically: a reader never sees half a file.
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
+    let tmp = path.with_extension("json.tmp");
+    let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
+    std::fs::write(&tmp, text + "\n")?;
+    std::fs::rename(tmp, path)
 }

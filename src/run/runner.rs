@@ -5,7 +5,7 @@ use crate::model::phases::{self, Monitor, Stop};
 use crate::model::preset::{ColorBy, Preset, Subset};
 use crate::model::scene::{self, ChamberWalls};
 use crate::protocol::events::{
-    BlowSample, Command, EventSink, Snapshot, SnapshotRequest, Geometry, Phase, Progress, SimEvent,
+    BlowSample, Command, EventSink, Geometry, Phase, Progress, SimEvent, Snapshot, SnapshotRequest,
 };
 use crate::protocol::summary::{InstallSummary, SpecimenSummary, Summary};
 use crate::run::checkpoint::{Key, Kind};

@@ -4,6 +4,7 @@
 pub mod contact;
 pub mod driving;
 pub mod neighbors;
+pub mod peer;
 pub mod phase_timers;
 pub mod world;
 

@@ -2,7 +2,7 @@
 //! writer that keeps `summary.json` current (so an interrupted run leaves it readable).
 
 use crate::protocol::events::{EventSink, SimEvent};
-use crate::protocol::summary::Summary;
+use crate::protocol::summary::{write_json, Summary};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -112,14 +112,6 @@ impl ResultsWriter {
     fn flush_series(&mut self) -> std::io::Result<()> {
         self.series.as_mut().map_or(Ok(()), |f| f.flush())
     }
-}
-
-/// Write JSON atomically: a reader never sees half a file.
-pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
-    let tmp = path.with_extension("json.tmp");
-    let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
-    std::fs::write(&tmp, text + "\n")?;
-    std::fs::rename(tmp, path)
 }
 
 impl EventSink for ResultsWriter {

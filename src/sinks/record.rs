@@ -16,7 +16,7 @@
 //! hand it to the runner as an [`EventSink`], then call [`RerunSink::finish`].
 
 use crate::model::preset::{ColorBy, Record};
-use crate::protocol::events::{EventSink, Snapshot, SnapshotRequest, Geometry, Phase, SimEvent};
+use crate::protocol::events::{EventSink, Geometry, Phase, SimEvent, Snapshot, SnapshotRequest};
 use std::path::Path;
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::Arc;

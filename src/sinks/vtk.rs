@@ -10,7 +10,7 @@
 //! [`VtkSink::finish`] (or drop, e.g. after Ctrl-C) leaves one listing every file written.
 
 use crate::model::preset::Record;
-use crate::protocol::events::{EventSink, Snapshot, SnapshotRequest, Geometry, SimEvent};
+use crate::protocol::events::{EventSink, Geometry, SimEvent, Snapshot, SnapshotRequest};
 use std::fmt::Write as _;
 use std::fs;
 use std::io::{self, BufWriter, Write};

@@ -9,7 +9,7 @@
 
 use super::event::Event;
 use crate::model::preset::Preset;
-use crate::protocol::events::{ChannelSink, Command, EventSink, SnapshotRequest, SimEvent};
+use crate::protocol::events::{ChannelSink, Command, EventSink, SimEvent, SnapshotRequest};
 use crate::run::runner::RunOptions;
 use std::path::PathBuf;
 use std::sync::mpsc::{self, Receiver, Sender};

@@ -6,8 +6,8 @@ use super::engine::{spawn_run, Engine, RunRequest};
 use super::event::Event;
 use crate::model::preset::Preset;
 use crate::protocol::events::{
-    BlowEnd, BlowResult, BlowSample, Command, EventSink, Snapshot, Geometry, Ledger, Phase, Progress,
-    SimEvent,
+    BlowEnd, BlowResult, BlowSample, Command, EventSink, Geometry, Ledger, Phase, Progress,
+    SimEvent, Snapshot,
 };
 use crate::protocol::summary::Summary;
 use std::sync::mpsc::{Receiver, Sender};

@@ -8,6 +8,9 @@
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+pub use crate::protocol::events::{ColorBy, Subset};
+pub use crate::protocol::measures::BlowWalls;
+
 mod keys;
 mod load;
 mod validate;
@@ -430,32 +433,6 @@ impl Default for Hammer {
     }
 }
 
-/// Which chamber walls keep their servo from seating on (model.md §4, "Walls during a blow").
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum BlowWalls {
-    /// Top plate held still, bottom plate and lateral wall servo-controlled: a rigid lid
-    /// over a pressurised base, so something carries the rod's weight.
-    #[default]
-    Lid,
-    /// Every wall servo-controlled (BC1 throughout): nothing carries the difference between
-    /// the rod's load and σ·a, and the specimen slides down with the rod.
-    Servo,
-    /// Every wall held where the installation left it.
-    Held,
-}
-
-impl BlowWalls {
-    /// Name as written in a preset.
-    pub fn name(self) -> &'static str {
-        match self {
-            BlowWalls::Lid => "lid",
-            BlowWalls::Servo => "servo",
-            BlowWalls::Held => "held",
-        }
-    }
-}
-
 /// Where the dynamic stage of a blow ends and settling begins.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
@@ -480,7 +457,6 @@ impl SwitchAt {
             SwitchAt::Rebound => "rebound",
         }
     }
-
 }
 
 /// Seating, blows and their two stages with the settling criterion, model.md §5.
@@ -552,27 +528,6 @@ pub struct Sweep {
     /// Seeds: each has its own specimen and installation, and every sweep point runs on
     /// each (empty: the preset's `seed` alone).
     pub seeds: Vec<u64>,
-}
-
-/// Which particles a recording frame holds.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum Subset {
-    #[default]
-    All,
-    /// Particles within `subset_width` of the x = 0 plane.
-    Slice,
-    /// Particles within `subset_width` of the rod axis.
-    NearRod,
-}
-
-/// How particles are coloured in a recording.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
-#[serde(rename_all = "snake_case")]
-pub enum ColorBy {
-    #[default]
-    Speed,
-    Displacement,
 }
 
 /// Recording decimation (used only when a sink is asked for).

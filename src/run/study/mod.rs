@@ -11,8 +11,8 @@
 
 use crate::model::preset::Preset;
 use crate::protocol::events::{BlowEnd, BlowResult};
+use crate::protocol::summary::write_json;
 use crate::protocol::summary::Summary;
-use crate::sinks::output::write_json;
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

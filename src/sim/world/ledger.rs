@@ -122,7 +122,9 @@ impl World {
 
     /// Slip dissipation since the ledger was enabled.
     pub fn slip_energy(&self) -> f64 {
-        self.ledger.slip_retired + det_sum(&self.scratch.pair_slip) + det_sum(&self.ledger.body_slip)
+        self.ledger.slip_retired
+            + det_sum(&self.scratch.pair_slip)
+            + det_sum(&self.ledger.body_slip)
     }
 
     /// Local-damping dissipation since the ledger was enabled.

@@ -332,7 +332,8 @@ impl World {
 
     /// Δt for the next step, from the cached minima (the same bits as `critical_dt`).
     pub(super) fn next_dt(&self) -> f64 {
-        self.params.dt_fraction * self.critical_dt_for(self.scratch.min_radius, self.scratch.min_base_mass)
+        self.params.dt_fraction
+            * self.critical_dt_for(self.scratch.min_radius, self.scratch.min_base_mass)
     }
 
     /// For each particle slot, the index the particle had when the world was made.

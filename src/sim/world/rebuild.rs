@@ -62,7 +62,8 @@ impl World {
         // The near list follows at the next pair pass (a restore sets the shear first).
         self.scratch.near.stale = true;
         self.refresh_pair_cache();
-        self.scratch.pair_parts
+        self.scratch
+            .pair_parts
             .resize(self.pairs.segments(), PairStats::default());
         self.scratch.kick_parts.resize(n.div_ceil(CHUNK), 0.0);
         self.rebuilds += 1;

@@ -341,7 +341,10 @@ impl World {
         let mut overlap: (f64, usize) = (0.0, 0);
         let mut wall_work = 0.0;
         let mut confinement_work = 0.0;
-        let (nw, nseg) = (self.walls.len(), self.scratch.wall_seg.len().saturating_sub(1));
+        let (nw, nseg) = (
+            self.walls.len(),
+            self.scratch.wall_seg.len().saturating_sub(1),
+        );
         for (k, w) in self.walls.iter_mut().enumerate() {
             let old_force = w.force;
             let fric = w.law.friction > 0.0;
@@ -352,7 +355,10 @@ impl World {
             for c in 0..nseg {
                 let at = self.scratch.wall_at[c * nw + k] as usize;
                 let cands = &w.candidates[w.cand_chunk[c] as usize..w.cand_chunk[c + 1] as usize];
-                for (&i, slot) in cands.iter().zip(&self.scratch.wall_slots[at..at + cands.len()]) {
+                for (&i, slot) in cands
+                    .iter()
+                    .zip(&self.scratch.wall_slots[at..at + cands.len()])
+                {
                     let i = i as usize;
                     if fric {
                         w.shear[i] = slot.shear;

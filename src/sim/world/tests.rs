@@ -2,8 +2,8 @@
 //! near list, the spatial sort and the unbalanced ratio on request; the servo's time scale.
 
 use super::*;
-use crate::run::bench::{peer_world, Container};
 use crate::sim::contact;
+use crate::sim::peer::{peer_world, Container};
 
 /// The bit patterns of vectors, for exact comparisons.
 fn bits(v: &[DVec3]) -> Vec<u64> {

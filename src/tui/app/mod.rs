@@ -7,7 +7,7 @@ use super::params::{self, Param};
 use super::stats::FrameStats;
 use crate::model::preset::{ColorBy, Preset, Subset};
 use crate::protocol::events::{
-    BlowResult, BlowSample, Command, Snapshot, SnapshotRequest, Phase, Progress, SimEvent,
+    BlowResult, BlowSample, Command, Phase, Progress, SimEvent, Snapshot, SnapshotRequest,
 };
 use crossterm::event::{KeyCode, KeyEvent, KeyModifiers};
 use std::collections::VecDeque;
