@@ -77,7 +77,8 @@ pub struct WorldParams {
 }
 
 /// The DEM world: the state a step advances (particles, walls, rod, contact history,
-/// clock, ledger) and the last step's outputs, beside the [`StepScratch`] it works in.
+/// clock, ledger) and the last step's outputs, beside the step's private scratch (the buffers
+/// and caches it rebuilds).
 #[derive(Debug, Clone)]
 pub struct World {
     /// Moved by `step` only; after an edit by hand call [`World::rebuild`] (the near list
