@@ -3,7 +3,7 @@
 #![allow(clippy::unwrap_used)]
 
 use spt_vcc::model::preset::{ColorBy, Preset, Subset};
-use spt_vcc::protocol::events::{BlowSample, EventSink, Snapshot, SnapshotRequest, SimEvent};
+use spt_vcc::protocol::events::{BlowSample, EventSink, SimEvent, Snapshot, SnapshotRequest};
 use spt_vcc::run::runner::{self, RunOptions};
 use std::path::Path;
 use std::sync::{Arc, Mutex};

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use spt_vcc::protocol::events::{
-    BlowEnd, BlowResult, BlowSample, Snapshot, Geometry, Ledger, Phase, SimEvent,
+    BlowEnd, BlowResult, BlowSample, Geometry, Ledger, Phase, SimEvent, Snapshot,
 };
 use spt_vcc::protocol::summary::Summary;
 use std::sync::Arc;
@@ -202,7 +202,12 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
     });
     for k in 0..install_frames {
         let tip = HEIGHT - 0.15 * (k + 1) as f64 / install_frames as f64;
-        events.push(SimEvent::Snapshot(Arc::new(p.frame(step, t, None, Some(tip)))));
+        events.push(SimEvent::Snapshot(Arc::new(p.frame(
+            step,
+            t,
+            None,
+            Some(tip),
+        ))));
         frames += 1;
         t += dt;
         step += 10;
