@@ -64,7 +64,9 @@ fn weight_only_blow_rests_under_the_lid_and_slides_with_servo_walls() {
 /// Seating on `tiny`: the rod sinks under its weight before the blow, and that sink is not
 /// part of Δρ. A weight-only blow after seating barely moves the tip (|Δρ| < 20 % of the
 /// sink), while without seating the same blow's Δρ takes the sink in (> 80 % of it). The
-/// ledger's servo-wall line is there, and the blow ends at rest.
+/// ledger's servo-wall line is there, and the blow ends at rest. Settling starts at the
+/// deepest point here: from the rebound's top a weight-only blow freezes the rod near the far
+/// side of its oscillation, which would mix the switch into a test of seating.
 #[test]
 fn seating_sink_is_reported_and_kept_out_of_the_set() {
     let tmp = tempfile::tempdir().unwrap();
@@ -73,7 +75,7 @@ fn seating_sink_is_reported_and_kept_out_of_the_set() {
         "presets/tiny.toml",
         &tmp.path().join("a"),
         &ck,
-        &["blow.eta_d=0.01"],
+        &["blow.eta_d=0.01", "blow.switch_at=deepest"],
     );
     let sink = seated["seating"]["sink"].as_f64().unwrap();
     assert!(sink > 0.0, "{}", seated["seating"]);
@@ -90,7 +92,7 @@ fn seating_sink_is_reported_and_kept_out_of_the_set() {
         "presets/tiny.toml",
         &tmp.path().join("b"),
         &ck,
-        &["blow.eta_d=0.01", "blow.seating=false"],
+        &["blow.eta_d=0.01", "blow.switch_at=deepest", "blow.seating=false"],
     );
     assert!(unseated.get("seating").is_none_or(Value::is_null));
     let pen = unseated["blows"][0]["penetration"].as_f64().unwrap();
