@@ -92,7 +92,11 @@ fn seating_sink_is_reported_and_kept_out_of_the_set() {
         "presets/tiny.toml",
         &tmp.path().join("b"),
         &ck,
-        &["blow.eta_d=0.01", "blow.switch_at=deepest", "blow.seating=false"],
+        &[
+            "blow.eta_d=0.01",
+            "blow.switch_at=deepest",
+            "blow.seating=false",
+        ],
     );
     assert!(unseated.get("seating").is_none_or(Value::is_null));
     let pen = unseated["blows"][0]["penetration"].as_f64().unwrap();
