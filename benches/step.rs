@@ -2,8 +2,8 @@
 //! assertions: `cargo bench --bench step`. Whole-scene figures come from `spt-vcc bench`.
 
 use glam::DVec3;
-use spt_vcc::run::bench::{peer_world, Container};
 use spt_vcc::sim::contact::{self, mix, Bodies, ContactLaw, PairSlots};
+use spt_vcc::sim::peer::{peer_world, Container};
 use spt_vcc::sim::World;
 
 fn main() {

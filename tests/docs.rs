@@ -121,18 +121,17 @@ fn history_marker(line: &str) -> Option<&'static str> {
     let words: Vec<&str> = lower
         .split(|c: char| !c.is_alphanumeric() && c != '-')
         .collect();
+    // A word followed by a number: "session 4", "issues 28".
+    let numbered = [
+        ("session", "a numbered work period"),
+        ("issue", "an issue number"),
+    ];
     for w in words.windows(2) {
-        if (w[0] == "session" || w[0] == "sessions")
-            && w[1].chars().all(|c| c.is_ascii_digit())
-            && !w[1].is_empty()
-        {
-            return Some("a numbered work period");
-        }
-        if (w[0] == "issue" || w[0] == "issues")
-            && !w[1].is_empty()
-            && w[1].chars().all(|c| c.is_ascii_digit())
-        {
-            return Some("an issue number");
+        let is_number = !w[1].is_empty() && w[1].chars().all(|c| c.is_ascii_digit());
+        for (word, marker) in numbered {
+            if is_number && w[0].strip_suffix('s').unwrap_or(w[0]) == word {
+                return Some(marker);
+            }
         }
     }
     let bytes = line.as_bytes();

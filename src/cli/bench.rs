@@ -45,7 +45,8 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         threads,
         layout,
     } = a;
-    use spt_vcc::run::bench::{self, Container};
+    use spt_vcc::run::bench;
+    use spt_vcc::sim::peer::{peer_world, Container};
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.threads)
         .build()?;
@@ -55,7 +56,7 @@ pub fn bench(a: BenchArgs) -> anyhow::Result<()> {
         let c = box_side.map_or(Container::Cylinder(diameter), Container::Box);
         let c = bench::lay_out(&mut pos, &mut rad, c, &layout)?;
         let w = pool.install(|| {
-            let mut w = bench::peer_world(pos, rad, c);
+            let mut w = peer_world(pos, rad, c);
             w.set_spatial_sort(!layout.no_sort);
             w.set_rotation_experiment(layout.rotation);
             if let Some(f) = layout.near_skin {

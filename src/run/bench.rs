@@ -3,7 +3,7 @@
 //! G = 9 GPa, ν = 0.2, μ = 0.28), or of a specimen prepared with N particles.
 
 use crate::model::preset::Preset;
-pub use crate::sim::peer::{peer_world, Container};
+use crate::sim::peer::Container;
 use crate::sim::World;
 use glam::DVec3;
 use std::path::Path;

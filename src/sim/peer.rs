@@ -31,25 +31,33 @@ pub fn peer_world(positions: Vec<DVec3>, radii: Vec<f64>, container: Container) 
         overlap_cap: 0.5,
     };
     let mut w = World::new(positions, radii, 2650.0, g, nu, law, params);
-    let plane = |n: DVec3| Shape::Plane {
-        normal: n,
-        hole_radius: 0.0,
-    };
     w.add_wall(Wall::new(plane(DVec3::Z), 0.0, law));
     match container {
         Container::Cylinder(d) => {
             w.add_wall(Wall::new(Shape::Cylinder, d / 2.0, law));
         }
-        Container::Box(l) | Container::Rect(l, _) => {
-            let ly = match container {
-                Container::Rect(_, ly) => ly,
-                _ => l,
-            };
-            w.add_wall(Wall::new(plane(DVec3::X), 0.0, law));
-            w.add_wall(Wall::new(plane(-DVec3::X), -l, law));
-            w.add_wall(Wall::new(plane(DVec3::Y), 0.0, law));
-            w.add_wall(Wall::new(plane(-DVec3::Y), -ly, law));
-        }
+        Container::Box(l) => add_box_sides(&mut w, law, l, l),
+        Container::Rect(lx, ly) => add_box_sides(&mut w, law, lx, ly),
     }
     w
+}
+
+/// The four sides of the box [0, lx] × [0, ly], in the order x, −x, y, −y.
+fn add_box_sides(w: &mut World, law: ContactLaw, lx: f64, ly: f64) {
+    for (normal, offset) in [
+        (DVec3::X, 0.0),
+        (-DVec3::X, -lx),
+        (DVec3::Y, 0.0),
+        (-DVec3::Y, -ly),
+    ] {
+        w.add_wall(Wall::new(plane(normal), offset, law));
+    }
+}
+
+/// A plane wall without a hole, facing `normal`.
+fn plane(normal: DVec3) -> Shape {
+    Shape::Plane {
+        normal,
+        hole_radius: 0.0,
+    }
 }
