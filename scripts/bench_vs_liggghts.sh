@@ -6,7 +6,8 @@
 #   scripts/bench_vs_liggghts.sh [SIZE] [THREADS] [REPEATS]     SIZE = s | m | l (default l)
 #
 # Env: PEER (peer-bench folder), WORK (scratch folder, default a new temp dir),
-#      CARGO_TARGET_DIR (as for cargo), EXTRA (more `spt-vcc bench` arguments).
+#      CARGO_TARGET_DIR (as for cargo), BIN (a built binary: no build), EXTRA (more `spt-vcc
+#      bench` arguments).
 set -euo pipefail
 size=${1:-l}
 threads=${2:-2}
@@ -35,8 +36,12 @@ cp "$peer/packs/${size}1.data.gz" "$work/packs/"
 gunzip -kf "$work/packs/${size}1.data.gz"
 python3 "$work/data_to_xyzr.py" "$work/packs/${size}1.data" "$work/packs/${size}1.txt" >&2
 
-(cd "$root" && cargo build --release -q)
-bin=${CARGO_TARGET_DIR:-$root/target}/release/spt-vcc
+# BIN names a built binary; without it the script builds one (`--all-targets`, as the tests
+# do: a bin-only build resolves the dependencies' features differently and rebuilds them).
+if [ -z "${BIN:-}" ]; then
+  (cd "$root" && cargo build --release -q --all-targets)
+fi
+bin=${BIN:-${CARGO_TARGET_DIR:-$root/target}/release/spt-vcc}
 n=$(wc -l < "$work/packs/${size}1.txt")
 
 echo "machine: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(nproc) cpus; $(date -u '+%Y-%m-%d %H:%M UTC')"

@@ -151,6 +151,21 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
         let hi = column(&cases, "penetration_ci95_high")[p];
         assert!((hi - (want + 4.303 * sd / 3f64.sqrt())).abs() <= 1e-9 * want.abs());
     }
+    // Two jobs side by side from an empty checkpoint folder: the same bytes, and each
+    // specimen prepared and each rod seated once (timing.csv counts the runs that did work).
+    let jobs = tmp.path().join("jobs");
+    let mut args = vec!["study", "presets/tiny.toml", "--jobs", "2", "--out"];
+    args.push(jobs.to_str().unwrap());
+    args.extend(sweep);
+    let o = spt_in(&args, &tmp.path().join("jobs-ck"));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(jobs.join("cases.csv")).unwrap(),
+        cases
+    );
+    let timing = std::fs::read_to_string(jobs.join("timing.csv")).unwrap();
+    let runs = column(&timing[..timing.find("\ntotal").unwrap()], "runs");
+    assert_eq!(runs, vec![3.0, 3.0, 3.0, 6.0, 6.0], "{timing}");
     // Split: stage 1 per seed, then every case alone, then the merge.
     let split = tmp.path().join("split");
     let split_s = split.to_str().unwrap();

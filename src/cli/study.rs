@@ -21,6 +21,13 @@ pub struct StudyArgs {
     out: OutArgs,
     #[command(flatten)]
     threads: ThreadArgs,
+    /// Run the cases as J jobs side by side in this process, each with --threads threads
+    /// (default: the cores shared out). A case that makes a specimen or a seated state runs
+    /// before the cases that start from it. Results are identical for any J.
+    #[arg(long, default_value_t = 1, value_name = "J",
+          conflicts_with_all = ["case", "prepare", "collect", "connect", "slurm"],
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    jobs: usize,
     /// Run only case K (0-based; sweep points in order, each over the seeds) into
     /// DIR/cases/case-K.json.
     #[arg(long, conflicts_with_all = ["collect", "prepare"])]
@@ -162,6 +169,12 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         if let Some(f) = &s.run.failure {
             bail!("{}: numerical failure: {f}", sp.label());
         }
+        // What the preparation cost, for the study's timing table at --collect.
+        let file = study::specimen_file(&out, k);
+        if let Some(dir) = file.parent() {
+            std::fs::create_dir_all(dir)?;
+        }
+        spt_vcc::protocol::summary::write_json(&file, &s)?;
         return Ok(());
     }
     let selected: Vec<usize> = match a.case {
@@ -185,44 +198,117 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
     {
         spt_vcc::sinks::vtk::check_dir(&dir)?;
     }
-    // Ctrl-C cancels the case that is running.
-    let current: std::sync::Arc<std::sync::Mutex<Option<mpsc::Sender<SimCommand>>>> =
-        Default::default();
-    let handler_current = current.clone();
+    // Ctrl-C cancels the cases that are running.
+    let running: Running = Default::default();
+    let handler_running = running.clone();
     let _ = ctrlc::set_handler(move || {
-        if let Ok(guard) = handler_current.lock() {
-            if let Some(tx) = guard.as_ref() {
+        if let Ok(guard) = handler_running.lock() {
+            for tx in guard.values() {
                 let _ = tx.send(SimCommand::Cancel);
             }
         }
     });
-    let start = std::time::Instant::now();
-    for (n, &k) in selected.iter().enumerate() {
-        let (c, cp) = (&cases[k], &presets[k]);
-        let elapsed = start.elapsed().as_secs_f64();
-        let eta = if n > 0 {
-            format!("{:.0} s", elapsed / n as f64 * (selected.len() - n) as f64)
+    let jobs = a.jobs.clamp(1, selected.len().max(1));
+    let ctx = CaseRun {
+        a: &a,
+        cases: &cases,
+        presets: &presets,
+        expected: &expected,
+        out: &out,
+        ckpt: &ckpt,
+        running: &running,
+        threads: if jobs > 1 && a.threads.threads == 0 {
+            (std::thread::available_parallelism().map_or(1, |n| n.get()) / jobs).max(1)
         } else {
-            "--".into()
-        };
-        eprintln!(
-            "{} ({}/{})   study ETA {eta}",
-            c.label(),
-            n + 1,
-            selected.len()
-        );
-        let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
-        sinks.extend(a.record.sinks(Some(c.index), &cp.record)?);
-        let (ctx, crx) = mpsc::channel();
-        if let Ok(mut guard) = current.lock() {
-            *guard = Some(ctx);
+            a.threads.threads
+        },
+    };
+    let start = std::time::Instant::now();
+    if jobs == 1 {
+        for (n, &k) in selected.iter().enumerate() {
+            let elapsed = start.elapsed().as_secs_f64();
+            let eta = if n > 0 {
+                format!("{:.0} s", elapsed / n as f64 * (selected.len() - n) as f64)
+            } else {
+                "--".into()
+            };
+            eprintln!(
+                "{} ({}/{})   study ETA {eta}",
+                cases[k].label(),
+                n + 1,
+                selected.len()
+            );
+            ctx.run(k, Box::new(StderrProgress::new(false)))?;
+        }
+    } else {
+        run_parallel(&ctx, &selected, jobs, start)?;
+    }
+    match a.case {
+        None => {
+            collect_study(&out, &p.name, &expected, hammer_energy)?;
+            eprintln!(
+                "study wall time {:.0} s ({jobs} job{} × {} thread{})",
+                start.elapsed().as_secs_f64(),
+                if jobs > 1 { "s" } else { "" },
+                ctx.threads_label(),
+                if ctx.threads == 1 { "" } else { "s" }
+            );
+            Ok(())
+        }
+        Some(k) => {
+            eprintln!("case written to {}", study::case_file(&out, k).display());
+            Ok(())
+        }
+    }
+}
+
+/// The cancel channels of the cases running, by case index.
+type Running =
+    std::sync::Arc<std::sync::Mutex<std::collections::HashMap<usize, mpsc::Sender<SimCommand>>>>;
+
+/// What every case of a plain study runs with.
+struct CaseRun<'a> {
+    a: &'a StudyArgs,
+    cases: &'a [spt_vcc::run::study::Case],
+    presets: &'a [Preset],
+    expected: &'a [(spt_vcc::run::study::Case, String)],
+    out: &'a std::path::Path,
+    ckpt: &'a std::path::Path,
+    running: &'a Running,
+    /// Worker threads of each case (0: all cores).
+    threads: usize,
+}
+
+impl CaseRun<'_> {
+    fn threads_label(&self) -> String {
+        match self.threads {
+            0 => std::thread::available_parallelism()
+                .map_or(1, |n| n.get())
+                .to_string(),
+            t => t.to_string(),
+        }
+    }
+
+    /// Run case `k` into its case file, reporting through `progress`.
+    fn run(&self, k: usize, progress: Box<dyn EventSink>) -> anyhow::Result<()> {
+        use spt_vcc::run::study;
+        let (c, cp) = (&self.cases[k], &self.presets[k]);
+        let mut sinks: Vec<Box<dyn EventSink>> = vec![progress];
+        sinks.extend(self.a.record.sinks(Some(c.index), &cp.record)?);
+        let (tx, rx) = mpsc::channel();
+        if let Ok(mut guard) = self.running.lock() {
+            guard.insert(k, tx);
         }
         let opts = RunOptions {
-            threads: a.threads.threads,
-            checkpoint_dir: Some(ckpt.clone()),
+            threads: self.threads,
+            checkpoint_dir: Some(self.ckpt.to_path_buf()),
             ..Default::default()
         };
-        let summary = runner::run(cp, &opts, &mut sinks, Some(crx))?;
+        let summary = runner::run(cp, &opts, &mut sinks, Some(rx));
+        if let Ok(mut guard) = self.running.lock() {
+            guard.remove(&k);
+        }
+        let summary = summary?;
         drop(sinks);
         if summary.run.cancelled {
             bail!("study cancelled during {}", c.label());
@@ -231,20 +317,127 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
             bail!("{}: numerical failure: {f}", c.label());
         }
         study::write_case(
-            &out,
+            self.out,
             &study::CaseResult {
                 case: c.clone(),
-                preset_hash: expected[k].1.clone(),
+                preset_hash: self.expected[k].1.clone(),
                 summary,
             },
         )?;
+        Ok(())
     }
-    match a.case {
-        None => collect_study(&out, &p.name, &expected, hammer_energy),
-        Some(k) => {
-            eprintln!("case written to {}", study::case_file(&out, k).display());
-            Ok(())
+}
+
+/// `study --jobs J`: the cases on J jobs in this process, each job a case at a time. A case
+/// that must make a specimen or a seated state runs before the cases that start from it
+/// ([`spt_vcc::run::study::Schedule`]).
+fn run_parallel(
+    ctx: &CaseRun,
+    selected: &[usize],
+    jobs: usize,
+    start: std::time::Instant,
+) -> anyhow::Result<()> {
+    use spt_vcc::run::study;
+    let p0 = &ctx.presets[selected[0]];
+    let specimens = study::specimens(p0);
+    let mut groups: Vec<(usize, u64)> = Vec::new();
+    let keys: Vec<(usize, usize)> = selected
+        .iter()
+        .map(|&k| {
+            let c = &ctx.cases[k];
+            let sp = specimens
+                .iter()
+                .position(|s| *s == c.specimen())
+                .unwrap_or(0);
+            // Cases share a seated state when they share the specimen and the rod.
+            let seated = ctx.presets[k].blow.as_ref().is_some_and(|b| b.seating);
+            let key = (
+                sp,
+                if seated {
+                    c.rod_length.to_bits()
+                } else {
+                    k as u64
+                },
+            );
+            let g = groups.iter().position(|x| *x == key).unwrap_or_else(|| {
+                groups.push(key);
+                groups.len() - 1
+            });
+            (sp, g)
+        })
+        .collect();
+    let schedule =
+        std::sync::Mutex::new((study::Schedule::new(keys), None::<anyhow::Error>, 0usize));
+    let wake = std::sync::Condvar::new();
+    eprintln!(
+        "{} cases on {jobs} jobs of {} thread(s); each line names its case",
+        selected.len(),
+        ctx.threads_label()
+    );
+    std::thread::scope(|scope| {
+        for _ in 0..jobs {
+            scope.spawn(|| loop {
+                let next = {
+                    let Ok(mut s) = schedule.lock() else { return };
+                    loop {
+                        if s.1.is_some() || s.0.all_taken() {
+                            break None;
+                        }
+                        if let Some(i) = s.0.next() {
+                            break Some(i);
+                        }
+                        s = match wake.wait(s) {
+                            Ok(s) => s,
+                            Err(_) => return,
+                        };
+                    }
+                };
+                let Some(i) = next else {
+                    wake.notify_all();
+                    return;
+                };
+                let k = selected[i];
+                let label = format!("case {k}: ");
+                eprintln!("{} started", ctx.cases[k].label());
+                let t = std::time::Instant::now();
+                let r = ctx.run(k, Box::new(StderrProgress::labelled(label.clone())));
+                let Ok(mut s) = schedule.lock() else { return };
+                match r {
+                    Ok(()) => {
+                        s.0.finish(i);
+                        s.2 += 1;
+                        let done = s.2;
+                        let elapsed = start.elapsed().as_secs_f64();
+                        eprintln!(
+                            "{} done in {:.0} s ({done}/{}; study {:.0} s, ETA {:.0} s)",
+                            ctx.cases[k].label(),
+                            t.elapsed().as_secs_f64(),
+                            selected.len(),
+                            elapsed,
+                            elapsed / done as f64 * (selected.len() - done) as f64
+                        );
+                    }
+                    Err(e) => {
+                        s.1.get_or_insert(e);
+                        // The others stop too: the study cannot be completed.
+                        if let Ok(guard) = ctx.running.lock() {
+                            for tx in guard.values() {
+                                let _ = tx.send(SimCommand::Cancel);
+                            }
+                        }
+                    }
+                }
+                drop(s);
+                wake.notify_all();
+            });
         }
+    });
+    let (_, err, _) = schedule
+        .into_inner()
+        .map_err(|_| anyhow::anyhow!("a study job panicked"))?;
+    match err {
+        Some(e) => Err(e),
+        None => Ok(()),
     }
 }
 

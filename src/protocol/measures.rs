@@ -107,9 +107,53 @@ pub struct BlowResult {
     #[serde(default)]
     pub rebuilds: u64,
     pub wall_seconds: f64,
+    /// The settling stage's share of `steps` and `wall_seconds` (the rest is the dynamic
+    /// stage's).
+    #[serde(default)]
+    pub settling_steps: u64,
+    #[serde(default)]
+    pub settling_wall_seconds: f64,
 }
 
 impl BlowResult {
+    /// A blow of zeros, for tests to fill in.
+    #[cfg(test)]
+    pub(crate) fn blank() -> BlowResult {
+        BlowResult {
+            blow: 1,
+            eta_d: 1.0,
+            rod_length: 10.0,
+            rod_mass: 0.0,
+            f_max: 0.0,
+            t_max: 0.0,
+            t_eq: 0.0,
+            end: BlowEnd::Rest,
+            t_switch: None,
+            w_h: 0.0,
+            u_r: 0.0,
+            e_blow: 0.0,
+            er: 0.0,
+            penetration: 0.0,
+            penetration_peak: 0.0,
+            penetration_switch: 0.0,
+            seating_sink: 0.0,
+            e_blow_switch: 0.0,
+            r_eff: None,
+            push_resistance: 0.0,
+            walls: BlowWalls::Lid,
+            end_velocity: 0.0,
+            n: None,
+            n60: None,
+            ledger: Ledger::default(),
+            confinement: 0.0,
+            steps: 0,
+            rebuilds: 0,
+            wall_seconds: 0.0,
+            settling_steps: 0,
+            settling_wall_seconds: 0.0,
+        }
+    }
+
     /// One line for a log: the settled set, the deepest point, N, ER, N60, the ledger's
     /// residual and how the blow ended.
     pub fn describe(&self) -> String {

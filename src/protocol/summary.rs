@@ -23,6 +23,9 @@ pub struct SpecimenSummary {
     pub from_checkpoint: bool,
     /// Wall seconds spent preparing (0 when loaded).
     pub wall_seconds: f64,
+    /// Steps the preparation took in this run (0 when loaded).
+    #[serde(default)]
+    pub steps: u64,
 }
 
 /// The installed rod.
@@ -52,6 +55,9 @@ pub struct InstallSummary {
     pub density_scale: f64,
     pub from_checkpoint: bool,
     pub wall_seconds: f64,
+    /// Steps the installation took in this run (0 when loaded).
+    #[serde(default)]
+    pub steps: u64,
 }
 
 /// Seating: the rod, freed from the installation's hold, sinks under its own weight at the

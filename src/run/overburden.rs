@@ -515,40 +515,6 @@ mod tests {
         }
     }
 
-    fn blank_blow() -> BlowResult {
-        BlowResult {
-            blow: 1,
-            eta_d: 1.0,
-            rod_length: 10.0,
-            rod_mass: 0.0,
-            f_max: 0.0,
-            t_max: 0.0,
-            t_eq: 0.0,
-            end: crate::protocol::events::BlowEnd::Rest,
-            t_switch: None,
-            w_h: 0.0,
-            u_r: 0.0,
-            e_blow: 0.0,
-            er: 0.0,
-            penetration: 0.0,
-            penetration_peak: 0.0,
-            penetration_switch: 0.0,
-            seating_sink: 0.0,
-            e_blow_switch: 0.0,
-            r_eff: None,
-            push_resistance: 0.0,
-            walls: crate::model::preset::BlowWalls::Lid,
-            end_velocity: 0.0,
-            n: None,
-            n60: None,
-            ledger: crate::protocol::events::Ledger::default(),
-            confinement: 0.0,
-            steps: 0,
-            rebuilds: 0,
-            wall_seconds: 0.0,
-        }
-    }
-
     /// A study summary of synthetic cases: N60 = a·σ'^n·exp(ε) at each (σ', seed).
     fn synthetic(n: f64, sd: f64, rng: &mut impl Rng, seeds: &[u64]) -> StudySummary {
         let sigmas = [50e3, 100e3, 200e3, 400e3];
@@ -562,7 +528,7 @@ mod tests {
                 let blow = BlowResult {
                     n60: Some(n60),
                     confinement: sigma,
-                    ..blank_blow()
+                    ..BlowResult::blank()
                 };
                 cases.push(CaseResult {
                     case: Case {

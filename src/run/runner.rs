@@ -495,6 +495,7 @@ fn specimen_info(w: &World, ch: &ChamberWalls) -> SpecimenSummary {
         height: ch.height(w),
         from_checkpoint: false,
         wall_seconds: 0.0,
+        steps: 0,
     }
 }
 
@@ -525,11 +526,13 @@ fn run_phases(
     let spec_key = key(Kind::Specimen);
     let loaded = try_restore(&mut w, d, spec_key.as_ref()).is_some();
     let t = Instant::now();
+    let mut prepare_steps = 0;
     if !loaded {
         w.law.friction = p.specimen.prep_friction;
         let s0 = steps_at(&w);
         phases::prepare(&mut w, &ch, &final_radii, p, d)?;
         steps += w.step_count - s0;
+        prepare_steps = w.step_count - s0;
         store(&mut w, d, spec_key.as_ref(), String::new());
     }
     w.law.friction = p.sand.friction;
@@ -537,6 +540,7 @@ fn run_phases(
     summary.specimen = specimen_info(&w, &ch);
     summary.specimen.from_checkpoint = loaded;
     summary.specimen.wall_seconds = t.elapsed().as_secs_f64();
+    summary.specimen.steps = prepare_steps;
     summary.run.dt = w.dt;
     d.log(format!(
         "specimen: porosity {:.4}, stresses (top, bottom, lateral) {:.0} / {:.0} / {:.0} Pa, coordination {:.2}",
@@ -566,9 +570,11 @@ fn run_phases(
     let mut push: phases::PushForce = info
         .and_then(|i| serde_json::from_str(&i).ok())
         .unwrap_or_default();
+    let mut install_steps = 0;
     if !loaded {
         let s0 = w.step_count;
         push = phases::install(&mut w, &ch, p, d)?;
+        install_steps = w.step_count - s0;
         d.log(format!(
             "push resistance: max {:.0} N, last quarter {:.0} N (rod weight at l = {} m: {:.0} N)",
             push.max,
@@ -610,6 +616,7 @@ fn run_phases(
         density_scale: p.numerics.install_density_scale,
         from_checkpoint: loaded,
         wall_seconds: t.elapsed().as_secs_f64(),
+        steps: install_steps,
     });
     summary.run.steps = steps;
 

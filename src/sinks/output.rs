@@ -11,11 +11,26 @@ use std::time::Instant;
 pub struct StderrProgress {
     last: Option<Instant>,
     quiet: bool,
+    /// Put before every line (which job of a parallel study wrote it).
+    prefix: String,
 }
 
 impl StderrProgress {
     pub fn new(quiet: bool) -> Self {
-        StderrProgress { last: None, quiet }
+        StderrProgress {
+            last: None,
+            quiet,
+            prefix: String::new(),
+        }
+    }
+
+    /// Phase and log lines only, each after `prefix`: one of several runs sharing stderr.
+    pub fn labelled(prefix: String) -> Self {
+        StderrProgress {
+            last: None,
+            quiet: true,
+            prefix,
+        }
     }
 }
 
@@ -34,13 +49,19 @@ impl EventSink for StderrProgress {
         let mut err = std::io::stderr().lock();
         match e {
             SimEvent::PhaseStarted { phase, sim_time } => {
-                let _ = writeln!(err, "[{:>9.4} s] {} started", sim_time, phase.label());
+                let _ = writeln!(
+                    err,
+                    "{}[{:>9.4} s] {} started",
+                    self.prefix,
+                    sim_time,
+                    phase.label()
+                );
             }
             SimEvent::Log(line) => {
-                let _ = writeln!(err, "  {line}");
+                let _ = writeln!(err, "{}  {line}", self.prefix);
             }
             SimEvent::BlowDone(b) => {
-                let _ = writeln!(err, "  {}", b.describe());
+                let _ = writeln!(err, "{}  {}", self.prefix, b.describe());
             }
             SimEvent::Progress(p)
                 if !self.quiet && self.last.is_none_or(|t| t.elapsed().as_secs_f64() >= 0.5) =>

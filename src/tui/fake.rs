@@ -305,6 +305,8 @@ fn fake_run(
                 steps: n as u64 * 10,
                 rebuilds: n as u64,
                 wall_seconds: 0.0,
+                settling_steps: 0,
+                settling_wall_seconds: 0.0,
             };
             summary.blows.push(result.clone());
             emit(sinks, SimEvent::BlowDone(result));

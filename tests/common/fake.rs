@@ -156,6 +156,8 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         steps: 1000,
         rebuilds: 7,
         wall_seconds: 1.0,
+        settling_steps: 0,
+        settling_wall_seconds: 0.0,
     }
 }
 

@@ -292,6 +292,8 @@ pub fn blow(
     let mut next_sample = 0.0;
     let mut sampled_last = false;
     let mut settling = false;
+    // Step count and clock when the settling stage began.
+    let mut settle_from: Option<(u64, std::time::Instant)> = None;
     let mut switch: Option<(f64, f64, f64)> = None;
     let mut deepest: Option<f64> = None;
     let mut rose = false;
@@ -408,6 +410,7 @@ pub fn blow(
             if let Some((t_switch, _, _)) = switch {
                 if t >= t_switch + b.switch_delay {
                     settling = true;
+                    settle_from = Some((w.step_count, std::time::Instant::now()));
                     w.params.damping = p.damping.settle();
                     if let Some(r) = &mut w.rod {
                         r.damping = p.damping.settle();
@@ -465,6 +468,8 @@ pub fn blow(
         steps: w.step_count - steps0,
         rebuilds: w.rebuilds - rebuilds0,
         wall_seconds: wall_clock.elapsed().as_secs_f64(),
+        settling_steps: settle_from.map_or(0, |(s, _)| w.step_count - s),
+        settling_wall_seconds: settle_from.map_or(0.0, |(_, t)| t.elapsed().as_secs_f64()),
     };
     w.set_ledger(false);
     match stop {

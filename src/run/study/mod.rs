@@ -19,12 +19,16 @@ use std::path::{Path, PathBuf};
 
 mod figures;
 mod report;
+mod schedule;
 mod stats;
+mod timing;
 
 use figures::{plot, Bar};
 use report::distinct;
 pub use report::{case_table, markdown};
+pub use schedule::Schedule;
 pub use stats::{cases_csv, points, t95, PointStats, Stats, CASE_QUANTITIES};
+pub use timing::{phase_times, specimen_file, study_times, timing_csv, timing_table, PhaseTime};
 
 /// One case of a study: a sweep point on one seed.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -370,10 +374,15 @@ pub fn collect(
         points: pts.clone(),
     };
     write_json(&dir.join("summary.json"), &summary)?;
+    std::fs::write(
+        dir.join("timing.csv"),
+        timing_csv(&study_times(dir, &results)?),
+    )?;
     let mut written = vec![
         dir.join("results.csv"),
         dir.join("cases.csv"),
         dir.join("summary.json"),
+        dir.join("timing.csv"),
     ];
     if let Some(o) = crate::run::overburden::analyse(&summary) {
         let files = [
