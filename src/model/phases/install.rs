@@ -47,6 +47,8 @@ fn install_steps(
     };
     let mut push = PushForce::default();
     let (mut sum, mut count) = (0.0, 0u64);
+    // `set_density_scale` recomputes Δt with the installation's fraction.
+    w.params.dt_fraction = p.numerics.install_fraction();
     w.set_density_scale(p.numerics.install_density_scale);
     w.params.damping = p.damping.prepare;
     ch.set_servo(w, Some(p.specimen.confinement));

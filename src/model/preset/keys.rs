@@ -8,11 +8,12 @@ impl Preset {
     /// Hash of the parts that decide the prepared specimen (not the rod, blow or recording),
     /// so a blow-only change reuses the specimen checkpoint.
     pub fn specimen_hash(&self) -> String {
-        // Neither the installation's density scaling nor the blow's own Δt touches the
-        // specimen.
+        // Neither the installation's density scaling and Δt nor the blow's own Δt touches
+        // the specimen.
         let numerics = Numerics {
             install_density_scale: 1.0,
             blow_dt_fraction: None,
+            install_dt_fraction: None,
             ..self.numerics.clone()
         };
         let key = serde_json::json!({
@@ -66,11 +67,17 @@ impl Preset {
             serde_json::json!({"G": r.shear_modulus, "nu": r.poisson, "mu": r.friction,
                                "d": r.diameter})
         });
-        let key = serde_json::json!({
+        let mut key = serde_json::json!({
             "specimen": self.specimen_hash(), "rod": rod, "install": self.install,
             "install_density_scale": self.numerics.install_density_scale,
             "push_limit": self.push_limit(),
         });
+        // Only when it differs from `dt_fraction` (already in the specimen's key), so the
+        // installations made before the field existed keep their key.
+        let f = self.numerics.install_fraction();
+        if f != self.numerics.dt_fraction {
+            key["install_dt_fraction"] = f.into();
+        }
         hex_sha256(key.to_string().as_bytes())
     }
 }

@@ -237,12 +237,21 @@ pub struct Numerics {
     /// so a time-step ladder (`spt-vcc convergence`) reuses one prepared and installed state.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub blow_dt_fraction: Option<f64>,
+    /// f used during the rod installation (default: `dt_fraction`). The push is
+    /// velocity-controlled, so its step count goes as 1/f.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub install_dt_fraction: Option<f64>,
 }
 
 impl Numerics {
     /// The fraction f a blow runs at.
     pub fn blow_fraction(&self) -> f64 {
         self.blow_dt_fraction.unwrap_or(self.dt_fraction)
+    }
+
+    /// The fraction f the installation runs at.
+    pub fn install_fraction(&self) -> f64 {
+        self.install_dt_fraction.unwrap_or(self.dt_fraction)
     }
 }
 
@@ -256,6 +265,7 @@ impl Default for Numerics {
             overlap_cap: 0.1,
             max_stage_steps: 400_000,
             blow_dt_fraction: None,
+            install_dt_fraction: None,
         }
     }
 }
@@ -617,5 +627,25 @@ mod tests {
         assert_eq!(a.specimen_hash(), b.specimen_hash());
         let c = Preset::from_toml_str(MIN, "x", &["seed=2".into()]).unwrap();
         assert_ne!(a.specimen_hash(), c.specimen_hash());
+    }
+
+    #[test]
+    fn the_installation_f_keys_the_installation_not_the_specimen() {
+        let text = "name = \"t\"\n[rod]\n[install]\n";
+        let base = Preset::from_toml_str(text, "x", &[]).unwrap();
+        let at = |f: &str| {
+            Preset::from_toml_str(text, "x", &[format!("numerics.install_dt_fraction={f}")])
+        };
+        let fast = at("0.4").unwrap();
+        assert_eq!(fast.numerics.install_fraction(), 0.4);
+        assert_eq!(base.numerics.install_fraction(), base.numerics.dt_fraction);
+        assert_eq!(base.specimen_hash(), fast.specimen_hash());
+        assert_ne!(base.install_hash(), fast.install_hash());
+        // The preset's own f spelled out is the same installation, and the same key as
+        // before the field existed.
+        let spelled = at("0.2").unwrap();
+        assert_eq!(base.install_hash(), spelled.install_hash());
+        let e = at("1.0").unwrap_err();
+        assert_eq!(e.fields(), vec!["numerics.install_dt_fraction"]);
     }
 }

@@ -61,6 +61,9 @@ impl Preset {
         let n = &self.numerics;
         // Δt at or above the critical step of the stiffest contact is unstable for any contact.
         v.range_open("numerics.dt_fraction", n.dt_fraction, 0.0, 1.0);
+        if let Some(f) = n.install_dt_fraction {
+            v.range_open("numerics.install_dt_fraction", f, 0.0, 1.0);
+        }
         if let Some(f) = n.blow_dt_fraction {
             v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
         }
