@@ -52,6 +52,9 @@ fn install_steps(
     w.set_density_scale(p.numerics.install_density_scale);
     w.params.damping = p.damping.prepare;
     ch.set_servo(w, Some(p.specimen.confinement));
+    if let Some(tau) = inst.servo_response {
+        ch.set_servo_response(w, tau);
+    }
     let total = inst.depth + inst.pullback;
     let rod_tip = |w: &World| w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let start = rod_tip(w);

@@ -385,6 +385,12 @@ pub struct Install {
     /// the installation fails if a contact still exceeds that after the hold.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub overlap_cap: Option<f64>,
+    /// Time constant of the servo walls during the push and pull-back, s. Default: none, a fixed
+    /// share of the stress error per step, so the walls' speed, and with it how far the
+    /// specimen slides down with the pushed rod, goes as 1/Δt; a time constant makes the
+    /// installation's servo the same at any `numerics.install_dt_fraction`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub servo_response: Option<f64>,
 }
 
 impl Default for Install {
@@ -395,6 +401,7 @@ impl Default for Install {
             pullback: 0.002,
             max_force: None,
             overlap_cap: None,
+            servo_response: None,
         }
     }
 }
@@ -647,5 +654,19 @@ mod tests {
         assert_eq!(base.install_hash(), spelled.install_hash());
         let e = at("1.0").unwrap_err();
         assert_eq!(e.fields(), vec!["numerics.install_dt_fraction"]);
+    }
+
+    #[test]
+    fn the_installation_servo_time_constant_keys_the_installation() {
+        let text = "name = \"t\"\n[rod]\n[install]\n";
+        let with = |tau: &str| {
+            Preset::from_toml_str(text, "x", &[format!("install.servo_response={tau}")])
+        };
+        let base = Preset::from_toml_str(text, "x", &[]).unwrap();
+        let timed = with("2.7e-5").unwrap();
+        assert_eq!(base.specimen_hash(), timed.specimen_hash());
+        assert_ne!(base.install_hash(), timed.install_hash());
+        let e = with("0").unwrap_err();
+        assert_eq!(e.fields(), vec!["install.servo_response"]);
     }
 }

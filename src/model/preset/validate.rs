@@ -134,6 +134,9 @@ impl Preset {
             if let Some(cap) = i.overlap_cap {
                 v.range_open("install.overlap_cap", cap, 0.0, 0.5);
             }
+            if let Some(tau) = i.servo_response {
+                v.positive("install.servo_response", tau);
+            }
             if i.depth >= c.height {
                 v.err(
                     "install.depth",
