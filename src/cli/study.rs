@@ -383,7 +383,7 @@ fn run_parallel(
                         if s.1.is_some() || s.0.all_taken() {
                             break None;
                         }
-                        if let Some(i) = s.0.next() {
+                        if let Some(i) = s.0.start_next() {
                             break Some(i);
                         }
                         s = match wake.wait(s) {

@@ -37,7 +37,7 @@ impl Schedule {
 
     /// The next case to start, marking the states it will make as busy; None when every
     /// remaining case waits for a state another job is making (or none remains).
-    pub fn next(&mut self) -> Option<usize> {
+    pub fn start_next(&mut self) -> Option<usize> {
         let free = |i: usize, s: &Self| !s.taken[i];
         let rank = |i: usize, s: &Self| {
             let (sp, g) = s.keys[i];
@@ -101,17 +101,17 @@ mod tests {
     fn new_specimens_first_and_no_state_made_twice() {
         let mut s = study();
         // Two jobs: one prepares each specimen; nothing else can start yet.
-        let a = s.next().unwrap();
-        let b = s.next().unwrap();
+        let a = s.start_next().unwrap();
+        let b = s.start_next().unwrap();
         assert_ne!(s.keys[a].0, s.keys[b].0);
-        assert_eq!(s.next(), None);
+        assert_eq!(s.start_next(), None);
         // Specimen 0 made (and its first group seated): the other length's seating comes
         // before a second blow from the seated state.
         s.finish(a);
-        let c = s.next().unwrap();
+        let c = s.start_next().unwrap();
         assert_eq!(s.keys[c].0, s.keys[a].0);
         assert_ne!(s.keys[c].1, s.keys[a].1);
-        let d = s.next().unwrap();
+        let d = s.start_next().unwrap();
         assert_eq!(s.keys[d].1, s.keys[a].1);
         // Run everything out: each state was made by exactly one case, before any use.
         let mut running = vec![b, c, d];
@@ -122,7 +122,7 @@ mod tests {
         while !s.all_taken() || !running.is_empty() {
             let i = running.remove(0);
             s.finish(i);
-            while let Some(j) = s.next() {
+            while let Some(j) = s.start_next() {
                 let g = s.keys[j].1;
                 assert!(made_by[g].is_none() || s.groups[g] == State::Done);
                 made_by[g].get_or_insert(j);
