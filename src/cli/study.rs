@@ -628,8 +628,13 @@ pub fn collect_study(
             list.join("\n")
         );
     }
+    let times = study::study_times(dir, &inv.done)?;
     for f in study::collect(dir, name, inv.done, hammer_energy)? {
         eprintln!("wrote {}", f.display());
     }
+    eprint!(
+        "time per phase, summed over the jobs:\n{}",
+        study::timing_table(&times)
+    );
     Ok(())
 }

@@ -20,6 +20,15 @@ pub struct PhaseTime {
 }
 
 impl PhaseTime {
+    /// This phase's fraction of `total` wall seconds (0 when nothing ran).
+    pub fn share(&self, total: f64) -> f64 {
+        if total > 0.0 {
+            self.wall_seconds / total
+        } else {
+            0.0
+        }
+    }
+
     pub fn rate(&self) -> f64 {
         if self.wall_seconds > 0.0 {
             self.particle_steps / self.wall_seconds
@@ -88,11 +97,7 @@ pub fn timing_csv(times: &[PhaseTime]) -> String {
             t.phase,
             t.runs,
             t.wall_seconds,
-            if total > 0.0 {
-                t.wall_seconds / total
-            } else {
-                0.0
-            },
+            t.share(total),
             t.steps,
             t.rate()
         );
@@ -119,11 +124,7 @@ pub fn timing_table(times: &[PhaseTime]) -> String {
             t.phase,
             t.runs,
             t.wall_seconds,
-            if total > 0.0 {
-                100.0 * t.wall_seconds / total
-            } else {
-                0.0
-            },
+            100.0 * t.share(total),
             t.steps,
             t.rate() / 1e6
         );
