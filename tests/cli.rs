@@ -48,6 +48,7 @@ fn strip_timings(v: &mut Value) {
         Value::Object(m) => {
             for k in [
                 "wall_seconds",
+                "settling_wall_seconds",
                 "particle_steps_per_second",
                 "threads",
                 "from_checkpoint",
