@@ -201,13 +201,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
     // Ctrl-C cancels the cases that are running.
     let running: Running = Default::default();
     let handler_running = running.clone();
-    let _ = ctrlc::set_handler(move || {
-        if let Ok(guard) = handler_running.lock() {
-            for tx in guard.values() {
-                let _ = tx.send(SimCommand::Cancel);
-            }
-        }
-    });
+    let _ = ctrlc::set_handler(move || cancel_all(&handler_running));
     let jobs = a.jobs.clamp(1, selected.len().max(1));
     let ctx = CaseRun {
         a: &a,
@@ -228,7 +222,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         for (n, &k) in selected.iter().enumerate() {
             let elapsed = start.elapsed().as_secs_f64();
             let eta = if n > 0 {
-                format!("{:.0} s", elapsed / n as f64 * (selected.len() - n) as f64)
+                format!("{:.0} s", eta_seconds(elapsed, n, selected.len()))
             } else {
                 "--".into()
             };
@@ -265,6 +259,20 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
 /// The cancel channels of the cases running, by case index.
 type Running =
     std::sync::Arc<std::sync::Mutex<std::collections::HashMap<usize, mpsc::Sender<SimCommand>>>>;
+
+/// Ask every running case to stop.
+fn cancel_all(running: &Running) {
+    if let Ok(guard) = running.lock() {
+        for tx in guard.values() {
+            let _ = tx.send(SimCommand::Cancel);
+        }
+    }
+}
+
+/// Seconds left if the remaining cases take as long as the `done` ones did on average.
+fn eta_seconds(elapsed: f64, done: usize, total: usize) -> f64 {
+    elapsed / done as f64 * (total - done) as f64
+}
 
 /// What every case of a plain study runs with.
 struct CaseRun<'a> {
@@ -400,7 +408,7 @@ fn run_parallel(
                 let label = format!("case {k}: ");
                 eprintln!("{} started", ctx.cases[k].label());
                 let t = std::time::Instant::now();
-                let r = ctx.run(k, Box::new(StderrProgress::labelled(label.clone())));
+                let r = ctx.run(k, Box::new(StderrProgress::labelled(label)));
                 let Ok(mut s) = schedule.lock() else { return };
                 match r {
                     Ok(()) => {
@@ -414,17 +422,13 @@ fn run_parallel(
                             t.elapsed().as_secs_f64(),
                             selected.len(),
                             elapsed,
-                            elapsed / done as f64 * (selected.len() - done) as f64
+                            eta_seconds(elapsed, done, selected.len())
                         );
                     }
                     Err(e) => {
                         s.1.get_or_insert(e);
                         // The others stop too: the study cannot be completed.
-                        if let Ok(guard) = ctx.running.lock() {
-                            for tx in guard.values() {
-                                let _ = tx.send(SimCommand::Cancel);
-                            }
-                        }
+                        cancel_all(ctx.running);
                     }
                 }
                 drop(s);
@@ -628,8 +632,8 @@ pub fn collect_study(
             list.join("\n")
         );
     }
-    let times = study::study_times(dir, &inv.done)?;
-    for f in study::collect(dir, name, inv.done, hammer_energy)? {
+    let (written, times) = study::collect(dir, name, inv.done, hammer_energy)?;
+    for f in written {
         eprintln!("wrote {}", f.display());
     }
     eprint!(

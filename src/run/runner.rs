@@ -531,8 +531,8 @@ fn run_phases(
         w.law.friction = p.specimen.prep_friction;
         let s0 = steps_at(&w);
         phases::prepare(&mut w, &ch, &final_radii, p, d)?;
-        steps += w.step_count - s0;
         prepare_steps = w.step_count - s0;
+        steps += prepare_steps;
         store(&mut w, d, spec_key.as_ref(), String::new());
     }
     w.law.friction = p.sand.friction;

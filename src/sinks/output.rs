@@ -27,9 +27,8 @@ impl StderrProgress {
     /// Phase and log lines only, each after `prefix`: one of several runs sharing stderr.
     pub fn labelled(prefix: String) -> Self {
         StderrProgress {
-            last: None,
-            quiet: true,
             prefix,
+            ..Self::new(true)
         }
     }
 }

@@ -348,13 +348,14 @@ pub struct StudySummary {
     pub points: Vec<PointStats>,
 }
 
-/// Write results.csv, cases.csv, summary.json and the plots from finished cases.
+/// Write results.csv, cases.csv, summary.json, timing.csv and the plots from finished
+/// cases; returns the files written and the time per phase that timing.csv holds.
 pub fn collect(
     dir: &Path,
     preset: &str,
     results: Vec<CaseResult>,
     hammer_energy: f64,
-) -> anyhow::Result<Vec<PathBuf>> {
+) -> anyhow::Result<(Vec<PathBuf>, Vec<PhaseTime>)> {
     anyhow::ensure!(
         !results.is_empty(),
         "no finished cases in {}",
@@ -374,10 +375,8 @@ pub fn collect(
         points: pts.clone(),
     };
     write_json(&dir.join("summary.json"), &summary)?;
-    std::fs::write(
-        dir.join("timing.csv"),
-        timing_csv(&study_times(dir, &results)?),
-    )?;
+    let times = study_times(dir, &results)?;
+    std::fs::write(dir.join("timing.csv"), timing_csv(&times))?;
     let mut written = vec![
         dir.join("results.csv"),
         dir.join("cases.csv"),
@@ -457,7 +456,7 @@ pub fn collect(
         )?;
         written.push(path);
     }
-    Ok(written)
+    Ok((written, times))
 }
 
 #[cfg(test)]
