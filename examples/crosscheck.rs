@@ -141,6 +141,12 @@ struct RunArgs {
     /// Lid speed, m/s (down).
     #[arg(long)]
     speed: f64,
+    /// Stages run before the compared compression, each `speed:steps:drag` (m/s down, steps,
+    /// viscous drag c in N·s/m): e.g. a preload and then a hold with the lid still and
+    /// drag on, so the compared stage starts from a jammed packing at rest. The strain
+    /// counts the lid's whole travel from `--lid`.
+    #[arg(long = "before", value_parser = parse_stage)]
+    before: Vec<Stage>,
     /// Lid strain to reach, of the initial lid height.
     #[arg(long, required_unless_present = "steps")]
     strain: Option<f64>,
@@ -502,6 +508,31 @@ fn write_stl(path: &Path, c: ContainerArgs, h: f64) -> Result<()> {
     Ok(())
 }
 
+/// One stage of a compression: lid speed (m/s, down), steps, viscous drag c (N·s/m).
+#[derive(Clone, Copy, Debug)]
+struct Stage {
+    speed: f64,
+    steps: u64,
+    drag: f64,
+}
+
+fn parse_stage(s: &str) -> Result<Stage, String> {
+    let v: Vec<&str> = s.split(':').collect();
+    let bad = || format!("a stage is speed:steps:drag (m/s, steps, N s/m), got `{s}`");
+    if v.len() != 3 {
+        return Err(bad());
+    }
+    let st = Stage {
+        speed: v[0].parse().map_err(|_| bad())?,
+        steps: v[1].parse().map_err(|_| bad())?,
+        drag: v[2].parse().map_err(|_| bad())?,
+    };
+    if !(st.speed.is_finite() && st.drag >= 0.0) {
+        return Err(format!("{}: speed must be finite and drag ≥ 0", bad()));
+    }
+    Ok(st)
+}
+
 fn run(a: RunArgs) -> Result<()> {
     threads(a.material.threads)?;
     let (mut pos, rad) = read_xyzr(&a.packing)?;
@@ -520,35 +551,57 @@ fn run(a: RunArgs) -> Result<()> {
     let h0 = a.lid.unwrap_or_else(|| top(&pos, &rad));
     let n = pos.len();
     let Scene { world: mut w, lid } = scene(pos, rad, a.container, a.material, h0, a.damping)?;
-    w.walls[lid].speed = a.speed;
-    w.set_viscous_drag(a.drag);
     let steps = match (a.steps, a.strain) {
         (Some(s), _) => s,
         (None, Some(e)) => (e * h0 / (a.speed * a.dt)).round() as u64,
         (None, None) => bail!("give --steps or --strain"),
     };
+    let mut stages = a.before.clone();
+    stages.push(Stage {
+        speed: a.speed,
+        steps,
+        drag: a.drag,
+    });
     eprintln!(
-        "ours: {n} particles, lid at {h0:.6} m, {:.4e} m/s, dt {:.3e} s, {steps} steps, damping {}, drag {} N s/m",
-        a.speed, a.dt, a.damping, a.drag
+        "ours: {n} particles, lid at {h0:.6} m, dt {:.3e} s, damping {}, stages (m/s, steps, N s/m) {stages:?}",
+        a.dt, a.damping
     );
     let mut out = std::io::BufWriter::new(std::fs::File::create(&a.out)?);
     writeln!(out, "step,strain,stress_pa,lid_contacts")?;
     let t = Instant::now();
     // Lowest and last lid stress past the skip, for the inertial number.
     let (mut low, mut last) = (f64::INFINITY, 0.0);
-    for s in 1..=steps {
-        w.dt = a.dt;
-        w.step_deferred();
-        if s.is_multiple_of(a.every) || s == steps {
-            let l = &w.walls[lid];
-            let strain = a.speed * a.dt * s as f64 / h0;
-            writeln!(out, "{s},{strain:.8e},{:.8e},{}", l.stress(), l.contacts)?;
-            if strain > a.skip && (low.is_finite() || l.stress() >= a.skip_stress) {
-                low = low.min(l.stress());
-                last = l.stress();
+    let (mut s, mut travel) = (0u64, 0.0);
+    let total: u64 = stages.iter().map(|st| st.steps).sum();
+    for (k, st) in stages.iter().enumerate() {
+        w.walls[lid].speed = st.speed;
+        w.set_viscous_drag(st.drag);
+        let compared = k + 1 == stages.len();
+        for _ in 0..st.steps {
+            w.dt = a.dt;
+            w.step_deferred();
+            s += 1;
+            travel += st.speed * a.dt;
+            if s.is_multiple_of(a.every) || s == total {
+                let l = &w.walls[lid];
+                let strain = travel / h0;
+                writeln!(out, "{s},{strain:.8e},{:.8e},{}", l.stress(), l.contacts)?;
+                if compared && strain > a.skip && (low.is_finite() || l.stress() >= a.skip_stress) {
+                    low = low.min(l.stress());
+                    last = l.stress();
+                }
             }
         }
+        if !compared {
+            eprintln!(
+                "ours: stage {k} ends at strain {:.6e}, lid stress {:.6e} Pa, kinetic energy {:.6e} J",
+                travel / h0,
+                w.walls[lid].stress(),
+                w.kinetic_energy()
+            );
+        }
     }
+    let steps = total;
     w.settle();
     out.flush()?;
     ensure!(w.check_finite().is_none(), "non-finite state");
@@ -710,7 +763,7 @@ fn compare(a: CompareArgs) -> Result<()> {
         }
     }
     if let Some(svg) = &a.svg {
-        plot(&curves, &a.title, svg)?;
+        plot(&curves, &a.title, from, svg)?;
     }
     println!("compared_from_strain: {from:.6e}");
     println!("worst_at_strain: {:.6e}", worst.1);
@@ -718,7 +771,10 @@ fn compare(a: CompareArgs) -> Result<()> {
     Ok(())
 }
 
-fn plot(curves: &[Curve], title: &str, svg: &Path) -> Result<()> {
+/// The curves (upper panel) and, from strain `from` on, each one's relative deviation from the
+/// second curve with the ±2 % band (lower panel).
+fn plot(curves: &[Curve], title: &str, from: f64, svg: &Path) -> Result<()> {
+    let err = |e: &dyn std::fmt::Display| anyhow::anyhow!("{e}");
     let x_max = curves
         .iter()
         .flat_map(|c| c.pts.iter().map(|p| p.0 * 100.0))
@@ -727,35 +783,41 @@ fn plot(curves: &[Curve], title: &str, svg: &Path) -> Result<()> {
         .iter()
         .flat_map(|c| c.pts.iter().map(|p| p.1 / 1e3))
         .fold(0.0, f64::max);
-    let root = SVGBackend::new(svg, (900, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, ("sans-serif", 22))
+    let root = SVGBackend::new(svg, (900, 820)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(&e))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| err(&e))?;
+    let (upper, lower) = root.split_vertically(520);
+    let mut chart = ChartBuilder::on(&upper)
         .margin(15)
         .x_label_area_size(45)
         .y_label_area_size(70)
         .build_cartesian_2d(0.0..x_max * 1.02, 0.0..y_max * 1.05)
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| err(&e))?;
     chart
         .configure_mesh()
         .x_desc("lid strain (%)")
         .y_desc("lid stress (kPa)")
         .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| err(&e))?;
     let colours = [BLUE, RED, GREEN, MAGENTA, CYAN, BLACK];
-    for (k, c) in curves.iter().enumerate() {
+    let style = |k: usize| {
         let col = colours[k % colours.len()];
-        let style = if k < 2 {
+        if k < 2 {
             col.stroke_width(2)
         } else {
             col.stroke_width(1)
-        };
+        }
+    };
+    for (k, c) in curves.iter().enumerate() {
+        let col = colours[k % colours.len()];
         chart
             .draw_series(LineSeries::new(
                 c.pts.iter().map(|p| (p.0 * 100.0, p.1 / 1e3)),
-                style,
+                style(k),
             ))
-            .map_err(|e| anyhow::anyhow!("{e}"))?
+            .map_err(|e| err(&e))?
             .label(c.label.clone())
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], col));
     }
@@ -765,7 +827,50 @@ fn plot(curves: &[Curve], title: &str, svg: &Path) -> Result<()> {
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .draw()
-        .map_err(|e| anyhow::anyhow!("{e}"))?;
-    root.present().map_err(|e| anyhow::anyhow!("{e}"))?;
+        .map_err(|e| err(&e))?;
+    // Relative deviations from the reference over the compared range.
+    let reference = &curves[1];
+    let deviations: Vec<(usize, Vec<(f64, f64)>)> = curves
+        .iter()
+        .enumerate()
+        .filter(|&(k, _)| k != 1)
+        .map(|(k, c)| {
+            let pts = c
+                .pts
+                .iter()
+                .filter(|p| p.0 >= from)
+                .filter_map(|&(e, s)| at(reference, e).map(|r| (e * 100.0, 100.0 * (s - r) / r)))
+                .collect();
+            (k, pts)
+        })
+        .collect();
+    let d_max = deviations
+        .iter()
+        .flat_map(|(_, v)| v.iter().map(|p| p.1.abs()))
+        .fold(2.5, f64::max);
+    let x_from = if from.is_finite() { from * 100.0 } else { 0.0 };
+    let mut dev = ChartBuilder::on(&lower)
+        .margin(15)
+        .x_label_area_size(45)
+        .y_label_area_size(70)
+        .build_cartesian_2d(x_from..x_max * 1.02, -d_max * 1.1..d_max * 1.1)
+        .map_err(|e| err(&e))?;
+    dev.configure_mesh()
+        .x_desc("lid strain (%)")
+        .y_desc(format!("relative to {} (%)", reference.label))
+        .draw()
+        .map_err(|e| err(&e))?;
+    for band in [-2.0, 2.0] {
+        dev.draw_series(LineSeries::new(
+            [(x_from, band), (x_max * 1.02, band)],
+            BLACK.mix(0.5).stroke_width(1),
+        ))
+        .map_err(|e| err(&e))?;
+    }
+    for (k, pts) in deviations {
+        dev.draw_series(LineSeries::new(pts, style(k)))
+            .map_err(|e| err(&e))?;
+    }
+    root.present().map_err(|e| err(&e))?;
     Ok(())
 }

@@ -25,7 +25,12 @@
 #      both at RATE/2 and compare each code with itself), SVG (plot, default in WORK),
 #      KIND (box | cyl), L (box side or cylinder diameter), CARGO_TARGET_DIR (as for cargo),
 #      SHEAR (our control variants of the shear history: total and/or project, comma
-#      separated; their files get a suffix, and the LIGGGHTS run in WORK is reused).
+#      separated; their files get a suffix, and the LIGGGHTS run in WORK is reused),
+#      PRELOAD (a preloaded start: the lid first compresses to this strain at PRE_RATE,
+#      default 0.07 1/s, then stands still for HOLD steps, default 10000, with viscous drag
+#      HOLD_DRAG, default 20 N s/m, in both codes; STRAIN is then the compared strain past
+#      it, RATE and SLOW apply to the compared stage only, and the deviation is counted
+#      from the preload's end).
 # A run found in WORK with the same parameters is not repeated.
 set -euo pipefail
 pack=${1:?usage: crosscheck_liggghts.sh PACK [STRAIN]}
@@ -78,6 +83,10 @@ case $kind in
   *) echo "KIND must be box or cyl" >&2; exit 2 ;;
 esac
 svg=${SVG:-$work/crosscheck-$name.svg}
+preload=${PRELOAD:-}
+hold=${HOLD:-10000}
+hold_drag=${HOLD_DRAG:-20}
+pre_rate=${PRE_RATE:-0.07}
 
 if ! command -v liggghts >/dev/null; then
   echo "installing liggghts (apt)" >&2
@@ -102,6 +111,18 @@ if [ ! -s "$seat.txt" ]; then
 fi
 h0=$(awk '/^lid_height:/{print $2}' "$seat.txt")
 area=$(awk '/^lid_area:/{print $2}' "$seat.txt")
+# The preloaded start's stages, the same in both codes (none without PRELOAD).
+ours_pre=()
+lig_pre=()
+if [ -n "$preload" ]; then
+  vpre=$(awk -v r="$pre_rate" -v h="$h0" 'BEGIN{printf "%.10e", r*h}')
+  npre=$(awk -v e="$preload" -v h="$h0" -v v="$vpre" -v dt="$dt" 'BEGIN{printf "%d", e*h/(v*dt)+0.5}')
+  ours_pre=(--before "$vpre:$npre:0" --before "0:$hold:$hold_drag")
+  lig_pre=(-var npre "$npre" -var vpre "$vpre" -var nhold "$hold" -var chold "$hold_drag")
+  # Counted from the preload's end (the hold's samples sit at that strain).
+  skip=$(awk -v n="$npre" -v v="$vpre" -v dt="$dt" -v h="$h0" 'BEGIN{printf "%.10e", n*v*dt/h*(1+1e-9)}')
+  skip_stress=0
+fi
 
 mpi=()
 if [ "$ranks" -gt 1 ]; then mpi=(mpirun --allow-run-as-root --oversubscribe -np "$ranks"); fi
@@ -114,13 +135,13 @@ compress() {
   local t0=$SECONDS t1 t2 pid= lkey okey lt otag=$tag$v_tag
   # A run already in WORK with the same parameters is reused (control runs of our side
   # share the LIGGGHTS run).
-  lkey="$v $dt $steps $nout $e $integrator $ranks $drag"
-  okey="$v $dt $steps $nout $damping $drag ${shear[*]}"
+  lkey="$v $dt $steps $nout $e $integrator $ranks $drag ${lig_pre[*]}"
+  okey="$v $dt $steps $nout $damping $drag ${shear[*]} ${ours_pre[*]}"
   ours() {
     if [ "$(cat "$work/ours-$otag.key" 2>/dev/null)" = "$okey" ]; then return; fi
     "$x" run --packing "$seat.xyzr" "${ours_c[@]}" --lid "$h0" --speed "$v" --dt "$dt" \
       --steps "$steps" --every "$nout" --damping "$damping" --drag "$drag" --threads "$threads" --skip "$skip" --skip-stress "$skip_stress" \
-      "${shear[@]}" --out "$work/ours-$otag.csv" > "$work/ours-$otag.txt" 2> "$work/ours-$otag.err"
+      "${shear[@]}" "${ours_pre[@]}" --out "$work/ours-$otag.csv" > "$work/ours-$otag.txt" 2> "$work/ours-$otag.err"
     echo "$okey" > "$work/ours-$otag.key"
   }
   if [ "${PARALLEL:-0}" = 1 ]; then ours & pid=$!; fi
@@ -128,18 +149,22 @@ compress() {
     (cd "$work/lig" && "${mpi[@]}" liggghts -in in.compress -var data "$seat.data" -var kind "$kind" \
        -var L "$L" -var lid "$seat.stl" -var H0 "$h0" -var A "$area" -var v "$v" -var dt "$dt" \
        -var nrun "$steps" -var nout "$nout" -var e "$e" -var drag "$drag" -var integrator "$integrator" \
-       -var curve "$work/lig-$tag.txt" -var final "$work/lig-$tag.dump" \
+       -var curve "$work/lig-$tag.txt" -var final "$work/lig-$tag.dump" "${lig_pre[@]}" \
        -log "$work/lig-$tag.log" > "$work/lig-$tag.screen")
     echo "$lkey" > "$work/lig-$tag.key"
   fi
   t1=$SECONDS
   if [ -n "$pid" ]; then wait "$pid"; else ours; fi
   t2=$SECONDS
-  lt=$(awk '/^Loop time of/{print $4}' "$work/lig-$tag.log")
-  echo "# $tag: lid speed $v m/s, $steps steps; run time LIGGGHTS ${lt%.*} s, ours $(awk '/steps in/{print $5}' "$work/ours-$otag.err") s (this call $((t2 - t0)) s)"
+  # Every stage's run prints its own loop time.
+  lt=$(awk '/^Loop time of/{t+=$4} END{printf "%d", t}' "$work/lig-$tag.log")
+  echo "# $tag: lid speed $v m/s, $steps steps; run time LIGGGHTS $lt s, ours $(awk '/steps in/{print $5}' "$work/ours-$otag.err") s (this call $((t2 - t0)) s)"
 }
 
 echo "# pack $name ($kind $L), seated at $(awk '/^seated_stress:/{print $2}' "$seat.txt") Pa (coordination $(awk '/^seated_coordination:/{print $2}' "$seat.txt")), start ${SEAT:-open}: $(grep '^radius_shrink:' "$seat.txt" || true), coordination $(awk '/^start_coordination:/{print $2}' "$seat.txt"), lid at $h0 m"
+if [ -n "$preload" ]; then
+  echo "# preloaded start: strain $preload at $pre_rate 1/s ($npre steps), then $hold steps with the lid still and drag $hold_drag N s/m; compared from strain $skip"
+fi
 echo "# strain $strain at rate $rate 1/s, dt $dt s, LIGGGHTS e $e ($integrator), our local damping $damping, viscous drag $drag N s/m in both, shear history ${SHEAR:-model}"
 compress "$rate" base
 curves=(--curve "ours=$work/ours-base$v_tag.csv" --curve "liggghts=$work/lig-base.txt")

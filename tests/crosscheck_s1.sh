@@ -1,24 +1,25 @@
 #!/usr/bin/env bash
-# CI: the LIGGGHTS cross-check (docs/crosscheck.md) on the small peer packing s1 at a short
-# strain. Fails if the largest relative lid-stress deviation exceeds TOL or the end
-# coordination numbers differ by more than ZTOL. The tolerance is wider than the 2 % asked
-# of m1 and l1: s1's lid touches the fewest particles, so its undamped curve is the noisiest
-# (docs/crosscheck.md has the measured deviations behind it).
+# CI: the LIGGGHTS cross-check (docs/crosscheck.md) on the small peer packing s1, from the
+# preloaded start (the lid to 0.4 % strain, held still for 10,000 steps with drag, then the
+# compared 0.3 % with drag 2 N s/m in both codes). Fails if the largest relative lid-stress
+# deviation exceeds TOL (the 2 % asked of the larger packings) or the end coordination
+# numbers differ by more than ZTOL.
 #
-#   tests/crosscheck_s1.sh            Env: PACK, STRAIN (default 0.004: the opened contacts
-#                                     close over the first 0.2 %), RATE (0.07), TOL (0.03),
-#                                     ZTOL (0.02), WORK, and the script's own (RANKS, ...).
+#   tests/crosscheck_s1.sh            Env: PACK, STRAIN (compared strain, 0.003), PRELOAD
+#                                     (0.004), DRAG (2), RATE (0.07), TOL (0.02), ZTOL
+#                                     (0.02), WORK, and the script's own (RANKS, ...).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 # The small peer packing ships with the tests (the benchmark anchors' s1, unchanged).
 pack=${PACK:-$root/tests/fixtures/peer/s1.data.gz}
-strain=${STRAIN:-0.004}
-tol=${TOL:-0.03}
+strain=${STRAIN:-0.003}
+tol=${TOL:-0.02}
 ztol=${ZTOL:-0.02}
 [ -f "$pack" ] || { echo "crosscheck_s1: peer packing $pack not found" >&2; exit 1; }
 work=${WORK:-$(mktemp -d /tmp/crosscheck-s1.XXXXXX)}
 start=$SECONDS
 out=$(WORK=$work PARALLEL=${PARALLEL:-1} THREADS=${THREADS:-1} RATE=${RATE:-0.07} \
+  PRELOAD=${PRELOAD:-0.004} DRAG=${DRAG:-2} \
   "$root/scripts/crosscheck_liggghts.sh" "$pack" "$strain")
 grep -E '^(#|inertial|coordination|liggghts|worst|max_relative)' <<<"$out"
 x=$(awk '/^max_relative_stress_deviation:/{print $2}' <<<"$out")
