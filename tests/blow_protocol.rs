@@ -130,6 +130,16 @@ fn a_blow_switches_at_the_top_of_its_rebound_and_settles() {
     assert!((r_eff - want).abs() < 1e-9 * want);
     assert!(b["push_resistance"].as_f64().unwrap() > 0.0);
     assert!(b["ledger"]["confinement_work"].as_f64().is_some());
+    // Rest came one rest duration (2 ms) after the part of the criterion that failed last,
+    // give or take the step or two that starts and ends the watch.
+    let unmet = &b["rest_last_unmet"];
+    let last = ["rod", "unbalanced", "walls"]
+        .map(|k| unmet[k].as_f64().unwrap())
+        .into_iter()
+        .fold(0.0, f64::max);
+    assert!(last >= t_top, "{unmet}");
+    let after = b["t_eq"].as_f64().unwrap() - last - 2e-3;
+    assert!(after > 0.0 && after < 1e-4, "{after} s, {unmet}");
     let again = run("presets/tiny.toml", &tmp.path().join("b"), &ck, &[]);
     assert_eq!(again["seating"]["from_checkpoint"], Value::Bool(true));
     // The installation's figures travel with its checkpoint.

@@ -34,6 +34,34 @@ pub enum BlowEnd {
     Cancelled,
 }
 
+/// When each part of the settling criterion (model.md §5) last failed, s from the blow's
+/// start (a part that never failed reads the settling's start): rest came
+/// `blow.rest_duration` after the latest of them, so that part is what the settling stage
+/// waited for.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+pub struct RestLastUnmet {
+    /// The rod at or above `blow.rest_velocity`.
+    pub rod: f64,
+    /// The mean unbalanced-force ratio at or above `blow.rest_unbalanced`, on the steps that
+    /// measured it (those with the rod nearly at rest).
+    pub unbalanced: f64,
+    /// A servo wall at or above `blow.rest_wall_speed`.
+    pub walls: f64,
+}
+
+impl RestLastUnmet {
+    /// The part that failed last: `rod`, `unbalanced` (ratio) or `walls` (servo walls).
+    pub fn binding(&self) -> &'static str {
+        if self.walls >= self.unbalanced && self.walls >= self.rod {
+            "servo walls"
+        } else if self.unbalanced >= self.rod {
+            "unbalanced ratio"
+        } else {
+            "rod"
+        }
+    }
+}
+
 /// Measures of one blow, model.md §7.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct BlowResult {
@@ -113,6 +141,9 @@ pub struct BlowResult {
     pub settling_steps: u64,
     #[serde(default)]
     pub settling_wall_seconds: f64,
+    /// When each part of the settling criterion last failed (None: no settling stage ran).
+    #[serde(default)]
+    pub rest_last_unmet: Option<RestLastUnmet>,
 }
 
 impl BlowResult {
@@ -151,6 +182,7 @@ impl BlowResult {
             wall_seconds: 0.0,
             settling_steps: 0,
             settling_wall_seconds: 0.0,
+            rest_last_unmet: None,
         }
     }
 
@@ -173,7 +205,10 @@ impl BlowResult {
                 BlowEnd::Cancelled => "cancelled",
             },
             self.t_eq * 1e3
-        )
+        ) + &match (self.end, self.rest_last_unmet) {
+            (BlowEnd::Rest, Some(u)) => format!(" (settling waited for the {})", u.binding()),
+            _ => String::new(),
+        }
     }
 }
 

@@ -307,6 +307,7 @@ fn fake_run(
                 wall_seconds: 0.0,
                 settling_steps: 0,
                 settling_wall_seconds: 0.0,
+                rest_last_unmet: None,
             };
             summary.blows.push(result.clone());
             emit(sinks, SimEvent::BlowDone(result));

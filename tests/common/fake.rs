@@ -158,6 +158,7 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         wall_seconds: 1.0,
         settling_steps: 0,
         settling_wall_seconds: 0.0,
+        rest_last_unmet: None,
     }
 }
 

@@ -4,6 +4,7 @@
 use super::*;
 use crate::model::preset::{Blow, BlowWalls, Preset, SwitchAt};
 use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
+use crate::protocol::measures::RestLastUnmet;
 use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
 use crate::sim::driving::Fairhurst;
 
@@ -72,6 +73,9 @@ const BLOW_WALL_STEP: f64 = 2e-3;
 /// `blow.rest_wall_speed`, all for `blow.rest_duration`.
 struct RestWatch {
     since: Option<f64>,
+    /// When each part of the criterion last failed (from the first step watched on, so a
+    /// part that never failed reads the watch's start).
+    last_unmet: Option<RestLastUnmet>,
     /// The rod was within REST_WATCH × rest_velocity after the last step: the next step
     /// measures the unbalanced-force ratio.
     slow: bool,
@@ -81,6 +85,7 @@ impl RestWatch {
     fn new() -> Self {
         RestWatch {
             since: None,
+            last_unmet: None,
             slow: false,
         }
     }
@@ -94,7 +99,23 @@ impl RestWatch {
             .walls
             .iter()
             .all(|wall| wall.servo.is_none() || wall.speed.abs() < b.rest_wall_speed);
-        let ok = measured && v < b.rest_velocity && w.unbalanced < b.rest_unbalanced && walls_still;
+        let rod_still = v < b.rest_velocity;
+        let balanced = measured && w.unbalanced < b.rest_unbalanced;
+        let last = self.last_unmet.get_or_insert(RestLastUnmet {
+            rod: t,
+            unbalanced: t,
+            walls: t,
+        });
+        if !rod_still {
+            last.rod = t;
+        }
+        if measured && !balanced {
+            last.unbalanced = t;
+        }
+        if !walls_still {
+            last.walls = t;
+        }
+        let ok = rod_still && balanced && walls_still;
         if !ok {
             self.since = None;
             return false;
@@ -470,6 +491,7 @@ pub fn blow(
         wall_seconds: wall_clock.elapsed().as_secs_f64(),
         settling_steps: settle_from.map_or(0, |(s, _)| w.step_count - s),
         settling_wall_seconds: settle_from.map_or(0.0, |(_, t)| t.elapsed().as_secs_f64()),
+        rest_last_unmet: watch.last_unmet,
     };
     w.set_ledger(false);
     match stop {
