@@ -209,7 +209,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                     "seating",
                     format!(
                         "before the first blow the rod sinks under its weight at damping α = {} (rod too) until at rest; not part of Δρ",
-                        p.damping.settle()
+                        p.damping.seat()
                     ),
                 );
             } else {

@@ -161,9 +161,9 @@ fn seat_steps(
     w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
     w.set_unbalanced_on_request(true);
-    w.params.damping = p.damping.settle();
+    w.params.damping = p.damping.seat();
     blow_walls(w, ch, p, b);
-    free_rod(w, rod_p.mass(), None, p.damping.settle());
+    free_rod(w, rod_p.mass(), None, p.damping.seat());
     // As the blow does: the lists rebuilt here, so seating starts from the same lists
     // whether the installed state came from a checkpoint (whose save rebuilds) or not.
     w.set_spatial_sort(true);

@@ -84,7 +84,8 @@ impl Preset {
 
 impl Preset {
     /// Hash of what decides the seated state: the installed state, the whole rod (its mass
-    /// sets the sink), the blows' walls and servo, the settling criterion and damping, and
+    /// sets the sink), the blows' walls and servo, the settling criterion, seating's damping
+    /// (under the key `settle`, which it was before seating had its own field), and
     /// the blow's Δt fraction (seating runs at it). A rod-length study seats once per length
     /// and seed; an η_d study once per seed.
     pub fn seating_hash(&self) -> String {
@@ -93,7 +94,7 @@ impl Preset {
             "installed": self.install_hash(), "rod": self.rod, "walls": b.walls,
             "servo_response": b.servo_response,
             "rest": [b.rest_velocity, b.rest_duration, b.rest_unbalanced, b.rest_wall_speed],
-            "max_duration": b.max_duration, "settle": self.damping.settle(),
+            "max_duration": b.max_duration, "settle": self.damping.seat(),
             "blow_fraction": self.numerics.blow_fraction(), "gravity": self.gravity,
         });
         hex_sha256(key.to_string().as_bytes())

@@ -282,12 +282,21 @@ pub struct Damping {
     /// force (default: `prepare`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub settle: Option<f64>,
+    /// α in seating alone (default: `settle`): a control that changes the settling damping
+    /// and keeps the seated state.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seat: Option<f64>,
 }
 
 impl Damping {
-    /// The α of seating and settling.
+    /// The α of settling (and of seating unless `seat` is set).
     pub fn settle(&self) -> f64 {
         self.settle.unwrap_or(self.prepare)
+    }
+
+    /// The α of seating.
+    pub fn seat(&self) -> f64 {
+        self.seat.unwrap_or_else(|| self.settle())
     }
 }
 
@@ -297,6 +306,7 @@ impl Default for Damping {
             prepare: 0.7,
             blow: 0.05,
             settle: None,
+            seat: None,
         }
     }
 }
@@ -634,6 +644,35 @@ mod tests {
         assert_eq!(a.specimen_hash(), b.specimen_hash());
         let c = Preset::from_toml_str(MIN, "x", &["seed=2".into()]).unwrap();
         assert_ne!(a.specimen_hash(), c.specimen_hash());
+    }
+
+    #[test]
+    fn seating_is_keyed_by_its_own_damping_and_the_settling_damping_leaves_it() {
+        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
+        let at = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Preset::from_toml_str(text, "x", &set).unwrap()
+        };
+        let base = at(&[]);
+        assert_eq!(base.damping.seat(), base.damping.settle());
+        // The default's key is the one seating had before it had its own field.
+        assert_eq!(
+            base.seating_hash(),
+            at(&["damping.seat=0.7"]).seating_hash()
+        );
+        let settle_only = at(&["damping.settle=0.5", "damping.seat=0.7"]);
+        assert_eq!(settle_only.damping.settle(), 0.5);
+        assert_eq!(base.seating_hash(), settle_only.seating_hash());
+        assert_ne!(
+            base.seating_hash(),
+            at(&["damping.settle=0.5"]).seating_hash()
+        );
+        assert_ne!(
+            base.seating_hash(),
+            at(&["damping.seat=0.5"]).seating_hash()
+        );
+        let e = Preset::from_toml_str(text, "x", &["damping.seat=1.0".into()]).unwrap_err();
+        assert_eq!(e.fields(), vec!["damping.seat"]);
     }
 
     #[test]

@@ -88,6 +88,9 @@ impl Preset {
         if let Some(a) = self.damping.settle {
             v.range_closed_open("damping.settle", a, 0.0, 1.0);
         }
+        if let Some(a) = self.damping.seat {
+            v.range_closed_open("damping.seat", a, 0.0, 1.0);
+        }
         v.positive("gravity.acceleration", self.gravity.acceleration);
         if let Some(r) = &self.rod {
             v.positive("rod.shear_modulus", r.shear_modulus);
