@@ -38,7 +38,7 @@ pub enum BlowEnd {
 /// start (a part that never failed reads the settling's start): rest came
 /// `blow.rest_duration` after the latest of them, so that part is what the settling stage
 /// waited for.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct RestLastUnmet {
     /// The rod at or above `blow.rest_velocity`.
     pub rod: f64,
@@ -50,14 +50,18 @@ pub struct RestLastUnmet {
 }
 
 impl RestLastUnmet {
-    /// The part that failed last: `rod`, `unbalanced` (ratio) or `walls` (servo walls).
-    pub fn binding(&self) -> &'static str {
-        if self.walls >= self.unbalanced && self.walls >= self.rod {
-            "servo walls"
-        } else if self.unbalanced >= self.rod {
-            "unbalanced ratio"
+    /// The part that failed last, as a phrase ("rod", "unbalanced ratio", "servo walls"); None
+    /// when none failed after the settling started.
+    pub fn binding(&self) -> Option<&'static str> {
+        let last = self.rod.max(self.unbalanced).max(self.walls);
+        if self.rod == last && self.unbalanced == last && self.walls == last {
+            None
+        } else if self.walls == last {
+            Some("servo walls")
+        } else if self.unbalanced == last {
+            Some("unbalanced ratio")
         } else {
-            "rod"
+            Some("rod")
         }
     }
 }
@@ -206,7 +210,9 @@ impl BlowResult {
             },
             self.t_eq * 1e3
         ) + &match (self.end, self.rest_last_unmet) {
-            (BlowEnd::Rest, Some(u)) => format!(" (settling waited for the {})", u.binding()),
+            (BlowEnd::Rest, Some(u)) => u
+                .binding()
+                .map_or(String::new(), |b| format!(" (settling waited for the {b})")),
             _ => String::new(),
         }
     }
@@ -235,5 +241,31 @@ impl BlowWalls {
             BlowWalls::Servo => "servo",
             BlowWalls::Held => "held",
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_part_that_failed_last_is_what_settling_waited_for() {
+        let u = |rod, unbalanced, walls| RestLastUnmet {
+            rod,
+            unbalanced,
+            walls,
+        };
+        assert_eq!(u(0.074, 0.037, 0.058).binding(), Some("rod"));
+        assert_eq!(u(0.040, 0.062, 0.058).binding(), Some("unbalanced ratio"));
+        assert_eq!(u(0.074, 0.037, 0.075).binding(), Some("servo walls"));
+        // Nothing failed after the settling's first step: rest came as early as it could.
+        assert_eq!(u(0.037, 0.037, 0.037).binding(), None);
+        let mut b = BlowResult {
+            rest_last_unmet: Some(u(0.074, 0.037, 0.058)),
+            ..BlowResult::blank()
+        };
+        assert!(b.describe().ends_with("(settling waited for the rod)"));
+        b.end = BlowEnd::MaxDuration;
+        assert!(!b.describe().contains("waited"));
     }
 }
