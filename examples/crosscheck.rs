@@ -736,6 +736,17 @@ fn at(c: &Curve, e: f64) -> Option<f64> {
     Some(a.1 + (b.1 - a.1) * (e - a.0) / (b.0 - a.0))
 }
 
+/// `(strain, stress, reference stress, relative deviation)` at each of `c`'s samples inside
+/// the reference's range.
+fn against<'a>(
+    c: &'a Curve,
+    reference: &'a Curve,
+) -> impl Iterator<Item = (f64, f64, f64, f64)> + 'a {
+    c.pts
+        .iter()
+        .filter_map(move |&(e, s)| at(reference, e).map(|r| (e, s, r, (s - r) / r)))
+}
+
 fn compare(a: CompareArgs) -> Result<()> {
     let curves: Vec<Curve> = a
         .curves
@@ -754,9 +765,7 @@ fn compare(a: CompareArgs) -> Result<()> {
         c0.label, c1.label
     );
     let mut worst: (f64, f64) = (0.0, 0.0);
-    for &(e, s0) in &c0.pts {
-        let Some(s1) = at(c1, e) else { continue };
-        let rel = (s0 - s1) / s1;
+    for (e, s0, s1, rel) in against(c0, c1) {
         println!("{e:.6e},{s0:.6e},{s1:.6e},{rel:.5}");
         if e >= from && rel.abs() > worst.0 {
             worst = (rel.abs(), e);
@@ -835,11 +844,9 @@ fn plot(curves: &[Curve], title: &str, from: f64, svg: &Path) -> Result<()> {
         .enumerate()
         .filter(|&(k, _)| k != 1)
         .map(|(k, c)| {
-            let pts = c
-                .pts
-                .iter()
+            let pts = against(c, reference)
                 .filter(|p| p.0 >= from)
-                .filter_map(|&(e, s)| at(reference, e).map(|r| (e * 100.0, 100.0 * (s - r) / r)))
+                .map(|(e, _, _, rel)| (e * 100.0, 100.0 * rel))
                 .collect();
             (k, pts)
         })
