@@ -72,7 +72,12 @@ fn main() -> anyhow::Result<()> {
     let mut probe = Probe::default();
     let seat = phases::seat(&mut w, &ch, &p, &mut probe).map_err(|e| anyhow::anyhow!("{e:?}"))?;
     println!("seating sink {:.3} mm", seat.sink * 1e3);
-    for damping in [p.damping.blow, p.damping.settle()] {
+    // SETTLING_PROBE_BLOW_ONLY=1 leaves the equilibrium checks out.
+    let checks = std::env::var_os("SETTLING_PROBE_BLOW_ONLY").is_none();
+    for damping in [p.damping.blow, p.damping.settle()]
+        .into_iter()
+        .filter(|_| checks)
+    {
         let mut q = p.clone();
         q.damping.blow = damping;
         for ms in [5.0, 10.0, 20.0, 40.0] {
@@ -93,6 +98,8 @@ fn main() -> anyhow::Result<()> {
     }
     let b =
         phases::blow(&mut w, &ch, &p, 1, &mut probe).map_err(|e| anyhow::anyhow!("{:?}", e.0))?;
+    w.settle();
+    where_still_moving(&w, &ch);
     println!(
         "Δρ {:.3} mm, deepest {:.3} mm, t_switch {:.1} ms, at rest {:.1} ms",
         b.penetration * 1e3,
@@ -120,4 +127,57 @@ fn main() -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// Where the particles faster than the rod's rest speed are when the blow is at rest: near the
+/// rod, near a wall (within a D50-sized band), or in the bulk.
+fn where_still_moving(w: &World, ch: &ChamberWalls) {
+    const BAND: f64 = 0.033;
+    let radius = w
+        .walls
+        .iter()
+        .find(|x| matches!(x.shape, spt_vcc::sim::world::Shape::Cylinder))
+        .map_or(f64::INFINITY, |x| x.position);
+    let (top, bottom) = (ch.z_top(w), ch.z_bottom(w));
+    let names = [
+        "within 0.1 m of the rod's axis",
+        "top band",
+        "bottom band",
+        "lateral band",
+        "bulk",
+    ];
+    let mut all = [0usize; 5];
+    let mut moving = [0usize; 5];
+    let mut speed_sum = [0.0f64; 5];
+    for i in 0..w.len() {
+        let p = w.positions[i];
+        let r = (p.x * p.x + p.y * p.y).sqrt();
+        let k = if r < 0.1 {
+            0
+        } else if top - p.z < BAND {
+            1
+        } else if p.z - bottom < BAND {
+            2
+        } else if radius - r < BAND {
+            3
+        } else {
+            4
+        };
+        all[k] += 1;
+        let v = w.velocities[i].length();
+        if v >= 1e-4 {
+            moving[k] += 1;
+            speed_sum[k] += v;
+        }
+    }
+    for k in 0..5 {
+        println!(
+            "at rest: {}: {} of {} particles faster than 0.1 mm/s ({:.1} %), mean speed of those {:.2} mm/s",
+            names[k],
+            moving[k],
+            all[k],
+            100.0 * moving[k] as f64 / all[k].max(1) as f64,
+            1e3 * speed_sum[k] / moving[k].max(1) as f64
+        );
+    }
 }
