@@ -51,7 +51,7 @@ fn report(w: &World, ch: &ChamberWalls, t: f64) {
             1
         } else if top - p.z < 0.03 {
             2
-        } else if ch_r(w) - r < 0.03 || p.z < 0.03 {
+        } else if ch.radius(w) - r < 0.03 || p.z < 0.03 {
             3
         } else {
             4
@@ -77,13 +77,6 @@ fn report(w: &World, ch: &ChamberWalls, t: f64) {
             w.radii[i]
         );
     }
-}
-
-fn ch_r(w: &World) -> f64 {
-    w.walls
-        .iter()
-        .find(|x| matches!(x.shape, spt_vcc::sim::world::Shape::Cylinder))
-        .map_or(1.0, |x| x.position)
 }
 
 fn main() -> anyhow::Result<()> {

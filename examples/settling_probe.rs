@@ -12,8 +12,10 @@ use spt_vcc::model::scene::ChamberWalls;
 use spt_vcc::protocol::events::{BlowSample, Phase};
 use spt_vcc::sim::World;
 
+/// The rod's rest speed (`blow.rest_velocity`'s default), m/s.
+const ROD_REST: f64 = 1e-4;
 /// Speeds below which a particle counts as at rest, m/s.
-const THRESHOLDS: [f64; 3] = [1e-3, 1e-4, 1e-5];
+const THRESHOLDS: [f64; 3] = [1e-3, ROD_REST, 1e-5];
 /// Steps between the probe's looks at the particles.
 const EVERY: u64 = 50;
 
@@ -29,10 +31,16 @@ struct Probe {
     t0: Option<f64>,
 }
 
+impl Probe {
+    /// Whether this step is one the probe looks at: every `EVERY` steps of a settling stage.
+    fn looks_now(&self, w: &World, phase: Phase) -> bool {
+        matches!(phase, Phase::Blow(_)) && self.settling && w.step_count.is_multiple_of(EVERY)
+    }
+}
+
 impl Monitor for Probe {
     fn tick(&mut self, w: &World, _ch: &ChamberWalls, phase: Phase, _f: f64) -> bool {
-        if !matches!(phase, Phase::Blow(_)) || !self.settling || !w.step_count.is_multiple_of(EVERY)
-        {
+        if !self.looks_now(w, phase) {
             return true;
         }
         let n = w.len();
@@ -63,7 +71,7 @@ impl Monitor for Probe {
         eprintln!("{line}");
     }
     fn reads_particles(&self, w: &World, phase: Phase) -> bool {
-        matches!(phase, Phase::Blow(_)) && self.settling && w.step_count.is_multiple_of(EVERY)
+        self.looks_now(w, phase)
     }
 }
 
@@ -133,11 +141,7 @@ fn main() -> anyhow::Result<()> {
 /// rod, near a wall (within a D50-sized band), or in the bulk.
 fn where_still_moving(w: &World, ch: &ChamberWalls) {
     const BAND: f64 = 0.033;
-    let radius = w
-        .walls
-        .iter()
-        .find(|x| matches!(x.shape, spt_vcc::sim::world::Shape::Cylinder))
-        .map_or(f64::INFINITY, |x| x.position);
+    let radius = ch.radius(w);
     let (top, bottom) = (ch.z_top(w), ch.z_bottom(w));
     let names = [
         "within 0.1 m of the rod's axis",
@@ -165,7 +169,7 @@ fn where_still_moving(w: &World, ch: &ChamberWalls) {
         };
         all[k] += 1;
         let v = w.velocities[i].length();
-        if v >= 1e-4 {
+        if v >= ROD_REST {
             moving[k] += 1;
             speed_sum[k] += v;
         }
