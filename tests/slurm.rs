@@ -191,10 +191,10 @@ fn slurm_scripts_run_as_they_are_and_resume_submits_what_is_missing() {
     assert!(!o.status.success());
     let err = text(&o);
     assert!(
-        err.contains("case-0.json: was made from a different preset"),
+        err.contains("eta0.8-l10-seed1.json: was made from a different preset"),
         "{err}"
     );
-    assert!(err.contains("case-2.json"), "{err}");
+    assert!(err.contains("eta1-l10-seed1.json"), "{err}");
     assert_eq!(std::fs::read_to_string(&log).unwrap(), calls);
 
     // The submitted tasks, run by hand; then nothing is left but the collect.

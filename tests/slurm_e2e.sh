@@ -128,7 +128,7 @@ k=$(job_id collect "$W/fault.log")
 deadline=$((SECONDS + TIMEOUT))
 until [ -n "$(squeue --noheader --states=RUNNING --jobs="${c}_1" --format=%i 2>/dev/null)" ]; do
     ((SECONDS < deadline)) || fail "case task ${c}_1 never ran"
-    [ -f "$W/fault/cases/case-1.json" ] && fail "case 1 finished before it could be cancelled"
+    [ -f "$W/fault/cases/eta0.8-l10-seed2.json" ] && fail "case 1 finished before it could be cancelled"
     sleep 0.1
 done
 scancel "${c}_1"
@@ -138,7 +138,7 @@ expect_states "$c" "0 COMPLETED
 2 COMPLETED
 3 COMPLETED"
 expect_states "$k" "- CANCELLED"
-[ -f "$W/fault/cases/case-1.json" ] && fail "the cancelled case left a case file"
+[ -f "$W/fault/cases/eta0.8-l10-seed2.json" ] && fail "the cancelled case left a case file"
 [ -f "$W/fault/cases.csv" ] && fail "cases.csv written with a case cancelled"
 if "$BIN" "${STUDY[@]}" --collect "$W/fault" 2>"$W/collect.err"; then
     fail "--collect succeeded with a case missing"

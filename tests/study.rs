@@ -42,12 +42,15 @@ fn quick_energy_study_trends_and_independent_cases() {
     let tmp = tempfile::tempdir().unwrap();
     let out: PathBuf = tmp.path().join("study");
     let out_s = out.to_str().unwrap();
+    // One blow per case: the sequence itself is tested on `tiny`.
     spt(
         &[
             "study",
             "presets/quick-energy.toml",
             "--seeds",
             "1",
+            "--set",
+            "blow.count=1",
             "--out",
             out_s,
         ],
@@ -79,6 +82,8 @@ fn quick_energy_study_trends_and_independent_cases() {
             "presets/quick-energy.toml",
             "--seeds",
             "1",
+            "--set",
+            "blow.count=1",
             "--case",
             "2",
             "--out",
@@ -89,8 +94,8 @@ fn quick_energy_study_trends_and_independent_cases() {
     let read = |p: PathBuf| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
-    let a = read(out.join("cases/case-2.json"));
-    let b = read(alone.join("cases/case-2.json"));
+    let a = read(out.join("cases/eta1-l10-seed1.json"));
+    let b = read(alone.join("cases/eta1-l10-seed1.json"));
     for k in ["penetration", "e_blow", "w_h", "u_r"] {
         assert_eq!(
             a["summary"]["blows"][0][k], b["summary"]["blows"][0][k],
@@ -105,6 +110,8 @@ fn quick_energy_study_trends_and_independent_cases() {
             "presets/quick-energy.toml",
             "--seeds",
             "1",
+            "--set",
+            "blow.count=1",
             "--collect",
             out_s,
         ],
@@ -119,13 +126,22 @@ fn spt_status(args: &[&str], dir: &Path) -> std::process::Output {
 }
 
 /// Seeds: a two-point η_d sweep of `tiny` over seeds 1, 2, 3 (six cases, each seed its own
-/// specimen and installation). `study` and the same cases run one by one with `--case` and
-/// merged with `--collect` give the same `cases.csv` to the byte; `--collect` with a case
-/// missing names it and writes nothing.
+/// specimen and installation), each case a sequence of three blows counted from the second.
+/// `study` and the same cases run one by one with `--case` and merged with `--collect` give
+/// the same `seeds.csv` and `cases.csv` to the byte; the counted N and the log-scale
+/// intervals are those of the per-blow rows; `--collect` with a case missing names it and
+/// writes nothing.
 #[test]
-fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing() {
+fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_missing() {
     let tmp = tempfile::tempdir().unwrap();
-    let sweep = ["--set", "sweep.eta_d=[0.8, 1.0]", "--seeds", "1,2,3"];
+    let sweep = [
+        "--set",
+        "sweep.eta_d=[0.4, 0.5]",
+        "--set",
+        "blow.count=3",
+        "--seeds",
+        "1,2,3",
+    ];
     let whole = tmp.path().join("whole");
     let mut args = vec![
         "study",
@@ -139,18 +155,44 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     assert_eq!(cases.lines().count(), 3, "{cases}");
     assert_eq!(column(&cases, "n_seeds"), vec![3.0, 3.0]);
     let results = std::fs::read_to_string(whole.join("results.csv")).unwrap();
-    assert_eq!(column(&results, "seed"), vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
-    // The means and intervals are those of the per-seed rows.
+    let seed_col = column(&results, "seed");
+    assert_eq!(seed_col.len(), 18, "three blows per case: {results}");
+    let seeds = std::fs::read_to_string(whole.join("seeds.csv")).unwrap();
+    assert_eq!(column(&seeds, "seed"), vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
+    assert_eq!(column(&seeds, "blows_counted"), vec![2.0; 6]);
+    // Each seed's N is 0.30 m · 2 over the sets of its blows 2 and 3.
     let pen = column(&results, "penetration");
-    let mean = column(&cases, "penetration_mean");
-    for (p, m) in [(0, mean[0]), (1, mean[1])] {
-        let x = &pen[3 * p..3 * p + 3];
-        let want = x.iter().sum::<f64>() / 3.0;
-        assert!((m - want).abs() <= 1e-12 * want.abs(), "{m} vs {want}");
-        let sd = (x.iter().map(|v| (v - want).powi(2)).sum::<f64>() / 2.0).sqrt();
-        let hi = column(&cases, "penetration_ci95_high")[p];
-        assert!((hi - (want + 4.303 * sd / 3f64.sqrt())).abs() <= 1e-9 * want.abs());
+    let n = column(&seeds, "N");
+    for k in 0..6 {
+        let s = pen[3 * k + 1] + pen[3 * k + 2];
+        assert!((n[k] - 0.6 / s).abs() <= 1e-12 * n[k], "{} vs {}", n[k], 0.6 / s);
     }
+    // N per point: the geometric mean with its interval on the log scale.
+    let g = column(&cases, "N_gmean");
+    let hi = column(&cases, "N_ci95_high");
+    let lo = column(&cases, "N_ci95_low");
+    for p in 0..2 {
+        let ln: Vec<f64> = n[3 * p..3 * p + 3].iter().map(|x| x.ln()).collect();
+        let m = ln.iter().sum::<f64>() / 3.0;
+        let sd = (ln.iter().map(|v| (v - m).powi(2)).sum::<f64>() / 2.0).sqrt();
+        // t(0.975, 2) = 2 / sqrt(2 · 0.05 · (1 − 0.05 / 4))... rather, the textbook 4.302653.
+        let half = 4.302_652_729_749_464 * sd / 3f64.sqrt();
+        assert!((g[p] - m.exp()).abs() <= 1e-9 * g[p]);
+        assert!((hi[p] - (m + half).exp()).abs() <= 1e-9 * hi[p]);
+        assert!((lo[p] - (m - half).exp()).abs() <= 1e-9 * lo[p] && lo[p] > 0.0);
+    }
+    let verdicts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("verdicts.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        verdicts["energy"]["b_N60"]["per_seed"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3,
+        "{verdicts}"
+    );
+    assert!(whole.join("fig_sequence.svg").exists());
     // Two jobs side by side from an empty checkpoint folder: the same bytes, and each
     // specimen prepared and each rod seated once (timing.csv counts the runs that did work).
     let jobs = tmp.path().join("jobs");
@@ -159,10 +201,13 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     args.extend(sweep);
     let o = spt_in(&args, &tmp.path().join("jobs-ck"));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        std::fs::read_to_string(jobs.join("cases.csv")).unwrap(),
-        cases
-    );
+    for f in ["cases.csv", "seeds.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(jobs.join(f)).unwrap(),
+            std::fs::read_to_string(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
     let timing = std::fs::read_to_string(jobs.join("timing.csv")).unwrap();
     let runs = column(&timing[..timing.find("\ntotal").unwrap()], "runs");
     assert_eq!(runs, vec![3.0, 3.0, 3.0, 6.0, 6.0], "{timing}");
@@ -197,41 +242,124 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     run(with(&["--case", "5", "--rrd", rrd.to_str().unwrap()]));
     let size = std::fs::metadata(rrd.join("case-5.rrd")).unwrap().len();
     assert!(size > 1000, "case-5.rrd has {size} bytes");
-    std::fs::rename(
-        split.join("cases/case-4.json"),
-        tmp.path().join("case-4.json"),
-    )
-    .unwrap();
+    let seed2 = "cases/eta0.5-l10-seed2.json";
+    std::fs::rename(split.join(seed2), tmp.path().join("moved.json")).unwrap();
     let mut a = vec!["study", "presets/tiny.toml", "--collect", split_s];
     a.extend(sweep);
     let o = spt_status(&a, tmp.path());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "collect with a case missing succeeded");
-    assert!(err.contains("case 4 (η_d = 1, l = 10 m, seed 2)"), "{err}");
+    assert!(err.contains("case 4 (η_d = 0.5, l = 10 m, seed 2)"), "{err}");
     assert!(!split.join("cases.csv").exists());
-    std::fs::rename(
-        tmp.path().join("case-4.json"),
-        split.join("cases/case-4.json"),
-    )
-    .unwrap();
+    std::fs::rename(tmp.path().join("moved.json"), split.join(seed2)).unwrap();
     spt(&a, tmp.path());
-    assert_eq!(
-        std::fs::read_to_string(split.join("cases.csv")).unwrap(),
-        cases
-    );
+    for f in ["cases.csv", "seeds.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(split.join(f)).unwrap(),
+            std::fs::read_to_string(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
     // A case file from another preset is refused by name.
     let mut b = vec![
         "study",
         "presets/tiny.toml",
         "--collect",
         split_s,
-        "--set",
-        "blow.count=2",
     ];
     b.extend(sweep);
+    b.extend(["--set", "blow.count=2"]);
     let o = spt_status(&b, tmp.path());
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("different preset"));
+    // More seeds keep every finished case: --resume with a fourth seed runs only its two.
+    let mut c = vec!["study", "presets/tiny.toml", "--resume", "--out", split_s];
+    c.extend(["--set", "sweep.eta_d=[0.4, 0.5]", "--set", "blow.count=3"]);
+    c.extend(["--seeds", "1,2,3,4"]);
+    let o = spt_status(&c, tmp.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("6 of 8 cases done, 2 to run"), "{err}");
+    assert_eq!(
+        column(&std::fs::read_to_string(split.join("cases.csv")).unwrap(), "n_seeds"),
+        vec![4.0, 4.0]
+    );
+}
+
+/// `--target-ci`: seeds are added one at a time until every point's N60 interval is narrow
+/// enough, and never beyond `--max-seeds`. A target no study of two seeds can meet (an
+/// interval of high/low ≤ 1.0002) runs exactly the cap; a loose one (high/low ≤ 19) stops at
+/// the first seed count whose interval meets it, which the printed widths show.
+#[test]
+fn target_ci_adds_seeds_until_the_interval_holds_and_never_past_max_seeds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let base = ["study", "presets/tiny.toml", "--set", "sweep.eta_d=[]"];
+    let run = |extra: &[&str], out: &Path| {
+        let mut a = base.to_vec();
+        a.extend(["--out", out.to_str().unwrap()]);
+        a.extend(extra);
+        let o = spt_in(&a, &tmp.path().join("ck"));
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{err}");
+        err
+    };
+    let tight = tmp.path().join("tight");
+    let err = run(
+        &["--seeds", "1", "--target-ci", "0.0001", "--max-seeds", "3"],
+        &tight,
+    );
+    assert!(err.contains("not met at --max-seeds 3"), "{err}");
+    let seeds = std::fs::read_to_string(tight.join("seeds.csv")).unwrap();
+    assert_eq!(column(&seeds, "seed"), vec![1.0, 2.0, 3.0]);
+    // The loose target: the widths printed after each round decide where it stops.
+    let loose = tmp.path().join("loose");
+    let err = run(
+        &["--seeds", "1", "--target-ci", "0.9", "--max-seeds", "6"],
+        &loose,
+    );
+    let cases = std::fs::read_to_string(loose.join("cases.csv")).unwrap();
+    let n = column(&cases, "n_seeds")[0];
+    let width = column(&cases, "N60_ci95_high")[0] / column(&cases, "N60_ci95_low")[0];
+    assert!(width <= 19.0 + 1e-9, "stopped at {n} seeds with high/low {width}");
+    assert!(err.contains(&format!("met on {n} seeds")), "{err}");
+    // Every round before the last missed the target: one seed gives no interval, and each
+    // later round's printed width is above it.
+    let widths: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("  η_d = "))
+        .map(|l| l.rsplit(": ").next().unwrap())
+        .collect();
+    assert_eq!(widths.len() as f64, n, "{err}");
+    assert_eq!(widths[0], "no interval");
+    for w in &widths[1..widths.len() - 1] {
+        assert!(w.parse::<f64>().unwrap() > 19.0, "{err}");
+    }
+}
+
+/// A case that fails at run time (injected by its key) does not end the study: the other
+/// cases run, the failure is named, the exit status is non-zero, and cases.csv is written
+/// from what finished.
+#[test]
+fn a_failed_case_leaves_the_others_and_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = spt_vcc()
+        .args(["study", "presets/tiny.toml", "--set", "sweep.eta_d=[0.8, 1.0]"])
+        .args(["--seeds", "1,2", "--out"])
+        .arg(&out)
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .env("SPT_VCC_TEST_FAIL_CASE", "eta1-l10-seed2")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("1 case(s) failed") && err.contains("case 3 (η_d = 1, l = 10 m, seed 2)"),
+        "{err}"
+    );
+    let cases = std::fs::read_to_string(out.join("cases.csv")).unwrap();
+    assert_eq!(column(&cases, "n_seeds"), vec![2.0, 1.0], "{cases}");
 }
 
 /// The overburden study: a `tiny` confinement sweep of two values over two seeds (four

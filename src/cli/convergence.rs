@@ -1,7 +1,6 @@
 //! `spt-vcc convergence` (error against run time) and `spt-vcc report` (a study as Markdown).
 
 use super::args::{CheckpointArgs, OutArgs, PresetArgs, ThreadArgs};
-use anyhow::Context;
 use clap::Args;
 use std::path::PathBuf;
 
@@ -36,11 +35,7 @@ pub struct ReportArgs {
 }
 
 pub fn report(a: ReportArgs) -> anyhow::Result<()> {
-    let path = a.dir.join("summary.json");
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
-    let s: spt_vcc::run::study::StudySummary = serde_json::from_str(&text)
-        .with_context(|| format!("{} is not a study summary", path.display()))?;
+    let s = spt_vcc::run::study::StudySummary::read(&a.dir)?;
     print!("{}", spt_vcc::run::study::markdown(&s));
     if a.cases {
         print!("{}", spt_vcc::run::study::case_table(&s));

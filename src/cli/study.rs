@@ -41,12 +41,42 @@ pub struct StudyArgs {
     /// plots; refuses (naming them) if a case is missing or from another preset.
     #[arg(long, value_name = "DIR", conflicts_with_all = ["vtk", "rrd"])]
     collect: Option<std::path::PathBuf>,
+    /// Skip the cases already finished in DIR/cases (recognised by their sweep point's
+    /// values, seed and preset); with --slurm, submit only the others. Refuses case files
+    /// made from another preset.
+    #[arg(long, conflicts_with_all = ["case", "prepare", "collect"])]
+    resume: bool,
+    /// Go on with the other cases when one fails, list the failures at the end and exit
+    /// non-zero (false: stop at the first failure).
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set, value_name = "BOOL")]
+    keep_going: bool,
+    /// Add seeds (the next integers after the largest) until every sweep point's N60
+    /// interval satisfies high/low ≤ (1 + R)/(1 − R), e.g. 0.15 for about ±15 %.
+    #[arg(long, value_name = "R", conflicts_with_all = ["case", "prepare", "collect", "slurm"],
+          value_parser = parse_target)]
+    target_ci: Option<f64>,
+    /// With --target-ci: stop adding seeds at this many.
+    #[arg(long, value_name = "M", default_value_t = 10, requires = "target_ci",
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    max_seeds: usize,
     #[command(flatten)]
     checkpoints: CheckpointArgs,
     #[command(flatten)]
     record: RecordArgs,
     #[command(flatten)]
     slurm: SlurmOpts,
+}
+
+/// `--target-ci R`: a half-width in (0, 1).
+fn parse_target(s: &str) -> Result<f64, String> {
+    let r: f64 = s.parse().map_err(|e| format!("{e}"))?;
+    if r > 0.0 && r < 1.0 {
+        Ok(r)
+    } else {
+        Err(format!(
+            "a relative half-width in (0, 1) (0.15: N60 within about ±15 %), got {r}"
+        ))
+    }
 }
 
 /// `study --slurm` and the options only it takes.
@@ -82,10 +112,6 @@ struct SlurmOpts {
     /// With --slurm: write the scripts and print the sbatch commands; submit nothing.
     #[arg(long, requires = "slurm")]
     dry_run: bool,
-    /// With --slurm: submit only the cases with no case file in DIR/cases (and the
-    /// seeds they need); refuses case files made from another preset.
-    #[arg(long, requires = "slurm")]
-    resume: bool,
 }
 
 impl SlurmOpts {
@@ -100,116 +126,331 @@ impl SlurmOpts {
     }
 }
 
+/// A study's cases for one list of seeds, each validated.
+struct Plan {
+    p: Preset,
+    cases: Vec<spt_vcc::run::study::Case>,
+    presets: Vec<Preset>,
+    /// Each case with its preset's case hash.
+    expected: Vec<(spt_vcc::run::study::Case, String)>,
+    hammer_energy: f64,
+}
+
+impl Plan {
+    /// The cases of `a`'s preset on `seeds` (None: `--seeds`, else the preset's own).
+    fn new(a: &StudyArgs, seeds: Option<&[u64]>) -> anyhow::Result<Plan> {
+        use spt_vcc::run::study;
+        let mut set = a.preset.set.clone();
+        if let Some(seeds) = seeds.or(a.seeds.as_deref()) {
+            anyhow::ensure!(!seeds.is_empty(), "--seeds: give at least one seed");
+            let list: Vec<String> = seeds.iter().map(u64::to_string).collect();
+            set.push(format!("sweep.seeds=[{}]", list.join(",")));
+        }
+        let p = spt_vcc::model::embedded::load(&a.preset.preset, &set)?;
+        anyhow::ensure!(
+            p.blow.is_some(),
+            "{}: a study needs [blow], [rod] and [hammer]",
+            a.preset.preset.display()
+        );
+        let hammer = p.hammer.clone().unwrap_or_default();
+        let hammer_energy = hammer.mass * p.gravity.acceleration * hammer.drop;
+        // Validate every case before any work.
+        let cases = study::cases(&p);
+        let presets: Vec<Preset> = cases
+            .iter()
+            .map(|c| {
+                let mut o = set.clone();
+                o.extend(c.overrides());
+                spt_vcc::model::embedded::load(&a.preset.preset, &o)
+            })
+            .collect::<Result<_, _>>()?;
+        let expected = cases
+            .iter()
+            .cloned()
+            .zip(presets.iter().map(Preset::case_hash))
+            .collect();
+        Ok(Plan {
+            p,
+            cases,
+            presets,
+            expected,
+            hammer_energy,
+        })
+    }
+}
+
 pub fn study(a: StudyArgs) -> anyhow::Result<()> {
     use spt_vcc::run::study;
-    let mut set = a.preset.set.clone();
-    if let Some(seeds) = &a.seeds {
-        anyhow::ensure!(!seeds.is_empty(), "--seeds: give at least one seed");
-        let list: Vec<String> = seeds.iter().map(u64::to_string).collect();
-        set.push(format!("sweep.seeds=[{}]", list.join(",")));
-    }
-    let p = spt_vcc::model::embedded::load(&a.preset.preset, &set)?;
-    anyhow::ensure!(
-        p.blow.is_some(),
-        "{}: a study needs [blow], [rod] and [hammer]",
-        a.preset.preset.display()
-    );
-    let out = a.out.dir(&p.name);
-    let hammer = p.hammer.clone().unwrap_or_default();
-    let hammer_energy = hammer.mass * p.gravity.acceleration * hammer.drop;
-    // Validate every case before any work.
-    let cases = study::cases(&p);
-    let presets: Vec<Preset> = cases
-        .iter()
-        .map(|c| {
-            let mut o = set.clone();
-            o.extend(c.overrides());
-            spt_vcc::model::embedded::load(&a.preset.preset, &o)
-        })
-        .collect::<Result<_, _>>()?;
-    let expected: Vec<(study::Case, String)> = cases
-        .iter()
-        .cloned()
-        .zip(presets.iter().map(Preset::hash))
-        .collect();
+    let plan = Plan::new(&a, None)?;
+    let out = a.out.dir(&plan.p.name);
     if let Some(dir) = &a.collect {
-        return collect_study(dir, &p.name, &expected, hammer_energy);
+        return collect_study(dir, &plan, &[]).map(drop);
     }
     if a.slurm.slurm {
-        return slurm_study(&a, &p, &out, &expected);
+        return slurm_study(&a, &plan.p, &out, &plan.expected);
     }
     let ckpt = a.checkpoints.dir();
     if let Some(k) = a.prepare {
-        let specimens = study::specimens(&p);
-        let sp = *specimens.get(k).ok_or_else(|| {
-            let list: Vec<String> = specimens.iter().map(study::Specimen::label).collect();
-            anyhow::anyhow!(
-                "--prepare {k}: the study prepares {} specimen(s) (0..{}): {}",
-                specimens.len(),
-                specimens.len(),
-                list.join("; ")
-            )
-        })?;
-        let at = cases.iter().position(|c| c.specimen() == sp).unwrap_or(0);
-        let mut setup = presets[at].clone();
-        setup.blow = None;
-        setup.sweep = None;
-        eprintln!(
-            "{}: specimen and installation into {}",
-            sp.label(),
-            ckpt.display()
+        return prepare(&a, &plan, k, &out, ckpt);
+    }
+    if let Some(k) = a.case {
+        anyhow::ensure!(
+            k < plan.cases.len(),
+            "--case {k}: the study has cases 0..{}",
+            plan.cases.len()
         );
-        let opts = RunOptions {
-            threads: a.threads.threads,
-            checkpoint_dir: Some(ckpt),
-            ..Default::default()
-        };
-        let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
-        let s = runner::run(&setup, &opts, &mut sinks, None)?;
-        if let Some(f) = &s.run.failure {
-            bail!("{}: numerical failure: {f}", sp.label());
-        }
-        // What the preparation cost, for the study's timing table at --collect.
-        let file = study::specimen_file(&out, k);
-        if let Some(dir) = file.parent() {
-            std::fs::create_dir_all(dir)?;
-        }
-        spt_vcc::protocol::summary::write_json(&file, &s)?;
+        run_cases(&a, &plan, &[k], &out, &ckpt)?.into_result()?;
+        eprintln!(
+            "case written to {}",
+            study::case_file(&out, &plan.cases[k]).display()
+        );
         return Ok(());
     }
-    let selected: Vec<usize> = match a.case {
-        Some(k) => {
-            anyhow::ensure!(
-                k < cases.len(),
-                "--case {k}: the study has cases 0..{}",
-                cases.len()
-            );
-            vec![k]
-        }
-        None => (0..cases.len()).collect(),
+    let Some(target) = a.target_ci else {
+        whole_study(&a, &plan, &out, &ckpt, a.resume)?;
+        return Ok(());
     };
+    // Seeds added one at a time until every point's N60 interval is narrow enough.
+    let width = (1.0 + target) / (1.0 - target);
+    let mut seeds = study::seeds(&plan.p);
+    let mut plan = plan;
+    let mut resume = a.resume;
+    loop {
+        let summary = whole_study(&a, &plan, &out, &ckpt, resume)?;
+        // Later rounds reuse every case finished before.
+        resume = true;
+        let widths: Vec<(String, Option<f64>)> = summary
+            .points
+            .iter()
+            .map(|p| {
+                (
+                    format!("η_d = {}, l = {} m{}", p.eta_d, p.rod_length, sigma_label(p)),
+                    p.get("N60").and_then(|s| s.ratio_width()),
+                )
+            })
+            .collect();
+        let widest = widths
+            .iter()
+            .max_by(|x, y| x.1.unwrap_or(f64::INFINITY).total_cmp(&y.1.unwrap_or(f64::INFINITY)));
+        let met = widths.iter().all(|w| w.1.is_some_and(|x| x <= width));
+        eprintln!(
+            "--target-ci {target}: N60 high/low per point on {} seed(s) (target ≤ {width:.3}):",
+            seeds.len()
+        );
+        for (label, w) in &widths {
+            eprintln!(
+                "  {label}: {}",
+                w.map_or("no interval".into(), |w| format!("{w:.3}"))
+            );
+        }
+        if met {
+            eprintln!("--target-ci {target}: met on {} seeds", seeds.len());
+            return Ok(());
+        }
+        if seeds.len() >= a.max_seeds {
+            eprintln!(
+                "--target-ci {target}: not met at --max-seeds {} (widest: {}, {})",
+                a.max_seeds,
+                widest.map_or("–".into(), |w| w.0.clone()),
+                widest
+                    .and_then(|w| w.1)
+                    .map_or("no interval".into(), |w| format!("high/low {w:.3}"))
+            );
+            return Ok(());
+        }
+        let next = seeds.iter().max().map_or(1, |s| s + 1);
+        seeds.push(next);
+        eprintln!(
+            "--target-ci {target}: adding seed {next} (bound by {})",
+            widest.map_or("–".into(), |w| w.0.clone())
+        );
+        plan = Plan::new(&a, Some(&seeds))?;
+    }
+}
+
+/// ", σ' = 200 kPa" when the study sweeps σ'.
+fn sigma_label(p: &spt_vcc::run::study::PointStats) -> String {
+    if p.confinement > 0.0 {
+        format!(", σ' = {} kPa", p.confinement / 1e3)
+    } else {
+        String::new()
+    }
+}
+
+/// `study --prepare K`: the K-th specimen and its installation into the checkpoint folder.
+fn prepare(
+    a: &StudyArgs,
+    plan: &Plan,
+    k: usize,
+    out: &std::path::Path,
+    ckpt: std::path::PathBuf,
+) -> anyhow::Result<()> {
+    use spt_vcc::run::study;
+    let specimens = study::specimens(&plan.p);
+    let sp = *specimens.get(k).ok_or_else(|| {
+        let list: Vec<String> = specimens.iter().map(study::Specimen::label).collect();
+        anyhow::anyhow!(
+            "--prepare {k}: the study prepares {} specimen(s) (0..{}): {}",
+            specimens.len(),
+            specimens.len(),
+            list.join("; ")
+        )
+    })?;
+    let at = plan
+        .cases
+        .iter()
+        .position(|c| c.specimen() == sp)
+        .unwrap_or(0);
+    let mut setup = plan.presets[at].clone();
+    setup.blow = None;
+    setup.sweep = None;
+    eprintln!(
+        "{}: specimen and installation into {}",
+        sp.label(),
+        ckpt.display()
+    );
+    let opts = RunOptions {
+        threads: a.threads.threads,
+        checkpoint_dir: Some(ckpt),
+        ..Default::default()
+    };
+    let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
+    let s = runner::run(&setup, &opts, &mut sinks, None)?;
+    if let Some(f) = &s.run.failure {
+        bail!("{}: numerical failure: {f}", sp.label());
+    }
+    // What the preparation cost, for the study's timing table at --collect.
+    let file = study::specimen_file(out, k);
+    if let Some(dir) = file.parent() {
+        std::fs::create_dir_all(dir)?;
+    }
+    spt_vcc::protocol::summary::write_json(&file, &s)?;
+    Ok(())
+}
+
+/// What a run of cases left: the failed ones with their reasons, and whether it was
+/// cancelled.
+#[derive(Default)]
+struct Outcome {
+    failed: Vec<(spt_vcc::run::study::Case, String)>,
+    cancelled: bool,
+}
+
+impl Outcome {
+    /// An error naming every failed case, or that the run was cancelled.
+    fn into_result(self) -> anyhow::Result<()> {
+        if !self.failed.is_empty() {
+            let list: Vec<String> = self
+                .failed
+                .iter()
+                .map(|(c, why)| format!("  {}: {why}", c.label()))
+                .collect();
+            bail!("{} case(s) failed:\n{}", self.failed.len(), list.join("\n"));
+        }
+        if self.cancelled {
+            bail!("cancelled");
+        }
+        Ok(())
+    }
+}
+
+/// The whole study (the cases not finished yet, with `resume`), then the collection from
+/// what finished. Failed cases are named at the end, after the collection, and make it an
+/// error.
+fn whole_study(
+    a: &StudyArgs,
+    plan: &Plan,
+    out: &std::path::Path,
+    ckpt: &std::path::Path,
+    resume: bool,
+) -> anyhow::Result<spt_vcc::run::study::StudySummary> {
+    use spt_vcc::run::study;
+    let inv = study::inventory(out, &plan.expected)?;
+    if resume && !inv.foreign.is_empty() {
+        bail!(
+            "--resume: {} case file(s) in {} do not belong to this study (move them away or \
+             choose another --out):\n{}",
+            inv.foreign.len(),
+            out.join("cases").display(),
+            inv.foreign_list()
+        );
+    }
+    let selected: Vec<usize> = if resume {
+        let todo: Vec<usize> = inv.missing.iter().map(|c| c.index).collect();
+        eprintln!(
+            "--resume: {} of {} cases done, {} to run",
+            inv.done.len(),
+            plan.cases.len(),
+            todo.len()
+        );
+        todo
+    } else {
+        (0..plan.cases.len()).collect()
+    };
+    let start = std::time::Instant::now();
+    let outcome = run_cases(a, plan, &selected, out, ckpt)?;
+    if outcome.cancelled {
+        let mut words: Vec<String> = std::env::args().collect();
+        if !words.iter().any(|w| w == "--resume") {
+            words.push("--resume".into());
+        }
+        bail!(
+            "study cancelled: finished cases are kept in {}; resume with:\n  {}",
+            out.join("cases").display(),
+            shlex::try_join(words.iter().map(String::as_str)).unwrap_or_default()
+        );
+    }
+    if selected.is_empty() {
+        eprintln!("every case is finished");
+    }
+    let summary = collect_study(out, plan, &outcome.failed)?;
+    eprintln!(
+        "study wall time {:.0} s",
+        start.elapsed().as_secs_f64()
+    );
+    outcome.into_result()?;
+    Ok(summary)
+}
+
+/// Run the `selected` cases (sequentially or on `--jobs`), each into its case file.
+fn run_cases(
+    a: &StudyArgs,
+    plan: &Plan,
+    selected: &[usize],
+    out: &std::path::Path,
+    ckpt: &std::path::Path,
+) -> anyhow::Result<Outcome> {
     if let Some(d) = &a.record.rrd {
         std::fs::create_dir_all(d)
             .with_context(|| format!("--rrd: cannot create {}", d.display()))?;
     }
     for dir in selected
         .iter()
-        .filter_map(|&k| a.record.paths(Some(cases[k].index)).1)
+        .filter_map(|&k| a.record.paths(Some(plan.cases[k].index)).1)
     {
         spt_vcc::sinks::vtk::check_dir(&dir)?;
     }
-    // Ctrl-C cancels the cases that are running.
+    // Ctrl-C cancels the cases that are running; a second one stops at once (finished
+    // case files are whole: each is written to a temporary name and renamed).
     let running: Running = Default::default();
     let handler_running = running.clone();
-    let _ = ctrlc::set_handler(move || cancel_all(&handler_running));
+    let presses = std::sync::atomic::AtomicUsize::new(0);
+    let _ = ctrlc::set_handler(move || {
+        if presses.fetch_add(1, std::sync::atomic::Ordering::SeqCst) > 0 {
+            eprintln!("\nstopped; finished cases are kept");
+            std::process::exit(130);
+        }
+        eprintln!("\ncancelling the running cases (Ctrl-C again stops at once)");
+        cancel_all(&handler_running);
+    });
     let jobs = a.jobs.clamp(1, selected.len().max(1));
     let ctx = CaseRun {
-        a: &a,
-        cases: &cases,
-        presets: &presets,
-        expected: &expected,
-        out: &out,
-        ckpt: &ckpt,
+        a,
+        cases: &plan.cases,
+        presets: &plan.presets,
+        expected: &plan.expected,
+        out,
+        ckpt,
         running: &running,
         threads: if jobs > 1 && a.threads.threads == 0 {
             (std::thread::available_parallelism().map_or(1, |n| n.get()) / jobs).max(1)
@@ -218,42 +459,39 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         },
     };
     let start = std::time::Instant::now();
-    if jobs == 1 {
-        for (n, &k) in selected.iter().enumerate() {
-            let elapsed = start.elapsed().as_secs_f64();
-            let eta = if n > 0 {
-                format!("{:.0} s", eta_seconds(elapsed, n, selected.len()))
-            } else {
-                "--".into()
-            };
-            eprintln!(
-                "{} ({}/{})   study ETA {eta}",
-                cases[k].label(),
-                n + 1,
-                selected.len()
-            );
-            ctx.run(k, Box::new(StderrProgress::new(false)))?;
-        }
-    } else {
-        run_parallel(&ctx, &selected, jobs, start)?;
+    if jobs > 1 {
+        return run_parallel(&ctx, selected, jobs, start);
     }
-    match a.case {
-        None => {
-            collect_study(&out, &p.name, &expected, hammer_energy)?;
-            eprintln!(
-                "study wall time {:.0} s ({jobs} job{} × {} thread{})",
-                start.elapsed().as_secs_f64(),
-                if jobs > 1 { "s" } else { "" },
-                ctx.threads_label(),
-                if ctx.threads == 1 { "" } else { "s" }
-            );
-            Ok(())
-        }
-        Some(k) => {
-            eprintln!("case written to {}", study::case_file(&out, k).display());
-            Ok(())
+    let mut outcome = Outcome::default();
+    for (n, &k) in selected.iter().enumerate() {
+        let elapsed = start.elapsed().as_secs_f64();
+        let eta = if n > 0 {
+            format!("{:.0} s", eta_seconds(elapsed, n, selected.len()))
+        } else {
+            "--".into()
+        };
+        eprintln!(
+            "{} ({}/{})   study ETA {eta}",
+            plan.cases[k].label(),
+            n + 1,
+            selected.len()
+        );
+        match ctx.run(k, Box::new(StderrProgress::new(false))) {
+            CaseEnd::Done => {}
+            CaseEnd::Cancelled => {
+                outcome.cancelled = true;
+                break;
+            }
+            CaseEnd::Failed(why) => {
+                eprintln!("{}: failed: {why}", plan.cases[k].label());
+                outcome.failed.push((plan.cases[k].clone(), why));
+                if !a.keep_going {
+                    break;
+                }
+            }
         }
     }
+    Ok(outcome)
 }
 
 /// The cancel channels of the cases running, by case index.
@@ -297,12 +535,43 @@ impl CaseRun<'_> {
         }
     }
 
-    /// Run case `k` into its case file, reporting through `progress`.
-    fn run(&self, k: usize, progress: Box<dyn EventSink>) -> anyhow::Result<()> {
+    /// Run case `k` into its case file, reporting through `progress`. A panic in the case
+    /// is its failure, not the study's.
+    fn run(&self, k: usize, progress: Box<dyn EventSink>) -> CaseEnd {
+        let run = std::panic::AssertUnwindSafe(|| self.run_case(k, progress));
+        let end = match std::panic::catch_unwind(run) {
+            Ok(end) => end,
+            Err(panic) => {
+                if let Ok(mut guard) = self.running.lock() {
+                    guard.remove(&k);
+                }
+                let msg = panic
+                    .downcast_ref::<String>()
+                    .cloned()
+                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
+                    .unwrap_or_else(|| "unknown".into());
+                CaseEnd::Failed(format!("panicked: {msg}"))
+            }
+        };
+        if let CaseEnd::Failed(_) = end {
+            // A file of an earlier run of this case must not be collected in its place.
+            let _ = std::fs::remove_file(spt_vcc::run::study::case_file(self.out, &self.cases[k]));
+        }
+        end
+    }
+
+    fn run_case(&self, k: usize, progress: Box<dyn EventSink>) -> CaseEnd {
         use spt_vcc::run::study;
         let (c, cp) = (&self.cases[k], &self.presets[k]);
+        // Tests make one case fail at run time by naming its key.
+        if std::env::var("SPT_VCC_TEST_FAIL_CASE").is_ok_and(|key| key == c.key()) {
+            return CaseEnd::Failed("injected failure (SPT_VCC_TEST_FAIL_CASE)".into());
+        }
         let mut sinks: Vec<Box<dyn EventSink>> = vec![progress];
-        sinks.extend(self.a.record.sinks(Some(c.index), &cp.record)?);
+        match self.a.record.sinks(Some(c.index), &cp.record) {
+            Ok(more) => sinks.extend(more),
+            Err(e) => return CaseEnd::Failed(format!("recording: {e:#}")),
+        }
         let (tx, rx) = mpsc::channel();
         if let Ok(mut guard) = self.running.lock() {
             guard.insert(k, tx);
@@ -316,35 +585,49 @@ impl CaseRun<'_> {
         if let Ok(mut guard) = self.running.lock() {
             guard.remove(&k);
         }
-        let summary = summary?;
         drop(sinks);
+        let summary = match summary {
+            Ok(s) => s,
+            Err(e) => return CaseEnd::Failed(format!("{e:#}")),
+        };
         if summary.run.cancelled {
-            bail!("study cancelled during {}", c.label());
+            return CaseEnd::Cancelled;
         }
         if let Some(f) = &summary.run.failure {
-            bail!("{}: numerical failure: {f}", c.label());
+            return CaseEnd::Failed(format!("numerical failure: {f}"));
         }
-        study::write_case(
+        let file = study::case_file(self.out, c);
+        match study::write_case(
             self.out,
             &study::CaseResult {
                 case: c.clone(),
                 preset_hash: self.expected[k].1.clone(),
                 summary,
             },
-        )?;
-        Ok(())
+        ) {
+            Ok(()) => CaseEnd::Done,
+            Err(e) => CaseEnd::Failed(format!("cannot write {}: {e}", file.display())),
+        }
     }
+}
+
+/// How one case ended.
+enum CaseEnd {
+    Done,
+    Cancelled,
+    Failed(String),
 }
 
 /// `study --jobs J`: the cases on J jobs in this process, each job a case at a time. A case
 /// that must make a specimen or a seated state runs before the cases that start from it
-/// ([`spt_vcc::run::study::Schedule`]).
+/// ([`spt_vcc::run::study::Schedule`]). A failed case leaves the others running unless
+/// `--keep-going false`.
 fn run_parallel(
     ctx: &CaseRun,
     selected: &[usize],
     jobs: usize,
     start: std::time::Instant,
-) -> anyhow::Result<()> {
+) -> anyhow::Result<Outcome> {
     use spt_vcc::run::study;
     let p0 = &ctx.presets[selected[0]];
     let specimens = study::specimens(p0);
@@ -374,21 +657,21 @@ fn run_parallel(
             (sp, g)
         })
         .collect();
-    let schedule =
-        std::sync::Mutex::new((study::Schedule::new(keys), None::<anyhow::Error>, 0usize));
+    let schedule = std::sync::Mutex::new((study::Schedule::new(keys), Outcome::default(), 0usize));
     let wake = std::sync::Condvar::new();
     eprintln!(
         "{} cases on {jobs} jobs of {} thread(s); each line names its case",
         selected.len(),
         ctx.threads_label()
     );
+    let stop = |o: &Outcome| o.cancelled || (!ctx.a.keep_going && !o.failed.is_empty());
     std::thread::scope(|scope| {
         for _ in 0..jobs {
             scope.spawn(|| loop {
                 let next = {
                     let Ok(mut s) = schedule.lock() else { return };
                     loop {
-                        if s.1.is_some() || s.0.all_taken() {
+                        if stop(&s.1) || s.0.all_taken() {
                             break None;
                         }
                         if let Some(i) = s.0.start_next() {
@@ -408,11 +691,12 @@ fn run_parallel(
                 let label = format!("case {k}: ");
                 eprintln!("{} started", ctx.cases[k].label());
                 let t = std::time::Instant::now();
-                let r = ctx.run(k, Box::new(StderrProgress::labelled(label)));
+                let end = ctx.run(k, Box::new(StderrProgress::labelled(label)));
                 let Ok(mut s) = schedule.lock() else { return };
-                match r {
-                    Ok(()) => {
-                        s.0.finish(i);
+                // A failed case frees the cases after it too: they make their own states.
+                s.0.finish(i);
+                match end {
+                    CaseEnd::Done => {
                         s.2 += 1;
                         let done = s.2;
                         let elapsed = start.elapsed().as_secs_f64();
@@ -425,10 +709,13 @@ fn run_parallel(
                             eta_seconds(elapsed, done, selected.len())
                         );
                     }
-                    Err(e) => {
-                        s.1.get_or_insert(e);
-                        // The others stop too: the study cannot be completed.
-                        cancel_all(ctx.running);
+                    CaseEnd::Cancelled => s.1.cancelled = true,
+                    CaseEnd::Failed(why) => {
+                        eprintln!("{}: failed: {why}", ctx.cases[k].label());
+                        s.1.failed.push((ctx.cases[k].clone(), why));
+                        if !ctx.a.keep_going {
+                            cancel_all(ctx.running);
+                        }
                     }
                 }
                 drop(s);
@@ -436,13 +723,10 @@ fn run_parallel(
             });
         }
     });
-    let (_, err, _) = schedule
+    let (_, outcome, _) = schedule
         .into_inner()
         .map_err(|_| anyhow::anyhow!("a study job panicked"))?;
-    match err {
-        Some(e) => Err(e),
-        None => Ok(()),
-    }
+    Ok(outcome)
 }
 
 /// `study --slurm`: the scripts of the stages with work left, submitted one after another.
@@ -476,7 +760,7 @@ fn slurm_study(
             inv.foreign_list()
         );
     }
-    if !s.resume && !inv.done.is_empty() {
+    if !a.resume && !inv.done.is_empty() {
         bail!(
             "{} already holds {} of the study's {} cases: --resume submits only the missing \
              ones (or choose another --out)",
@@ -485,7 +769,7 @@ fn slurm_study(
             expected.len()
         );
     }
-    if s.resume && !s.dry_run {
+    if a.resume && !s.dry_run {
         let left = slurm::still_queued(&out)?;
         anyhow::ensure!(
             left.is_empty(),
@@ -542,7 +826,7 @@ fn slurm_study(
     };
     let scripts = plan.scripts()?;
     slurm::write(&scripts)?;
-    if s.resume {
+    if a.resume {
         eprintln!(
             "--resume: {} of {} cases done, {} to run",
             inv.done.len(),
@@ -601,16 +885,16 @@ fn slurm_study(
     Ok(())
 }
 
-/// `study --collect`: every expected case must be there and from this preset; then the
-/// merged outputs. Nothing is written when a case is missing or foreign.
-pub fn collect_study(
+/// `study --collect`: every expected case must be there and from this preset, but for the
+/// `failed` ones of the run that calls it; then the merged outputs. Nothing is written when
+/// a case is missing or foreign.
+fn collect_study(
     dir: &std::path::Path,
-    name: &str,
-    expected: &[(spt_vcc::run::study::Case, String)],
-    hammer_energy: f64,
-) -> anyhow::Result<()> {
+    plan: &Plan,
+    failed: &[(spt_vcc::run::study::Case, String)],
+) -> anyhow::Result<spt_vcc::run::study::StudySummary> {
     use spt_vcc::run::study;
-    let inv = study::inventory(dir, expected)?;
+    let inv = study::inventory(dir, &plan.expected)?;
     if !inv.foreign.is_empty() {
         bail!(
             "{} case file(s) do not belong to this study:\n{}",
@@ -618,21 +902,30 @@ pub fn collect_study(
             inv.foreign_list()
         );
     }
-    if !inv.missing.is_empty() {
-        let list: Vec<String> = inv
-            .missing
-            .iter()
-            .map(|c| format!("  {}", c.label()))
-            .collect();
+    let missing: Vec<&study::Case> = inv
+        .missing
+        .iter()
+        .filter(|c| !failed.iter().any(|f| f.0.same_as(c)))
+        .collect();
+    if !missing.is_empty() {
+        let list: Vec<String> = missing.iter().map(|c| format!("  {}", c.label())).collect();
         bail!(
             "{} of {} cases are missing in {} (nothing written):\n{}",
-            inv.missing.len(),
-            expected.len(),
+            missing.len(),
+            plan.expected.len(),
             dir.join("cases").display(),
             list.join("\n")
         );
     }
-    let (written, times) = study::collect(dir, name, inv.done, hammer_energy)?;
+    if !failed.is_empty() {
+        eprintln!(
+            "collecting the {} of {} cases that finished (n_seeds in cases.csv counts them)",
+            inv.done.len(),
+            plan.expected.len()
+        );
+    }
+    let (written, times, summary) =
+        study::collect(dir, &plan.p.name, inv.done, plan.hammer_energy)?;
     for f in written {
         eprintln!("wrote {}", f.display());
     }
@@ -640,5 +933,6 @@ pub fn collect_study(
         "time per phase, summed over the jobs:\n{}",
         study::timing_table(&times)
     );
-    Ok(())
+    eprint!("{}", study::markdown(&summary));
+    Ok(summary)
 }

@@ -23,10 +23,11 @@ pub struct Ledger {
 }
 
 /// Why a blow ended.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum BlowEnd {
     /// Rod at rest, packing in equilibrium and servo walls still (model.md §5).
+    #[default]
     Rest,
     /// Hard stop at `blow.max_duration`.
     MaxDuration,
@@ -67,7 +68,7 @@ impl RestLastUnmet {
 }
 
 /// Measures of one blow, model.md §7.
-#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 pub struct BlowResult {
     /// Blow number, 1-based.
     pub blow: u32,
@@ -115,6 +116,16 @@ pub struct BlowResult {
     /// Effective resistance E_blow/Δρ, N (None when Δρ ≤ 0).
     #[serde(default)]
     pub r_eff: Option<f64>,
+    /// The quake q = penetration_peak − Δρ, m: the elastic part of the tip's travel.
+    #[serde(default)]
+    pub quake: f64,
+    /// Hiley's resistance R_p = 2·E_blow/(penetration_peak + Δρ), N: it does not hang on
+    /// reading the small set (None when the tip never went down).
+    #[serde(default)]
+    pub r_p: Option<f64>,
+    /// The tip's height above the base plate when the blow ended, m.
+    #[serde(default)]
+    pub clearance: f64,
     /// The installation's mean push resistance over the last quarter of the push, N: a
     /// CPT-like static reference for `r_eff`.
     #[serde(default)]
@@ -151,42 +162,14 @@ pub struct BlowResult {
 }
 
 impl BlowResult {
-    /// A blow of zeros, for tests to fill in.
+    /// A blow of zeros but for its number, η_d and rod length, for tests to fill in.
     #[cfg(test)]
     pub(crate) fn blank() -> BlowResult {
         BlowResult {
             blow: 1,
             eta_d: 1.0,
             rod_length: 10.0,
-            rod_mass: 0.0,
-            f_max: 0.0,
-            t_max: 0.0,
-            t_eq: 0.0,
-            end: BlowEnd::Rest,
-            t_switch: None,
-            w_h: 0.0,
-            u_r: 0.0,
-            e_blow: 0.0,
-            er: 0.0,
-            penetration: 0.0,
-            penetration_peak: 0.0,
-            penetration_switch: 0.0,
-            seating_sink: 0.0,
-            e_blow_switch: 0.0,
-            r_eff: None,
-            push_resistance: 0.0,
-            walls: BlowWalls::Lid,
-            end_velocity: 0.0,
-            n: None,
-            n60: None,
-            ledger: Ledger::default(),
-            confinement: 0.0,
-            steps: 0,
-            rebuilds: 0,
-            wall_seconds: 0.0,
-            settling_steps: 0,
-            settling_wall_seconds: 0.0,
-            rest_last_unmet: None,
+            ..Default::default()
         }
     }
 
@@ -267,5 +250,107 @@ mod tests {
         assert!(b.describe().ends_with("(settling waited for the rod)"));
         b.end = BlowEnd::MaxDuration;
         assert!(!b.describe().contains("waited"));
+    }
+}
+
+/// The counted sequence of a case (model.md §5 "Blow sequence"): blows `counted_from` …
+/// `count` in one specimen, N from their cumulative set as the standard counts it.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct Sequence {
+    /// The first counted blow j.
+    pub counted_from: u32,
+    /// The blows the sequence was to drive, k.
+    pub count: u32,
+    /// Counted blows that ran: k − j + 1 when complete.
+    pub blows_counted: u32,
+    /// S = ρ_k − ρ_{j−1}: the sum of the counted blows' settled sets, m.
+    pub counted_set: f64,
+    /// 0.30 m · blows_counted / S (None when S ≤ 0 or nothing was counted).
+    #[serde(rename = "N")]
+    pub n: Option<f64>,
+    /// The mean of the counted blows' ER.
+    #[serde(rename = "ER")]
+    pub er: f64,
+    /// N · ER / 0.6.
+    #[serde(rename = "N60")]
+    pub n60: Option<f64>,
+    /// Means over the counted blows, J.
+    #[serde(rename = "W_H")]
+    pub w_h: f64,
+    #[serde(rename = "U_R")]
+    pub u_r: f64,
+    #[serde(rename = "E_blow")]
+    pub e_blow: f64,
+    /// Σ E_blow / S over the counted blows, N.
+    pub r_eff: Option<f64>,
+    /// The mean of the counted blows' R_p, N.
+    pub r_p: Option<f64>,
+    /// Every blow ran, ended at rest, and S > 0: only complete sequences enter a case's
+    /// statistics.
+    pub complete: bool,
+    /// Why the sequence is not complete.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub incomplete: Option<String>,
+}
+
+impl Sequence {
+    /// The sequence measured by `blows` (in order, from blow 1) when `count` blows were to
+    /// run and counting starts at blow `counted_from`; `cut` says why the sequence stopped
+    /// early, if it did.
+    pub fn of(blows: &[BlowResult], counted_from: u32, count: u32, cut: Option<String>) -> Self {
+        let counted: Vec<&BlowResult> = blows
+            .iter()
+            .filter(|b| b.blow >= counted_from && b.blow <= count)
+            .collect();
+        let n_counted = counted.len() as u32;
+        let sum = |f: &dyn Fn(&BlowResult) -> f64| counted.iter().map(|b| f(b)).sum::<f64>();
+        let mean = |f: &dyn Fn(&BlowResult) -> f64| {
+            if counted.is_empty() {
+                0.0
+            } else {
+                sum(f) / counted.len() as f64
+            }
+        };
+        let set = sum(&|b| b.penetration);
+        let n = (n_counted > 0 && set > 0.0).then(|| 0.30 * n_counted as f64 / set);
+        let er = mean(&|b| b.er);
+        let r_ps: Vec<f64> = counted.iter().filter_map(|b| b.r_p).collect();
+        let incomplete = if let Some(why) = cut {
+            Some(why)
+        } else if let Some(b) = blows.iter().find(|b| b.end != BlowEnd::Rest) {
+            Some(format!(
+                "blow {} ended by {}, not at rest",
+                b.blow,
+                match b.end {
+                    BlowEnd::MaxDuration => "blow.max_duration",
+                    _ => "cancellation",
+                }
+            ))
+        } else if n_counted < (count + 1).saturating_sub(counted_from) {
+            Some(format!("{} of the {} blows ran", blows.len(), count))
+        } else if set <= 0.0 {
+            Some(format!(
+                "the counted set is {:.3} mm, not positive",
+                set * 1e3
+            ))
+        } else {
+            None
+        };
+        Sequence {
+            counted_from,
+            count,
+            blows_counted: n_counted,
+            counted_set: set,
+            n,
+            er,
+            n60: n.map(|n| n * er / 0.6),
+            w_h: mean(&|b| b.w_h),
+            u_r: mean(&|b| b.u_r),
+            e_blow: mean(&|b| b.e_blow),
+            r_eff: (set > 0.0 && n_counted > 0).then(|| sum(&|b| b.e_blow) / set),
+            r_p: (!r_ps.is_empty()).then(|| r_ps.iter().sum::<f64>() / r_ps.len() as f64),
+            complete: incomplete.is_none(),
+            incomplete,
+        }
     }
 }

@@ -113,9 +113,17 @@ pub struct RunStats {
     pub failure: Option<String>,
 }
 
+/// The version of `summary.json`'s layout. Readers of collected results (`report`,
+/// `study --collect`) refuse another: a case's N comes from its counted sequence since
+/// version 2, from its first blow before.
+pub const FORMAT: u32 = 2;
+
 /// `summary.json`.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
 pub struct Summary {
+    /// [`FORMAT`] when written (0: a file from before the field existed).
+    #[serde(default)]
+    pub format: u32,
     pub preset: String,
     pub seed: u64,
     pub threads: usize,
@@ -127,6 +135,17 @@ pub struct Summary {
     pub seating: Option<SeatingSummary>,
     pub run: RunStats,
     pub blows: Vec<BlowResult>,
+    /// The counted sequence over the blows (None without blows).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sequence: Option<crate::protocol::measures::Sequence>,
+}
+
+/// Write text atomically (a temporary file renamed): a reader never sees half a file.
+pub fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    std::fs::write(&tmp, text)?;
+    std::fs::rename(tmp, path)
 }
 
 /// Write JSON atomically: a reader never sees half a file.

@@ -193,6 +193,7 @@ pub fn analyse(s: &StudySummary) -> Option<Overburden> {
     let mut seeds: Vec<u64> = s.cases.iter().map(|c| c.case.seed).collect();
     seeds.sort_unstable();
     seeds.dedup();
+    // Each seed's complete sequences, at the confinements it has.
     let seed_points = |seed: u64| -> Vec<(f64, f64)> {
         let mut v: Vec<(f64, f64)> = s
             .cases
@@ -200,8 +201,8 @@ pub fn analyse(s: &StudySummary) -> Option<Overburden> {
             .filter(|c| c.case.seed == seed)
             .filter_map(|c| {
                 let sigma = c.case.confinement?;
-                let n60 = c.summary.blows.first()?.n60?;
-                Some((sigma, n60))
+                let seq = c.summary.sequence.as_ref().filter(|q| q.complete)?;
+                Some((sigma, seq.n60?))
             })
             .collect();
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -491,9 +492,9 @@ pub fn plot_n1_60(path: &Path, o: &Overburden) -> anyhow::Result<()> {
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
-    use crate::protocol::events::BlowResult;
+    use crate::protocol::measures::Sequence;
     use crate::protocol::summary::Summary;
-    use crate::run::study::{points, Case, CaseResult};
+    use crate::run::study::{Case, CaseResult};
     use rand::{Rng, SeedableRng};
 
     #[test]
@@ -525,10 +526,12 @@ mod tests {
                 let (u1, u2): (f64, f64) = (rng.random::<f64>().max(1e-300), rng.random());
                 let z = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
                 let n60 = 12.0 * (sigma / P_A).powf(n) * (sd * z).exp();
-                let blow = BlowResult {
+                let sequence = Sequence {
                     n60: Some(n60),
-                    confinement: sigma,
-                    ..BlowResult::blank()
+                    er: 0.6,
+                    n: Some(n60),
+                    complete: true,
+                    ..Default::default()
                 };
                 cases.push(CaseResult {
                     case: Case {
@@ -541,18 +544,13 @@ mod tests {
                     },
                     preset_hash: String::new(),
                     summary: Summary {
-                        blows: vec![blow],
+                        sequence: Some(sequence),
                         ..Default::default()
                     },
                 });
             }
         }
-        StudySummary {
-            preset: "synthetic".into(),
-            points: points(&cases),
-            blows: Vec::new(),
-            cases,
-        }
+        StudySummary::of("synthetic", cases)
     }
 
     #[test]

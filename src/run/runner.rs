@@ -403,13 +403,30 @@ fn run_in_pool(
         sim_time: 0.0,
     };
     let mut summary = Summary {
+        format: crate::protocol::summary::FORMAT,
         preset: p.name.clone(),
         seed: p.seed,
         threads,
         ..Default::default()
     };
     let run_start = Instant::now();
-    let result = run_phases(p, opts, &mut d, &mut summary);
+    let mut cut = None;
+    let result = run_phases(p, opts, &mut d, &mut summary, &mut cut);
+    if let Some(b) = &p.blow {
+        if !summary.blows.is_empty() {
+            let cut = cut.or_else(|| match &result {
+                Err(Stop::Cancelled) => Some("cancelled".to_string()),
+                Err(Stop::Failed(why)) => Some(format!("numerical failure: {why}")),
+                Ok(()) => None,
+            });
+            summary.sequence = Some(crate::protocol::measures::Sequence::of(
+                &summary.blows,
+                b.counted_from(),
+                b.count,
+                cut,
+            ));
+        }
+    }
     summary.run.wall_seconds = run_start.elapsed().as_secs_f64();
     summary.run.frames = d.frames_sent;
     summary.run.particle_steps_per_second = if summary.run.wall_seconds > 0.0 {
@@ -499,11 +516,14 @@ fn specimen_info(w: &World, ch: &ChamberWalls) -> SpecimenSummary {
     }
 }
 
+/// Run the phases into `summary`; `cut` gets the reason when a sequence stops short of its
+/// blows without a failure (the tip too close to the base plate).
 fn run_phases(
     p: &Preset,
     opts: &RunOptions,
     d: &mut Driver,
     summary: &mut Summary,
+    cut: &mut Option<String>,
 ) -> Result<(), Stop> {
     let (mut w, mut ch, final_radii) =
         scene::specimen_world(p).map_err(|e| Stop::Failed(e.to_string()))?;
@@ -700,7 +720,20 @@ fn run_phases(
                     ));
                 }
                 d.emit(SimEvent::BlowDone(res.clone()));
+                let clearance = res.clearance;
                 summary.blows.push(res);
+                let min = p.min_clearance();
+                if clearance < min {
+                    let why = format!(
+                        "blow {k} left the tip {:.1} mm above the base plate, closer than blow.min_clearance = {:.1} mm: the sequence stops after {k} of {} blows and is left out of the case's statistics",
+                        clearance * 1e3,
+                        min * 1e3,
+                        blow_p.count
+                    );
+                    d.log(why.clone());
+                    *cut = Some(why);
+                    break;
+                }
             }
             Err(e) => {
                 let (stop, partial) = *e;

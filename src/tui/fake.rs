@@ -305,9 +305,10 @@ fn fake_run(
                 steps: n as u64 * 10,
                 rebuilds: n as u64,
                 wall_seconds: 0.0,
-                settling_steps: 0,
-                settling_wall_seconds: 0.0,
-                rest_last_unmet: None,
+                quake: 0.1 * pen_final,
+                r_p: Some(2.0 * last.e_blow / (2.1 * pen_final)),
+                clearance: tip_z,
+                ..Default::default()
             };
             summary.blows.push(result.clone());
             emit(sinks, SimEvent::BlowDone(result));

@@ -156,9 +156,10 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         steps: 1000,
         rebuilds: 7,
         wall_seconds: 1.0,
-        settling_steps: 0,
-        settling_wall_seconds: 0.0,
-        rest_last_unmet: None,
+        quake: 0.002,
+        r_p: Some(2.0 * e / 0.042),
+        clearance: 0.15,
+        ..Default::default()
     }
 }
 

@@ -30,6 +30,25 @@ impl Preset {
         hex_sha256(toml::to_string(self).unwrap_or_default().as_bytes())
     }
 
+    /// Hash of what decides one case's physics: the whole preset without its `[sweep]`, so
+    /// a case keeps its key when a study adds seeds or sweep points around it.
+    pub fn case_hash(&self) -> String {
+        let case = Preset {
+            sweep: None,
+            ..self.clone()
+        };
+        case.hash()
+    }
+
+    /// The tip's smallest distance above the base plate through a sequence, m:
+    /// `blow.min_clearance`, else 8·D50.
+    pub fn min_clearance(&self) -> f64 {
+        self.blow
+            .as_ref()
+            .and_then(|b| b.min_clearance)
+            .unwrap_or(8.0 * self.sand.d50())
+    }
+
     /// The overlap cap while installing: `install.overlap_cap`, else `numerics.overlap_cap`.
     pub fn install_overlap_cap(&self) -> f64 {
         self.install

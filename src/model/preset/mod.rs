@@ -141,6 +141,21 @@ impl Default for Sand {
     }
 }
 
+impl Sand {
+    /// The grading's D50, m: the diameter at 50 % passing, interpolated linearly between
+    /// the table's rows (the largest diameter when no row reaches 50 %).
+    pub fn d50(&self) -> f64 {
+        let g = &self.grading;
+        for w in g.windows(2) {
+            let ([d0, p0], [d1, p1]) = (w[0], w[1]);
+            if p1 >= 50.0 && p1 > p0 {
+                return d0 + (d1 - d0) * ((50.0 - p0) / (p1 - p0)).clamp(0.0, 1.0);
+            }
+        }
+        g.last().map_or(0.0, |r| r[0])
+    }
+}
+
 /// Fontainebleau NE34 grading scaled by 79 (assumed; model.md §1): D10 ≈ 11.9 mm,
 /// D50 = 16.6 mm, D60 ≈ 18.2 mm.
 pub fn ne34_scaled() -> Vec<[f64; 2]> {
@@ -494,6 +509,14 @@ pub struct Blow {
     pub eta_d: f64,
     /// Blows in sequence (default: 1).
     pub count: u32,
+    /// The first counted blow j of the sequence (default: min(2, count)): blows before it
+    /// seat the sampler in the driven state, and N comes from the set of blows j … count.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub counted_from: Option<u32>,
+    /// Smallest distance the tip keeps above the base plate through a sequence, m
+    /// (default: 8·D50 of the grading). A blow that ends closer stops the sequence.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_clearance: Option<f64>,
     /// Walls from seating on: `lid`, `servo` or `held` (default: lid).
     pub walls: BlowWalls,
     /// Time constant of the servo walls from seating on, s (default: the Rayleigh step).
@@ -520,11 +543,20 @@ pub struct Blow {
     pub max_duration: f64,
 }
 
+impl Blow {
+    /// The first counted blow j: `counted_from`, else min(2, count).
+    pub fn counted_from(&self) -> u32 {
+        self.counted_from.unwrap_or(self.count.min(2))
+    }
+}
+
 impl Default for Blow {
     fn default() -> Self {
         Blow {
             eta_d: 1.0,
             count: 1,
+            counted_from: None,
+            min_clearance: None,
             walls: BlowWalls::Lid,
             servo_response: None,
             seating: true,

@@ -181,6 +181,20 @@ impl Preset {
                     format!("must lie in [1, 1000], got {}", b.count),
                 );
             }
+            if let Some(j) = b.counted_from {
+                if j == 0 || j > b.count {
+                    v.err(
+                        "blow.counted_from",
+                        format!(
+                            "must lie in [1, blow.count = {}] (the first counted blow), got {j}",
+                            b.count
+                        ),
+                    );
+                }
+            }
+            if let Some(c) = b.min_clearance {
+                v.non_negative("blow.min_clearance", c);
+            }
             v.positive("blow.rest_velocity", b.rest_velocity);
             v.non_negative("blow.rest_duration", b.rest_duration);
             v.range_open("blow.rest_unbalanced", b.rest_unbalanced, 0.0, 1.0);

@@ -83,3 +83,83 @@ pub(super) fn plot(
     }
     finish(&mut chart, &root, None)
 }
+
+/// The penetrogram (`fig_sequence.svg`): each case's cumulative settled set against the
+/// blow number, one line per seed, coloured by sweep point; the counted blows are those
+/// after the dashed line.
+pub(super) fn penetrogram(path: &Path, s: &StudySummary) -> anyhow::Result<()> {
+    let e = plot_error;
+    let lines: Vec<(usize, Vec<(f64, f64)>)> = s
+        .cases
+        .iter()
+        .map(|c| {
+            let mut total = 0.0;
+            let mut pts = vec![(0.0, 0.0)];
+            for b in &c.summary.blows {
+                total += b.penetration * 1e3;
+                pts.push((b.blow as f64, total));
+            }
+            (c.case.point, pts)
+        })
+        .collect();
+    let k_max = lines
+        .iter()
+        .flat_map(|l| l.1.iter().map(|p| p.0))
+        .fold(1.0f64, f64::max);
+    let y_max = lines
+        .iter()
+        .flat_map(|l| l.1.iter().map(|p| p.1))
+        .fold(1e-3f64, f64::max);
+    let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
+    root.fill(&WHITE).map_err(e)?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(
+            "Penetrogram: cumulative settled set against blow number (a line per seed)",
+            ("sans-serif", 18),
+        )
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(56)
+        .build_cartesian_2d(0.0..k_max + 0.3, 0.0..y_max * 1.08)
+        .map_err(e)?;
+    chart
+        .configure_mesh()
+        .x_desc("blow")
+        .y_desc("cumulative set (mm)")
+        .draw()
+        .map_err(e)?;
+    if let Some(j) = s.seeds.first().map(|r| r.sequence.counted_from) {
+        let x = j as f64 - 1.0;
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(x, 0.0), (x, y_max * 1.08)],
+                6,
+                4,
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .map_err(e)?;
+    }
+    let mut labelled = Vec::new();
+    for (point, pts) in &lines {
+        let color = Palette99::pick(*point).to_rgba();
+        let series = chart
+            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+            .map_err(e)?;
+        if !labelled.contains(point) {
+            labelled.push(*point);
+            if let Some(p) = s.points.iter().find(|p| p.point == *point) {
+                let mut label = format!("η_d = {}, l = {} m", p.eta_d, p.rod_length);
+                if s.cases.iter().any(|c| c.case.confinement.is_some()) {
+                    label = format!("σ' = {} kPa, {label}", p.confinement / 1e3);
+                }
+                series.label(label).legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
+            }
+        }
+        chart
+            .draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .map_err(e)?;
+    }
+    finish(&mut chart, &root, Some(SeriesLabelPosition::UpperLeft))
+}

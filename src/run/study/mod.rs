@@ -1,18 +1,21 @@
 //! Studies: a preset's `[sweep]` expands into sweep points (confinements × rod lengths × η_d
 //! values), each run once per seed (`[sweep] seeds`), from its own specimen and installation:
-//! one per (confinement, seed), a [`Specimen`]. A case is one (sweep point, seed); `study
-//! --case K` runs one into `DIR/cases/case-K.json`; `study --collect DIR` checks that every
-//! case is there and merges them into `results.csv` (a row per case and blow), `cases.csv` (a
-//! row per sweep point: mean, standard deviation and 95 % interval over the seeds),
-//! `summary.json` and the paper's plots with error bars (Fig. 3: N, N60 vs ER; Fig. 4a: W_H,
-//! U_R, E_blow over m_h g h vs l; Fig. 4b: N, N60 vs l), and for a confinement sweep the
-//! overburden fit ([`crate::run::overburden`]: `overburden.json`, Fig. 5). A plain `study` runs
-//! every case that way in one process.
+//! one per (confinement, seed), a [`Specimen`]. A case is one (sweep point, seed), a counted
+//! sequence of blows; `study --case K` runs one into `DIR/cases/`, its file named by the
+//! sweep point's values and the seed ([`Case::key`]), so a study given more seeds reuses every
+//! finished case. `study --collect DIR` checks that every case is there and merges them into
+//! `results.csv` (a row per case and blow), `seeds.csv` (a row per case: its counted
+//! sequence), `cases.csv` (a row per sweep point over its seeds: N and N60 as geometric means
+//! with log-scale intervals, the rest as means with Student-t intervals), `verdicts.json` (the
+//! paper's claims paired by seed), `summary.json` and the paper's plots with error bars, and
+//! for a confinement sweep the overburden fit ([`crate::run::overburden`]). A plain `study`
+//! runs every case that way in one process.
 
 use crate::model::preset::Preset;
 use crate::protocol::events::{BlowEnd, BlowResult};
+use crate::protocol::measures::Sequence;
 use crate::protocol::summary::write_json;
-use crate::protocol::summary::Summary;
+use crate::protocol::summary::{Summary, FORMAT};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -22,12 +25,17 @@ mod report;
 mod schedule;
 mod stats;
 mod timing;
+mod verdicts;
 
-use figures::{plot, Bar};
+use figures::{penetrogram, plot, Bar};
 use report::distinct;
 pub use report::{case_table, markdown};
 pub use schedule::Schedule;
-pub use stats::{cases_csv, points, t95, PointStats, Stats, CASE_QUANTITIES};
+pub use stats::{
+    cases_csv, points, seed_rows, seeds_csv, t95, PointStats, Scale, SeedRow, Stats,
+    CASE_QUANTITIES,
+};
+pub use verdicts::{verdicts, Verdict, Verdicts};
 pub use timing::{phase_times, specimen_file, study_times, timing_csv, timing_table, PhaseTime};
 
 /// One case of a study: a sweep point on one seed.
@@ -75,6 +83,25 @@ impl Case {
                 .map_or(String::new(), |c| format!("σ' = {} kPa, ", c / 1e3)),
             self.seed
         )
+    }
+
+    /// The case's name among its study's files: its sweep point's values and its seed,
+    /// "eta1-l10-seed2" (σ' first when the study sweeps it), so that it does not change when
+    /// the study gains seeds or sweep points.
+    pub fn key(&self) -> String {
+        let sigma = self
+            .confinement
+            .map_or(String::new(), |c| format!("sigma{c}-"));
+        format!(
+            "{sigma}eta{}-l{}-seed{}",
+            self.eta_d, self.rod_length, self.seed
+        )
+    }
+
+    /// Whether `other` is the same case: the same sweep point values and seed, wherever
+    /// each sits in its study's list.
+    pub fn same_as(&self, other: &Case) -> bool {
+        self.key() == other.key()
     }
 
     /// The specimen (and installation) this case starts from.
@@ -176,36 +203,21 @@ pub fn cases(p: &Preset) -> Vec<Case> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CaseResult {
     pub case: Case,
-    /// [`Preset::hash`] of the case's preset: a case file from another preset is refused.
+    /// [`Preset::case_hash`] of the case's preset (its `[sweep]` left out): a case file from
+    /// another preset is refused.
     #[serde(default)]
     pub preset_hash: String,
     pub summary: Summary,
 }
 
-pub fn case_file(dir: &Path, k: usize) -> PathBuf {
-    dir.join("cases").join(format!("case-{k}.json"))
+/// Where a study in `dir` keeps `case`'s result.
+pub fn case_file(dir: &Path, case: &Case) -> PathBuf {
+    dir.join("cases").join(format!("{}.json", case.key()))
 }
 
 pub fn write_case(dir: &Path, r: &CaseResult) -> std::io::Result<()> {
     std::fs::create_dir_all(dir.join("cases"))?;
-    write_json(&case_file(dir, r.case.index), r)
-}
-
-/// Read every `cases/case-*.json` under `dir`, in case order.
-pub fn read_cases(dir: &Path) -> anyhow::Result<Vec<CaseResult>> {
-    let mut out = Vec::new();
-    let cases = dir.join("cases");
-    for e in std::fs::read_dir(&cases).map_err(|e| anyhow::anyhow!("{}: {e}", cases.display()))? {
-        let path = e?.path();
-        if path.extension().is_some_and(|x| x == "json") {
-            let text = std::fs::read_to_string(&path)?;
-            let r: CaseResult = serde_json::from_str(&text)
-                .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-            out.push(r);
-        }
-    }
-    out.sort_by_key(|r| r.case.index);
-    Ok(out)
+    write_json(&case_file(dir, &r.case), r)
 }
 
 /// What `--collect` finds against what the study expects.
@@ -234,7 +246,7 @@ impl Inventory {
 pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inventory> {
     let mut inv = Inventory::default();
     for (case, hash) in expected {
-        let path = case_file(dir, case.index);
+        let path = case_file(dir, case);
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
@@ -243,14 +255,22 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
             }
             Err(e) => anyhow::bail!("{}: {e}", path.display()),
         };
-        let r: CaseResult = match serde_json::from_str(&text) {
+        let mut r: CaseResult = match serde_json::from_str(&text) {
             Ok(r) => r,
             Err(e) => {
                 inv.foreign.push((path, format!("unreadable: {e}")));
                 continue;
             }
         };
-        if r.case != *case {
+        if r.summary.format != FORMAT {
+            inv.foreign.push((
+                path,
+                format!(
+                    "is of results format {}, this spt-vcc writes {FORMAT} (a case's N now comes from its counted sequence): run the case again",
+                    r.summary.format
+                ),
+            ));
+        } else if !r.case.same_as(case) {
             inv.foreign.push((
                 path,
                 format!(
@@ -265,6 +285,8 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
                 "was made from a different preset (hash mismatch)".into(),
             ));
         } else {
+            // Its place in this study's list, which more seeds or points may have moved.
+            r.case = case.clone();
             inv.done.push(r);
         }
     }
@@ -273,16 +295,21 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
 
 /// One row per (case, blow).
 pub fn csv(results: &[CaseResult]) -> String {
-    let mut s = String::from(
-        "case,point,seed,blow,eta_d,rod_length,confinement,rod_mass,F_max,t_max,walls,t_switch,t_eq,end,seating_sink,W_H,U_R,E_blow,E_blow_switch,ER,\
-penetration,penetration_peak,penetration_switch,N,N60,R_eff,push_resistance,end_velocity,\
-ledger_input,ledger_kinetic,ledger_strain,ledger_slip,ledger_damping,ledger_wall_work,ledger_confinement_work,ledger_residual,steps,wall_seconds\n",
-    );
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let _ = w.write_record([
+        "case", "point", "seed", "blow", "eta_d", "rod_length", "confinement", "rod_mass",
+        "F_max", "t_max", "walls", "t_switch", "t_eq", "end", "seating_sink", "W_H", "U_R",
+        "E_blow", "E_blow_switch", "ER", "penetration", "penetration_peak",
+        "penetration_switch", "quake", "N", "N60", "R_eff", "r_p", "push_resistance",
+        "end_velocity", "clearance", "ledger_input", "ledger_kinetic", "ledger_strain",
+        "ledger_slip", "ledger_damping", "ledger_wall_work", "ledger_confinement_work",
+        "ledger_residual", "steps", "wall_seconds",
+    ]);
     let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
     for r in results {
         for b in &r.summary.blows {
             let l = &b.ledger;
-            let row: Vec<String> = vec![
+            let _ = w.write_record([
                 r.case.index.to_string(),
                 r.case.point.to_string(),
                 r.case.seed.to_string(),
@@ -306,11 +333,14 @@ ledger_input,ledger_kinetic,ledger_strain,ledger_slip,ledger_damping,ledger_wall
                 b.penetration.to_string(),
                 b.penetration_peak.to_string(),
                 b.penetration_switch.to_string(),
+                b.quake.to_string(),
                 opt(b.n),
                 opt(b.n60),
                 opt(b.r_eff),
+                opt(b.r_p),
                 b.push_resistance.to_string(),
                 b.end_velocity.to_string(),
+                b.clearance.to_string(),
                 l.input.to_string(),
                 l.kinetic.to_string(),
                 l.strain.to_string(),
@@ -321,12 +351,12 @@ ledger_input,ledger_kinetic,ledger_strain,ledger_slip,ledger_damping,ledger_wall
                 l.residual.to_string(),
                 b.steps.to_string(),
                 b.wall_seconds.to_string(),
-            ];
-            s += &row.join(",");
-            s.push('\n');
+            ]);
         }
     }
-    s
+    w.into_inner()
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
+        .unwrap_or_default()
 }
 
 fn end_name(b: &BlowResult) -> String {
@@ -336,53 +366,89 @@ fn end_name(b: &BlowResult) -> String {
         .unwrap_or_default()
 }
 
-/// The study summary: every case, their first blows and the sweep points' statistics.
+/// The study summary: every case, its counted sequence, the sweep points' statistics and
+/// the verdicts.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StudySummary {
+    /// [`FORMAT`] when written: `report` refuses another.
+    #[serde(default)]
+    pub format: u32,
     pub preset: String,
     pub cases: Vec<CaseResult>,
-    /// First blow of each case, in case order.
-    pub blows: Vec<BlowResult>,
-    /// Each sweep point over its seeds.
+    /// Each case's counted sequence, in case order (seeds.csv).
+    #[serde(default)]
+    pub seeds: Vec<SeedRow>,
+    /// Each sweep point over its complete seeds.
     #[serde(default)]
     pub points: Vec<PointStats>,
+    #[serde(default)]
+    pub verdicts: Verdicts,
 }
 
-/// Write results.csv, cases.csv, summary.json, timing.csv and the plots from finished
-/// cases; returns the files written and the time per phase that timing.csv holds.
+impl StudySummary {
+    /// The summary of finished cases.
+    pub fn of(preset: &str, results: Vec<CaseResult>) -> StudySummary {
+        let seeds = seed_rows(&results);
+        StudySummary {
+            format: FORMAT,
+            preset: preset.into(),
+            points: points(&seeds),
+            verdicts: verdicts(&seeds),
+            seeds,
+            cases: results,
+        }
+    }
+
+    /// Read `DIR/summary.json`, refusing a study of another results format by name.
+    pub fn read(dir: &Path) -> anyhow::Result<StudySummary> {
+        let path = dir.join("summary.json");
+        let text = std::fs::read_to_string(&path)
+            .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", path.display()))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| anyhow::anyhow!("{} is not a study summary: {e}", path.display()))?;
+        let format = v.get("format").and_then(|f| f.as_u64()).unwrap_or(0);
+        anyhow::ensure!(
+            format == FORMAT as u64,
+            "{} is of results format {format}, this spt-vcc reads {FORMAT} (a case's N now \
+             comes from its counted sequence of blows): collect it again with `study --collect`, \
+             or run its cases again if their files are of the old format too",
+            path.display()
+        );
+        serde_json::from_value(v)
+            .map_err(|e| anyhow::anyhow!("{} is not a study summary: {e}", path.display()))
+    }
+}
+
+/// Write results.csv, seeds.csv, cases.csv, verdicts.json, summary.json, timing.csv and the
+/// plots from finished cases; returns the files written, the time per phase that timing.csv
+/// holds, and the summary.
 pub fn collect(
     dir: &Path,
     preset: &str,
     results: Vec<CaseResult>,
     hammer_energy: f64,
-) -> anyhow::Result<(Vec<PathBuf>, Vec<PhaseTime>)> {
+) -> anyhow::Result<(Vec<PathBuf>, Vec<PhaseTime>, StudySummary)> {
     anyhow::ensure!(
         !results.is_empty(),
         "no finished cases in {}",
         dir.join("cases").display()
     );
-    std::fs::write(dir.join("results.csv"), csv(&results))?;
-    let pts = points(&results);
-    std::fs::write(dir.join("cases.csv"), cases_csv(&pts))?;
-    let first: Vec<BlowResult> = results
-        .iter()
-        .filter_map(|r| r.summary.blows.first().cloned())
-        .collect();
-    let summary = StudySummary {
-        preset: preset.into(),
-        cases: results.clone(),
-        blows: first,
-        points: pts.clone(),
+    let write = |name: &str, text: String| -> anyhow::Result<PathBuf> {
+        let path = dir.join(name);
+        crate::protocol::summary::write_text(&path, &text)
+            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        Ok(path)
     };
-    write_json(&dir.join("summary.json"), &summary)?;
+    let mut written = vec![write("results.csv", csv(&results))?];
     let times = study_times(dir, &results)?;
-    std::fs::write(dir.join("timing.csv"), timing_csv(&times))?;
-    let mut written = vec![
-        dir.join("results.csv"),
-        dir.join("cases.csv"),
-        dir.join("summary.json"),
-        dir.join("timing.csv"),
-    ];
+    let summary = StudySummary::of(preset, results);
+    written.push(write("seeds.csv", seeds_csv(&summary.seeds))?);
+    written.push(write("cases.csv", cases_csv(&summary.points))?);
+    write_json(&dir.join("verdicts.json"), &summary.verdicts)?;
+    written.push(dir.join("verdicts.json"));
+    write_json(&dir.join("summary.json"), &summary)?;
+    written.push(dir.join("summary.json"));
+    written.push(write("timing.csv", timing_csv(&times))?);
     if let Some(o) = crate::run::overburden::analyse(&summary) {
         let files = [
             dir.join("overburden.json"),
@@ -394,7 +460,15 @@ pub fn collect(
         crate::run::overburden::plot_n1_60(&files[2], &o)?;
         written.extend(files);
     }
-    let distinct = |f: fn(&PointStats) -> f64| distinct(&pts, f);
+    written.extend(figures_of(dir, &summary, hammer_energy)?);
+    Ok((written, times, summary))
+}
+
+/// The paper's figures of a study (those its sweep has axes for) and its penetrogram.
+fn figures_of(dir: &Path, s: &StudySummary, hammer_energy: f64) -> anyhow::Result<Vec<PathBuf>> {
+    let pts = &s.points;
+    let mut written = Vec::new();
+    let distinct = |f: fn(&PointStats) -> f64| distinct(pts, f);
     // A point's value and interval as an error bar at x.
     let bars = |x: &dyn Fn(&PointStats) -> Option<f64>,
                 y: &dyn Fn(&PointStats) -> Option<Stats>,
@@ -419,7 +493,7 @@ pub fn collect(
         let path = dir.join("fig3_N_vs_ER.svg");
         plot(
             &path,
-            "Fig. 3: blow count against energy ratio (mean, 95 % interval over seeds)",
+            "Fig. 3: blow count against energy ratio (geometric mean, 95 % interval over seeds)",
             "ER",
             "blow count",
             &[
@@ -437,8 +511,8 @@ pub fn collect(
             "rod length l (m)",
             "energy / m_h g h",
             &[
-                ("W_H", bars(&len, &|p| p.w_h, hammer_energy)),
-                ("U_R", bars(&len, &|p| p.u_r, hammer_energy)),
+                ("W_H", bars(&len, &|p| p.get("W_H"), hammer_energy)),
+                ("U_R", bars(&len, &|p| p.get("U_R"), hammer_energy)),
                 ("E_blow", bars(&len, &|p| p.get("E_blow"), hammer_energy)),
             ],
         )?;
@@ -446,7 +520,7 @@ pub fn collect(
         let path = dir.join("fig4b_N_vs_l.svg");
         plot(
             &path,
-            "Fig. 4b: blow count against rod length (mean, 95 % interval)",
+            "Fig. 4b: blow count against rod length (geometric mean, 95 % interval)",
             "rod length l (m)",
             "blow count",
             &[
@@ -456,7 +530,10 @@ pub fn collect(
         )?;
         written.push(path);
     }
-    Ok((written, times))
+    let path = dir.join("fig_sequence.svg");
+    penetrogram(&path, s)?;
+    written.push(path);
+    Ok(written)
 }
 
 #[cfg(test)]
@@ -465,33 +542,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn stats_match_a_hand_computation() {
-        // 2, 4, 9: mean 5, deviations −3, −1, 4, variance (9 + 1 + 16)/2 = 13,
-        // half-width t(2) √13/√3 = 4.303 · 2.0817 = 8.9574.
-        let s = Stats::of(&[2.0, 4.0, 9.0]).unwrap();
-        assert_eq!(s.n, 3);
-        assert!((s.mean - 5.0).abs() < 1e-12);
-        assert!((s.sd.unwrap() - 13f64.sqrt()).abs() < 1e-12);
-        let (lo, hi) = s.ci95.unwrap();
-        let half = 4.303 * 13f64.sqrt() / 3f64.sqrt();
-        assert!((hi - 5.0 - half).abs() < 1e-9 && (5.0 - lo - half).abs() < 1e-9);
-        assert!((half - 8.9574).abs() < 1e-3);
-        // One value: a mean, no spread, no interval.
-        let one = Stats::of(&[7.0]).unwrap();
-        assert_eq!((one.mean, one.sd, one.ci95), (7.0, None, None));
-        assert!(Stats::of(&[]).is_none());
-    }
-
-    #[test]
-    fn t_quantiles_join_the_normal_limit() {
-        assert_eq!(t95(2), 4.303);
-        // Beyond the table the expansion continues it smoothly (t(31) < t(30)) and tends to z.
-        assert!(t95(31) < t95(30) && (t95(31) - 2.0395).abs() < 1e-3);
-        assert!((t95(10_000) - 1.96).abs() < 1e-3);
-    }
-
-    #[test]
-    fn cases_run_each_point_over_the_seeds_and_csv_leaves_one_seed_blank() {
+    fn cases_run_each_point_over_the_seeds_and_keep_their_key_when_seeds_are_added() {
         let mut p = Preset::from_toml_str(
             "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n[sweep]\neta_d = [0.7, 1.0]\nseeds = [4, 5]\n",
             "x",
@@ -505,24 +556,111 @@ mod tests {
             vec![(0, 0.7, 4), (0, 0.7, 5), (1, 1.0, 4), (1, 1.0, 5)]
         );
         assert!(c.iter().enumerate().all(|(k, c)| c.index == k));
+        assert_eq!(c[2].key(), "eta1-l10-seed4");
+        // A third seed moves every index but no key, and no case's physics.
+        let hash = |p: &Preset, c: &Case| {
+            let mut q = p.clone();
+            q.seed = c.seed;
+            q.blow.as_mut().unwrap().eta_d = c.eta_d;
+            q.case_hash()
+        };
+        let mut more = p.clone();
+        more.sweep.as_mut().unwrap().seeds.push(6);
+        let c3 = cases(&more);
+        let same = c3.iter().find(|x| x.same_as(&c[2])).unwrap();
+        assert_ne!(same.index, c[2].index);
+        assert_eq!(case_file(Path::new("d"), same), case_file(Path::new("d"), &c[2]));
+        assert_eq!(hash(&more, same), hash(&p, &c[2]));
         p.sweep.as_mut().unwrap().seeds.clear();
         assert!(cases(&p).iter().all(|c| c.seed == p.seed));
-        let pt = PointStats {
-            point: 0,
-            eta_d: 1.0,
-            rod_length: 10.0,
-            confinement: 100e3,
-            seeds: vec![1],
-            stats: vec![Stats::of(&[3.0]); CASE_QUANTITIES.len()],
-            w_h: None,
-            u_r: None,
-        };
-        let csv = cases_csv(&[pt]);
-        let row = csv.lines().nth(1).unwrap();
-        assert!(row.starts_with("0,1,10,100000,1,3,,,,3,,,"), "{row}");
+    }
+
+    fn blow(k: u32, set: f64, er: f64) -> BlowResult {
+        BlowResult {
+            blow: k,
+            penetration: set,
+            penetration_peak: 2.0 * set,
+            er,
+            e_blow: 100.0 * er,
+            w_h: 90.0 * er,
+            u_r: 10.0 * er,
+            r_p: Some(2.0 * 100.0 * er / (3.0 * set)),
+            ..BlowResult::blank()
+        }
+    }
+
+    /// A case of four blows counted from the second: seeds.csv and cases.csv hold the
+    /// counted sequence, computed by hand here.
+    #[test]
+    fn a_counted_sequence_reaches_seeds_csv_and_cases_csv_as_computed_by_hand() {
+        let sets = [[0.004, 0.008, 0.009, 0.007], [0.003, 0.006, 0.010, 0.008]];
+        let results: Vec<CaseResult> = sets
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let blows: Vec<BlowResult> = s
+                    .iter()
+                    .enumerate()
+                    .map(|(b, &x)| blow(b as u32 + 1, x, 0.4))
+                    .collect();
+                CaseResult {
+                    case: Case {
+                        index: k,
+                        point: 0,
+                        eta_d: 1.0,
+                        rod_length: 10.0,
+                        confinement: None,
+                        seed: k as u64 + 1,
+                    },
+                    preset_hash: String::new(),
+                    summary: Summary {
+                        format: FORMAT,
+                        sequence: Some(Sequence::of(&blows, 2, 4, None)),
+                        blows,
+                        ..Default::default()
+                    },
+                }
+            })
+            .collect();
+        let s = StudySummary::of("t", results);
+        // Seed 1: S = 8 + 9 + 7 = 24 mm over 3 blows, N = 0.9/0.024 = 37.5; seed 2: 24 mm too.
+        let seq = &s.seeds[0].sequence;
+        assert!((seq.counted_set - 0.024).abs() < 1e-15);
+        assert!((seq.n.unwrap() - 37.5).abs() < 1e-9);
+        assert!((seq.n60.unwrap() - 37.5 * 0.4 / 0.6).abs() < 1e-9);
+        assert!((seq.r_eff.unwrap() - 3.0 * 40.0 / 0.024).abs() < 1e-6);
+        assert!(seq.complete && seq.blows_counted == 3);
+        let csv = seeds_csv(&s.seeds);
+        let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
         assert_eq!(
-            csv.lines().next().unwrap().split(',').count(),
-            row.split(',').count()
+            head,
+            "point,seed,eta_d,rod_length,confinement,blows_counted,counted_set,N,ER,N60,W_H,U_R,E_blow,r_eff,r_p,complete"
+                .split(',')
+                .collect::<Vec<_>>()
         );
+        let cases = cases_csv(&s.points);
+        let mut lines = cases.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let row: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| row[head.iter().position(|h| *h == name).unwrap()];
+        assert_eq!(head[0], "point");
+        assert_eq!(col("n_seeds"), "2");
+        // Both seeds give N = 37.5: a geometric mean of 37.5 with no spread.
+        let g: f64 = col("N_gmean").parse().unwrap();
+        assert!((g - 37.5).abs() < 1e-9, "{g}");
+        assert_eq!(col("N_lnsd").parse::<f64>().unwrap(), 0.0);
+        // One seed cut short leaves the other alone, with no spread columns.
+        let mut short = s.cases.clone();
+        short[1].summary.blows.truncate(2);
+        let b = short[1].summary.blows.clone();
+        short[1].summary.sequence = Some(Sequence::of(&b, 2, 4, None));
+        let s2 = StudySummary::of("t", short);
+        assert!(!s2.seeds[1].sequence.complete);
+        assert_eq!(s2.points[0].seeds, vec![1]);
+        assert_eq!(s2.points[0].incomplete.len(), 1);
+        let csv = cases_csv(&s2.points);
+        let row: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
+        assert_eq!(row[4], "1");
+        assert_eq!(row[6], "", "one seed has no spread: {csv}");
     }
 }

@@ -1,38 +1,43 @@
-//! Statistics over seeds: Student's t interval of each quantity per sweep point.
+//! Statistics over seeds (model.md §7): each seed's counted sequence is one value per sweep
+//! point; N and N60, positive and skewed, as a geometric mean with a log-scale interval, the
+//! rest as an arithmetic mean with a Student-t interval.
 
 use super::*;
+use statrs::distribution::{ContinuousCDF, StudentsT};
 
-/// Two-sided 95 % quantile of Student's t with `dof` degrees of freedom: a table to 30,
-/// Cornish–Fisher's expansion beyond (off by less than 1e-3 there). A table rather than a
-/// statistics crate: this is the one number the study needs.
+/// Two-sided 95 % quantile of Student's t with `dof` degrees of freedom (NaN for 0).
 pub fn t95(dof: usize) -> f64 {
-    const T: [f64; 30] = [
-        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
-        2.145, 2.131, 2.120, 2.110, 2.101, 2.093, 2.086, 2.080, 2.074, 2.069, 2.064, 2.060, 2.056,
-        2.052, 2.048, 2.045, 2.042,
-    ];
-    match dof {
-        0 => f64::NAN,
-        1..=30 => T[dof - 1],
-        _ => {
-            let (z, n) = (1.959_964f64, dof as f64);
-            z + (z.powi(3) + z) / (4.0 * n)
-                + (5.0 * z.powi(5) + 16.0 * z.powi(3) + 3.0 * z) / (96.0 * n * n)
-        }
-    }
+    StudentsT::new(0.0, 1.0, dof as f64).map_or(f64::NAN, |t| t.inverse_cdf(0.975))
 }
 
-/// Mean, sample standard deviation and 95 % interval (Student t, n − 1 dof) of a sample.
-/// With one value the deviation and the interval are None, not zero.
+/// How a quantity is averaged over seeds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Scale {
+    /// Arithmetic mean, sample standard deviation, mean ± t·sd/√n.
+    #[default]
+    Linear,
+    /// Geometric mean, standard deviation of ln x, exp(mean ln x ± t·sd(ln x)/√n): never
+    /// negative, for positive and skewed quantities such as a blow count.
+    Log,
+}
+
+/// A sample's centre, spread and 95 % interval on its [`Scale`]. With one value the
+/// spread and the interval are None, not zero.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Stats {
     pub n: usize,
+    /// The arithmetic mean, or the geometric mean on the log scale.
     pub mean: f64,
+    /// The sample standard deviation of x, or of ln x on the log scale.
     pub sd: Option<f64>,
     pub ci95: Option<(f64, f64)>,
+    #[serde(default)]
+    pub scale: Scale,
 }
 
 impl Stats {
+    /// Arithmetic statistics of `x` (None when empty).
     pub fn of(x: &[f64]) -> Option<Stats> {
         let n = x.len();
         if n == 0 {
@@ -45,6 +50,7 @@ impl Stats {
                 mean,
                 sd: None,
                 ci95: None,
+                scale: Scale::Linear,
             });
         }
         let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64;
@@ -55,6 +61,23 @@ impl Stats {
             mean,
             sd: Some(sd),
             ci95: Some((mean - half, mean + half)),
+            scale: Scale::Linear,
+        })
+    }
+
+    /// Log-scale statistics of `x` (None when empty or when a value is not positive).
+    pub fn of_log(x: &[f64]) -> Option<Stats> {
+        if x.iter().any(|v| !(*v > 0.0) || !v.is_finite()) {
+            return None;
+        }
+        let ln: Vec<f64> = x.iter().map(|v| v.ln()).collect();
+        let s = Stats::of(&ln)?;
+        Some(Stats {
+            n: s.n,
+            mean: s.mean.exp(),
+            sd: s.sd,
+            ci95: s.ci95.map(|(lo, hi)| (lo.exp(), hi.exp())),
+            scale: Scale::Log,
         })
     }
 
@@ -62,23 +85,74 @@ impl Stats {
     pub fn relative_half_width(&self) -> Option<f64> {
         self.ci95.map(|(lo, hi)| 0.5 * (hi - lo) / self.mean.abs())
     }
-}
 
-/// The quantities `cases.csv` gives statistics of, with their column prefixes.
-pub const CASE_QUANTITIES: [&str; 6] = ["N", "N60", "ER", "penetration", "E_blow", "r_eff"];
-
-fn case_quantity(b: &BlowResult, q: usize) -> Option<f64> {
-    match q {
-        0 => b.n,
-        1 => b.n60,
-        2 => Some(b.er),
-        3 => Some(b.penetration),
-        4 => Some(b.e_blow),
-        _ => b.r_eff,
+    /// The interval's upper bound over its lower (None with one value or a bound ≤ 0): the
+    /// width `--target-ci` reads, (1 + R)/(1 − R) for a half-width R.
+    pub fn ratio_width(&self) -> Option<f64> {
+        self.ci95
+            .and_then(|(lo, hi)| (lo > 0.0).then_some(hi / lo))
     }
 }
 
-/// A sweep point over its seeds (from each seed's first blow).
+/// One (sweep point, seed): the case's counted sequence, a row of `seeds.csv`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedRow {
+    pub point: usize,
+    pub seed: u64,
+    pub eta_d: f64,
+    pub rod_length: f64,
+    pub confinement: f64,
+    pub sequence: Sequence,
+}
+
+impl SeedRow {
+    /// The row of a finished case (None: it ran no blow).
+    pub fn of(r: &CaseResult) -> Option<SeedRow> {
+        let sequence = r.summary.sequence.clone()?;
+        Some(SeedRow {
+            point: r.case.point,
+            seed: r.case.seed,
+            eta_d: r.case.eta_d,
+            rod_length: r.case.rod_length,
+            confinement: r
+                .summary
+                .blows
+                .first()
+                .map_or(r.case.confinement.unwrap_or(0.0), |b| b.confinement),
+            sequence,
+        })
+    }
+}
+
+/// The quantities `cases.csv` gives statistics of, with their column prefixes and scales.
+pub const CASE_QUANTITIES: [(&str, Scale); 9] = [
+    ("N", Scale::Log),
+    ("N60", Scale::Log),
+    ("ER", Scale::Linear),
+    ("counted_set", Scale::Linear),
+    ("W_H", Scale::Linear),
+    ("U_R", Scale::Linear),
+    ("E_blow", Scale::Linear),
+    ("r_eff", Scale::Linear),
+    ("r_p", Scale::Linear),
+];
+
+fn case_quantity(s: &Sequence, q: &str) -> Option<f64> {
+    match q {
+        "N" => s.n,
+        "N60" => s.n60,
+        "ER" => Some(s.er),
+        "counted_set" => Some(s.counted_set),
+        "W_H" => Some(s.w_h),
+        "U_R" => Some(s.u_r),
+        "E_blow" => Some(s.e_blow),
+        "r_eff" => s.r_eff,
+        "r_p" => s.r_p,
+        _ => None,
+    }
+}
+
+/// A sweep point over its complete seeds.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PointStats {
     pub point: usize,
@@ -87,83 +161,222 @@ pub struct PointStats {
     /// The specimens' confinement σ', Pa.
     #[serde(default)]
     pub confinement: f64,
+    /// The seeds whose sequence is complete: the statistics are over these.
     pub seeds: Vec<u64>,
+    /// Seeds whose sequence was cut short, with the reason: left out of the statistics.
+    #[serde(default)]
+    pub incomplete: Vec<(u64, String)>,
     /// In the order of [`CASE_QUANTITIES`].
     pub stats: Vec<Option<Stats>>,
-    /// W_H and U_R (for Fig. 4a).
-    pub w_h: Option<Stats>,
-    pub u_r: Option<Stats>,
 }
 
 impl PointStats {
     pub fn get(&self, name: &str) -> Option<Stats> {
-        let k = CASE_QUANTITIES.iter().position(|q| *q == name)?;
+        let k = CASE_QUANTITIES.iter().position(|q| q.0 == name)?;
         self.stats[k]
     }
 }
 
-/// Group finished cases by sweep point (in point order).
-pub fn points(results: &[CaseResult]) -> Vec<PointStats> {
-    let mut ids: Vec<usize> = results.iter().map(|r| r.case.point).collect();
+/// Every finished case's row, in case order.
+pub fn seed_rows(results: &[CaseResult]) -> Vec<SeedRow> {
+    results.iter().filter_map(SeedRow::of).collect()
+}
+
+/// Group the seeds' rows by sweep point (in point order).
+pub fn points(rows: &[SeedRow]) -> Vec<PointStats> {
+    let mut ids: Vec<usize> = rows.iter().map(|r| r.point).collect();
     ids.sort_unstable();
     ids.dedup();
     ids.iter()
         .map(|&pt| {
-            let rs: Vec<&CaseResult> = results.iter().filter(|r| r.case.point == pt).collect();
-            let first: Vec<&BlowResult> =
-                rs.iter().filter_map(|r| r.summary.blows.first()).collect();
-            let stat = |f: &dyn Fn(&BlowResult) -> Option<f64>| {
-                Stats::of(&first.iter().filter_map(|b| f(b)).collect::<Vec<_>>())
-            };
+            let rs: Vec<&SeedRow> = rows.iter().filter(|r| r.point == pt).collect();
+            let done: Vec<&SeedRow> = rs.iter().copied().filter(|r| r.sequence.complete).collect();
+            let stats = CASE_QUANTITIES
+                .iter()
+                .map(|&(q, scale)| {
+                    let x: Vec<f64> = done
+                        .iter()
+                        .filter_map(|r| case_quantity(&r.sequence, q))
+                        .collect();
+                    match scale {
+                        Scale::Linear => Stats::of(&x),
+                        Scale::Log => Stats::of_log(&x),
+                    }
+                })
+                .collect();
             PointStats {
                 point: pt,
-                eta_d: rs[0].case.eta_d,
-                rod_length: rs[0].case.rod_length,
-                confinement: first.first().map_or(0.0, |b| b.confinement),
-                seeds: rs.iter().map(|r| r.case.seed).collect(),
-                stats: (0..CASE_QUANTITIES.len())
-                    .map(|q| stat(&|b| case_quantity(b, q)))
+                eta_d: rs[0].eta_d,
+                rod_length: rs[0].rod_length,
+                confinement: rs[0].confinement,
+                seeds: done.iter().map(|r| r.seed).collect(),
+                incomplete: rs
+                    .iter()
+                    .filter(|r| !r.sequence.complete)
+                    .map(|r| {
+                        (
+                            r.seed,
+                            r.sequence.incomplete.clone().unwrap_or_default(),
+                        )
+                    })
                     .collect(),
-                w_h: stat(&|b| Some(b.w_h)),
-                u_r: stat(&|b| Some(b.u_r)),
+                stats,
             }
         })
         .collect()
 }
 
-/// One row per sweep point: `case,eta_d,rod_length,confinement,n_seeds`, then for each of
-/// [`CASE_QUANTITIES`] its mean, sd and 95 % interval (empty where one seed gives none).
-pub fn cases_csv(points: &[PointStats]) -> String {
-    let mut s = String::from("case,eta_d,rod_length,confinement,n_seeds");
-    for q in CASE_QUANTITIES {
-        s += &format!(",{q}_mean,{q}_sd,{q}_ci95_low,{q}_ci95_high");
+/// A number for a CSV cell (empty for None).
+fn cell(x: Option<f64>) -> String {
+    x.map_or(String::new(), |v| v.to_string())
+}
+
+/// `seeds.csv`: one row per (sweep point, seed).
+pub fn seeds_csv(rows: &[SeedRow]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let head = [
+        "point",
+        "seed",
+        "eta_d",
+        "rod_length",
+        "confinement",
+        "blows_counted",
+        "counted_set",
+        "N",
+        "ER",
+        "N60",
+        "W_H",
+        "U_R",
+        "E_blow",
+        "r_eff",
+        "r_p",
+        "complete",
+    ];
+    let _ = w.write_record(head);
+    for r in rows {
+        let s = &r.sequence;
+        let _ = w.write_record([
+            r.point.to_string(),
+            r.seed.to_string(),
+            r.eta_d.to_string(),
+            r.rod_length.to_string(),
+            r.confinement.to_string(),
+            s.blows_counted.to_string(),
+            s.counted_set.to_string(),
+            cell(s.n),
+            s.er.to_string(),
+            cell(s.n60),
+            s.w_h.to_string(),
+            s.u_r.to_string(),
+            s.e_blow.to_string(),
+            cell(s.r_eff),
+            cell(s.r_p),
+            s.complete.to_string(),
+        ]);
     }
-    s.push('\n');
+    csv_text(w)
+}
+
+fn csv_text(w: csv::Writer<Vec<u8>>) -> String {
+    w.into_inner()
+        .map(|b| String::from_utf8_lossy(&b).into_owned())
+        .unwrap_or_default()
+}
+
+/// `cases.csv`: one row per sweep point, `point,eta_d,rod_length,confinement,n_seeds`, then
+/// for N and N60 `_gmean,_lnsd,_ci95_low,_ci95_high` and for the others
+/// `_mean,_sd,_ci95_low,_ci95_high` (empty where one seed gives none). `n_seeds` counts the
+/// complete sequences the row is made of.
+pub fn cases_csv(points: &[PointStats]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    let mut head: Vec<String> = ["point", "eta_d", "rod_length", "confinement", "n_seeds"]
+        .map(String::from)
+        .to_vec();
+    for (q, scale) in CASE_QUANTITIES {
+        let (c, s) = match scale {
+            Scale::Log => ("gmean", "lnsd"),
+            Scale::Linear => ("mean", "sd"),
+        };
+        head.extend([
+            format!("{q}_{c}"),
+            format!("{q}_{s}"),
+            format!("{q}_ci95_low"),
+            format!("{q}_ci95_high"),
+        ]);
+    }
+    let _ = w.write_record(&head);
     for p in points {
-        s += &format!(
-            "{},{},{},{},{}",
-            p.point,
-            p.eta_d,
-            p.rod_length,
-            p.confinement,
-            p.seeds.len()
-        );
+        let mut row = vec![
+            p.point.to_string(),
+            p.eta_d.to_string(),
+            p.rod_length.to_string(),
+            p.confinement.to_string(),
+            p.seeds.len().to_string(),
+        ];
         for st in &p.stats {
             match st {
-                Some(st) => {
-                    let o = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
-                    s += &format!(
-                        ",{},{},{},{}",
-                        st.mean,
-                        o(st.sd),
-                        o(st.ci95.map(|c| c.0)),
-                        o(st.ci95.map(|c| c.1))
-                    );
-                }
-                None => s += ",,,,",
+                Some(st) => row.extend([
+                    st.mean.to_string(),
+                    cell(st.sd),
+                    cell(st.ci95.map(|c| c.0)),
+                    cell(st.ci95.map(|c| c.1)),
+                ]),
+                None => row.extend([String::new(), String::new(), String::new(), String::new()]),
             }
         }
-        s.push('\n');
+        let _ = w.write_record(&row);
     }
-    s
+    csv_text(w)
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn t_quantiles_are_students() {
+        // Reference values of the two-sided 95 % quantile (any statistics table).
+        for (dof, t) in [(1, 12.7062), (2, 4.3027), (10, 2.2281), (30, 2.0423)] {
+            assert!((t95(dof) - t).abs() < 1e-4, "t95({dof}) = {}", t95(dof));
+        }
+        assert!((t95(100_000) - 1.95997).abs() < 1e-4);
+        assert!(t95(0).is_nan());
+    }
+
+    #[test]
+    fn linear_stats_match_a_hand_computation() {
+        // 2, 4, 9: mean 5, variance (9 + 1 + 16)/2 = 13, half-width t(2)·√13/√3.
+        let s = Stats::of(&[2.0, 4.0, 9.0]).unwrap();
+        assert_eq!((s.n, s.scale), (3, Scale::Linear));
+        assert!((s.mean - 5.0).abs() < 1e-12);
+        assert!((s.sd.unwrap() - 13f64.sqrt()).abs() < 1e-12);
+        let half = 4.302_652_729_749_464 * 13f64.sqrt() / 3f64.sqrt();
+        let (lo, hi) = s.ci95.unwrap();
+        assert!((hi - 5.0 - half).abs() < 1e-9 && (5.0 - lo - half).abs() < 1e-9);
+        let one = Stats::of(&[7.0]).unwrap();
+        assert_eq!((one.mean, one.sd, one.ci95), (7.0, None, None));
+        assert!(Stats::of(&[]).is_none());
+    }
+
+    #[test]
+    fn log_stats_are_a_geometric_mean_with_a_positive_interval() {
+        // 10, 20, 80: ln mean = ln(16000)/3, so the geometric mean is 16000^(1/3) = 25.198.
+        let x = [10.0, 20.0, 80.0];
+        let s = Stats::of_log(&x).unwrap();
+        assert_eq!(s.scale, Scale::Log);
+        assert!((s.mean - 16000f64.powf(1.0 / 3.0)).abs() < 1e-9);
+        let ln: Vec<f64> = x.iter().map(|v: &f64| v.ln()).collect();
+        let m = ln.iter().sum::<f64>() / 3.0;
+        let sd = (ln.iter().map(|v| (v - m).powi(2)).sum::<f64>() / 2.0).sqrt();
+        assert!((s.sd.unwrap() - sd).abs() < 1e-12);
+        let half = t95(2) * sd / 3f64.sqrt();
+        let (lo, hi) = s.ci95.unwrap();
+        assert!((lo - (m - half).exp()).abs() < 1e-9 && (hi - (m + half).exp()).abs() < 1e-9);
+        // So wide a scatter still gives a positive lower bound, which a linear interval
+        // on these values would not.
+        assert!(lo > 0.0 && Stats::of(&x).unwrap().ci95.unwrap().0 < 0.0);
+        assert!((s.ratio_width().unwrap() - hi / lo).abs() < 1e-12);
+        assert!(Stats::of_log(&[1.0, 0.0]).is_none());
+    }
 }

@@ -140,6 +140,8 @@ pub struct BlowRow {
     /// The run's seed (one realisation of the packing).
     pub seed: u64,
     pub result: BlowResult,
+    /// The run's counted sequence so far, up to this blow.
+    pub sequence: crate::protocol::measures::Sequence,
 }
 
 /// The active run.
@@ -149,6 +151,9 @@ pub struct ActiveRun {
     pub label: String,
     pub state: RunState,
     pub commands: Sender<Command>,
+    /// The first counted blow and the blows of the run's sequence.
+    pub counted_from: u32,
+    pub count: u32,
     pub started: Instant,
     pub finished: bool,
     pub seed: u64,
@@ -171,6 +176,11 @@ pub struct Live {
     stride: usize,
     seen: usize,
     pub frame: Option<Arc<Snapshot>>,
+    /// The run's settled sets before the blow the samples are of, m: the penetration chart
+    /// draws the cumulative set.
+    pub set_before: f64,
+    /// The run's finished blows' sets, m.
+    sets_done: f64,
 }
 
 impl Live {
@@ -179,6 +189,9 @@ impl Live {
             self.samples.clear();
             self.stride = 1;
             self.seen = 0;
+        }
+        if self.samples.is_empty() {
+            self.set_before = self.sets_done;
         }
         self.stride = self.stride.max(1);
         if self.seen.is_multiple_of(self.stride) {
@@ -471,6 +484,10 @@ impl App {
 
     fn start(&mut self, label: String, preset: Preset) {
         let seed = preset.seed;
+        let (counted_from, count) = preset
+            .blow
+            .as_ref()
+            .map_or((1, 1), |b| (b.counted_from(), b.count));
         self.runs_started += 1;
         let id = self.runs_started;
         let frames = Some(SnapshotRequest {
@@ -496,6 +513,8 @@ impl App {
                     label,
                     state: RunState::Running,
                     commands,
+                    counted_from,
+                    count,
                     started: Instant::now(),
                     finished: false,
                     seed,
@@ -561,10 +580,23 @@ impl App {
             SimEvent::Snapshot(f) => self.live.frame = Some(f),
             SimEvent::BlowDone(b) => {
                 self.push_log(Level::Info, b.describe());
+                self.live.sets_done += b.penetration;
+                let (j, k) = self.run.as_ref().map_or((1, 1), |r| (r.counted_from, r.count));
+                let mut so_far: Vec<BlowResult> = self
+                    .blows
+                    .iter()
+                    .filter(|r| r.run == run_id)
+                    .map(|r| r.result.clone())
+                    .collect();
+                so_far.push(b.clone());
+                // The sequence as if it ended here: counted up to this blow.
+                let upto = b.blow.max(j);
+                let sequence = crate::protocol::measures::Sequence::of(&so_far, j, upto.min(k), None);
                 self.blows.push(BlowRow {
                     run: run_id,
                     seed,
                     result: b,
+                    sequence,
                 });
                 // Follow the newest row.
                 self.blow_scroll = self.blows.len().saturating_sub(1);

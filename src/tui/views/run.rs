@@ -43,7 +43,7 @@ pub(super) fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
 fn render_pane(app: &App, pane: Pane, area: Rect, buf: &mut Buffer) {
     let focused = app.focus == pane;
     match pane {
-        Pane::Charts => render_charts(&app.live.samples, focused, area, buf),
+        Pane::Charts => render_charts(&app.live, focused, area, buf),
         Pane::Chamber => render_chamber(app, focused, area, buf),
         Pane::Blows => render_blows(app, focused, area, buf),
         Pane::Log => render_log(app, focused, area, buf),
@@ -188,7 +188,8 @@ fn chart(
         .render(area, buf);
 }
 
-fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Buffer) {
+fn render_charts(live: &crate::tui::app::Live, focused: bool, area: Rect, buf: &mut Buffer) {
+    let samples = &live.samples[..];
     let blow = samples.last().map(|s| s.blow);
     let outer = Block::bordered()
         .title(match blow {
@@ -224,16 +225,18 @@ fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Bu
         b,
         buf,
     );
-    // The settling stage in its own colour: where it starts is the blow's switch.
+    // The settling stage in its own colour: where it starts is the blow's switch. The set is
+    // the run's cumulative one, the earlier blows' sets included.
+    let before = live.set_before;
     let stage = |settling: bool| -> Vec<(f64, f64)> {
         samples
             .iter()
             .filter(|s| s.settling == settling)
-            .map(|s| (s.t * 1e3, s.penetration * 1e3))
+            .map(|s| (s.t * 1e3, (before + s.penetration) * 1e3))
             .collect()
     };
     chart(
-        "penetration mm",
+        "cumulative set mm",
         &[
             ("dynamic", Color::Green, stage(false)),
             ("settling", Color::Blue, stage(true)),
@@ -257,60 +260,57 @@ fn render_charts(samples: &[BlowSample], focused: bool, area: Rect, buf: &mut Bu
     );
 }
 
-/// A row per case (η_d, l, σ) that ran on two seeds or more: the mean and the 95 %
-/// interval's half-width over the seeds' first blows.
+/// A row per case (η_d, l, σ) that ran on two seeds or more: over the seeds' counted
+/// sequences (each run's last row), N and N60 as geometric means with their 95 % interval,
+/// the sets and ER as mean ± half-width.
 fn seed_rows(app: &App) -> Vec<Row<'static>> {
-    /// (η_d, l, σ), the first blows, the seeds they came from.
-    type Group<'a> = (
-        (f64, f64, f64),
-        Vec<&'a crate::protocol::events::BlowResult>,
-        Vec<u64>,
-    );
+    use crate::run::study::Stats;
+    /// (η_d, l, σ), each seed's last row.
+    type Group<'a> = ((f64, f64, f64), Vec<&'a crate::tui::app::BlowRow>);
     let mut groups: Vec<Group> = Vec::new();
-    for r in app.blows.iter().filter(|r| r.result.blow == 1) {
+    for r in &app.blows {
         let b = &r.result;
         let key = (b.eta_d, b.rod_length, b.confinement);
         match groups.iter_mut().find(|g| g.0 == key) {
-            Some(g) if g.2.contains(&r.seed) => {}
-            Some(g) => {
-                g.1.push(b);
-                g.2.push(r.seed);
-            }
-            None => groups.push((key, vec![b], vec![r.seed])),
+            Some(g) => match g.1.iter_mut().find(|x| x.seed == r.seed) {
+                // A later blow of the same run carries the sequence further.
+                Some(x) if x.run == r.run => *x = r,
+                Some(_) => {}
+                None => g.1.push(r),
+            },
+            None => groups.push((key, vec![r])),
         }
     }
-    let pm = |x: Vec<f64>, scale: f64| -> String {
-        // mm with two decimals, ER (given in %, scaled back) with three, N with one.
-        let p = if scale == 1e3 {
-            2
-        } else if scale == 0.01 {
-            3
-        } else {
-            1
-        };
-        match crate::run::study::Stats::of(&x) {
-            Some(s) => match s.ci95 {
-                Some((lo, hi)) => format!("{:.p$}±{:.p$}", s.mean * scale, 0.5 * (hi - lo) * scale),
-                None => format!("{:.p$}", s.mean * scale),
+    let show = |s: Option<Stats>, scale: f64, p: usize| -> String {
+        match s {
+            Some(s) => match (s.ci95, s.scale) {
+                (Some((lo, hi)), crate::run::study::Scale::Log) => {
+                    format!("{:.p$}[{:.p$},{:.p$}]", s.mean, lo, hi)
+                }
+                (Some((lo, hi)), _) => {
+                    format!("{:.p$}±{:.p$}", s.mean * scale, 0.5 * (hi - lo) * scale)
+                }
+                (None, _) => format!("{:.p$}", s.mean * scale),
             },
             None => "—".into(),
         }
     };
     groups
         .into_iter()
-        .filter(|g| g.2.len() >= 2)
-        .map(|((eta, l, _sigma), bs, seeds)| {
+        .filter(|g| g.1.len() >= 2)
+        .map(|((eta, l, _sigma), rows)| {
+            let seqs: Vec<_> = rows.iter().map(|r| &r.sequence).collect();
             Row::new(vec![
                 "μ".to_string(),
-                format!("{}s", seeds.len()),
+                format!("{}s", rows.len()),
                 format!("{eta:.3}"),
                 format!("{l:.1}"),
-                pm(bs.iter().map(|b| b.penetration).collect(), 1e3),
-                pm(bs.iter().map(|b| b.penetration_peak).collect(), 1e3),
-                pm(bs.iter().filter_map(|b| b.n).collect(), 1.0),
-                pm(bs.iter().map(|b| b.er * 100.0).collect(), 0.01),
-                pm(bs.iter().filter_map(|b| b.n60).collect(), 1.0),
-                "±95%".to_string(),
+                String::new(),
+                show(Stats::of(&seqs.iter().map(|q| q.counted_set).collect::<Vec<_>>()), 1e3, 2),
+                show(Stats::of_log(&seqs.iter().filter_map(|q| q.n).collect::<Vec<_>>()), 1.0, 1),
+                show(Stats::of(&seqs.iter().map(|q| q.er).collect::<Vec<_>>()), 1.0, 3),
+                show(Stats::of_log(&seqs.iter().filter_map(|q| q.n60).collect::<Vec<_>>()), 1.0, 1),
+                "95%".to_string(),
                 String::new(),
             ])
             .style(Style::new().fg(Color::Yellow))
@@ -318,9 +318,11 @@ fn seed_rows(app: &App) -> Vec<Row<'static>> {
         .collect()
 }
 
+/// The blows, each with its own set and the run's counted sequence up to it (S, and the
+/// N and N60 it gives: the standard's count over blows j … this one).
 fn render_blows(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
     let header = Row::new([
-        "run", "#", "η_d", "l m", "Δρ mm", "peak", "N", "ER", "N60", "end", "resid J",
+        "run", "#", "η_d", "l m", "Δρ mm", "S mm", "N", "ER", "N60", "end", "resid J",
     ])
     .style(Style::new().bold().underlined());
     let opt = |x: Option<f64>| x.map_or("—".into(), |v| format!("{v:.1}"));
@@ -328,17 +330,22 @@ fn render_blows(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
         .blows
         .iter()
         .map(|r| {
-            let b = &r.result;
+            let (b, q) = (&r.result, &r.sequence);
+            let counted = b.blow >= q.counted_from;
             Row::new(vec![
                 r.run.to_string(),
                 b.blow.to_string(),
                 format!("{:.3}", b.eta_d),
                 format!("{:.1}", b.rod_length),
                 format!("{:.2}", b.penetration * 1e3),
-                format!("{:.2}", b.penetration_peak * 1e3),
-                opt(b.n),
+                if counted {
+                    format!("{:.2}", q.counted_set * 1e3)
+                } else {
+                    "seat".into()
+                },
+                if counted { opt(q.n) } else { "—".into() },
                 format!("{:.3}", b.er),
-                opt(b.n60),
+                if counted { opt(q.n60) } else { "—".into() },
                 match b.end {
                     BlowEnd::Rest => "rest".into(),
                     BlowEnd::MaxDuration => "max".into(),
@@ -349,7 +356,7 @@ fn render_blows(app: &App, focused: bool, area: Rect, buf: &mut Buffer) {
         })
         .collect();
     rows.extend(seed_rows(app));
-    // Fits a 62-column pane; the seeds' "mean ± CI" rows need a wider one.
+    // Fits a 62-column pane; the seeds' interval rows need a wider one.
     let widths = [
         Constraint::Length(3),
         Constraint::Length(2),
