@@ -165,7 +165,12 @@ fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_miss
     let n = column(&seeds, "N");
     for k in 0..6 {
         let s = pen[3 * k + 1] + pen[3 * k + 2];
-        assert!((n[k] - 0.6 / s).abs() <= 1e-12 * n[k], "{} vs {}", n[k], 0.6 / s);
+        assert!(
+            (n[k] - 0.6 / s).abs() <= 1e-12 * n[k],
+            "{} vs {}",
+            n[k],
+            0.6 / s
+        );
     }
     // N per point: the geometric mean with its interval on the log scale.
     let g = column(&cases, "N_gmean");
@@ -210,7 +215,8 @@ fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_miss
     }
     let timing = std::fs::read_to_string(jobs.join("timing.csv")).unwrap();
     let runs = column(&timing[..timing.find("\ntotal").unwrap()], "runs");
-    assert_eq!(runs, vec![3.0, 3.0, 3.0, 6.0, 6.0], "{timing}");
+    // Three preparations, installations and seatings; 18 blows, each a dynamic and a settling stage.
+    assert_eq!(runs, vec![3.0, 3.0, 3.0, 18.0, 18.0], "{timing}");
     // Split: stage 1 per seed, then every case alone, then the merge.
     let split = tmp.path().join("split");
     let split_s = split.to_str().unwrap();
@@ -249,7 +255,10 @@ fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_miss
     let o = spt_status(&a, tmp.path());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "collect with a case missing succeeded");
-    assert!(err.contains("case 4 (η_d = 0.5, l = 10 m, seed 2)"), "{err}");
+    assert!(
+        err.contains("case 4 (η_d = 0.5, l = 10 m, seed 2)"),
+        "{err}"
+    );
     assert!(!split.join("cases.csv").exists());
     std::fs::rename(tmp.path().join("moved.json"), split.join(seed2)).unwrap();
     spt(&a, tmp.path());
@@ -261,12 +270,7 @@ fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_miss
         );
     }
     // A case file from another preset is refused by name.
-    let mut b = vec![
-        "study",
-        "presets/tiny.toml",
-        "--collect",
-        split_s,
-    ];
+    let mut b = vec!["study", "presets/tiny.toml", "--collect", split_s];
     b.extend(sweep);
     b.extend(["--set", "blow.count=2"]);
     let o = spt_status(&b, tmp.path());
@@ -281,7 +285,10 @@ fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_miss
     assert!(o.status.success(), "{err}");
     assert!(err.contains("6 of 8 cases done, 2 to run"), "{err}");
     assert_eq!(
-        column(&std::fs::read_to_string(split.join("cases.csv")).unwrap(), "n_seeds"),
+        column(
+            &std::fs::read_to_string(split.join("cases.csv")).unwrap(),
+            "n_seeds"
+        ),
         vec![4.0, 4.0]
     );
 }
@@ -320,7 +327,10 @@ fn target_ci_adds_seeds_until_the_interval_holds_and_never_past_max_seeds() {
     let cases = std::fs::read_to_string(loose.join("cases.csv")).unwrap();
     let n = column(&cases, "n_seeds")[0];
     let width = column(&cases, "N60_ci95_high")[0] / column(&cases, "N60_ci95_low")[0];
-    assert!(width <= 19.0 + 1e-9, "stopped at {n} seeds with high/low {width}");
+    assert!(
+        width <= 19.0 + 1e-9,
+        "stopped at {n} seeds with high/low {width}"
+    );
     assert!(err.contains(&format!("met on {n} seeds")), "{err}");
     // Every round before the last missed the target: one seed gives no interval, and each
     // later round's printed width is above it.
@@ -344,7 +354,12 @@ fn a_failed_case_leaves_the_others_and_is_named() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("out");
     let o = spt_vcc()
-        .args(["study", "presets/tiny.toml", "--set", "sweep.eta_d=[0.8, 1.0]"])
+        .args([
+            "study",
+            "presets/tiny.toml",
+            "--set",
+            "sweep.eta_d=[0.8, 1.0]",
+        ])
         .args(["--seeds", "1,2", "--out"])
         .arg(&out)
         .arg("--checkpoints")
@@ -372,7 +387,7 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
     let tmp = tempfile::tempdir().unwrap();
     let sweep = [
         "--set",
-        "sweep.confinement=[60e3, 150e3]",
+        "sweep.confinement=[100e3, 250e3]",
         "--set",
         "sweep.eta_d=[]",
         "--seeds",
@@ -388,11 +403,11 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
     args.extend(sweep);
     spt(&args, tmp.path());
     let cases = std::fs::read_to_string(whole.join("cases.csv")).unwrap();
-    assert_eq!(column(&cases, "confinement"), vec![60e3, 150e3], "{cases}");
+    assert_eq!(column(&cases, "confinement"), vec![100e3, 250e3], "{cases}");
     let results = std::fs::read_to_string(whole.join("results.csv")).unwrap();
     assert_eq!(
         column(&results, "confinement"),
-        vec![60e3, 60e3, 150e3, 150e3]
+        vec![100e3, 100e3, 250e3, 250e3]
     );
     let read = |p: PathBuf| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
@@ -401,8 +416,8 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
     let n = o["n"].as_f64().unwrap();
     assert!(n.is_finite(), "{o}");
     // Two points: the exponent is the slope through the two means.
-    let n60 = column(&cases, "N60_mean");
-    let want = (n60[1] / n60[0]).ln() / (150e3f64 / 60e3).ln();
+    let n60 = column(&cases, "N60_gmean");
+    let want = (n60[1] / n60[0]).ln() / (250e3f64 / 100e3).ln();
     assert!(
         (n - want).abs() < 1e-9 * want.abs().max(1.0),
         "{n} vs {want}"
@@ -434,7 +449,7 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
         assert!(ok, "--prepare {k}: {err}");
     }
     let (ok, err) = run(&["--prepare", "4"]);
-    assert!(!ok && err.contains("σ' = 150 kPa, seed 2"), "{err}");
+    assert!(!ok && err.contains("σ' = 250 kPa, seed 2"), "{err}");
     for k in [3, 0, 2, 1] {
         let (ok, err) = run(&["--case", &k.to_string()]);
         assert!(ok, "--case {k}: {err}");
@@ -459,4 +474,125 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
             .collect()
     };
     assert_eq!(physics(&split), physics(&whole));
+}
+
+/// A sequence of three `tiny` blows gives the same bits on 1 and 2 threads, blow by blow and
+/// in its counted sequence.
+#[test]
+fn a_tiny_sequence_is_the_same_on_one_and_two_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |threads: &str| -> serde_json::Value {
+        let out = tmp.path().join(format!("t{threads}"));
+        let o = spt_vcc()
+            .args(["run", "presets/tiny.toml", "--quiet", "--threads", threads])
+            .args(["--set", "blow.count=3", "--set", "blow.eta_d=0.5", "--out"])
+            .arg(&out)
+            .arg("--checkpoints")
+            .arg(tmp.path().join(format!("ck{threads}")))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert_eq!(one["sequence"], two["sequence"]);
+    assert_eq!(one["sequence"]["complete"], true, "{}", one["sequence"]);
+    assert_eq!(one["sequence"]["blows_counted"], 2);
+    for k in 0..3 {
+        for q in [
+            "penetration",
+            "penetration_peak",
+            "e_blow",
+            "w_h",
+            "quake",
+            "r_p",
+        ] {
+            assert_eq!(one["blows"][k][q], two["blows"][k][q], "blow {k} {q}");
+        }
+    }
+}
+
+/// `report` reads only the results format this build writes, and names the file it refuses.
+#[test]
+fn report_refuses_a_study_of_an_older_format_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("summary.json");
+    std::fs::write(
+        &file,
+        r#"{"preset": "old", "cases": [], "blows": [], "points": []}"#,
+    )
+    .unwrap();
+    let o = spt_vcc().arg("report").arg(tmp.path()).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains(&file.display().to_string()) && err.contains("results format 0"),
+        "{err}"
+    );
+}
+
+/// A study killed (SIGKILL) once its first case file exists, then run again with `--resume`,
+/// gives the same results.csv and cases.csv as a study never interrupted (wall-clock columns
+/// aside): finished cases are whole files and are skipped, the others run.
+#[test]
+fn a_killed_study_resumes_to_the_same_results() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = ["--set", "sweep.eta_d=[0.8, 1.0]", "--seeds", "1,2"];
+    let whole = tmp.path().join("whole");
+    let mut args = vec![
+        "study",
+        "presets/tiny.toml",
+        "--out",
+        whole.to_str().unwrap(),
+    ];
+    args.extend(sweep);
+    spt(&args, tmp.path());
+    let killed = tmp.path().join("killed");
+    let mut child = spt_vcc()
+        .args(["study", "presets/tiny.toml", "--out"])
+        .arg(&killed)
+        .args(sweep)
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck-killed"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let cases = killed.join("cases");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    while std::fs::read_dir(&cases).map_or(0, |d| {
+        d.filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "json"))
+        })
+        .count()
+    }) == 0
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no case file appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!killed.join("cases.csv").exists());
+    let mut again = vec!["study", "presets/tiny.toml", "--resume", "--out"];
+    again.push(killed.to_str().unwrap());
+    again.extend(sweep);
+    let o = spt_in(&again, &tmp.path().join("ck-killed"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("cases done"), "{err}");
+    let physics = |dir: &Path| -> Vec<String> {
+        std::fs::read_to_string(dir.join("results.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    };
+    assert_eq!(physics(&killed), physics(&whole));
+    assert_eq!(
+        std::fs::read_to_string(killed.join("cases.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("cases.csv")).unwrap()
+    );
 }

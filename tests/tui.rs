@@ -287,8 +287,9 @@ fn select_edit_run_and_blow_row_appears() {
             .iter()
             .find(|l| l.contains("0.900"))
             .unwrap_or_else(|| panic!("{all}"));
-        // run, blow, η_d, l, Δρ mm, deepest, N, ER, N60, how it ended.
-        for cell in ["1", "0.900", "3.0", "9.00", "9.90", "33.3", "52.5", "rest"] {
+        // run, blow, η_d, l, Δρ mm, the counted set S (the one blow counts itself), the
+        // counted N, ER, N60, how it ended.
+        for cell in ["1", "0.900", "3.0", "9.00 ", "33.3", "52.5", "rest"] {
             assert!(row.contains(cell), "{cell} in {row}");
         }
         assert!(all.contains("Blows (1)") && all.contains("N60") && all.contains("resid J"));
@@ -297,7 +298,7 @@ fn select_edit_run_and_blow_row_appears() {
                 && all.contains("F_drv kN")
                 && all.contains("W_H U_R E_blow J")
         );
-        assert!(all.contains("penetration mm") && all.contains("v rod m/s"));
+        assert!(all.contains("cumulative set mm") && all.contains("v rod m/s"));
         // Charts left, chamber slice right, table below both.
         let title_row = lines
             .iter()

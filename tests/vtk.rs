@@ -339,10 +339,10 @@ fn study_writes_a_collection_per_case() {
     for k in 0..2 {
         let dir = vtk.join(format!("case-{k}"));
         let case: serde_json::Value = serde_json::from_str(
-            &std::fs::read_to_string(tmp.path().join(format!(
-                "study/cases/eta{}-l10-seed1.json",
-                [0.9, 1.0][k]
-            )))
+            &std::fs::read_to_string(
+                tmp.path()
+                    .join(format!("study/cases/eta{}-l10-seed1.json", [0.9, 1.0][k])),
+            )
             .unwrap(),
         )
         .unwrap();

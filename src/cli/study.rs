@@ -224,14 +224,20 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
             .iter()
             .map(|p| {
                 (
-                    format!("η_d = {}, l = {} m{}", p.eta_d, p.rod_length, sigma_label(p)),
+                    format!(
+                        "η_d = {}, l = {} m{}",
+                        p.eta_d,
+                        p.rod_length,
+                        sigma_label(p)
+                    ),
                     p.get("N60").and_then(|s| s.ratio_width()),
                 )
             })
             .collect();
-        let widest = widths
-            .iter()
-            .max_by(|x, y| x.1.unwrap_or(f64::INFINITY).total_cmp(&y.1.unwrap_or(f64::INFINITY)));
+        let widest = widths.iter().max_by(|x, y| {
+            x.1.unwrap_or(f64::INFINITY)
+                .total_cmp(&y.1.unwrap_or(f64::INFINITY))
+        });
         let met = widths.iter().all(|w| w.1.is_some_and(|x| x <= width));
         eprintln!(
             "--target-ci {target}: N60 high/low per point on {} seed(s) (target ≤ {width:.3}):",
@@ -404,10 +410,7 @@ fn whole_study(
         eprintln!("every case is finished");
     }
     let summary = collect_study(out, plan, &outcome.failed)?;
-    eprintln!(
-        "study wall time {:.0} s",
-        start.elapsed().as_secs_f64()
-    );
+    eprintln!("study wall time {:.0} s", start.elapsed().as_secs_f64());
     outcome.into_result()?;
     Ok(summary)
 }

@@ -124,7 +124,9 @@ pub(super) fn penetrogram(path: &Path, s: &StudySummary) -> anyhow::Result<()> {
         .map_err(e)?;
     chart
         .configure_mesh()
-        .x_desc("blow")
+        .x_labels(k_max as usize + 1)
+        .x_label_formatter(&|x| format!("{x:.0}"))
+        .x_desc("blow (the counted blows are right of the dashed line)")
         .y_desc("cumulative set (mm)")
         .draw()
         .map_err(e)?;

@@ -35,8 +35,8 @@ pub use stats::{
     cases_csv, points, seed_rows, seeds_csv, t95, PointStats, Scale, SeedRow, Stats,
     CASE_QUANTITIES,
 };
-pub use verdicts::{verdicts, Verdict, Verdicts};
 pub use timing::{phase_times, specimen_file, study_times, timing_csv, timing_table, PhaseTime};
+pub use verdicts::{verdicts, Verdict, Verdicts};
 
 /// One case of a study: a sweep point on one seed.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
@@ -297,13 +297,47 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
 pub fn csv(results: &[CaseResult]) -> String {
     let mut w = csv::Writer::from_writer(Vec::new());
     let _ = w.write_record([
-        "case", "point", "seed", "blow", "eta_d", "rod_length", "confinement", "rod_mass",
-        "F_max", "t_max", "walls", "t_switch", "t_eq", "end", "seating_sink", "W_H", "U_R",
-        "E_blow", "E_blow_switch", "ER", "penetration", "penetration_peak",
-        "penetration_switch", "quake", "N", "N60", "R_eff", "r_p", "push_resistance",
-        "end_velocity", "clearance", "ledger_input", "ledger_kinetic", "ledger_strain",
-        "ledger_slip", "ledger_damping", "ledger_wall_work", "ledger_confinement_work",
-        "ledger_residual", "steps", "wall_seconds",
+        "case",
+        "point",
+        "seed",
+        "blow",
+        "eta_d",
+        "rod_length",
+        "confinement",
+        "rod_mass",
+        "F_max",
+        "t_max",
+        "walls",
+        "t_switch",
+        "t_eq",
+        "end",
+        "seating_sink",
+        "W_H",
+        "U_R",
+        "E_blow",
+        "E_blow_switch",
+        "ER",
+        "penetration",
+        "penetration_peak",
+        "penetration_switch",
+        "quake",
+        "N",
+        "N60",
+        "R_eff",
+        "r_p",
+        "push_resistance",
+        "end_velocity",
+        "clearance",
+        "ledger_input",
+        "ledger_kinetic",
+        "ledger_strain",
+        "ledger_slip",
+        "ledger_damping",
+        "ledger_wall_work",
+        "ledger_confinement_work",
+        "ledger_residual",
+        "steps",
+        "wall_seconds",
     ]);
     let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
     for r in results {
@@ -569,7 +603,10 @@ mod tests {
         let c3 = cases(&more);
         let same = c3.iter().find(|x| x.same_as(&c[2])).unwrap();
         assert_ne!(same.index, c[2].index);
-        assert_eq!(case_file(Path::new("d"), same), case_file(Path::new("d"), &c[2]));
+        assert_eq!(
+            case_file(Path::new("d"), same),
+            case_file(Path::new("d"), &c[2])
+        );
         assert_eq!(hash(&more, same), hash(&p, &c[2]));
         p.sweep.as_mut().unwrap().seeds.clear();
         assert!(cases(&p).iter().all(|c| c.seed == p.seed));

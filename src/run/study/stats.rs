@@ -89,8 +89,7 @@ impl Stats {
     /// The interval's upper bound over its lower (None with one value or a bound ≤ 0): the
     /// width `--target-ci` reads, (1 + R)/(1 − R) for a half-width R.
     pub fn ratio_width(&self) -> Option<f64> {
-        self.ci95
-            .and_then(|(lo, hi)| (lo > 0.0).then_some(hi / lo))
+        self.ci95.and_then(|(lo, hi)| (lo > 0.0).then_some(hi / lo))
     }
 }
 
@@ -213,12 +212,7 @@ pub fn points(rows: &[SeedRow]) -> Vec<PointStats> {
                 incomplete: rs
                     .iter()
                     .filter(|r| !r.sequence.complete)
-                    .map(|r| {
-                        (
-                            r.seed,
-                            r.sequence.incomplete.clone().unwrap_or_default(),
-                        )
-                    })
+                    .map(|r| (r.seed, r.sequence.incomplete.clone().unwrap_or_default()))
                     .collect(),
                 stats,
             }

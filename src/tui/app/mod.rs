@@ -581,7 +581,10 @@ impl App {
             SimEvent::BlowDone(b) => {
                 self.push_log(Level::Info, b.describe());
                 self.live.sets_done += b.penetration;
-                let (j, k) = self.run.as_ref().map_or((1, 1), |r| (r.counted_from, r.count));
+                let (j, k) = self
+                    .run
+                    .as_ref()
+                    .map_or((1, 1), |r| (r.counted_from, r.count));
                 let mut so_far: Vec<BlowResult> = self
                     .blows
                     .iter()
@@ -591,7 +594,8 @@ impl App {
                 so_far.push(b.clone());
                 // The sequence as if it ended here: counted up to this blow.
                 let upto = b.blow.max(j);
-                let sequence = crate::protocol::measures::Sequence::of(&so_far, j, upto.min(k), None);
+                let sequence =
+                    crate::protocol::measures::Sequence::of(&so_far, j, upto.min(k), None);
                 self.blows.push(BlowRow {
                     run: run_id,
                     seed,

@@ -306,10 +306,26 @@ fn seed_rows(app: &App) -> Vec<Row<'static>> {
                 format!("{eta:.3}"),
                 format!("{l:.1}"),
                 String::new(),
-                show(Stats::of(&seqs.iter().map(|q| q.counted_set).collect::<Vec<_>>()), 1e3, 2),
-                show(Stats::of_log(&seqs.iter().filter_map(|q| q.n).collect::<Vec<_>>()), 1.0, 1),
-                show(Stats::of(&seqs.iter().map(|q| q.er).collect::<Vec<_>>()), 1.0, 3),
-                show(Stats::of_log(&seqs.iter().filter_map(|q| q.n60).collect::<Vec<_>>()), 1.0, 1),
+                show(
+                    Stats::of(&seqs.iter().map(|q| q.counted_set).collect::<Vec<_>>()),
+                    1e3,
+                    2,
+                ),
+                show(
+                    Stats::of_log(&seqs.iter().filter_map(|q| q.n).collect::<Vec<_>>()),
+                    1.0,
+                    1,
+                ),
+                show(
+                    Stats::of(&seqs.iter().map(|q| q.er).collect::<Vec<_>>()),
+                    1.0,
+                    3,
+                ),
+                show(
+                    Stats::of_log(&seqs.iter().filter_map(|q| q.n60).collect::<Vec<_>>()),
+                    1.0,
+                    1,
+                ),
                 "95%".to_string(),
                 String::new(),
             ])
