@@ -109,15 +109,95 @@ fn picker_lists_presets_with_descriptions_and_inline_errors() {
             all.contains("broken") && all.contains("✗ rod.poisson must lie in (-1, 0"),
             "{all}"
         );
-        // Details pane on the right half, showing the selected (broken) preset's full error.
+        // Details pane on the right half.
         assert!(col_of(&lines[1], "Details") >= usize::from(w) / 2);
-        assert!(all.contains("Cannot load this preset"));
         assert!(
             lines[usize::from(h) - 1].contains("idle")
                 && lines[usize::from(h) - 1].contains("help")
         );
         assert_eq!(lines.len(), usize::from(h));
     }
+}
+
+#[test]
+fn details_show_a_broken_presets_whole_error() {
+    let (mut app, _rx) = app_with(FakeEngine::instant());
+    press(&mut app, KeyCode::Char('/'));
+    type_str(&mut app, "broken");
+    press(&mut app, KeyCode::Enter);
+    assert_eq!(app.presets[app.picker_index].name(), "broken");
+    let all = text(&screen(&app, 160, 48));
+    assert!(all.contains("Cannot load this preset"), "{all}");
+}
+
+/// The shipped presets in the order a newcomer meets them, not by file name (which put the
+/// heaviest, `paper-confinement`, first): the small ones, the quick studies, the full-scale
+/// ones each marked with its expected time; the extreme suite after them.
+#[test]
+fn picker_lists_shipped_presets_newcomer_first() {
+    let (tx, _rx) = mpsc::channel();
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let app = App::new(&dir, None, Box::new(FakeEngine::instant()), tx);
+    let names: Vec<String> = app.presets.iter().map(|e| e.name()).collect();
+    let shipped: Vec<&str> = spt_vcc::model::embedded::PRESETS
+        .iter()
+        .map(|(n, _)| *n)
+        .collect();
+    assert_eq!(&names[..shipped.len()], &shipped[..]);
+    assert_eq!(&shipped[..2], &["tiny", "quick"]);
+    assert!(app.presets[shipped.len()..]
+        .iter()
+        .all(|e| e.file_name().starts_with("extreme/")));
+    assert_eq!(app.picker_index, 0);
+    let lines = screen(&app, 160, 48);
+    // A row's first line: the name after the border and the highlight mark.
+    let row = |name: &str| {
+        lines
+            .iter()
+            .find(|l| {
+                l.trim_start_matches(['│', '▶', ' '])
+                    .split_whitespace()
+                    .next()
+                    .is_some_and(|w| w == name)
+            })
+            .unwrap_or_else(|| panic!("no row for {name}: {}", text(&lines)))
+            .clone()
+    };
+    assert!(row("tiny").contains("▶ tiny"));
+    for (name, time) in spt_vcc::model::embedded::FULL_SCALE {
+        assert!(row(name).contains(&format!("full scale {time}")), "{name}");
+    }
+    for name in ["tiny", "quick", "quick-energy", "quick-confinement"] {
+        assert!(!row(name).contains("full scale"), "{name}");
+    }
+}
+
+/// Find: the exact name first (`quick` is not `quick-confinement`), then a prefix, then a
+/// part of the name.
+#[test]
+fn find_prefers_the_exact_name_then_a_prefix() {
+    let (tx, _rx) = mpsc::channel();
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("presets");
+    let mut app = App::new(&dir, None, Box::new(FakeEngine::instant()), tx);
+    for (typed, found) in [
+        ("quick", "quick"),
+        ("paper", "paper"),
+        ("QUICK-C", "quick-confinement"),
+        ("paper-r", "paper-rod-length"),
+        ("rod-l", "quick-rod-length"),
+    ] {
+        press(&mut app, KeyCode::End);
+        press(&mut app, KeyCode::Char('/'));
+        type_str(&mut app, typed);
+        press(&mut app, KeyCode::Enter);
+        assert_eq!(app.presets[app.picker_index].name(), found, "/{typed}");
+    }
+    let before = app.picker_index;
+    press(&mut app, KeyCode::Char('/'));
+    type_str(&mut app, "no-such-preset");
+    press(&mut app, KeyCode::Enter);
+    assert_eq!(app.picker_index, before);
+    assert!(app.log.iter().any(|(_, l)| l.contains("no preset matches")));
 }
 
 #[test]
@@ -135,6 +215,9 @@ fn picker_search_selects_by_name() {
 #[test]
 fn opening_a_broken_preset_is_refused_with_its_error() {
     let (mut app, _rx) = app_with(FakeEngine::instant());
+    // The shipped `tiny` comes first, then the other files by name.
+    assert_eq!(app.presets[0].name(), "tiny");
+    press(&mut app, KeyCode::Down);
     assert_eq!(app.presets[app.picker_index].name(), "broken");
     press(&mut app, KeyCode::Enter);
     assert_eq!(app.screen, Screen::Presets);
@@ -568,5 +651,68 @@ fn frames_are_requested_as_a_slice_and_drawn() {
             .filter(|c| ('\u{2801}'..='\u{28FF}').contains(c))
             .count();
         assert!(painted > 20, "{}", lines.join("\n"));
+        // The legend under the slice: quantity, the five colours, and the top of the scale,
+        // the fastest particle in the slice (to the two significant figures shown).
+        let legend = lines
+            .iter()
+            .find(|l| l.contains("speed 0 █████ "))
+            .unwrap_or_else(|| panic!("no legend: {}", lines.join("\n")));
+        let shown: f64 = legend
+            .split("█████ ")
+            .nth(1)
+            .and_then(|r| r.split(" m/s").next())
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("no scale top in {legend:?}"));
+        let fastest = frame
+            .positions
+            .iter()
+            .zip(&frame.scalars)
+            .filter(|(p, _)| p[0].abs() < 0.05)
+            .map(|(_, s)| f64::from(*s))
+            .fold(0.0, f64::max);
+        assert!(fastest > 0.0);
+        assert!(
+            (shown - fastest).abs() <= 0.05 * fastest,
+            "{shown} vs {fastest}"
+        );
     }
+}
+
+/// The run view says where the run records and the command that opens it, and still does
+/// after the run ended; with no recording it says nothing of one.
+#[test]
+fn run_view_shows_the_recording_and_how_to_open_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            spt_vcc::tui::Recording::Save(dir.path().join("my run.rrd")),
+            format!("rerun '{}'", dir.path().join("my run.rrd").display()),
+        ),
+        (
+            spt_vcc::tui::Recording::Vtk(dir.path().join("vtk")),
+            format!(
+                "paraview {}",
+                dir.path().join("vtk/run-1/run.pvd").display()
+            ),
+        ),
+        (
+            spt_vcc::tui::Recording::Connect("rerun+http://127.0.0.1:9876/proxy".into()),
+            "streaming to rerun+http://127.0.0.1:9876/proxy".into(),
+        ),
+    ];
+    for (rec, expect) in cases {
+        let (mut app, rx) = app_with(FakeEngine::instant());
+        open_by_keys(&mut app, "tiny");
+        app.recording = rec;
+        press(&mut app, KeyCode::Char('r'));
+        pump(&mut app, &rx, 20, |a| !a.is_running());
+        let all = text(&screen(&app, 160, 48));
+        assert!(all.contains(&expect), "{expect:?} not in\n{all}");
+    }
+    let (mut app, rx) = app_with(FakeEngine::instant());
+    open_by_keys(&mut app, "tiny");
+    press(&mut app, KeyCode::Char('r'));
+    pump(&mut app, &rx, 20, |a| !a.is_running());
+    let all = text(&screen(&app, 160, 48));
+    assert!(!all.contains("open it with") && !all.contains("ParaView frames"));
 }

@@ -4,16 +4,25 @@ mod args;
 mod bench;
 mod convergence;
 mod run;
+mod shell;
 mod study;
 mod tui;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 
+/// The version and the commit that built it (`build.rs`; "unknown" outside a git checkout).
+const VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("SPT_VCC_COMMIT"),
+    ")"
+);
+
 #[derive(Parser)]
 #[command(
     name = "spt-vcc",
-    version,
+    version = VERSION,
     about = "SPT in a DEM virtual calibration chamber"
 )]
 pub struct Cli {
@@ -40,6 +49,10 @@ enum Cmd {
     Convergence(convergence::ConvergenceArgs),
     /// Time S steps of a settled packing; the last line is `particle_steps_per_second: X`.
     Bench(bench::BenchArgs),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell) on stdout.
+    Completions(shell::CompletionsArgs),
+    /// Print the manual page (roff) on stdout, or write a page per command with --out DIR.
+    Man(shell::ManArgs),
 }
 
 /// Parses the command line and runs the command.
@@ -56,5 +69,7 @@ pub fn main() -> anyhow::Result<()> {
         Some(Cmd::Report(a)) => convergence::report(a),
         Some(Cmd::Convergence(a)) => convergence::convergence(a),
         Some(Cmd::Bench(a)) => bench::bench(a),
+        Some(Cmd::Completions(a)) => shell::completions(a),
+        Some(Cmd::Man(a)) => shell::man(a),
     }
 }

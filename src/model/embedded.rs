@@ -5,7 +5,8 @@
 use crate::model::preset::{Preset, PresetError};
 use std::path::{Path, PathBuf};
 
-/// (name, TOML text) of every shipped preset.
+/// (name, TOML text) of every shipped preset, in the order a newcomer should meet them: the
+/// small ones first, the studies at the quick scale, then the full-scale presets.
 pub const PRESETS: &[(&str, &str)] = &[
     ("tiny", include_str!("../../presets/tiny.toml")),
     ("quick", include_str!("../../presets/quick.toml")),
@@ -17,6 +18,10 @@ pub const PRESETS: &[(&str, &str)] = &[
         "quick-rod-length",
         include_str!("../../presets/quick-rod-length.toml"),
     ),
+    (
+        "quick-confinement",
+        include_str!("../../presets/quick-confinement.toml"),
+    ),
     ("paper", include_str!("../../presets/paper.toml")),
     (
         "paper-energy",
@@ -27,14 +32,30 @@ pub const PRESETS: &[(&str, &str)] = &[
         include_str!("../../presets/paper-rod-length.toml"),
     ),
     (
-        "quick-confinement",
-        include_str!("../../presets/quick-confinement.toml"),
-    ),
-    (
         "paper-confinement",
         include_str!("../../presets/paper-confinement.toml"),
     ),
 ];
+
+/// (name, expected wall time on 2 cores from nothing) of the full-scale shipped presets, the
+/// study presets run as `spt-vcc study` runs them; the estimate's derivation is in the
+/// README's Set-up section.
+pub const FULL_SCALE: &[(&str, &str)] = &[
+    ("paper", "≈ 15 min"),
+    ("paper-energy", "≈ 45 min"),
+    ("paper-rod-length", "≈ 1 h"),
+    ("paper-confinement", "≈ 2 h"),
+];
+
+/// Where a shipped preset's name comes in [`PRESETS`], `None` for any other name.
+pub fn rank(name: &str) -> Option<usize> {
+    PRESETS.iter().position(|(n, _)| *n == name)
+}
+
+/// The expected wall time of a full-scale shipped preset, `None` for any other.
+pub fn full_scale_time(name: &str) -> Option<&'static str> {
+    FULL_SCALE.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
 
 /// Load a preset from a file, or, if no such file exists, the shipped preset of that name
 /// (`tiny`, `presets/tiny.toml` and `tiny.toml` all find it).
@@ -79,6 +100,18 @@ mod tests {
             assert_eq!(&p.name, name);
             assert!(!p.description.is_empty(), "{name} has no description");
         }
+    }
+
+    /// Every full-scale preset is the paper's chamber and every other shipped one smaller,
+    /// so the picker's mark follows the scene rather than the name alone.
+    #[test]
+    fn full_scale_marks_exactly_the_papers_chamber() {
+        for (name, text) in PRESETS {
+            let p = Preset::from_toml_str(text, name, &[]).unwrap();
+            let full = (p.chamber.diameter - 0.76).abs() < 1e-9;
+            assert_eq!(full_scale_time(name).is_some(), full, "{name}");
+        }
+        assert!(FULL_SCALE.iter().all(|(n, _)| rank(n).is_some()));
     }
 
     #[test]

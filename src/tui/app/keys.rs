@@ -109,6 +109,21 @@ impl App {
         }
     }
 
+    /// The picker row `needle` (lower case) finds: the preset of exactly that name, else the
+    /// first whose name starts with it, else the first whose name contains it.
+    pub fn find_preset(&self, needle: &str) -> Option<usize> {
+        let names: Vec<String> = self
+            .presets
+            .iter()
+            .map(|e| e.name().to_lowercase())
+            .collect();
+        names
+            .iter()
+            .position(|n| n == needle)
+            .or_else(|| names.iter().position(|n| n.starts_with(needle)))
+            .or_else(|| names.iter().position(|n| n.contains(needle)))
+    }
+
     fn search_key(&mut self, key: KeyEvent) {
         let Some(buf) = self.search.as_mut() else {
             return;
@@ -118,16 +133,7 @@ impl App {
             KeyCode::Enter => {
                 let needle = buf.to_lowercase();
                 self.search = None;
-                let hit = self
-                    .presets
-                    .iter()
-                    .position(|e| e.name().to_lowercase().starts_with(&needle))
-                    .or_else(|| {
-                        self.presets
-                            .iter()
-                            .position(|e| e.name().to_lowercase().contains(&needle))
-                    });
-                match hit {
+                match self.find_preset(&needle) {
                     Some(k) => self.picker_index = k,
                     None => self.push_log(Level::Warn, format!("no preset matches '{needle}'")),
                 }

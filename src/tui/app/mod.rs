@@ -207,6 +207,9 @@ pub struct App {
     /// The preset being edited and run, and where it came from.
     pub current: Option<(Preset, PathBuf)>,
     pub recording: Recording,
+    /// Where the latest run records (a ParaView folder as its `run-N`), kept after it ends
+    /// so the run view can say how to open it.
+    pub run_recording: Recording,
     pub param_index: usize,
     pub editing: Option<EditField>,
     /// Last editor outcome: Ok(note) or Err(message).
@@ -244,6 +247,7 @@ impl App {
             search: None,
             current: None,
             recording: Recording::Off,
+            run_recording: Recording::Off,
             param_index: 0,
             editing: None,
             param_message: None,
@@ -269,8 +273,12 @@ impl App {
         app
     }
 
-    /// (Re)read every `*.toml` in the presets folder, sorted by file name, then those of its
-    /// subfolders (the extreme suite), so every shipped preset can be picked.
+    /// (Re)read every `*.toml` in the presets folder, then those of its subfolders (the
+    /// extreme suite), so every shipped preset can be picked. The shipped presets of the
+    /// folder come first, in [`embedded::PRESETS`]' order (`tiny`, `quick`, the studies, the
+    /// full-scale ones), then its other files by name, then the subfolders'.
+    ///
+    /// [`embedded::PRESETS`]: crate::model::embedded::PRESETS
     pub fn scan_presets(&mut self) {
         // The folder's own presets, then each subfolder's.
         let top = toml_listing(&self.presets_dir).map(|(mut v, subdirs)| {
@@ -296,6 +304,15 @@ impl App {
             .into_iter()
             .map(|p| PresetEntry::load(p, &self.presets_dir))
             .collect();
+        // Stable: each group keeps the listing's order by path.
+        let dir = self.presets_dir.clone();
+        self.presets.sort_by_cached_key(|e| {
+            let top = e.path.parent() == Some(dir.as_path());
+            let rank = top
+                .then(|| crate::model::embedded::rank(&e.name()))
+                .flatten();
+            (!top, rank.unwrap_or(usize::MAX))
+        });
         self.picker_index = self.picker_index.min(self.presets.len().saturating_sub(1));
         let bad = self.presets.iter().filter(|e| e.preset.is_err()).count();
         self.push_log(
@@ -487,9 +504,15 @@ impl App {
             recording: self.recording.clone(),
             frames,
         };
+        // Before the engine makes the folder, so the same run-N as its sink picks.
+        let run_recording = match &self.recording {
+            Recording::Vtk(base) => Recording::Vtk(crate::sinks::vtk::next_run_dir(base)),
+            r => r.clone(),
+        };
         match self.engine.start(request, self.tx.clone()) {
             Ok(commands) => {
                 self.live = Live::default();
+                self.run_recording = run_recording;
                 self.push_log(Level::Info, format!("run {id} started: {label}"));
                 self.run = Some(ActiveRun {
                     id,

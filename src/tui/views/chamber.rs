@@ -1,4 +1,5 @@
-//! The chamber pane: a cross-section of the particles, coloured by speed, with the rod.
+//! The chamber pane: a cross-section of the particles, coloured by speed (legend below it),
+//! with the rod.
 
 use super::*;
 use crate::protocol::events::Snapshot;
@@ -35,6 +36,19 @@ pub(super) fn render_chamber(app: &App, focused: bool, area: Rect, buf: &mut Buf
         fmt_sig(frame.sim_time, 4)
     );
     draw_chamber(frame, half_width, title, focused, area, buf);
+}
+
+/// The colour scale under the slice: the quantity, then the colours in order over equal
+/// shares of [0, `max`] (the frame's fastest particle in the slice).
+fn legend(max: f32) -> Line<'static> {
+    let mut spans = vec![Span::raw(" speed 0 ")];
+    spans.extend(
+        SPEED_COLORS
+            .iter()
+            .map(|c| Span::styled("█", Style::new().fg(*c))),
+    );
+    spans.push(Span::raw(format!(" {} m/s ", fmt_sig(f64::from(max), 2))));
+    Line::from(spans)
 }
 
 /// A circle outline with about one point per dot of its circumference (ratatui's `Circle`
@@ -88,11 +102,11 @@ fn draw_chamber(
     let in_slice: Vec<usize> = (0..frame.positions.len())
         .filter(|&i| f64::from(frame.positions[i][0]).abs() < half_width)
         .collect();
-    let smax = in_slice
+    let top = in_slice
         .iter()
         .filter_map(|&i| frame.scalars.get(i).copied())
-        .fold(0.0f32, f32::max)
-        .max(1e-12);
+        .fold(0.0f32, f32::max);
+    let smax = top.max(1e-12);
     let bucket = |i: usize| {
         let s = frame.scalars.get(i).copied().unwrap_or(0.0) / smax;
         ((s * SPEED_COLORS.len() as f32) as usize).min(SPEED_COLORS.len() - 1)
@@ -114,6 +128,7 @@ fn draw_chamber(
         .block(
             Block::bordered()
                 .title(title)
+                .title_bottom(legend(top))
                 .border_style(focus_style(focused)),
         )
         .marker(Marker::Braille)

@@ -4,14 +4,19 @@ use super::chamber::render_chamber;
 use super::*;
 
 pub(super) fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
-    let [gauge_area, info_area, main] = Layout::vertical([
+    let recording = recording_line(&app.run_recording);
+    let [gauge_area, info_area, rec_area, main] = Layout::vertical([
         Constraint::Length(1),
         Constraint::Length(1),
+        Constraint::Length(u16::from(recording.is_some())),
         Constraint::Min(0),
     ])
     .areas(area);
     render_gauge(app, gauge_area, buf);
     render_info(app, info_area, buf);
+    if let Some(line) = recording {
+        Paragraph::new(line).render(rec_area, buf);
+    }
     if app.zoomed {
         render_pane(app, app.focus, main, buf);
         return;
@@ -112,6 +117,38 @@ fn render_info(app: &App, area: Rect, buf: &mut Buffer) {
     Paragraph::new(parts.join(" │ "))
         .style(Style::new().fg(Color::Gray))
         .render(area, buf);
+}
+
+/// Where the latest run records and the command that opens it, `None` when it records
+/// nothing.
+fn recording_line(rec: &crate::tui::Recording) -> Option<Line<'static>> {
+    use crate::tui::Recording;
+    let quote = |p: &std::path::Path| {
+        let text = p.to_string_lossy().into_owned();
+        shlex::try_quote(&text).map_or(text.clone(), |q| q.into_owned())
+    };
+    let (what, how, command) = match rec {
+        Recording::Off => return None,
+        Recording::Save(p) => (
+            format!("recording {}", p.display()),
+            "open it with",
+            format!("rerun {}", quote(p)),
+        ),
+        Recording::Connect(a) => (
+            format!("streaming to {a}"),
+            "a viewer listens after",
+            "rerun".to_string(),
+        ),
+        Recording::Vtk(d) => (
+            format!("ParaView frames in {}", d.display()),
+            "open them with",
+            format!("paraview {}", quote(&d.join(crate::sinks::vtk::COLLECTION))),
+        ),
+    };
+    Some(Line::from(vec![
+        Span::styled(format!("{what} · {how} "), Style::new().fg(Color::Gray)),
+        Span::styled(command, Style::new().fg(Color::Cyan).bold()),
+    ]))
 }
 
 /// A chart line: label, colour, points.

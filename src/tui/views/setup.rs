@@ -2,6 +2,19 @@
 
 use super::*;
 
+/// "full scale" (with the expected time of a shipped preset) for a preset in the paper's
+/// chamber, whose runs take long; `None` for a smaller one.
+fn full_scale(p: &crate::model::preset::Preset) -> Option<String> {
+    const PAPER_DIAMETER: f64 = 0.76;
+    if p.chamber.diameter < PAPER_DIAMETER - 1e-9 {
+        return None;
+    }
+    Some(match crate::model::embedded::full_scale_time(&p.name) {
+        Some(t) => format!("full scale {t}"),
+        None => "full scale".into(),
+    })
+}
+
 pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
     let [list_area, detail_area] =
         Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(area);
@@ -9,13 +22,18 @@ pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
         .presets
         .iter()
         .map(|e| {
-            let head = Line::from(vec![
-                Span::styled(e.name(), Style::new().bold()),
-                Span::styled(
-                    format!("  {}", e.file_name()),
-                    Style::new().fg(Color::DarkGray),
-                ),
-            ]);
+            let mut head = vec![Span::styled(e.name(), Style::new().bold())];
+            if let Some(note) = e.preset.as_ref().ok().and_then(full_scale) {
+                head.push(Span::styled(
+                    format!("  {note}"),
+                    Style::new().fg(Color::Yellow),
+                ));
+            }
+            head.push(Span::styled(
+                format!("  {}", e.file_name()),
+                Style::new().fg(Color::DarkGray),
+            ));
+            let head = Line::from(head);
             let second = match &e.preset {
                 Ok(p) if p.description.is_empty() => {
                     Line::styled("  (no description)", Style::new().fg(Color::DarkGray))
@@ -83,8 +101,16 @@ pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                 let mut lines = vec![
                     Line::styled(p.name.clone(), Style::new().bold()),
                     Line::raw(p.description.clone()),
-                    Line::raw(""),
                 ];
+                if let Some(note) = full_scale(p) {
+                    let time = crate::model::embedded::full_scale_time(&p.name)
+                        .map_or(String::new(), |_| " on 2 cores from nothing".into());
+                    lines.push(Line::styled(
+                        format!("{note}{time}: try tiny or quick first"),
+                        Style::new().fg(Color::Yellow),
+                    ));
+                }
+                lines.push(Line::raw(""));
                 for param in &Param::ALL[..5] {
                     lines.push(Line::from(vec![
                         Span::styled(

@@ -1,0 +1,36 @@
+//! Puts the git commit that built the binary in `SPT_VCC_COMMIT` (for `--version`), or
+//! "unknown" outside a checkout (a source tarball, `cargo install` from a registry).
+
+use std::process::Command;
+
+/// `git ARGS` in the package's folder, its trimmed output if it succeeded.
+fn git(args: &[&str]) -> Option<String> {
+    let out = Command::new("git")
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()?;
+    let text = String::from_utf8(out.stdout).ok()?.trim().to_string();
+    (out.status.success() && !text.is_empty()).then_some(text)
+}
+
+fn main() {
+    let commit = git(&["rev-parse", "--short", "HEAD"]).unwrap_or_else(|| "unknown".into());
+    println!("cargo:rustc-env=SPT_VCC_COMMIT={commit}");
+    // Rerun when HEAD moves: HEAD itself (a checkout) and the branch it points to (a commit).
+    // Only files that exist: cargo reruns every build for a missing one. A worktree's HEAD
+    // is not under ./.git, so git names the paths.
+    let mut watched = vec!["HEAD".to_string(), "packed-refs".to_string()];
+    if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
+        watched.push(branch);
+    }
+    for name in watched {
+        if let Some(path) = git(&["rev-parse", "--path-format=absolute", "--git-path", &name]) {
+            if std::path::Path::new(&path).exists() {
+                println!("cargo:rerun-if-changed={path}");
+            }
+        }
+    }
+    // Without a git checkout, the build script's own file is the only input.
+    println!("cargo:rerun-if-changed=build.rs");
+}
