@@ -336,3 +336,165 @@ fn installation_has_its_own_overlap_cap() {
     assert!(err.contains("install.overlap_cap"), "{err}");
     assert!(err.contains("exceeds the cap"), "{err}");
 }
+
+/// `completions SHELL` writes a script the shell accepts, and sourcing the bash one registers
+/// completion for `spt-vcc` with its commands.
+#[test]
+fn completions_are_valid_shell() {
+    let out = spt_vcc().args(["completions", "bash"]).output().unwrap();
+    assert!(out.status.success());
+    let script = String::from_utf8(out.stdout).unwrap();
+    for cmd in ["run", "study", "tui", "completions", "man"] {
+        assert!(script.contains(cmd), "bash completion lacks {cmd}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("spt-vcc.bash");
+    std::fs::write(&file, &script).unwrap();
+    let syntax = std::process::Command::new("bash")
+        .arg("-n")
+        .arg(&file)
+        .output()
+        .unwrap();
+    assert!(
+        syntax.status.success(),
+        "bash -n: {}",
+        String::from_utf8_lossy(&syntax.stderr)
+    );
+    let sourced = std::process::Command::new("bash")
+        .arg("-c")
+        .arg(format!("source {} && complete -p spt-vcc", file.display()))
+        .output()
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&sourced.stdout).contains("spt-vcc"),
+        "{}",
+        String::from_utf8_lossy(&sourced.stderr)
+    );
+    for shell in ["zsh", "fish", "elvish", "powershell"] {
+        let out = spt_vcc().args(["completions", shell]).output().unwrap();
+        assert!(out.status.success() && out.stdout.len() > 1000, "{shell}");
+    }
+    let bad = spt_vcc().args(["completions", "cmd"]).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("possible values"));
+}
+
+/// `man` prints a roff page naming every command; `man --out DIR` writes one per command.
+#[test]
+fn man_pages_cover_every_command() {
+    let commands = [
+        "tui",
+        "run",
+        "study",
+        "report",
+        "convergence",
+        "bench",
+        "completions",
+        "man",
+    ];
+    let out = spt_vcc().arg("man").output().unwrap();
+    assert!(out.status.success());
+    let page = String::from_utf8(out.stdout).unwrap();
+    assert!(page.contains(".TH spt-vcc 1"), "{page}");
+    for cmd in commands {
+        assert!(
+            page.contains(&format!("spt\\-vcc\\-{cmd}(1)")),
+            "{cmd} not in the page"
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let out = spt_vcc()
+        .args(["man", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    for cmd in commands {
+        let text = std::fs::read_to_string(dir.path().join(format!("spt-vcc-{cmd}.1"))).unwrap();
+        assert!(
+            text.starts_with(".ie") && text.contains(".SH NAME"),
+            "{cmd}"
+        );
+    }
+}
+
+/// `--version` names the commit that built the binary (the checkout's HEAD, which cargo
+/// rebuilds on), or says it is unknown outside a git checkout.
+#[test]
+fn version_names_the_commit() {
+    let out = spt_vcc().arg("--version").output().unwrap();
+    assert!(out.status.success());
+    let version = String::from_utf8(out.stdout).unwrap();
+    let head = std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .current_dir(root())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map_or("unknown".to_string(), |o| {
+            String::from_utf8_lossy(&o.stdout).trim().to_string()
+        });
+    assert_eq!(
+        version.trim(),
+        format!("spt-vcc {} (commit {head})", env!("CARGO_PKG_VERSION"))
+    );
+}
+
+/// From a folder outside any checkout every shipped preset is found by name (the binary
+/// carries them); inside a checkout, from any of its folders, a name reads the checkout's
+/// presets/ first, so an edited preset wins over the built-in copy.
+#[test]
+fn presets_by_name_from_any_folder() {
+    let away = tempfile::tempdir().unwrap();
+    for (name, _) in spt_vcc::model::embedded::PRESETS {
+        let out = spt_vcc()
+            .args(["run", name, "--explain"])
+            .current_dir(away.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).starts_with(&format!("{name}: ")));
+    }
+    assert!(
+        std::fs::read_dir(away.path()).unwrap().next().is_none(),
+        "--explain wrote files"
+    );
+
+    // A checkout whose tiny.toml is broken: run from a subfolder, the name finds that file.
+    let checkout = tempfile::tempdir().unwrap();
+    std::fs::write(
+        checkout.path().join("Cargo.toml"),
+        "[package]\nname = \"spt-vcc\"\n",
+    )
+    .unwrap();
+    std::fs::create_dir_all(checkout.path().join("presets")).unwrap();
+    std::fs::create_dir_all(checkout.path().join("scripts")).unwrap();
+    let tiny = std::fs::read_to_string(root().join("presets/tiny.toml")).unwrap();
+    std::fs::write(
+        checkout.path().join("presets/tiny.toml"),
+        tiny.replace("seed = 1", "seed = -1"),
+    )
+    .unwrap();
+    let out = spt_vcc()
+        .args(["run", "tiny", "--explain"])
+        .current_dir(checkout.path().join("scripts"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("presets/tiny.toml") && err.contains("seed"),
+        "{err}"
+    );
+    // `quick` is not in that checkout: the built-in one runs.
+    let out = spt_vcc()
+        .args(["run", "quick", "--explain"])
+        .current_dir(checkout.path().join("scripts"))
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+}

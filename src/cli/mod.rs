@@ -9,7 +9,6 @@ mod study;
 mod tui;
 
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
 
 /// The version and the commit that built it (`build.rs`; "unknown" outside a git checkout).
 const VERSION: &str = concat!(
@@ -60,7 +59,7 @@ pub fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
         None => tui::tui(tui::TuiArgs {
             preset: None,
-            presets_dir: PathBuf::from("presets"),
+            presets_dir: None,
             threads: Default::default(),
         }),
         Some(Cmd::Tui(a)) => tui::tui(a),

@@ -13,9 +13,10 @@ use std::path::PathBuf;
 pub struct TuiArgs {
     /// Preset to open in the parameter editor (a path or a name in the presets folder).
     pub preset: Option<PathBuf>,
-    /// Folder of presets for the picker.
-    #[arg(long, default_value = "presets")]
-    pub presets_dir: PathBuf,
+    /// Folder of presets for the picker (default: presets/ here, or that of the checkout
+    /// the current folder is in, else the presets built into the binary).
+    #[arg(long, value_name = "DIR")]
+    pub presets_dir: Option<PathBuf>,
     /// Worker threads (default: all cores; they run at nice 10 so the UI keeps drawing).
     #[command(flatten)]
     pub threads: ThreadArgs,
@@ -62,6 +63,6 @@ pub fn tui(a: TuiArgs) -> anyhow::Result<()> {
         })),
         recording: Recording::Off,
     };
-    let presets_dir = spt_vcc::model::embedded::presets_dir(&a.presets_dir)?;
+    let presets_dir = spt_vcc::model::embedded::presets_dir(a.presets_dir.as_deref())?;
     spt_vcc::tui::run(&presets_dir, a.preset, opts)
 }

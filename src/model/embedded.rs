@@ -57,24 +57,59 @@ pub fn full_scale_time(name: &str) -> Option<&'static str> {
     FULL_SCALE.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
 }
 
-/// Load a preset from a file, or, if no such file exists, the shipped preset of that name
-/// (`tiny`, `presets/tiny.toml` and `tiny.toml` all find it).
+/// The `presets/` folder of the spt-vcc checkout `from` is in: `from` or its nearest
+/// ancestor holding this package's Cargo.toml beside a `presets/` folder.
+pub fn checkout_presets(from: &Path) -> Option<PathBuf> {
+    from.ancestors().find_map(|d| {
+        let presets = d.join("presets");
+        let manifest = std::fs::read_to_string(d.join("Cargo.toml")).ok()?;
+        let ours = manifest
+            .lines()
+            .any(|l| l.replace(' ', "") == "name=\"spt-vcc\"");
+        (ours && presets.is_dir()).then_some(presets)
+    })
+}
+
+/// Load a preset from a file; a name that is no file (`tiny`) is looked up in the presets
+/// folder of the checkout the current folder is in (edited presets win), then among the
+/// shipped presets (`tiny`, `presets/tiny.toml` and `tiny.toml` all find those).
 pub fn load(path: &Path, overrides: &[String]) -> Result<Preset, PresetError> {
     if path.exists() {
         return Preset::load(path, overrides);
     }
     let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or("");
+    let bare = path.parent() == Some(Path::new("")) && !stem.is_empty();
+    if bare {
+        let in_checkout = std::env::current_dir()
+            .ok()
+            .and_then(|cwd| checkout_presets(&cwd))
+            .map(|d| d.join(format!("{stem}.toml")))
+            .filter(|f| f.is_file());
+        if let Some(file) = in_checkout {
+            return Preset::load(&file, overrides);
+        }
+    }
     match PRESETS.iter().find(|(name, _)| *name == stem) {
         Some((name, text)) => Preset::from_toml_str(text, &format!("<embedded {name}>"), overrides),
         None => Preset::load(path, overrides),
     }
 }
 
-/// A folder holding the presets: `dir` if it exists, else the shipped ones written to a
-/// cache folder.
-pub fn presets_dir(dir: &Path) -> std::io::Result<PathBuf> {
-    if dir.is_dir() {
-        return Ok(dir.to_path_buf());
+/// The picker's folder: `dir` if given; else `presets/` here, or that of the checkout the
+/// current folder is in; else the shipped presets written to a cache folder.
+pub fn presets_dir(dir: Option<&Path>) -> std::io::Result<PathBuf> {
+    if let Some(d) = dir {
+        return Ok(d.to_path_buf());
+    }
+    let here = PathBuf::from("presets");
+    if here.is_dir() {
+        return Ok(here);
+    }
+    if let Some(d) = std::env::current_dir()
+        .ok()
+        .and_then(|cwd| checkout_presets(&cwd))
+    {
+        return Ok(d);
     }
     let base = std::env::var_os("XDG_CACHE_HOME")
         .map(PathBuf::from)
@@ -112,6 +147,36 @@ mod tests {
             assert_eq!(full_scale_time(name).is_some(), full, "{name}");
         }
         assert!(FULL_SCALE.iter().all(|(n, _)| rank(n).is_some()));
+    }
+
+    #[test]
+    fn the_checkout_is_found_from_any_of_its_folders() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+        for from in [root, &root.join("src/model"), &root.join("presets/extreme")] {
+            assert_eq!(
+                checkout_presets(from),
+                Some(root.join("presets")),
+                "{from:?}"
+            );
+        }
+        // A folder with a presets/ but another package's Cargo.toml is no checkout.
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::create_dir(tmp.path().join("presets")).unwrap();
+        std::fs::write(
+            tmp.path().join("Cargo.toml"),
+            "[package]\nname = \"other\"\n",
+        )
+        .unwrap();
+        assert_eq!(checkout_presets(tmp.path()), None);
+        std::fs::write(
+            tmp.path().join("Cargo.toml"),
+            "[package]\nname = \"spt-vcc\"\n",
+        )
+        .unwrap();
+        assert_eq!(
+            checkout_presets(tmp.path()),
+            Some(tmp.path().join("presets"))
+        );
     }
 
     #[test]
