@@ -83,6 +83,25 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     // Dropping the sinks flushes and closes any recording.
     drop(sinks);
     eprintln!("summary written to {}", out.join("summary.json").display());
+    let quote = |p: &std::path::Path| {
+        let text = p.to_string_lossy().into_owned();
+        shlex::try_quote(&text).map_or(text.clone(), |q| q.into_owned())
+    };
+    if let Some(rrd) = &a.record.rrd {
+        eprintln!(
+            "recording {}: open it with `rerun {}`",
+            rrd.display(),
+            quote(rrd)
+        );
+    }
+    if let Some(dir) = &a.record.vtk {
+        let pvd = dir.join(spt_vcc::sinks::vtk::COLLECTION);
+        eprintln!(
+            "ParaView frames in {}: open them with `paraview {}`",
+            dir.display(),
+            quote(&pvd)
+        );
+    }
     if let Some(f) = &summary.run.failure {
         bail!("run stopped by a numerical failure: {f}");
     }
