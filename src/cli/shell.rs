@@ -21,7 +21,7 @@ pub struct ManArgs {
     pub out: Option<PathBuf>,
 }
 
-/// The completion script on stdout, e.g. `spt-vcc completions bash > ~/.local/share/bash-completion/completions/spt-vcc`.
+/// The completion script on stdout (the README says where each shell looks for it).
 pub fn completions(a: CompletionsArgs) -> anyhow::Result<()> {
     let mut cmd = super::Cli::command();
     let mut out = std::io::stdout().lock();

@@ -41,7 +41,7 @@ pub const PRESETS: &[(&str, &str)] = &[
 /// study presets run as `spt-vcc study` runs them; the estimate's derivation is in the
 /// README's Set-up section.
 pub const FULL_SCALE: &[(&str, &str)] = &[
-    ("paper", "≈ 15 min"),
+    ("paper", "≈ 10 min"),
     ("paper-energy", "≈ 45 min"),
     ("paper-rod-length", "≈ 1 h"),
     ("paper-confinement", "≈ 2 h"),
