@@ -3,7 +3,9 @@
 use super::args::{CheckpointArgs, OutArgs, PresetArgs, RecordArgs, ThreadArgs};
 use anyhow::{bail, Context};
 use clap::Args;
+use spt_vcc::model::estimate::{self, MachineMemory};
 use spt_vcc::protocol::events::{Command as SimCommand, EventSink};
+use spt_vcc::run::output_check::{self, Planned};
 use spt_vcc::run::runner::{self, RunOptions};
 use spt_vcc::sinks::output::{ResultsWriter, StderrProgress};
 use std::sync::mpsc;
@@ -38,6 +40,9 @@ pub struct RunArgs {
     /// largest change (summary.json: seating.equilibrium).
     #[arg(long, value_name = "SECONDS", num_args = 0..=1, default_missing_value = "0.02")]
     check_equilibrium: Option<f64>,
+    /// Run even if the estimated memory exceeds the machine's.
+    #[arg(long)]
+    force: bool,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<()> {
@@ -59,12 +64,34 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
         print!("{}", explain::render(&p, &e));
         return Ok(());
     }
+    // The run's size, memory and output folders, before anything is allocated or written.
+    let est = estimate::estimate(&p);
+    if !a.force {
+        estimate::check_memory(&est, MachineMemory::read())?;
+    }
+    let out = a.out.dir(&p.name);
+    let (results, checkpoints) = estimate::planned_bytes(&p, &est);
+    let mut planned = vec![Planned {
+        dir: out.clone(),
+        bytes: results,
+        what: "results",
+        create_parents: a.out.out.is_none(),
+    }];
+    if let Some(dir) = &ckpt {
+        planned.push(Planned {
+            dir: dir.clone(),
+            bytes: checkpoints,
+            what: "checkpoints",
+            create_parents: a.checkpoints.checkpoints.is_none(),
+        });
+    }
+    output_check::check(&planned)?;
     if let Some(dir) = &a.record.vtk {
         spt_vcc::sinks::vtk::check_dir(dir)?;
     }
-    let out = a.out.dir(&p.name);
     let writer = ResultsWriter::new(&out, &p.name)
         .with_context(|| format!("cannot create {}", out.display()))?;
+    let write_failure = writer.failure();
     let mut sinks: Vec<Box<dyn EventSink>> =
         vec![Box::new(StderrProgress::new(a.quiet)), Box::new(writer)];
     sinks.extend(a.record.sinks(None, &p.record)?);
@@ -73,6 +100,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let _ = ctrlc::set_handler(move || {
         let _ = tx.send(SimCommand::Cancel);
     });
+    let ckpt_used = ckpt.is_some();
     let opts = RunOptions {
         threads: a.threads.threads,
         checkpoint_dir: ckpt,
@@ -82,6 +110,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     let summary = runner::run(&p, &opts, &mut sinks, Some(rx))?;
     // Dropping the sinks flushes and closes any recording.
     drop(sinks);
+    if let Some(f) = write_failure.get() {
+        bail!(
+            "the run's results are incomplete: {f}; run it again once there is room{}",
+            if ckpt_used { " (the checkpoints it saved are reused)" } else { "" }
+        );
+    }
     eprintln!("summary written to {}", out.join("summary.json").display());
     if let Some(f) = &summary.run.failure {
         bail!("run stopped by a numerical failure: {f}");

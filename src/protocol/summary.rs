@@ -131,8 +131,60 @@ pub struct Summary {
 
 /// Write JSON atomically: a reader never sees half a file.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
-    let tmp = path.with_extension("json.tmp");
     let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;
-    std::fs::write(&tmp, text + "\n")?;
-    std::fs::rename(tmp, path)
+    write_atomic(path, (text + "\n").as_bytes())
+}
+
+/// Write `bytes` to `path` atomically: into a temporary file beside it, named by this
+/// writer's process and clock (so writers of one file on one machine or a shared filesystem
+/// never share a temporary), synced, then renamed over `path`. A reader sees the old file or
+/// the whole new one; a failed write (a full disk) removes its temporary and leaves `path` as
+/// it was. The error names `path`.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write;
+    let named = |e: std::io::Error| std::io::Error::new(e.kind(), format!("{}: {e}", path.display()));
+    let stamp = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let mut name = path.file_name().unwrap_or_default().to_os_string();
+    name.push(format!(".{}-{stamp}.tmp", std::process::id()));
+    let tmp = path.with_file_name(name);
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        if let Some(e) = injected_failure(path) {
+            // Half the bytes reach the disk before it is full: the temporary must go.
+            f.write_all(&bytes[..bytes.len() / 2])?;
+            return Err(e);
+        }
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written.map_err(named)?;
+    // The rename is durable once the folder is synced (best effort: not every filesystem
+    // lets a folder be opened for it).
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        if let Ok(d) = std::fs::File::open(dir) {
+            let _ = d.sync_all();
+        }
+    }
+    Ok(())
+}
+
+/// Test builds only: `SPT_VCC_TEST_ENOSPC=NAME` makes every atomic write of a file whose name
+/// contains NAME fail as on a full disk.
+#[cfg(feature = "testing")]
+fn injected_failure(path: &Path) -> Option<std::io::Error> {
+    let pattern = std::env::var("SPT_VCC_TEST_ENOSPC").ok()?;
+    let name = path.file_name()?.to_string_lossy();
+    (!pattern.is_empty() && name.contains(pattern.as_str()))
+        .then(|| std::io::Error::from_raw_os_error(libc::ENOSPC))
+}
+
+#[cfg(not(feature = "testing"))]
+fn injected_failure(_: &Path) -> Option<std::io::Error> {
+    None
 }

@@ -4,10 +4,10 @@
 //! regenerates it), never silently used.
 
 use crate::model::preset::Preset;
+use crate::protocol::summary::write_atomic;
 use crate::sim::world::{StateMismatch, World, WorldState};
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 const MAGIC: &[u8] = b"SPT-VCC checkpoint\n";
@@ -136,10 +136,9 @@ fn sha(bytes: &[u8]) -> String {
         .collect()
 }
 
-/// Write atomically (temp file + rename) so an interrupted save leaves no half file. The temp
-/// file's name is the writer's own (process id and clock): tasks of a study that save the
-/// same state at once, on one machine or over a shared filesystem, never write into one
-/// temp file, and a reader sees a whole checkpoint or none.
+/// Write atomically ([`write_atomic`]: a temporary of the writer's own, then a rename), so
+/// that tasks of a study saving the same state at once never write into one file, and a
+/// reader, or a run after a full disk, sees a whole checkpoint or none.
 fn save(file: &Path, kind: Kind, hash: &str, seed: u64, payload: &Payload) -> std::io::Result<()> {
     let body = bincode::serialize(payload).map_err(std::io::Error::other)?;
     let header = Header {
@@ -154,19 +153,12 @@ fn save(file: &Path, kind: Kind, hash: &str, seed: u64, payload: &Payload) -> st
     if let Some(d) = file.parent() {
         std::fs::create_dir_all(d)?;
     }
-    let stamp = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos());
-    let tmp = file.with_extension(format!("ckpt.{}-{stamp}.tmp", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(MAGIC)?;
-        f.write_all(head.as_bytes())?;
-        f.write_all(b"\n")?;
-        f.write_all(&body)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(tmp, file)
+    let mut bytes = Vec::with_capacity(MAGIC.len() + head.len() + 1 + body.len());
+    bytes.extend_from_slice(MAGIC);
+    bytes.extend_from_slice(head.as_bytes());
+    bytes.push(b'\n');
+    bytes.extend_from_slice(&body);
+    write_atomic(file, &bytes)
 }
 
 /// Why a checkpoint file is not used (the caller makes the state anew).

@@ -1,7 +1,9 @@
 //! `spt-vcc run --explain`: which parts of the scene a preset will run and which it leaves
-//! out, read from the preset alone. No world is built and nothing is written; the only
-//! look at the disk is whether the checkpoints exist.
+//! out, read from the preset alone, with the run's size (particles, memory, steps)
+//! estimated before anything is allocated. No world is built and nothing is written; the
+//! only look at the disk is whether the checkpoints exist.
 
+use crate::model::estimate::{self, Estimate, MachineMemory};
 use crate::model::preset::BlowWalls;
 use crate::model::preset::Preset;
 use crate::model::scene;
@@ -19,12 +21,20 @@ pub struct ScenePart {
     pub why: String,
 }
 
-/// The scene's parts, split.
-#[derive(Debug, Clone, Default)]
+/// The scene's parts, split, and the run's size.
+#[derive(Debug, Clone)]
 pub struct Explanation {
     pub runs: Vec<ScenePart>,
     pub left_out: Vec<ScenePart>,
+    pub estimate: Estimate,
+    /// The particle count of this seed's sample, where the estimate is small enough to sample
+    /// it (up to [`SAMPLE_UP_TO`] particles).
+    pub sampled: Option<usize>,
 }
+
+/// Above this many expected particles `--explain` does not sample the radii (which would
+/// allocate them all) and reports the estimate alone.
+pub const SAMPLE_UP_TO: f64 = 2e6;
 
 /// Sinks the run would have (they decide whether frames are built).
 #[derive(Debug, Clone, Copy, Default)]
@@ -53,10 +63,20 @@ impl Explanation {
 
 /// What a run of `p` would do. `checkpoints`: the checkpoint folder, if used.
 pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanation {
-    let mut e = Explanation::default();
-    // Sampling the radii is the only arithmetic: it names the particle count and r_min.
-    let radii = scene::sample_radii(p, &mut ChaCha8Rng::seed_from_u64(p.seed));
-    let r_min = radii.iter().cloned().fold(f64::INFINITY, f64::min);
+    let est = estimate::estimate(p);
+    // Sampling the radii names this seed's count and r_min exactly; a huge scene is
+    // described by its estimate instead of being allocated.
+    let radii = (est.particles <= SAMPLE_UP_TO)
+        .then(|| scene::sample_radii(p, &mut ChaCha8Rng::seed_from_u64(p.seed)));
+    let r_min = radii.as_ref().map_or(est.r_min, |r| {
+        r.iter().cloned().fold(f64::INFINITY, f64::min)
+    });
+    let mut e = Explanation {
+        runs: Vec::new(),
+        left_out: Vec::new(),
+        sampled: radii.as_ref().map(Vec::len),
+        estimate: est,
+    };
     let s = &p.sand;
     let rayleigh = std::f64::consts::PI * r_min * (s.density / s.shear_modulus).sqrt()
         / (0.1631 * s.poisson + 0.8766);
@@ -64,7 +84,10 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
         "particles",
         format!(
             "{} spheres (seed {}), translation only; Hertz–Mindlin contacts, μ = {}",
-            radii.len(),
+            match e.sampled {
+                Some(n) => n.to_string(),
+                None => format!("≈ {:.3e}", e.estimate.particles),
+            },
             p.seed,
             s.friction
         ),
@@ -298,7 +321,9 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
 
 /// The explanation as text for the terminal.
 pub fn render(p: &Preset, e: &Explanation) -> String {
-    let mut s = format!("{}: {}\n\nwill run:\n", p.name, p.description);
+    let mut s = format!("{}: {}\n\nsize (from the preset, before anything is allocated):\n", p.name, p.description);
+    s += &render_size(&e.estimate, e.sampled, MachineMemory::read());
+    s += "\nwill run:\n";
     for part in &e.runs {
         let _ = writeln!(s, "  + {:<32} {}", part.name, part.why);
     }
@@ -306,5 +331,37 @@ pub fn render(p: &Preset, e: &Explanation) -> String {
     for part in &e.left_out {
         let _ = writeln!(s, "  - {:<32} {}", part.name, part.why);
     }
+    s
+}
+
+/// The estimate's lines: particles, memory against the machine's, steps per phase.
+pub fn render_size(e: &Estimate, sampled: Option<usize>, machine: Option<MachineMemory>) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "  particles      ≈ {:.0} expected{}",
+        e.particles,
+        sampled.map_or_else(String::new, |n| format!(" ({n} in this seed's sample)"))
+    );
+    let _ = writeln!(
+        s,
+        "  memory         ≈ {} (machine: {}){}",
+        estimate::bytes(e.memory_bytes),
+        machine.map_or_else(|| "unknown".to_string(), |m| estimate::bytes(m.total)),
+        match estimate::check_memory(e, machine) {
+            Ok(()) => "",
+            Err(_) => ": too large, a run is refused without --force",
+        }
+    );
+    let st = &e.steps;
+    let _ = writeln!(
+        s,
+        "  steps          preparation ≤ {:.3e}, installation ≥ {:.3e} (≤ {:.3e} with its hold), blows ≤ {:.3e}; ≤ {:.3e} particle-steps in all",
+        st.preparation_max,
+        st.installation_min,
+        st.installation_max,
+        st.blows_max,
+        st.total_max() * e.particles
+    );
     s
 }

@@ -1,10 +1,12 @@
 //! Sinks for the non-interactive modes: progress with ETA on stderr, and the results
-//! writer that keeps `summary.json` current (so an interrupted run leaves it readable).
+//! writer that keeps `summary.json` and `blows.csv` current and whole (so an interrupted run
+//! leaves them readable).
 
 use crate::protocol::events::{EventSink, SimEvent};
-use crate::protocol::summary::{write_json, Summary};
+use crate::protocol::summary::{write_atomic, write_json, Summary};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
 /// Prints phases, log lines and a progress line (at most twice a second) to stderr.
@@ -86,15 +88,37 @@ impl EventSink for StderrProgress {
     }
 }
 
-/// Writes `summary.json` (atomically) after every blow and at the end, and every blow's
-/// time series to `blows.csv` (flushed at each blow's end, so an interrupted run keeps the
-/// finished blows whole).
+/// Writes `summary.json` after every blow and at the end, and every blow's time series to
+/// `blows.csv` at each blow's end, both atomically (a temporary renamed into place): an
+/// interrupted run, or one on a full disk, keeps the last whole files and no half-written
+/// one. A blow's rows wait in memory until their file is written, so a write that failed is
+/// made again at the next blow once there is room.
 pub struct ResultsWriter {
     path: PathBuf,
     series_path: PathBuf,
-    series: Option<std::io::BufWriter<std::fs::File>>,
+    /// Rows not yet in `blows.csv`.
+    pending: Vec<u8>,
     blows: Vec<crate::protocol::events::BlowResult>,
     preset: String,
+    failure: WriteFailure,
+}
+
+/// The first write a [`ResultsWriter`] could not make (the message names the file),
+/// readable by the caller after the run.
+#[derive(Debug, Clone, Default)]
+pub struct WriteFailure(Arc<Mutex<Option<String>>>);
+
+impl WriteFailure {
+    /// The first failure, if any.
+    pub fn get(&self) -> Option<String> {
+        self.0.lock().map_or(None, |f| f.clone())
+    }
+
+    fn set(&self, message: String) {
+        if let Ok(mut f) = self.0.lock() {
+            f.get_or_insert(message);
+        }
+    }
 }
 
 /// Header of `blows.csv`: SI units, downwards positive for force, velocity and penetration.
@@ -107,55 +131,80 @@ impl ResultsWriter {
         Ok(ResultsWriter {
             path: dir.join("summary.json"),
             series_path: dir.join("blows.csv"),
-            series: None,
+            pending: Vec::new(),
             blows: Vec::new(),
             preset: preset.into(),
+            failure: WriteFailure::default(),
         })
     }
 
-    fn sample(&mut self, s: &crate::protocol::events::BlowSample) -> std::io::Result<()> {
-        let f = match &mut self.series {
-            Some(f) => f,
-            None => {
-                let mut f = std::io::BufWriter::new(std::fs::File::create(&self.series_path)?);
-                writeln!(f, "{SERIES_HEADER}")?;
-                self.series.insert(f)
-            }
-        };
-        write!(f, "{},{:e}", s.blow, s.t)?;
-        for v in s.quantities() {
-            write!(f, ",{v:e}")?;
-        }
-        writeln!(f, ",{:e}", s.unbalanced)
+    /// Where the first failed write is reported.
+    pub fn failure(&self) -> WriteFailure {
+        self.failure.clone()
     }
 
-    fn flush_series(&mut self) -> std::io::Result<()> {
-        self.series.as_mut().map_or(Ok(()), |f| f.flush())
+    fn sample(&mut self, s: &crate::protocol::events::BlowSample) {
+        let f = &mut self.pending;
+        let _ = write!(f, "{},{:e}", s.blow, s.t);
+        for v in s.quantities() {
+            let _ = write!(f, ",{v:e}");
+        }
+        let _ = writeln!(f, ",{:e}", s.unbalanced);
+    }
+
+    /// `blows.csv` with the pending rows added, written whole beside the old one.
+    fn write_series(&mut self) -> std::io::Result<()> {
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        let mut text = match std::fs::read(&self.series_path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                format!("{SERIES_HEADER}\n").into_bytes()
+            }
+            Err(e) => {
+                return Err(std::io::Error::new(
+                    e.kind(),
+                    format!("{}: {e}", self.series_path.display()),
+                ))
+            }
+        };
+        text.extend_from_slice(&self.pending);
+        write_atomic(&self.series_path, &text)?;
+        self.pending.clear();
+        Ok(())
+    }
+
+    fn report(&self, r: std::io::Result<()>) {
+        if let Err(err) = r {
+            let message = format!("could not write {err}");
+            eprintln!("{message}");
+            self.failure.set(message);
+        }
     }
 }
 
 impl EventSink for ResultsWriter {
     fn event(&mut self, e: &SimEvent) {
-        let r = match e {
+        match e {
             SimEvent::Sample(s) => self.sample(s),
             SimEvent::BlowDone(b) => {
                 self.blows.push(b.clone());
-                let _ = self.flush_series();
+                let r = self.write_series();
+                self.report(r);
                 let partial = Summary {
                     preset: self.preset.clone(),
                     blows: self.blows.clone(),
                     ..Default::default()
                 };
-                write_json(&self.path, &partial)
+                self.report(write_json(&self.path, &partial));
             }
             SimEvent::Finished(s) => {
-                let _ = self.flush_series();
-                write_json(&self.path, s.as_ref())
+                let r = self.write_series();
+                self.report(r);
+                self.report(write_json(&self.path, s.as_ref()));
             }
-            _ => Ok(()),
-        };
-        if let Err(err) = r {
-            eprintln!("could not write {}: {err}", self.path.display());
+            _ => {}
         }
     }
 }

@@ -68,6 +68,9 @@ fn blow_walls(w: &mut World, ch: &ChamberWalls, p: &Preset, b: &Blow) {
 /// smallest radius (ten times the quasi-static phases' cap, and no cap in m/s).
 const BLOW_WALL_STEP: f64 = 2e-3;
 
+/// Sim time between a blow's samples (`blows.csv` rows), s.
+pub const SAMPLE_INTERVAL: f64 = 2e-5;
+
 /// The settling criterion of model.md §5: the rod slower than `blow.rest_velocity`, the mean
 /// unbalanced-force ratio below `blow.rest_unbalanced` and every servo wall slower than
 /// `blow.rest_wall_speed`, all for `blow.rest_duration`.
@@ -309,7 +312,7 @@ pub fn blow(
         (tip0 - tip) - (top0 - ch.z_top(w))
     };
     let mut peak = 0.0f64;
-    let sample_dt = 2e-5;
+    let sample_dt = SAMPLE_INTERVAL;
     let mut next_sample = 0.0;
     let mut sampled_last = false;
     let mut settling = false;

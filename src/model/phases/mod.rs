@@ -13,7 +13,7 @@ mod blow;
 mod install;
 mod prepare;
 
-pub use blow::{blow, equilibrium_check, seat};
+pub use blow::{blow, equilibrium_check, seat, SAMPLE_INTERVAL};
 pub use install::{install, PushForce};
 pub use prepare::prepare;
 

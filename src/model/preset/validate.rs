@@ -24,13 +24,34 @@ impl Preset {
         }
         let s = &self.sand;
         v.positive("sand.shear_modulus", s.shear_modulus);
+        v.within(
+            "sand.shear_modulus",
+            s.shear_modulus,
+            (1e8, 1e12),
+            "Pa",
+            "Δt goes as 1/√G, and the extreme suite runs grains up to 100× the paper's 9 GPa (particle-g-x100); below 0.1 GPa the confinement's Hertz overlaps pass the overlap cap",
+        );
         v.poisson("sand.poisson", s.poisson);
         v.range_closed("sand.friction", s.friction, 0.0, 10.0);
         v.positive("sand.density", s.density);
         v.grading("sand.grading", &s.grading);
         let c = &self.chamber;
         v.positive("chamber.diameter", c.diameter);
+        v.within(
+            "chamber.diameter",
+            c.diameter,
+            (0.05, 2.0),
+            "m",
+            "the scene is the paper's calibration chamber (0.76 m, Table 2) and its scaled-down test versions; a wider one is a different model and holds millions of grains",
+        );
         v.positive("chamber.height", c.height);
+        v.within(
+            "chamber.height",
+            c.height,
+            (0.05, 2.0),
+            "m",
+            "the scene is the paper's calibration chamber (0.5 m, Table 2) and its scaled-down test versions; a taller one is a different model and holds millions of grains",
+        );
         v.positive("chamber.wall_shear_modulus", c.wall_shear_modulus);
         v.poisson("chamber.wall_poisson", c.wall_poisson);
         v.range_closed("chamber.wall_friction", c.wall_friction, 0.0, 10.0);
@@ -48,6 +69,13 @@ impl Preset {
                 ),
             );
         }
+        v.within(
+            "specimen.confinement",
+            sp.confinement,
+            CONFINEMENT,
+            "Pa",
+            CONFINEMENT_WHY,
+        );
         v.non_negative("specimen.initial_stress", sp.initial_stress);
         v.range_closed("specimen.prep_friction", sp.prep_friction, 0.0, 10.0);
         v.range_open(
@@ -94,10 +122,18 @@ impl Preset {
         v.positive("gravity.acceleration", self.gravity.acceleration);
         if let Some(r) = &self.rod {
             v.positive("rod.shear_modulus", r.shear_modulus);
+            v.within(
+                "rod.shear_modulus",
+                r.shear_modulus,
+                (9e8, 7.7e12),
+                "Pa",
+                "the extreme suite's range, from a rod 100× stiffer than steel (rod-stiff, stable) to one 85× softer (rod-soft, where grains already pass the overlap cap)",
+            );
             v.poisson("rod.poisson", r.poisson);
             v.range_closed("rod.friction", r.friction, 0.0, 10.0);
             v.positive("rod.density", r.density);
             v.positive("rod.length", r.length);
+            v.within("rod.length", r.length, ROD_LENGTH, "m", ROD_LENGTH_WHY);
             v.positive("rod.diameter", r.diameter);
             v.positive("rod.area", r.area);
             if r.diameter > 0.0 && r.area > std::f64::consts::PI * r.diameter * r.diameter / 4.0 {
@@ -130,6 +166,13 @@ impl Preset {
             }
             v.positive("install.depth", i.depth);
             v.positive("install.speed", i.speed);
+            v.within(
+                "install.speed",
+                i.speed,
+                (0.02, 2.0),
+                "m/s",
+                "the push is quasi-static (model.md §5: 0.4 m/s); from the CPT standard's 20 mm/s (EN ISO 22476-1) to 5× the paper's speed, beyond which no push has been checked",
+            );
             v.non_negative("install.pullback", i.pullback);
             if let Some(f) = i.max_force {
                 v.positive("install.max_force", f);
@@ -161,7 +204,21 @@ impl Preset {
         }
         if let Some(h) = &self.hammer {
             v.positive("hammer.mass", h.mass);
+            v.within(
+                "hammer.mass",
+                h.mass,
+                (10.0, 127.0),
+                "kg",
+                "from the lightest standard hammer (10 kg, DPL in EN ISO 22476-2) to twice the SPT's 63.5 kg (EN ISO 22476-3); it sets the energy m_h·g·h that ER is measured against",
+            );
             v.positive("hammer.drop", h.drop);
+            v.within(
+                "hammer.drop",
+                h.drop,
+                (0.0304, 3.04),
+                "m",
+                "F_max goes as √h, and the extreme suite holds the blow stable from 0.2 to 2 times the standard's force (eta-0.2, eta-2), that is from 0.04 to 4 times the standard's 0.76 m",
+            );
             v.positive("hammer.length", h.length);
             v.positive("hammer.area", h.area);
             v.positive("hammer.modulus", h.modulus);
@@ -186,6 +243,13 @@ impl Preset {
             v.range_open("blow.rest_unbalanced", b.rest_unbalanced, 0.0, 1.0);
             v.positive("blow.rest_wall_speed", b.rest_wall_speed);
             v.positive("blow.max_duration", b.max_duration);
+            v.within(
+                "blow.max_duration",
+                b.max_duration,
+                (1e-3, 10.0),
+                "s",
+                "a hard stop, not a target: a blow rests within the default 0.3 s, and each second of a blow is millions of steps",
+            );
             v.non_negative("blow.switch_delay", b.switch_delay);
             if let Some(tau) = b.servo_response {
                 v.positive("blow.servo_response", tau);
@@ -208,18 +272,24 @@ impl Preset {
                 v.range_open(&format!("sweep.eta_d[{k}]"), *e, 0.0, 10.0);
             }
             for (k, l) in sw.rod_length.iter().enumerate() {
-                v.positive(&format!("sweep.rod_length[{k}]"), *l);
+                let field = format!("sweep.rod_length[{k}]");
+                v.positive(&field, *l);
+                v.within(&field, *l, ROD_LENGTH, "m", ROD_LENGTH_WHY);
             }
             for (k, c) in sw.confinement.iter().enumerate() {
                 let field = format!("sweep.confinement[{k}]");
-                if v.finite(&field, *c) && *c <= self.specimen.initial_stress {
-                    v.err(
-                        &field,
-                        format!(
-                            "must exceed specimen.initial_stress ({} Pa): the specimen is compressed from there to it, got {c}",
-                            self.specimen.initial_stress
-                        ),
-                    );
+                if v.finite(&field, *c) {
+                    if *c <= self.specimen.initial_stress {
+                        v.err(
+                            &field,
+                            format!(
+                                "must exceed specimen.initial_stress ({} Pa): the specimen is compressed from there to it, got {c}",
+                                self.specimen.initial_stress
+                            ),
+                        );
+                    } else {
+                        v.within(&field, *c, CONFINEMENT, "Pa", CONFINEMENT_WHY);
+                    }
                 }
                 if sw.confinement[..k].contains(c) {
                     v.err(
@@ -247,6 +317,17 @@ impl Preset {
     }
 }
 
+/// The widest grading accepted, as largest over smallest diameter.
+const MAX_GRADING_SPAN: f64 = 10.0;
+
+/// The rod lengths the model holds, m, and why.
+const ROD_LENGTH: (f64, f64) = (1.0, 30.0);
+const ROD_LENGTH_WHY: &str = "the extreme suite runs the rod stably from 1 m (rod-1m) to 30 m (rod-30m), around the paper's 3–12 m; the rod is rigid, so a longer one is a heavier impactor no field test has";
+
+/// The confinements the model holds, Pa, and why.
+const CONFINEMENT: (f64, f64) = (10e3, 2e6);
+const CONFINEMENT_WHY: &str = "the extreme suite prepares and drives specimens stably from 10 kPa (confinement-10k) to 2 MPa (confinement-2M), around the paper's 100 kPa; beyond it grains pass the overlap cap";
+
 #[derive(Default)]
 struct Validator {
     errors: Vec<FieldError>,
@@ -270,6 +351,16 @@ impl Validator {
     fn positive(&mut self, field: &str, x: f64) {
         if self.finite(field, x) && x <= 0.0 {
             self.err(field, format!("must be positive, got {x}"));
+        }
+    }
+    /// A finite positive value outside `[lo, hi]`, refused with the unit and the reason (a
+    /// value that is not finite or not positive is reported by the caller's own check).
+    fn within(&mut self, field: &str, x: f64, (lo, hi): (f64, f64), unit: &str, why: &str) {
+        if x.is_finite() && x > 0.0 && !(lo..=hi).contains(&x) {
+            self.err(
+                field,
+                format!("must lie in [{lo}, {hi}] {unit} ({why}), got {x}"),
+            );
         }
     }
     fn non_negative(&mut self, field: &str, x: f64) {
@@ -330,6 +421,25 @@ impl Validator {
                     format!("row {k}: diameters must increase and % passing must not fall, got {d} after {}", g[k - 1][0]),
                 );
             }
+        }
+        if g[0][1] != 0.0 {
+            self.err(
+                field,
+                format!(
+                    "first row must be 0 % passing: its diameter is the smallest grain, got {}",
+                    g[0][1]
+                ),
+            );
+        }
+        let (d_min, d_max) = (g[0][0], g[g.len() - 1][0]);
+        if d_min > 0.0 && d_max / d_min > MAX_GRADING_SPAN {
+            self.err(
+                field,
+                format!(
+                    "largest over smallest diameter must be at most {MAX_GRADING_SPAN} (the cell grid is sized by the largest grain and the step by the smallest; the extreme suite runs 5 (cell-many), the paper's NE34 2.5), got {:.3}",
+                    d_max / d_min
+                ),
+            );
         }
         if g[g.len() - 1][1] != 100.0 {
             self.err(
