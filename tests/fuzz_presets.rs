@@ -148,6 +148,27 @@ fn text(presets: Vec<String>) -> impl Strategy<Value = String> {
         })
 }
 
+/// Whether `field` is a field of the preset schema, a key written in the text, or `--set`
+/// (a malformed override, whose message quotes it).
+fn names_a_field(field: &str, sections: &[String], text: &str, set: &[String]) -> bool {
+    let head = field.split(['.', '[']).next().unwrap_or("");
+    let last = field.rsplit('.').next().unwrap_or("");
+    field == "--set"
+        || sections.iter().any(|s| s == head)
+        || set
+            .iter()
+            .any(|s| s.split_once('=').is_some_and(|(k, _)| {
+                let k = k.trim();
+                k == field || k.starts_with(&format!("{field}."))
+            }))
+        || text.lines().any(|l| {
+            let l = l.trim_start();
+            l.strip_prefix(last)
+                .is_some_and(|r| r.trim_start().starts_with('='))
+                || (l.starts_with('[') && l.contains(last))
+        })
+}
+
 /// What a case came to.
 #[derive(Default)]
 struct Tally {
@@ -200,11 +221,10 @@ fn every_generated_preset_is_valid_or_refused_by_field() {
                         prop_assert!(!e.field.is_empty() && !e.message.is_empty(), "{e:?}");
                         // The field is one the preset has, or the name given (an unknown
                         // field or a malformed --set).
-                        let head = e.field.split(['.', '[']).next().unwrap();
-                        let named = sections.iter().any(|s| s == head)
-                            || set.iter().any(|s| s.contains(e.field.as_str()))
-                            || text.contains(head);
-                        prop_assert!(named, "{e:?} names no field of {set:?}");
+                        prop_assert!(
+                            names_a_field(&e.field, &sections, &text, &set),
+                            "{e:?} names no field"
+                        );
                     }
                     let head = errors[0].field.split(['.', '[']).next().unwrap().to_string();
                     let head = if sections.contains(&head) {
@@ -232,7 +252,8 @@ fn every_generated_preset_is_valid_or_refused_by_field() {
     for (field, n) in &t.by_field {
         eprintln!("  {field:<40} {n}");
     }
-    assert_eq!(t.valid + t.syntax + refused, u64::from(CASES));
+    // The persisted regressions run before the generated cases.
+    assert!(t.valid + t.syntax + refused >= u64::from(CASES));
     // The generator reaches both sides: enough valid presets, and refusals in most sections.
     assert!(t.valid > u64::from(CASES) / 20, "{} valid", t.valid);
     assert!(t.by_field.len() >= 8, "{:?}", t.by_field);

@@ -35,8 +35,8 @@ fn set_dotted(table: &mut toml::Table, key: &str, value: toml::Value) -> Result<
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(FieldError {
-            field: key.to_string(),
-            message: "is not a dotted field name".into(),
+            field: "--set".into(),
+            message: format!("'{key}' is not a dotted field name (section.field)"),
         });
     }
     let mut cur = table;
@@ -96,8 +96,8 @@ impl Preset {
                     }
                 }
                 None => errors.push(FieldError {
-                    field: item.clone(),
-                    message: "override must look like key=value".into(),
+                    field: "--set".into(),
+                    message: format!("'{item}' must look like key=value"),
                 }),
             }
         }
@@ -137,8 +137,16 @@ fn deserialize_error(
     let message = e.message().trim().to_string();
     // toml reports unknown fields as "unknown field `x`, expected ..."; find its section.
     let field = if let Some(rest) = message.strip_prefix("unknown field `") {
-        let name = rest.split('`').next().unwrap_or("");
+        // The name may itself hold a backquote: it ends where the list of fields begins.
+        let name = rest
+            .split_once("`, expected")
+            .map(|(n, _)| n)
+            .or_else(|| rest.strip_suffix('`'))
+            .unwrap_or(rest);
         find_key_path(table, name).unwrap_or_else(|| name.to_string())
+    } else if let Some(rest) = message.strip_prefix("missing field `") {
+        // Every section's fields have defaults: only a top-level field can be missing.
+        rest.split('`').next().unwrap_or("preset").to_string()
     } else {
         e.span()
             .and_then(|sp| key_at(text, sp.start))
@@ -159,8 +167,14 @@ fn key_at(text: &str, offset: usize) -> Option<String> {
     let before = &text[..offset.min(text.len())];
     let line_start = before.rfind('\n').map_or(0, |k| k + 1);
     let line = text[line_start..].lines().next().unwrap_or("");
+    // A header names the table itself: a value given as a table (`--set x={ a = 1 }`) is
+    // written as `[section.x]`.
+    if let Some(h) = line.trim().strip_prefix('[') {
+        let name = h.trim_start_matches('[').split(']').next()?.trim();
+        return (!name.is_empty()).then(|| name.replace('"', ""));
+    }
     let key = line.split('=').next()?.trim().trim_matches('"');
-    if key.is_empty() || key.starts_with('[') {
+    if key.is_empty() {
         return None;
     }
     let section = before[..line_start]
