@@ -134,10 +134,21 @@ fn broken_checkpoints_are_refused_by_name_and_rebuilt_to_the_same_bytes() {
             );
         }
         assert_eq!(blows(&s), blows(&clean), "{kind}: the numbers changed");
-        assert_eq!(
-            std::fs::read(&file).unwrap(),
-            std::fs::read(clean_ck.join(file.file_name().unwrap())).unwrap(),
-            "{kind}: the rebuilt checkpoint differs from the clean one"
-        );
+        // The rebuilt state is the clean one: the same bytes where the checkpoint's info
+        // carries no clock (the seated state's holds its wall seconds), and every state of
+        // the repaired folder is loaded by the next run, with the clean numbers.
+        if kind != "seated" {
+            assert_eq!(
+                std::fs::read(&file).unwrap(),
+                std::fs::read(clean_ck.join(file.file_name().unwrap())).unwrap(),
+                "{kind}: the rebuilt checkpoint differs from the clean one"
+            );
+        }
+        let (s, err) = run_tiny(&tmp.path().join(format!("again-{k}")), &ck);
+        assert!(!err.contains("refused"), "{err}");
+        for part in ["specimen", "install", "seating"] {
+            assert_eq!(s[part]["from_checkpoint"], Value::Bool(true), "{kind}: {part}");
+        }
+        assert_eq!(blows(&s), blows(&clean), "{kind}: the numbers changed");
     }
 }

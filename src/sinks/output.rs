@@ -98,6 +98,8 @@ pub struct ResultsWriter {
     series_path: PathBuf,
     /// Rows not yet in `blows.csv`.
     pending: Vec<u8>,
+    /// Whether this run has written `blows.csv` (a file left by an earlier run is replaced).
+    series_written: bool,
     blows: Vec<crate::protocol::events::BlowResult>,
     preset: String,
     failure: WriteFailure,
@@ -132,6 +134,7 @@ impl ResultsWriter {
             path: dir.join("summary.json"),
             series_path: dir.join("blows.csv"),
             pending: Vec::new(),
+            series_written: false,
             blows: Vec::new(),
             preset: preset.into(),
             failure: WriteFailure::default(),
@@ -158,8 +161,9 @@ impl ResultsWriter {
             return Ok(());
         }
         let mut text = match std::fs::read(&self.series_path) {
-            Ok(t) => t,
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            Ok(t) if self.series_written => t,
+            Ok(_) => format!("{SERIES_HEADER}\n").into_bytes(),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound && !self.series_written => {
                 format!("{SERIES_HEADER}\n").into_bytes()
             }
             Err(e) => {
@@ -172,6 +176,7 @@ impl ResultsWriter {
         text.extend_from_slice(&self.pending);
         write_atomic(&self.series_path, &text)?;
         self.pending.clear();
+        self.series_written = true;
         Ok(())
     }
 
