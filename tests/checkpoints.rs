@@ -101,15 +101,28 @@ fn broken_checkpoints_are_refused_by_name_and_rebuilt_to_the_same_bytes() {
         let head = String::from_utf8_lossy(&b[..payload_start(b)]).into_owned();
         let v = format!("\"version\":{}", spt_vcc::run::checkpoint::VERSION);
         assert!(head.contains(&v), "{head}");
-        let head = head.replace(&v, &format!("\"version\":{}", spt_vcc::run::checkpoint::VERSION + 1));
+        let head = head.replace(
+            &v,
+            &format!("\"version\":{}", spt_vcc::run::checkpoint::VERSION + 1),
+        );
         let rest = b[payload_start(b)..].to_vec();
         *b = head.into_bytes();
         b.extend(rest);
     };
     // (checkpoint kind, how it breaks, the refusal, its part of summary.json)
     let cases: [(&str, Break, &str, &str); 3] = [
-        ("specimen", truncate, "corrupt payload (checksum mismatch)", "specimen"),
-        ("installed", flip, "corrupt payload (checksum mismatch)", "install"),
+        (
+            "specimen",
+            truncate,
+            "corrupt payload (checksum mismatch)",
+            "specimen",
+        ),
+        (
+            "installed",
+            flip,
+            "corrupt payload (checksum mismatch)",
+            "install",
+        ),
         ("seated", other_version, "format version", "seating"),
     ];
     for (k, (kind, breaks, reason, broken)) in cases.into_iter().enumerate() {
@@ -123,7 +136,10 @@ fn broken_checkpoints_are_refused_by_name_and_rebuilt_to_the_same_bytes() {
         let (s, err) = run_tiny(&tmp.path().join(format!("run-{k}")), &ck);
         let refused = format!("checkpoint {} refused: {reason}", file.display());
         assert!(err.contains(&refused), "{kind}: '{refused}' not in: {err}");
-        assert!(err.contains(&format!("making the {kind} state anew")), "{err}");
+        assert!(
+            err.contains(&format!("making the {kind} state anew")),
+            "{err}"
+        );
         // The broken state was made anew (from the state before it, which came from its
         // checkpoint); every other state came from its own.
         for part in ["specimen", "install", "seating"] {
@@ -147,7 +163,11 @@ fn broken_checkpoints_are_refused_by_name_and_rebuilt_to_the_same_bytes() {
         let (s, err) = run_tiny(&tmp.path().join(format!("again-{k}")), &ck);
         assert!(!err.contains("refused"), "{err}");
         for part in ["specimen", "install", "seating"] {
-            assert_eq!(s[part]["from_checkpoint"], Value::Bool(true), "{kind}: {part}");
+            assert_eq!(
+                s[part]["from_checkpoint"],
+                Value::Bool(true),
+                "{kind}: {part}"
+            );
         }
         assert_eq!(blows(&s), blows(&clean), "{kind}: the numbers changed");
     }

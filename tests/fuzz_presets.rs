@@ -155,12 +155,12 @@ fn names_a_field(field: &str, sections: &[String], text: &str, set: &[String]) -
     let last = field.rsplit('.').next().unwrap_or("");
     field == "--set"
         || sections.iter().any(|s| s == head)
-        || set
-            .iter()
-            .any(|s| s.split_once('=').is_some_and(|(k, _)| {
+        || set.iter().any(|s| {
+            s.split_once('=').is_some_and(|(k, _)| {
                 let k = k.trim();
                 k == field || k.starts_with(&format!("{field}."))
-            }))
+            })
+        })
         || text.lines().any(|l| {
             let l = l.trim_start();
             l.strip_prefix(last)
@@ -226,7 +226,12 @@ fn every_generated_preset_is_valid_or_refused_by_field() {
                             "{e:?} names no field"
                         );
                     }
-                    let head = errors[0].field.split(['.', '[']).next().unwrap().to_string();
+                    let head = errors[0]
+                        .field
+                        .split(['.', '['])
+                        .next()
+                        .unwrap()
+                        .to_string();
                     let head = if sections.contains(&head) {
                         head
                     } else {

@@ -58,14 +58,23 @@ fn assert_refused_before_work(dir: &Path, o: &Output, what: &str) {
 fn absurd_values_are_refused_naming_the_field_and_the_bound() {
     let cases = [
         ("rod.length=1e9", "rod.length must lie in [1, 30] m"),
-        ("chamber.diameter=100", "chamber.diameter must lie in [0.05, 2] m"),
+        (
+            "chamber.diameter=100",
+            "chamber.diameter must lie in [0.05, 2] m",
+        ),
         (
             "specimen.confinement=1e12",
             "specimen.confinement must lie in [10000, 2000000] Pa",
         ),
-        ("hammer.drop=1e6", "hammer.drop must lie in [0.0304, 3.04] m"),
+        (
+            "hammer.drop=1e6",
+            "hammer.drop must lie in [0.0304, 3.04] m",
+        ),
         ("hammer.mass=1e9", "hammer.mass must lie in [10, 127] kg"),
-        ("install.speed=1e5", "install.speed must lie in [0.02, 2] m/s"),
+        (
+            "install.speed=1e5",
+            "install.speed must lie in [0.02, 2] m/s",
+        ),
     ];
     for (set, expect) in cases {
         let tmp = tempfile::tempdir().unwrap();
@@ -82,7 +91,11 @@ fn absurd_values_are_refused_naming_the_field_and_the_bound() {
     }
     // `--explain` refuses the same way, and prints nothing.
     let tmp = tempfile::tempdir().unwrap();
-    let o = run_tiny(tmp.path(), &["--set", "chamber.diameter=100", "--explain"], &[]);
+    let o = run_tiny(
+        tmp.path(),
+        &["--set", "chamber.diameter=100", "--explain"],
+        &[],
+    );
     assert_refused_before_work(tmp.path(), &o, "--explain");
     assert!(o.stdout.is_empty());
     assert!(stderr(&o).contains("chamber.diameter must lie in [0.05, 2] m"));
@@ -114,7 +127,10 @@ fn a_run_larger_than_the_machine_is_refused_with_the_figures() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8(o.stdout).unwrap();
     assert!(text.contains("too large"), "{text}");
-    assert!(text.contains("spheres (seed 1)") && text.contains("≈ "), "{text}");
+    assert!(
+        text.contains("spheres (seed 1)") && text.contains("≈ "),
+        "{text}"
+    );
     assert!(!tmp.path().join("out").exists());
 }
 

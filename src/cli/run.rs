@@ -113,7 +113,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<()> {
     if let Some(f) = write_failure.get() {
         bail!(
             "the run's results are incomplete: {f}; run it again once there is room{}",
-            if ckpt_used { " (the checkpoints it saved are reused)" } else { "" }
+            if ckpt_used {
+                " (the checkpoints it saved are reused)"
+            } else {
+                ""
+            }
         );
     }
     eprintln!("summary written to {}", out.join("summary.json").display());

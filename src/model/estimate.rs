@@ -144,7 +144,13 @@ impl MachineMemory {
         let field = |name: &str| {
             info.lines()
                 .find_map(|l| l.strip_prefix(name))
-                .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+                .and_then(|rest| {
+                    rest.trim()
+                        .trim_end_matches("kB")
+                        .trim()
+                        .parse::<f64>()
+                        .ok()
+                })
                 .map(|kb| kb * 1024.0)
         };
         let mut total = field("MemTotal:")?;
@@ -279,7 +285,9 @@ mod tests {
         let one = estimate(&preset(&[])).steps.blows_max;
         let three = estimate(&preset(&["blow.count=3"])).steps.blows_max;
         assert!((three / one - 2.0).abs() < 1e-12, "{one} {three}");
-        let fine = estimate(&preset(&["numerics.blow_dt_fraction=0.1"])).steps.blows_max;
+        let fine = estimate(&preset(&["numerics.blow_dt_fraction=0.1"]))
+            .steps
+            .blows_max;
         assert!((fine / one - 2.0).abs() < 1e-12);
     }
 }

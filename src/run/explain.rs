@@ -321,7 +321,10 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
 
 /// The explanation as text for the terminal.
 pub fn render(p: &Preset, e: &Explanation) -> String {
-    let mut s = format!("{}: {}\n\nsize (from the preset, before anything is allocated):\n", p.name, p.description);
+    let mut s = format!(
+        "{}: {}\n\nsize (from the preset, before anything is allocated):\n",
+        p.name, p.description
+    );
     s += &render_size(&e.estimate, e.sampled, MachineMemory::read());
     s += "\nwill run:\n";
     for part in &e.runs {

@@ -173,7 +173,9 @@ mod tests {
         let dir = t.path().join("missing/out");
         let e = check(&[plan(dir.clone(), 1, false)]).unwrap_err();
         assert!(matches!(e, OutputError::MissingParent { .. }), "{e}");
-        assert!(e.to_string().contains(&t.path().join("missing").display().to_string()));
+        assert!(e
+            .to_string()
+            .contains(&t.path().join("missing").display().to_string()));
     }
 
     #[test]
