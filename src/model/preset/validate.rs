@@ -34,6 +34,7 @@ impl Preset {
         v.poisson("sand.poisson", s.poisson);
         v.range_closed("sand.friction", s.friction, 0.0, 10.0);
         v.positive("sand.density", s.density);
+        v.within("sand.density", s.density, DENSITY, "kg/m³", DENSITY_WHY);
         v.grading("sand.grading", &s.grading);
         let c = &self.chamber;
         v.positive("chamber.diameter", c.diameter);
@@ -89,11 +90,14 @@ impl Preset {
         let n = &self.numerics;
         // Δt at or above the critical step of the stiffest contact is unstable for any contact.
         v.range_open("numerics.dt_fraction", n.dt_fraction, 0.0, 1.0);
+        v.fraction("numerics.dt_fraction", n.dt_fraction);
         if let Some(f) = n.install_dt_fraction {
             v.range_open("numerics.install_dt_fraction", f, 0.0, 1.0);
+            v.fraction("numerics.install_dt_fraction", f);
         }
         if let Some(f) = n.blow_dt_fraction {
             v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
+            v.fraction("numerics.blow_dt_fraction", f);
         }
         v.range_closed("numerics.density_scale", n.density_scale, 1.0, 1e6);
         v.range_closed(
@@ -105,10 +109,13 @@ impl Preset {
         v.range_open("numerics.skin_fraction", n.skin_fraction, 0.0, 2.0);
         // At half a radius a grain is halfway into a wall or a neighbour: no contact law holds there.
         v.range_open("numerics.overlap_cap", n.overlap_cap, 0.0, 0.5);
-        if n.max_stage_steps == 0 {
+        if n.max_stage_steps == 0 || n.max_stage_steps > 10_000_000 {
             v.err(
                 "numerics.max_stage_steps",
-                "must be at least 1, got 0".into(),
+                format!(
+                    "must lie in [1, 10000000] (a budget, not a target: the shipped presets give 100000–400000, and a stage not settled in 10⁷ steps has stalled), got {}",
+                    n.max_stage_steps
+                ),
             );
         }
         v.range_closed_open("damping.prepare", self.damping.prepare, 0.0, 1.0);
@@ -132,6 +139,7 @@ impl Preset {
             v.poisson("rod.poisson", r.poisson);
             v.range_closed("rod.friction", r.friction, 0.0, 10.0);
             v.positive("rod.density", r.density);
+            v.within("rod.density", r.density, DENSITY, "kg/m³", DENSITY_WHY);
             v.positive("rod.length", r.length);
             v.within("rod.length", r.length, ROD_LENGTH, "m", ROD_LENGTH_WHY);
             v.positive("rod.diameter", r.diameter);
@@ -317,6 +325,15 @@ impl Preset {
     }
 }
 
+/// The time-step fractions accepted (f < 1 is checked on its own), and why.
+const DT_FRACTION: (f64, f64) = (1e-3, 1.0);
+const DT_FRACTION_WHY: &str = "the steps go as 1/f: below 0.001, 200× under the default, a 0.3 s blow takes billions of steps, and the convergence ladder shows no gain below 0.1";
+
+/// The densities of solids, kg/m³, and why.
+const DENSITY: (f64, f64) = (100.0, 25_000.0);
+const DENSITY_WHY: &str =
+    "a solid's, from foams to the densest metals (quartz 2650, steel 8050); Δt goes as √ρ";
+
 /// The widest grading accepted, as largest over smallest diameter.
 const MAX_GRADING_SPAN: f64 = 10.0;
 
@@ -359,8 +376,18 @@ impl Validator {
         if x.is_finite() && x > 0.0 && !(lo..=hi).contains(&x) {
             self.err(
                 field,
-                format!("must lie in [{lo}, {hi}] {unit} ({why}), got {x}"),
+                format!(
+                    "must lie in [{lo}, {hi}]{}{unit} ({why}), got {x}",
+                    if unit.is_empty() { "" } else { " " }
+                ),
             );
+        }
+    }
+    /// A time-step fraction above the smallest accepted (one at or above 1 is refused by the
+    /// caller's open-range check alone).
+    fn fraction(&mut self, field: &str, x: f64) {
+        if x < 1.0 {
+            self.within(field, x, DT_FRACTION, "", DT_FRACTION_WHY);
         }
     }
     fn non_negative(&mut self, field: &str, x: f64) {
