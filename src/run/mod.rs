@@ -1,4 +1,4 @@
-//! Orchestration: the runner that drives a preset's phases and checkpoints them, studies over seeds and sweep points (with the overburden fit), the convergence ladder, the extreme suite, the scene explainer, the bench and the Slurm path.
+//! Orchestration: the runner that drives a preset's phases and checkpoints them, studies over seeds and sweep points (with the overburden fit), the convergence ladder, the extreme suite, the scene explainer, the output-folder check, the bench and the Slurm path.
 
 pub mod bench;
 pub mod checkpoint;
@@ -6,6 +6,7 @@ pub mod convergence;
 pub mod explain;
 pub mod extreme;
 mod figure;
+pub mod output_check;
 pub mod overburden;
 pub mod runner;
 pub mod slurm;
