@@ -140,14 +140,6 @@ pub struct Summary {
     pub sequence: Option<crate::protocol::measures::Sequence>,
 }
 
-/// Write text atomically (a temporary file renamed): a reader never sees half a file.
-pub fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    std::fs::write(&tmp, text)?;
-    std::fs::rename(tmp, path)
-}
-
 /// Write JSON atomically: a reader never sees half a file.
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result<()> {
     let text = serde_json::to_string_pretty(value).map_err(std::io::Error::other)?;

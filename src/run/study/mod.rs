@@ -388,9 +388,7 @@ pub fn csv(results: &[CaseResult]) -> String {
             ]);
         }
     }
-    w.into_inner()
-        .map(|b| String::from_utf8_lossy(&b).into_owned())
-        .unwrap_or_default()
+    stats::csv_text(w)
 }
 
 fn end_name(b: &BlowResult) -> String {
@@ -469,8 +467,8 @@ pub fn collect(
     );
     let write = |name: &str, text: String| -> anyhow::Result<PathBuf> {
         let path = dir.join(name);
-        crate::protocol::summary::write_text(&path, &text)
-            .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+        // The error names the path.
+        crate::protocol::summary::write_atomic(&path, text.as_bytes())?;
         Ok(path)
     };
     let mut written = vec![write("results.csv", csv(&results))?];

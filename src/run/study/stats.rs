@@ -271,7 +271,8 @@ pub fn seeds_csv(rows: &[SeedRow]) -> String {
     csv_text(w)
 }
 
-fn csv_text(w: csv::Writer<Vec<u8>>) -> String {
+/// The text a CSV writer into memory holds.
+pub(super) fn csv_text(w: csv::Writer<Vec<u8>>) -> String {
     w.into_inner()
         .map(|b| String::from_utf8_lossy(&b).into_owned())
         .unwrap_or_default()
