@@ -59,12 +59,52 @@ pub struct StudyArgs {
     #[arg(long, value_name = "M", default_value_t = 10, requires = "target_ci",
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     max_seeds: usize,
+    /// Print what the study will do and cost, and run nothing: its phases, the states it
+    /// reuses from the checkpoint folder, steps and particle-steps per phase, and the wall
+    /// time on this machine (durations and rates from the folder's history of earlier
+    /// studies, else defaults; each line says which).
+    #[arg(long, conflicts_with_all = ["case", "prepare", "collect", "slurm"])]
+    plan: bool,
+    /// With --plan: also the wall time on a Slurm cluster running T tasks at once.
+    #[arg(long, value_name = "T", requires = "plan",
+          value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
+    tasks: Option<usize>,
     #[command(flatten)]
     checkpoints: CheckpointArgs,
     #[command(flatten)]
     record: RecordArgs,
     #[command(flatten)]
     slurm: SlurmOpts,
+}
+
+/// Worker threads of each of `jobs` jobs given `--threads` (0: the cores shared out).
+fn threads_per_job(threads: usize, jobs: usize) -> usize {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match threads {
+        0 => (cores / jobs.max(1)).max(1),
+        t => t,
+    }
+}
+
+/// The cost plan of the `selected` cases of `plan` (states in `ckpt` reused).
+fn cost_plan(
+    plan: &Plan,
+    selected: &[usize],
+    ckpt: &std::path::Path,
+    threads: usize,
+) -> spt_vcc::run::study::plan::StudyPlan {
+    use spt_vcc::run::study::plan;
+    let cases: Vec<_> = selected
+        .iter()
+        .map(|&k| (plan.cases[k].clone(), plan.presets[k].clone()))
+        .collect();
+    plan::plan(
+        &plan.p.name,
+        &cases,
+        ckpt,
+        &plan::read_history(ckpt),
+        threads,
+    )
 }
 
 /// `--target-ci R`: a half-width in (0, 1).
@@ -190,6 +230,22 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         return slurm_study(&a, &plan.p, &out, &plan.expected);
     }
     let ckpt = a.checkpoints.dir();
+    if a.plan {
+        let todo = if a.resume {
+            let inv = study::inventory(&out, &plan.expected)?;
+            inv.missing.iter().map(|c| c.index).collect()
+        } else {
+            (0..plan.cases.len()).collect::<Vec<_>>()
+        };
+        let cost = cost_plan(
+            &plan,
+            &todo,
+            &ckpt,
+            threads_per_job(a.threads.threads, a.jobs),
+        );
+        print!("{}", cost.render(a.jobs, a.tasks));
+        return Ok(());
+    }
     if let Some(k) = a.prepare {
         return prepare(&a, &plan, k, &out, ckpt);
     }
@@ -317,13 +373,19 @@ fn prepare(
     );
     let opts = RunOptions {
         threads: a.threads.threads,
-        checkpoint_dir: Some(ckpt),
+        checkpoint_dir: Some(ckpt.clone()),
         ..Default::default()
     };
     let mut sinks: Vec<Box<dyn EventSink>> = vec![Box::new(StderrProgress::new(false))];
     let s = runner::run(&setup, &opts, &mut sinks, None)?;
     if let Some(f) = &s.run.failure {
         bail!("{}: numerical failure: {f}", sp.label());
+    }
+    if let Err(e) = spt_vcc::run::study::plan::append_history(&ckpt, &setup, &s) {
+        eprintln!(
+            "could not add to the timing history in {}: {e}",
+            ckpt.display()
+        );
     }
     // What the preparation cost, for the study's timing table at --collect.
     let file = study::specimen_file(out, k);
@@ -461,26 +523,39 @@ fn run_cases(
             a.threads.threads
         },
     };
+    let cost = cost_plan(
+        plan,
+        selected,
+        ckpt,
+        threads_per_job(a.threads.threads, jobs),
+    );
+    if !selected.is_empty() {
+        eprint!("{}", cost.render(jobs, None));
+    }
+    let eta = Eta {
+        planned: cost
+            .cases
+            .iter()
+            .map(|c| c.setup_seconds + c.seconds)
+            .collect(),
+        jobs,
+    };
     let start = std::time::Instant::now();
     if jobs > 1 {
-        return run_parallel(&ctx, selected, jobs, start);
+        return run_parallel(&ctx, selected, &eta, start);
     }
     let mut outcome = Outcome::default();
+    let mut done = Vec::new();
     for (n, &k) in selected.iter().enumerate() {
-        let elapsed = start.elapsed().as_secs_f64();
-        let eta = if n > 0 {
-            format!("{:.0} s", eta_seconds(elapsed, n, selected.len()))
-        } else {
-            "--".into()
-        };
         eprintln!(
-            "{} ({}/{})   study ETA {eta}",
+            "{} ({}/{})   {}",
             plan.cases[k].label(),
             n + 1,
-            selected.len()
+            selected.len(),
+            eta.line(start.elapsed().as_secs_f64(), &done)
         );
         match ctx.run(k, Box::new(StderrProgress::new(false))) {
-            CaseEnd::Done => {}
+            CaseEnd::Done => done.push(n),
             CaseEnd::Cancelled => {
                 outcome.cancelled = true;
                 break;
@@ -510,9 +585,33 @@ fn cancel_all(running: &Running) {
     }
 }
 
-/// Seconds left if the remaining cases take as long as the `done` ones did on average.
-fn eta_seconds(elapsed: f64, done: usize, total: usize) -> f64 {
-    elapsed / done as f64 * (total - done) as f64
+/// The study's time left against its plan.
+struct Eta {
+    /// Planned job seconds of each selected case.
+    planned: Vec<f64>,
+    jobs: usize,
+}
+
+impl Eta {
+    /// "plan ≈ …, ETA …": the plan's remaining work at the pace the finished cases (their
+    /// positions in `done`) kept against it; the plan itself before any is finished.
+    fn line(&self, elapsed: f64, done: &[usize]) -> String {
+        use spt_vcc::run::study::plan::duration;
+        let total: f64 = self.planned.iter().sum();
+        let finished: f64 = done.iter().map(|&i| self.planned[i]).sum();
+        let left = (total - finished).max(0.0) / self.jobs as f64;
+        let pace = if finished > 0.0 {
+            elapsed / (finished / self.jobs as f64)
+        } else {
+            1.0
+        };
+        format!(
+            "study {} of plan ≈ {}, ETA {}",
+            duration(elapsed),
+            duration(total / self.jobs as f64),
+            duration(left * pace)
+        )
+    }
 }
 
 /// What every case of a plain study runs with.
@@ -599,6 +698,12 @@ impl CaseRun<'_> {
         if let Some(f) = &summary.run.failure {
             return CaseEnd::Failed(format!("numerical failure: {f}"));
         }
+        if let Err(e) = study::plan::append_history(self.ckpt, cp, &summary) {
+            eprintln!(
+                "could not add to the timing history in {}: {e}",
+                self.ckpt.display()
+            );
+        }
         let file = study::case_file(self.out, c);
         match study::write_case(
             self.out,
@@ -628,9 +733,10 @@ enum CaseEnd {
 fn run_parallel(
     ctx: &CaseRun,
     selected: &[usize],
-    jobs: usize,
+    eta: &Eta,
     start: std::time::Instant,
 ) -> anyhow::Result<Outcome> {
+    let jobs = eta.jobs;
     use spt_vcc::run::study;
     let p0 = &ctx.presets[selected[0]];
     let specimens = study::specimens(p0);
@@ -660,7 +766,11 @@ fn run_parallel(
             (sp, g)
         })
         .collect();
-    let schedule = std::sync::Mutex::new((study::Schedule::new(keys), Outcome::default(), 0usize));
+    let schedule = std::sync::Mutex::new((
+        study::Schedule::new(keys),
+        Outcome::default(),
+        Vec::<usize>::new(),
+    ));
     let wake = std::sync::Condvar::new();
     eprintln!(
         "{} cases on {jobs} jobs of {} thread(s); each line names its case",
@@ -700,16 +810,14 @@ fn run_parallel(
                 s.0.finish(i);
                 match end {
                     CaseEnd::Done => {
-                        s.2 += 1;
-                        let done = s.2;
-                        let elapsed = start.elapsed().as_secs_f64();
+                        s.2.push(i);
                         eprintln!(
-                            "{} done in {:.0} s ({done}/{}; study {:.0} s, ETA {:.0} s)",
+                            "{} done in {:.0} s ({}/{}; {})",
                             ctx.cases[k].label(),
                             t.elapsed().as_secs_f64(),
+                            s.2.len(),
                             selected.len(),
-                            elapsed,
-                            eta_seconds(elapsed, done, selected.len())
+                            eta.line(start.elapsed().as_secs_f64(), &s.2)
                         );
                     }
                     CaseEnd::Cancelled => s.1.cancelled = true,

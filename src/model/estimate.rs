@@ -76,14 +76,41 @@ pub fn expected_particles(p: &Preset) -> f64 {
     solid * per_volume
 }
 
+/// The Δt of each kind of phase: f·Δt_Rayleigh of the grading's smallest radius at the
+/// phase's density scale, s. The contact limit only shortens a step, so these are the
+/// longest steps a phase takes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseDt {
+    /// Preparation (`numerics.dt_fraction`, `numerics.density_scale`).
+    pub preparation: f64,
+    /// Installation (its fraction and `numerics.install_density_scale`).
+    pub installation: f64,
+    /// Seating and the blows (the blow fraction, physical masses).
+    pub blow: f64,
+}
+
+/// Δt_Rayleigh = π·r_min·√(ρ·scale/G)/(0.1631ν + 0.8766) of `p`'s sand.
+fn rayleigh(p: &Preset, scale: f64) -> f64 {
+    let r_min = p.sand.grading.first().map_or(f64::NAN, |r| r[0] / 2.0);
+    let s = &p.sand;
+    PI * r_min * (s.density * scale / s.shear_modulus).sqrt() / (0.1631 * s.poisson + 0.8766)
+}
+
+/// `p`'s Δt per kind of phase.
+pub fn phase_dt(p: &Preset) -> PhaseDt {
+    let n = &p.numerics;
+    PhaseDt {
+        preparation: n.dt_fraction * rayleigh(p, n.density_scale),
+        installation: n.install_fraction() * rayleigh(p, n.install_density_scale),
+        blow: n.blow_fraction() * rayleigh(p, 1.0),
+    }
+}
+
 /// The run's size from the preset alone. `p` is a validated preset.
 pub fn estimate(p: &Preset) -> Estimate {
     let particles = expected_particles(p);
     let r_min = p.sand.grading.first().map_or(f64::NAN, |r| r[0] / 2.0);
-    let s = &p.sand;
-    let rayleigh = |scale: f64| {
-        PI * r_min * (s.density * scale / s.shear_modulus).sqrt() / (0.1631 * s.poisson + 0.8766)
-    };
+    let dt = phase_dt(p);
     let n = &p.numerics;
     let budget = n.max_stage_steps as f64;
     // Expansion (and its settling) and the ramp: max_stage_steps/20, clamped as prepare.rs does.
@@ -94,15 +121,13 @@ pub fn estimate(p: &Preset) -> Estimate {
         ..Steps::default()
     };
     if let (Some(_), Some(i)) = (&p.rod, &p.install) {
-        let dt = n.install_fraction() * rayleigh(n.install_density_scale);
-        let push = (i.depth + 2.0 * i.pullback) / (i.speed * dt);
+        let push = (i.depth + 2.0 * i.pullback) / (i.speed * dt.installation);
         steps.installation_min = push;
         steps.installation_max = push + budget;
     }
     if let Some(b) = &p.blow {
-        let dt = n.blow_fraction() * rayleigh(1.0);
         let seating = if b.seating { 1.0 } else { 0.0 };
-        steps.blows_max = (f64::from(b.count) + seating) * b.max_duration / dt;
+        steps.blows_max = (f64::from(b.count) + seating) * b.max_duration / dt.blow;
     }
     Estimate {
         particles,

@@ -67,7 +67,7 @@ impl Stats {
 
     /// Log-scale statistics of `x` (None when empty or when a value is not positive).
     pub fn of_log(x: &[f64]) -> Option<Stats> {
-        if x.iter().any(|v| !(*v > 0.0) || !v.is_finite()) {
+        if x.iter().any(|v| !v.is_finite() || *v <= 0.0) {
             return None;
         }
         let ln: Vec<f64> = x.iter().map(|v| v.ln()).collect();

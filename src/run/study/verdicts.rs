@@ -89,10 +89,7 @@ pub struct Verdicts {
 }
 
 /// The complete rows that share everything with `r` but the swept axis `axis` reads.
-fn peers<'a>(
-    rows: &'a [SeedRow],
-    fixed: impl Fn(&SeedRow) -> (u64, u64) + Copy,
-) -> Vec<Vec<&'a SeedRow>> {
+fn peers(rows: &[SeedRow], fixed: impl Fn(&SeedRow) -> (u64, u64) + Copy) -> Vec<Vec<&SeedRow>> {
     let mut groups: Vec<((u64, u64), Vec<&SeedRow>)> = Vec::new();
     for r in rows.iter().filter(|r| r.sequence.complete) {
         let key = fixed(r);
@@ -120,11 +117,11 @@ fn seeds_of(rows: &[&SeedRow]) -> Vec<u64> {
 }
 
 /// The group that sweeps `axis` over the most values, if one sweeps it at all.
-fn widest<'a>(
-    rows: &'a [SeedRow],
+fn widest(
+    rows: &[SeedRow],
     axis: fn(&SeedRow) -> f64,
     fixed: impl Fn(&SeedRow) -> (u64, u64) + Copy,
-) -> Option<Vec<&'a SeedRow>> {
+) -> Option<Vec<&SeedRow>> {
     let mut best: Option<Vec<&SeedRow>> = None;
     for g in peers(rows, fixed) {
         let n = values(&g, axis).len();

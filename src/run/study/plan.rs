@@ -1,0 +1,634 @@
+//! What a study will cost before it runs: its phases, the states it reuses from the
+//! checkpoint folder, the steps and particle-steps of each phase, and the wall time on this
+//! machine (on `J` local jobs or `T` Slurm tasks).
+//!
+//! Steps come from each phase's simulated duration divided by its Δt (the estimate's
+//! f·Δt_Rayleigh, [`crate::model::estimate::phase_dt`]). The durations come from the
+//! checkpoint folder's history of earlier runs of the same chamber and sand
+//! ([`HISTORY_FILE`], one JSON line per phase a study ran), else from [`DEFAULTS`]. The rate
+//! (particle-steps per second per job) comes from that history at the same thread count,
+//! else from [`DEFAULT_RATE_PER_THREAD`].
+
+use super::Case;
+use crate::model::estimate::{expected_particles, phase_dt, PhaseDt};
+use crate::model::preset::Preset;
+use crate::protocol::summary::Summary;
+use crate::run::checkpoint::{Key, Kind};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The history's file in a checkpoint folder.
+pub const HISTORY_FILE: &str = "timing-history.jsonl";
+
+/// Particle-steps per second of one job per worker thread when no history says otherwise:
+/// the quiet full-scale study's per-job rates of docs/performance.md, rounded down.
+pub const DEFAULT_RATE_PER_THREAD: f64 = 10e6;
+
+/// A phase of a study's work, in the order a case meets them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    Preparation,
+    /// The installation beyond its push, whose length follows from `install.depth`,
+    /// `install.pullback` and `install.speed`.
+    Installation,
+    Seating,
+    /// A sequence's first blow until its switch to settling.
+    FirstDynamic,
+    FirstSettling,
+    /// The blows after the first.
+    LaterDynamic,
+    LaterSettling,
+}
+
+impl Phase {
+    pub const ALL: [Phase; 7] = [
+        Phase::Preparation,
+        Phase::Installation,
+        Phase::Seating,
+        Phase::FirstDynamic,
+        Phase::FirstSettling,
+        Phase::LaterDynamic,
+        Phase::LaterSettling,
+    ];
+
+    /// Its name in the plan and in `timing.csv` (whose dynamic and settling rows sum the
+    /// first and later blows).
+    pub fn name(self) -> &'static str {
+        match self {
+            Phase::Preparation => "preparation",
+            Phase::Installation => "installation",
+            Phase::Seating => "seating",
+            Phase::FirstDynamic => "dynamic, blow 1",
+            Phase::FirstSettling => "settling, blow 1",
+            Phase::LaterDynamic => "dynamic, later blows",
+            Phase::LaterSettling => "settling, later blows",
+        }
+    }
+
+    fn dt(self, d: &PhaseDt) -> f64 {
+        match self {
+            Phase::Preparation => d.preparation,
+            Phase::Installation => d.installation,
+            _ => d.blow,
+        }
+    }
+}
+
+/// Simulated seconds per run of each phase without history (the installation's beyond its
+/// push): rounded from the runs at the three shipped scales (docs/performance.md, "What a
+/// study will cost"). They scatter by about ±40 % between scales and seeds.
+pub const DEFAULTS: [(Phase, f64); 7] = [
+    (Phase::Preparation, 1.0),
+    (Phase::Installation, 0.09),
+    (Phase::Seating, 0.05),
+    (Phase::FirstDynamic, 0.055),
+    (Phase::FirstSettling, 0.04),
+    (Phase::LaterDynamic, 0.055),
+    (Phase::LaterSettling, 0.06),
+];
+
+/// One phase of one run, as the history keeps it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Record {
+    /// What decides the durations: the chamber and the sand ([`scale_key`]).
+    pub scale: String,
+    pub preset: String,
+    pub phase: Phase,
+    pub particles: usize,
+    pub steps: u64,
+    /// Steps × the estimate's Δt of the phase (the installation's less its push).
+    pub sim_seconds: f64,
+    pub wall_seconds: f64,
+    pub threads: usize,
+}
+
+/// The chamber and sand of `p`, which (with the numerics) decide how long each phase lasts
+/// in simulated time.
+pub fn scale_key(p: &Preset) -> String {
+    serde_json::json!({"chamber": p.chamber, "sand": p.sand}).to_string()
+}
+
+/// The steps of the installation's push and pull-back at `install.speed` (0 without one).
+pub fn push_steps(p: &Preset, d: &PhaseDt) -> f64 {
+    match (&p.rod, &p.install) {
+        (Some(_), Some(i)) => (i.depth + 2.0 * i.pullback) / (i.speed * d.installation),
+        _ => 0.0,
+    }
+}
+
+/// The history records of what a run did itself (states loaded from checkpoints cost
+/// nothing and are left out).
+pub fn records(p: &Preset, s: &Summary) -> Vec<Record> {
+    let d = phase_dt(p);
+    let scale = scale_key(p);
+    let mut out = Vec::new();
+    let mut add = |phase: Phase, steps: u64, wall: f64| {
+        let mut sim = steps as f64 * phase.dt(&d);
+        if phase == Phase::Installation {
+            sim = (sim - push_steps(p, &d) * d.installation).max(0.0);
+        }
+        out.push(Record {
+            scale: scale.clone(),
+            preset: p.name.clone(),
+            phase,
+            particles: s.particles,
+            steps,
+            sim_seconds: sim,
+            wall_seconds: wall,
+            threads: s.threads,
+        });
+    };
+    if !s.specimen.from_checkpoint && s.specimen.steps > 0 {
+        add(
+            Phase::Preparation,
+            s.specimen.steps,
+            s.specimen.wall_seconds,
+        );
+    }
+    if let Some(i) = s.install.as_ref().filter(|i| !i.from_checkpoint) {
+        add(Phase::Installation, i.steps, i.wall_seconds);
+    }
+    if let Some(x) = s.seating.as_ref().filter(|x| !x.from_checkpoint) {
+        add(Phase::Seating, x.steps, x.wall_seconds);
+    }
+    for (i, b) in s.blows.iter().enumerate() {
+        let (dy, se) = if i == 0 {
+            (Phase::FirstDynamic, Phase::FirstSettling)
+        } else {
+            (Phase::LaterDynamic, Phase::LaterSettling)
+        };
+        add(
+            dy,
+            b.steps - b.settling_steps,
+            b.wall_seconds - b.settling_wall_seconds,
+        );
+        if b.settling_steps > 0 {
+            add(se, b.settling_steps, b.settling_wall_seconds);
+        }
+    }
+    out
+}
+
+/// Append `p`'s run `s` to the history in `ckpt` (one line per phase; a torn last line is
+/// skipped when read).
+pub fn append_history(ckpt: &Path, p: &Preset, s: &Summary) -> std::io::Result<()> {
+    let recs = records(p, s);
+    if recs.is_empty() {
+        return Ok(());
+    }
+    std::fs::create_dir_all(ckpt)?;
+    let mut text = String::new();
+    for r in &recs {
+        text += &serde_json::to_string(r).map_err(std::io::Error::other)?;
+        text.push('\n');
+    }
+    let mut f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(ckpt.join(HISTORY_FILE))?;
+    f.write_all(text.as_bytes())
+}
+
+/// The history in `ckpt` (empty when there is none; unreadable lines are skipped).
+pub fn read_history(ckpt: &Path) -> Vec<Record> {
+    std::fs::read_to_string(ckpt.join(HISTORY_FILE))
+        .map(|t| {
+            t.lines()
+                .filter_map(|l| serde_json::from_str(l).ok())
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Where a phase's figure came from.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Source {
+    /// Runs of the same chamber and sand in the history: how many.
+    History(usize),
+    Default,
+}
+
+impl std::fmt::Display for Source {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Source::History(n) => write!(f, "history ({n} run{})", if *n == 1 { "" } else { "s" }),
+            Source::Default => write!(f, "default"),
+        }
+    }
+}
+
+/// One phase of the plan, summed over its runs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhasePlan {
+    pub phase: Phase,
+    /// Runs to do.
+    pub runs: usize,
+    /// States of this phase found in the checkpoint folder (preparation, installation,
+    /// seating only).
+    pub reused: usize,
+    pub steps: f64,
+    pub particle_steps: f64,
+    /// Seconds of one job.
+    pub seconds: f64,
+    pub duration_from: Source,
+    pub rate_from: Source,
+}
+
+/// What one case will do, for the schedule's wall time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CasePlan {
+    pub case: Case,
+    /// Seconds of its preparation and installation when it makes them (0 when reused or
+    /// made by an earlier case).
+    pub setup_seconds: f64,
+    /// Seconds of its seating (when it makes the state) and its blows.
+    pub seconds: f64,
+    pub blows: usize,
+}
+
+/// A study's plan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyPlan {
+    pub preset: String,
+    pub particles: f64,
+    pub threads: usize,
+    pub phases: Vec<PhasePlan>,
+    pub cases: Vec<CasePlan>,
+}
+
+/// Figures of one phase for one preset: (steps per run, duration source, rate per job,
+/// rate source).
+struct PhaseFigures {
+    steps: f64,
+    duration_from: Source,
+    rate: f64,
+    rate_from: Source,
+}
+
+fn figures(p: &Preset, phase: Phase, history: &[Record], threads: usize) -> PhaseFigures {
+    let d = phase_dt(p);
+    let scale = scale_key(p);
+    let same: Vec<&Record> = history
+        .iter()
+        .filter(|r| r.phase == phase && r.scale == scale)
+        .collect();
+    let (sim, duration_from) = if same.is_empty() {
+        let sim = DEFAULTS
+            .iter()
+            .find(|(q, _)| *q == phase)
+            .map_or(0.0, |x| x.1);
+        (sim, Source::Default)
+    } else {
+        let sim = same.iter().map(|r| r.sim_seconds).sum::<f64>() / same.len() as f64;
+        (sim, Source::History(same.len()))
+    };
+    let mut steps = sim / phase.dt(&d);
+    if phase == Phase::Installation {
+        steps += push_steps(p, &d);
+    }
+    // The rate at this thread count: of this scale's runs when there are any, else of any.
+    let at = |rs: Vec<&Record>| -> Option<(f64, usize)> {
+        let (ps, wall) = rs.iter().fold((0.0, 0.0), |(ps, w), r| {
+            (ps + r.particles as f64 * r.steps as f64, w + r.wall_seconds)
+        });
+        (wall > 0.0).then(|| (ps / wall, rs.len()))
+    };
+    let by_threads: Vec<&Record> = history.iter().filter(|r| r.threads == threads).collect();
+    let this_scale = by_threads
+        .iter()
+        .copied()
+        .filter(|r| r.scale == scale && r.phase == phase)
+        .collect();
+    let (rate, rate_from) = at(this_scale).or_else(|| at(by_threads.clone())).map_or(
+        (DEFAULT_RATE_PER_THREAD * threads as f64, Source::Default),
+        |(r, n)| (r, Source::History(n)),
+    );
+    PhaseFigures {
+        steps,
+        duration_from,
+        rate,
+        rate_from,
+    }
+}
+
+/// The plan of the `selected` cases (each with its own preset) on jobs of `threads` worker
+/// threads, with the states already in `ckpt` reused.
+pub fn plan(
+    name: &str,
+    cases: &[(Case, Preset)],
+    ckpt: &Path,
+    history: &[Record],
+    threads: usize,
+) -> StudyPlan {
+    let threads = threads.max(1);
+    let mut phases: Vec<PhasePlan> = Phase::ALL
+        .iter()
+        .map(|&phase| PhasePlan {
+            phase,
+            runs: 0,
+            reused: 0,
+            steps: 0.0,
+            particle_steps: 0.0,
+            seconds: 0.0,
+            duration_from: Source::Default,
+            rate_from: Source::Default,
+        })
+        .collect();
+    let mut made: BTreeSet<PathBuf> = BTreeSet::new();
+    let mut reused: BTreeSet<PathBuf> = BTreeSet::new();
+    let mut out = Vec::new();
+    let mut particles = 0.0;
+    for (case, p) in cases {
+        let n = expected_particles(p);
+        particles = n;
+        let mut setup = 0.0;
+        let mut seconds = 0.0;
+        // A state is made by the first case that needs it, unless the folder has it.
+        let mut state = |kind: Kind, phase: Phase, phases: &mut Vec<PhasePlan>| -> bool {
+            let file = Key::new(kind, p, ckpt).file;
+            if made.contains(&file) || reused.contains(&file) {
+                return false;
+            }
+            if file.exists() {
+                reused.insert(file);
+                phases[phase as usize].reused += 1;
+                return false;
+            }
+            made.insert(file);
+            true
+        };
+        let has_rod = p.rod.is_some() && p.install.is_some();
+        let blow = p.blow.clone().unwrap_or_default();
+        // The installed state stands for both: a case that finds it needs no specimen.
+        let install_new = has_rod && state(Kind::Installed, Phase::Installation, &mut phases);
+        let specimen_new = if has_rod && !install_new {
+            false
+        } else {
+            state(Kind::Specimen, Phase::Preparation, &mut phases)
+        };
+        let seat_new = blow.seating && state(Kind::Seated, Phase::Seating, &mut phases);
+        let mut add = |phase: Phase, runs: f64| -> f64 {
+            let f = figures(p, phase, history, threads);
+            let slot = &mut phases[phase as usize];
+            slot.runs += runs as usize;
+            slot.steps += f.steps * runs;
+            slot.particle_steps += f.steps * runs * n;
+            let s = f.steps * runs * n / f.rate;
+            slot.seconds += s;
+            slot.duration_from = f.duration_from;
+            slot.rate_from = f.rate_from;
+            s
+        };
+        if specimen_new {
+            setup += add(Phase::Preparation, 1.0);
+        }
+        if install_new {
+            setup += add(Phase::Installation, 1.0);
+        }
+        if seat_new {
+            seconds += add(Phase::Seating, 1.0);
+        }
+        let count = p.blow.as_ref().map_or(0, |b| b.count) as f64;
+        if count > 0.0 {
+            seconds += add(Phase::FirstDynamic, 1.0);
+            seconds += add(Phase::FirstSettling, 1.0);
+        }
+        if count > 1.0 {
+            seconds += add(Phase::LaterDynamic, count - 1.0);
+            seconds += add(Phase::LaterSettling, count - 1.0);
+        }
+        out.push(CasePlan {
+            case: case.clone(),
+            setup_seconds: setup,
+            seconds,
+            blows: count as usize,
+        });
+    }
+    StudyPlan {
+        preset: name.into(),
+        particles,
+        threads,
+        phases,
+        cases: out,
+    }
+}
+
+impl StudyPlan {
+    pub fn steps(&self) -> f64 {
+        self.phases.iter().map(|p| p.steps).sum()
+    }
+
+    pub fn particle_steps(&self) -> f64 {
+        self.phases.iter().map(|p| p.particle_steps).sum()
+    }
+
+    /// Seconds of one job doing everything.
+    pub fn job_seconds(&self) -> f64 {
+        self.phases.iter().map(|p| p.seconds).sum()
+    }
+
+    /// Wall seconds on `jobs` jobs side by side: the work shared out, but no less than the
+    /// longest case with the set-up it waits for.
+    pub fn local_seconds(&self, jobs: usize) -> f64 {
+        let chain = self
+            .cases
+            .iter()
+            .map(|c| c.setup_seconds + c.seconds)
+            .fold(0.0, f64::max);
+        (self.job_seconds() / jobs.max(1) as f64).max(chain)
+    }
+
+    /// Wall seconds on a Slurm cluster running `tasks` tasks at once: the prepare array
+    /// (each specimen's preparation and installation), then the case array (each case's
+    /// seating and blows), then the collection (seconds, left out).
+    pub fn slurm_seconds(&self, tasks: usize) -> f64 {
+        let stage = |xs: Vec<f64>| {
+            let total: f64 = xs.iter().sum();
+            let longest = xs.iter().copied().fold(0.0, f64::max);
+            (total / tasks.max(1) as f64).max(longest)
+        };
+        stage(self.cases.iter().map(|c| c.setup_seconds).collect())
+            + stage(self.cases.iter().map(|c| c.seconds).collect())
+    }
+
+    /// The plan as a table for the terminal.
+    pub fn render(&self, jobs: usize, tasks: Option<usize>) -> String {
+        let mut s = String::new();
+        let blows: usize = self.cases.iter().map(|c| c.blows).sum();
+        let _ = writeln!(
+            s,
+            "plan of {}: {} case(s), {blows} blow(s), ≈ {:.0} particles, jobs of {} thread(s)",
+            self.preset,
+            self.cases.len(),
+            self.particles,
+            self.threads
+        );
+        let _ = writeln!(
+            s,
+            "  {:<22} {:>5} {:>7} {:>11} {:>13} {:>10}  from",
+            "phase", "runs", "reused", "steps", "p-steps", "job time"
+        );
+        for p in self.phases.iter().filter(|p| p.runs > 0 || p.reused > 0) {
+            let from = if p.runs > 0 {
+                format!("steps: {}, rate: {}", p.duration_from, p.rate_from)
+            } else {
+                "the checkpoint folder's".into()
+            };
+            let _ = writeln!(
+                s,
+                "  {:<22} {:>5} {:>7} {:>11.0} {:>13.3e} {:>10}  {from}",
+                p.phase.name(),
+                p.runs,
+                p.reused,
+                p.steps,
+                p.particle_steps,
+                duration(p.seconds),
+            );
+        }
+        let _ = writeln!(
+            s,
+            "  {:<22} {:>5} {:>7} {:>11.0} {:>13.3e} {:>10}",
+            "total",
+            "",
+            "",
+            self.steps(),
+            self.particle_steps(),
+            duration(self.job_seconds())
+        );
+        let _ = writeln!(
+            s,
+            "  wall time on this machine: ≈ {} on {jobs} job(s)",
+            duration(self.local_seconds(jobs))
+        );
+        if let Some(t) = tasks {
+            let _ = writeln!(
+                s,
+                "  wall time on Slurm, {t} task(s) of {} CPU(s) at once: ≈ {} (rates of this machine)",
+                self.threads,
+                duration(self.slurm_seconds(t))
+            );
+        }
+        if self
+            .phases
+            .iter()
+            .any(|p| p.runs > 0 && (p.duration_from == Source::Default))
+        {
+            s += "  (\"default\" durations scatter about ±40 % between scales and seeds; a study \
+                  of the same chamber and sand in this checkpoint folder makes them its own)\n";
+        }
+        s
+    }
+}
+
+/// Seconds for people: 42 s, 7 min, 2.3 h.
+pub fn duration(s: f64) -> String {
+    if s < 90.0 {
+        format!("{s:.0} s")
+    } else if s < 5400.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{:.1} h", s / 3600.0)
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn tiny(set: &[&str]) -> Preset {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        crate::model::embedded::load(Path::new("tiny"), &set).unwrap()
+    }
+
+    fn case(p: &Preset, seed: u64) -> (Case, Preset) {
+        let mut q = p.clone();
+        q.seed = seed;
+        let c = Case {
+            index: seed as usize,
+            point: 0,
+            eta_d: 1.0,
+            rod_length: 10.0,
+            confinement: None,
+            seed,
+        };
+        (c, q)
+    }
+
+    /// Without history each phase's steps are its default duration over its Δt, the
+    /// installation's push added; two seeds make two of each state, three blows two later
+    /// blows per case.
+    #[test]
+    fn defaults_divided_by_the_step() {
+        let p = tiny(&["blow.count=3"]);
+        let dir = tempfile::tempdir().unwrap();
+        let plan = plan("tiny", &[case(&p, 1), case(&p, 2)], dir.path(), &[], 1);
+        let d = phase_dt(&p);
+        let prep = &plan.phases[Phase::Preparation as usize];
+        assert_eq!(prep.runs, 2);
+        assert!((prep.steps - 2.0 * 1.0 / d.preparation).abs() < 1e-6);
+        let inst = &plan.phases[Phase::Installation as usize];
+        let push = 0.054 / (0.4 * d.installation);
+        assert!((inst.steps - 2.0 * (0.09 / d.installation + push)).abs() < 1e-6);
+        let later = &plan.phases[Phase::LaterDynamic as usize];
+        assert_eq!(later.runs, 4);
+        assert!((later.steps - 4.0 * 0.055 / d.blow).abs() < 1e-6);
+        assert_eq!(plan.cases.iter().map(|c| c.blows).sum::<usize>(), 6);
+    }
+
+    /// History of the same chamber and sand replaces a default by its mean duration and
+    /// its rate; a history of another chamber changes only the rate.
+    #[test]
+    fn history_of_the_same_scale_is_used() {
+        let p = tiny(&[]);
+        let d = phase_dt(&p);
+        let rec = |p: &Preset, sim: f64| Record {
+            scale: scale_key(p),
+            preset: "tiny".into(),
+            phase: Phase::Seating,
+            particles: 500,
+            steps: (sim / d.blow) as u64,
+            sim_seconds: sim,
+            wall_seconds: 2.0,
+            threads: 1,
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let h = [rec(&p, 0.02), rec(&p, 0.04)];
+        let pl = plan("tiny", &[case(&p, 1)], dir.path(), &h, 1);
+        let seat = &pl.phases[Phase::Seating as usize];
+        assert!((seat.steps - 0.03 / d.blow).abs() < 1e-6);
+        assert_eq!(seat.duration_from, Source::History(2));
+        let rate = 500.0 * (h[0].steps + h[1].steps) as f64 / 4.0;
+        assert!((seat.seconds - seat.particle_steps / rate).abs() < 1e-9 * seat.seconds);
+        let other = tiny(&["chamber.diameter=0.3"]);
+        let pl = plan("tiny", &[case(&other, 1)], dir.path(), &h, 1);
+        assert_eq!(
+            pl.phases[Phase::Seating as usize].duration_from,
+            Source::Default
+        );
+        assert_eq!(
+            pl.phases[Phase::Seating as usize].rate_from,
+            Source::History(2)
+        );
+    }
+
+    /// The wall time: one job does all the work; many jobs no less than the longest case;
+    /// Slurm stages add.
+    #[test]
+    fn wall_times_share_the_work() {
+        let p = tiny(&["blow.count=2"]);
+        let dir = tempfile::tempdir().unwrap();
+        let cases: Vec<_> = (1..=4).map(|s| case(&p, s)).collect();
+        let pl = plan("tiny", &cases, dir.path(), &[], 1);
+        let all = pl.job_seconds();
+        assert!((pl.local_seconds(1) - all).abs() < 1e-9 * all);
+        assert!((pl.local_seconds(4) - all / 4.0).abs() < 1e-9 * all);
+        let one = pl.cases[0].setup_seconds + pl.cases[0].seconds;
+        assert!((pl.local_seconds(100) - one).abs() < 1e-9 * all);
+        assert!((pl.slurm_seconds(4) - one).abs() < 1e-9 * all);
+    }
+}
