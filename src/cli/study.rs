@@ -224,7 +224,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
     let plan = Plan::new(&a, None)?;
     let out = a.out.dir(&plan.p.name);
     if let Some(dir) = &a.collect {
-        return collect_study(dir, &plan, &[]).map(drop);
+        return collect_study(dir, &plan, &[], &a.checkpoints.dir()).map(drop);
     }
     if a.slurm.slurm {
         return slurm_study(&a, &plan.p, &out, &plan.expected);
@@ -381,7 +381,12 @@ fn prepare(
     if let Some(f) = &s.run.failure {
         bail!("{}: numerical failure: {f}", sp.label());
     }
-    if let Err(e) = spt_vcc::run::study::plan::append_history(&ckpt, &setup, &s) {
+    let source = format!(
+        "prepare/{}-seed{}",
+        &setup.specimen_hash()[..16],
+        setup.seed
+    );
+    if let Err(e) = spt_vcc::run::study::plan::add_to_history(&ckpt, &setup, &s, &source) {
         eprintln!(
             "could not add to the timing history in {}: {e}",
             ckpt.display()
@@ -471,7 +476,7 @@ fn whole_study(
     if selected.is_empty() {
         eprintln!("every case is finished");
     }
-    let summary = collect_study(out, plan, &outcome.failed)?;
+    let summary = collect_study(out, plan, &outcome.failed, ckpt)?;
     eprintln!("study wall time {:.0} s", start.elapsed().as_secs_f64());
     outcome.into_result()?;
     Ok(summary)
@@ -698,7 +703,8 @@ impl CaseRun<'_> {
         if let Some(f) = &summary.run.failure {
             return CaseEnd::Failed(format!("numerical failure: {f}"));
         }
-        if let Err(e) = study::plan::append_history(self.ckpt, cp, &summary) {
+        let source = study::plan::case_source(&self.expected[k].1, c);
+        if let Err(e) = study::plan::add_to_history(self.ckpt, cp, &summary, &source) {
             eprintln!(
                 "could not add to the timing history in {}: {e}",
                 self.ckpt.display()
@@ -999,10 +1005,13 @@ fn slurm_study(
 /// `study --collect`: every expected case must be there and from this preset, but for the
 /// `failed` ones of the run that calls it; then the merged outputs. Nothing is written when
 /// a case is missing or foreign.
+/// The collection also adds each case's phases to the checkpoint folder's timing history
+/// (once per case), so a study collected elsewhere informs the plans made here.
 fn collect_study(
     dir: &std::path::Path,
     plan: &Plan,
     failed: &[(spt_vcc::run::study::Case, String)],
+    ckpt: &std::path::Path,
 ) -> anyhow::Result<spt_vcc::run::study::StudySummary> {
     use spt_vcc::run::study;
     let inv = study::inventory(dir, &plan.expected)?;
@@ -1034,6 +1043,21 @@ fn collect_study(
             inv.done.len(),
             plan.expected.len()
         );
+    }
+    for r in &inv.done {
+        let Some((_, hash)) = plan.expected.iter().find(|(c, _)| c.same_as(&r.case)) else {
+            continue;
+        };
+        let Some(k) = plan.cases.iter().position(|c| c.same_as(&r.case)) else {
+            continue;
+        };
+        let source = study::plan::case_source(hash, &r.case);
+        if let Err(e) = study::plan::add_to_history(ckpt, &plan.presets[k], &r.summary, &source) {
+            eprintln!(
+                "could not add to the timing history in {}: {e}",
+                ckpt.display()
+            );
+        }
     }
     let (written, times, summary) =
         study::collect(dir, &plan.p.name, inv.done, plan.hammer_energy)?;

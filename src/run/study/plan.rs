@@ -104,6 +104,9 @@ pub struct Record {
     pub sim_seconds: f64,
     pub wall_seconds: f64,
     pub threads: usize,
+    /// The run it came from (a case: its preset hash and key), so a run enters once.
+    #[serde(default)]
+    pub source: String,
 }
 
 /// The chamber and sand of `p`, which (with the numerics) decide how long each phase lasts
@@ -122,7 +125,7 @@ pub fn push_steps(p: &Preset, d: &PhaseDt) -> f64 {
 
 /// The history records of what a run did itself (states loaded from checkpoints cost
 /// nothing and are left out).
-pub fn records(p: &Preset, s: &Summary) -> Vec<Record> {
+pub fn records(p: &Preset, s: &Summary, source: &str) -> Vec<Record> {
     let d = phase_dt(p);
     let scale = scale_key(p);
     let mut out = Vec::new();
@@ -140,6 +143,7 @@ pub fn records(p: &Preset, s: &Summary) -> Vec<Record> {
             sim_seconds: sim,
             wall_seconds: wall,
             threads: s.threads,
+            source: source.into(),
         });
     };
     if !s.specimen.from_checkpoint && s.specimen.steps > 0 {
@@ -173,10 +177,13 @@ pub fn records(p: &Preset, s: &Summary) -> Vec<Record> {
     out
 }
 
-/// Append `p`'s run `s` to the history in `ckpt` (one line per phase; a torn last line is
-/// skipped when read).
-pub fn append_history(ckpt: &Path, p: &Preset, s: &Summary) -> std::io::Result<()> {
-    let recs = records(p, s);
+/// Add `p`'s run `s`, named `source`, to the history in `ckpt` unless a run of that name is
+/// there already (one line per phase; a torn last line is skipped when read).
+pub fn add_to_history(ckpt: &Path, p: &Preset, s: &Summary, source: &str) -> std::io::Result<()> {
+    if read_history(ckpt).iter().any(|r| r.source == source) {
+        return Ok(());
+    }
+    let recs = records(p, s, source);
     if recs.is_empty() {
         return Ok(());
     }
@@ -191,6 +198,11 @@ pub fn append_history(ckpt: &Path, p: &Preset, s: &Summary) -> std::io::Result<(
         .append(true)
         .open(ckpt.join(HISTORY_FILE))?;
     f.write_all(text.as_bytes())
+}
+
+/// The history's name of a study's case: its preset's case hash and its key.
+pub fn case_source(case_hash: &str, c: &Case) -> String {
+    format!("{}/{}", &case_hash[..16.min(case_hash.len())], c.key())
 }
 
 /// The history in `ckpt` (empty when there is none; unreadable lines are skipped).
@@ -595,6 +607,7 @@ mod tests {
             sim_seconds: sim,
             wall_seconds: 2.0,
             threads: 1,
+            source: String::new(),
         };
         let dir = tempfile::tempdir().unwrap();
         let h = [rec(&p, 0.02), rec(&p, 0.04)];
