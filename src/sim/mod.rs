@@ -6,6 +6,7 @@ pub mod driving;
 pub mod neighbors;
 pub mod peer;
 pub mod phase_timers;
+pub mod wave;
 pub mod world;
 
 pub use world::{Divergence, Rod, RodDrive, Servo, Shape, Wall, World, WorldParams};
