@@ -92,13 +92,24 @@ pub struct Impact {
     pub peak_force: f64,
 }
 
-/// One bar: P and M per cell, cell 0 at the top.
+/// One bar: P and M per cell, cell 0 at the top. Each is a ring (the transport moves its
+/// head, not its values) stored less an offset that carries gravity's kicks, with a running
+/// sum: a sub-step costs the same for any number of cells unless the settling damps it.
 #[derive(Debug, Clone)]
 struct Bar {
     z: f64,
     cell_mass: f64,
     p: Vec<f64>,
     m: Vec<f64>,
+    /// Slots of cell 0 in `p` and `m`.
+    head_p: usize,
+    head_m: usize,
+    /// P = p[slot] + off_p, M = m[slot] + off_m.
+    off_p: f64,
+    off_m: f64,
+    /// Σ p and Σ m over the slots.
+    sum_p: f64,
+    sum_m: f64,
 }
 
 impl Bar {
@@ -108,75 +119,135 @@ impl Bar {
             cell_mass,
             p: vec![0.0; cells],
             m: vec![0.0; cells],
+            head_p: 0,
+            head_m: 0,
+            off_p: 0.0,
+            off_m: 0.0,
+            sum_p: 0.0,
+            sum_m: 0.0,
         }
+    }
+
+    fn cells(&self) -> usize {
+        self.p.len()
+    }
+
+    /// Cell k's P and M.
+    #[inline]
+    fn pm(&self, k: usize) -> (f64, f64) {
+        let n = self.cells();
+        let (ip, im) = ((self.head_p + k) % n, (self.head_m + k) % n);
+        (self.p[ip] + self.off_p, self.m[im] + self.off_m)
+    }
+
+    /// Set every cell from (P, M) of cell k, and the sums.
+    fn set_all(&mut self, f: impl Fn(usize) -> (f64, f64)) {
+        let n = self.cells();
+        let (mut sp, mut sm) = (0.0, 0.0);
+        for k in 0..n {
+            let (p, m) = f(k);
+            let (ip, im) = ((self.head_p + k) % n, (self.head_m + k) % n);
+            self.p[ip] = p - self.off_p;
+            self.m[im] = m - self.off_m;
+            sp += self.p[ip];
+            sm += self.m[im];
+        }
+        self.sum_p = sp;
+        self.sum_m = sm;
     }
 
     /// Static state under its weight with `top` (N) pushing on its top: N at cell k's
     /// centre = top + (k + ½)·m_cell·g; v = 0.
     fn set_static(&mut self, top: f64, g: f64) {
         let w = self.cell_mass * g;
-        for k in 0..self.p.len() {
+        self.set_all(|k| {
             let n = top + (k as f64 + 0.5) * w;
-            self.p[k] = n;
-            self.m[k] = n;
-        }
+            (n, n)
+        });
     }
 
     fn set_moving(&mut self, v: f64) {
-        self.p.iter_mut().for_each(|p| *p = self.z * v);
-        self.m.iter_mut().for_each(|m| *m = -self.z * v);
+        let z = self.z;
+        self.set_all(|_| (z * v, -z * v));
     }
 
     fn mass(&self) -> f64 {
-        self.cell_mass * self.p.len() as f64
+        self.cell_mass * self.cells() as f64
+    }
+
+    /// Σ v over the cells.
+    fn sum_velocity(&self) -> f64 {
+        let n = self.cells() as f64;
+        (self.sum_p + n * self.off_p - self.sum_m - n * self.off_m) / (2.0 * self.z)
     }
 
     /// Velocity of every cell raised by `dv`; returns the work done, Σ m·dv·(v + dv/2).
     fn kick(&mut self, dv: f64) -> f64 {
-        let (z, zdv) = (self.z, self.z * dv);
-        let mut sum_v = 0.0;
-        for (p, m) in self.p.iter_mut().zip(&mut self.m) {
-            sum_v += (*p - *m) / (2.0 * z);
-            *p += zdv;
-            *m -= zdv;
-        }
-        self.cell_mass * dv * (sum_v + 0.5 * dv * self.p.len() as f64)
+        let sum_v = self.sum_velocity();
+        self.off_p += self.z * dv;
+        self.off_m -= self.z * dv;
+        self.cell_mass * dv * (sum_v + 0.5 * dv * self.cells() as f64)
     }
 
     /// One cell of transport: P down, M up, with `p_top` entering at the top and `m_bottom`
     /// at the bottom.
     fn transport(&mut self, p_top: f64, m_bottom: f64) {
-        let n = self.p.len();
-        self.p.copy_within(0..n - 1, 1);
-        self.p[0] = p_top;
-        self.m.copy_within(1..n, 0);
-        self.m[n - 1] = m_bottom;
+        let n = self.cells();
+        // The bottom cell's P slot becomes the top cell's.
+        let slot = (self.head_p + n - 1) % n;
+        let stored = p_top - self.off_p;
+        self.sum_p += stored - self.p[slot];
+        self.p[slot] = stored;
+        self.head_p = slot;
+        // The top cell's M slot becomes the bottom cell's.
+        let slot = self.head_m;
+        let stored = m_bottom - self.off_m;
+        self.sum_m += stored - self.m[slot];
+        self.m[slot] = stored;
+        self.head_m = (slot + 1) % n;
     }
 
     fn velocity(&self, k: usize) -> f64 {
-        (self.p[k] - self.m[k]) / (2.0 * self.z)
+        let (p, m) = self.pm(k);
+        (p - m) / (2.0 * self.z)
     }
 
     fn force(&self, k: usize) -> f64 {
-        0.5 * (self.p[k] + self.m[k])
+        let (p, m) = self.pm(k);
+        0.5 * (p + m)
+    }
+
+    /// (P, M) of every cell, top first.
+    fn each(&self, mut f: impl FnMut(f64, f64)) {
+        let n = self.cells();
+        let (mut ip, mut im) = (self.head_p, self.head_m);
+        for _ in 0..n {
+            f(self.p[ip] + self.off_p, self.m[im] + self.off_m);
+            ip = if ip + 1 == n { 0 } else { ip + 1 };
+            im = if im + 1 == n { 0 } else { im + 1 };
+        }
     }
 
     fn kinetic(&self) -> f64 {
-        let s: f64 = (0..self.p.len()).map(|k| self.velocity(k).powi(2)).sum();
-        0.5 * self.cell_mass * s
+        let mut s = 0.0;
+        self.each(|p, m| s += (p - m) * (p - m));
+        0.5 * self.cell_mass * s / (4.0 * self.z * self.z)
     }
 
     fn strain(&self) -> f64 {
-        let s: f64 = (0..self.p.len()).map(|k| self.force(k).powi(2)).sum();
-        0.5 * self.cell_mass / (self.z * self.z) * s
+        let mut s = 0.0;
+        self.each(|p, m| s += (p + m) * (p + m));
+        0.5 * self.cell_mass / (self.z * self.z) * s / 4.0
     }
 
     fn mean_velocity(&self) -> f64 {
-        (0..self.p.len()).map(|k| self.velocity(k)).sum::<f64>() / self.p.len() as f64
+        self.sum_velocity() / self.cells() as f64
     }
 
     fn max_speed(&self) -> f64 {
-        (0..self.p.len()).fold(0.0, |a: f64, k| a.max(self.velocity(k).abs()))
+        let mut s: f64 = 0.0;
+        self.each(|p, m| s = s.max((p - m).abs()));
+        s / (2.0 * self.z)
     }
 
     /// The settling's damping, after a sub-step that began with mean velocity `mean0`: the
@@ -186,17 +257,27 @@ impl Bar {
     /// sub-step, and α·|F| against it then overshoots and feeds energy in. Returns the
     /// energy removed.
     fn damp(&mut self, mean0: f64, alpha: f64, decay: f64) -> f64 {
-        let before = self.kinetic();
         let mean = self.mean_velocity();
         let dv = mean - mean0;
         let rigid = mean - alpha * dv.abs() * mean0.signum();
-        for k in 0..self.p.len() {
-            let v = rigid + (self.velocity(k) - mean) * decay;
-            let n = self.force(k);
-            self.p[k] = n + self.z * v;
-            self.m[k] = n - self.z * v;
+        let (n, z, op, om) = (self.cells(), self.z, self.off_p, self.off_m);
+        let (mut ip, mut im) = (self.head_p, self.head_m);
+        let (mut sp, mut sm, mut removed) = (0.0, 0.0, 0.0);
+        for _ in 0..n {
+            let (p, m) = (self.p[ip] + op, self.m[im] + om);
+            let (f, v) = (0.5 * (p + m), (p - m) / (2.0 * z));
+            let vd = rigid + (v - mean) * decay;
+            removed += v * v - vd * vd;
+            self.p[ip] = f + z * vd - op;
+            self.m[im] = f - z * vd - om;
+            sp += self.p[ip];
+            sm += self.m[im];
+            ip = if ip + 1 == n { 0 } else { ip + 1 };
+            im = if im + 1 == n { 0 } else { im + 1 };
         }
-        before - self.kinetic()
+        self.sum_p = sp;
+        self.sum_m = sm;
+        0.5 * self.cell_mass * removed
     }
 }
 
@@ -243,6 +324,7 @@ pub struct Bars {
     damping: f64,
     work: BarWork,
     impacts: Vec<Impact>,
+    initial: BarEnergies,
 }
 
 impl Bars {
@@ -280,7 +362,7 @@ impl Bars {
             });
         }
         let f_bottom = if standing { top + rod.mass() * g } else { 0.0 };
-        Bars {
+        let mut bars = Bars {
             hammer: (hammer != HammerStart::Lifted).then_some(bar_h),
             rod_length_error: nr as f64 * dx - p.rod_length,
             rod,
@@ -300,7 +382,15 @@ impl Bars {
             damping: 0.0,
             work: BarWork::default(),
             impacts,
-        }
+            initial: BarEnergies::default(),
+        };
+        bars.initial = bars.energies();
+        bars
+    }
+
+    /// The energies at bar time 0.
+    pub fn initial_energies(&self) -> BarEnergies {
+        self.initial
     }
 
     /// The sub-step Δt = Δx/c, s.
@@ -315,7 +405,7 @@ impl Bars {
 
     /// Cells in the hammer and in the rod.
     pub fn cells(&self) -> (usize, usize) {
-        (self.hammer.as_ref().map_or(0, |h| h.p.len()), self.rod.p.len())
+        (self.hammer.as_ref().map_or(0, Bar::cells), self.rod.cells())
     }
 
     /// The grid's rod length minus the rod's, m (0 when Δx divides both bars).
@@ -343,20 +433,23 @@ impl Bars {
         let dt = self.dt;
         let dv = 0.5 * self.g * dt;
         let damp = self.damping > 0.0;
-        let mean0 = self.mean_velocities();
+        let mean0 = if damp {
+            self.mean_velocities()
+        } else {
+            (0.0, 0.0)
+        };
         self.work.rod_gravity += self.rod.kick(dv);
         if let Some(h) = &mut self.hammer {
             self.work.hammer_gravity += h.kick(dv);
         }
         // The rod's top against the hammer's bottom.
         let zr = self.rod.z;
-        let m_in = self.rod.m[0];
+        let m_in = self.rod.pm(0).1;
         let (f_top, p_out) = match &mut self.hammer {
             None => (0.0, -m_in),
             Some(h) => {
                 let zh = h.z;
-                let nh = h.p.len();
-                let p_in = h.p[nh - 1];
+                let p_in = h.pm(h.cells() - 1).0;
                 let v_h_free = p_in / zh;
                 let v_r_free = -m_in / zr;
                 let closing = self.gap + (v_r_free - v_h_free) * dt;
@@ -370,7 +463,7 @@ impl Bars {
                 };
                 let v_hb = (p_in - m_out) / (2.0 * zh);
                 self.u_hammer += v_hb * dt;
-                let m_top = -h.m[0];
+                let m_top = -h.pm(0).1;
                 h.transport(m_top, m_out);
                 let t = self.steps as f64 * dt;
                 let touching = closing < 0.0;
@@ -396,7 +489,7 @@ impl Bars {
         };
         let v_top = (p_out - m_in) / (2.0 * zr);
         // The bottom end.
-        let p_in = self.rod.p[self.rod.p.len() - 1];
+        let p_in = self.rod.pm(self.rod.cells() - 1).0;
         let (f_bot, v_bot) = match bottom {
             Bottom::Force(f) => (f, (p_in - f) / zr),
             Bottom::Fixed => (p_in, 0.0),
@@ -417,10 +510,10 @@ impl Bars {
             // Vibration decays at γ = 2α·ω_1, ω_1 = πc/length the bar's first free mode: a
             // damping ratio α on that mode, and more on none.
             let decay = |cells: usize| (-2.0 * alpha * std::f64::consts::PI / cells as f64).exp();
-            let nr = self.rod.p.len();
+            let nr = self.rod.cells();
             self.work.rod_damping += self.rod.damp(mean0.1, alpha, decay(nr));
             if let Some(h) = &mut self.hammer {
-                let nh = h.p.len();
+                let nh = h.cells();
                 self.work.hammer_damping += h.damp(mean0.0, alpha, decay(nh));
             }
         }
@@ -503,7 +596,7 @@ impl Bars {
 
     /// Axial force (compression positive) at each rod cell's centre, top first, N.
     pub fn rod_forces(&self) -> impl Iterator<Item = f64> + '_ {
-        (0..self.rod.p.len()).map(|k| self.rod.force(k))
+        (0..self.rod.cells()).map(|k| self.rod.force(k))
     }
 }
 
