@@ -27,6 +27,14 @@ pub const PRESETS: &[(&str, &str)] = &[
         include_str!("../../presets/paper-rod-length.toml"),
     ),
     (
+        "quick-rod-length-wave",
+        include_str!("../../presets/quick-rod-length-wave.toml"),
+    ),
+    (
+        "paper-rod-length-wave",
+        include_str!("../../presets/paper-rod-length-wave.toml"),
+    ),
+    (
         "quick-confinement",
         include_str!("../../presets/quick-confinement.toml"),
     ),

@@ -90,6 +90,12 @@ pub struct BlowSample {
     /// In the settling stage (after t_switch), not the dynamic one.
     #[serde(default)]
     pub settling: bool,
+    /// Force (compression) and velocity (down) at the rod's top, N and m/s: F_drv and the
+    /// rod's velocity for the rigid rod, the bar's top under `wave`.
+    #[serde(default)]
+    pub f_top: f64,
+    #[serde(default)]
+    pub v_top: f64,
 }
 
 impl BlowSample {

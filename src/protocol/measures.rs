@@ -148,6 +148,25 @@ pub struct BlowResult {
     /// When each part of the settling criterion last failed (None: no settling stage ran).
     #[serde(default)]
     pub rest_last_unmet: Option<RestLastUnmet>,
+    /// The driving model of the blow.
+    #[serde(default)]
+    pub driving: DrivingModel,
+    /// ∫F_top·v_top dt at the rod's top, J: W_H as the field measures it (EFV, ASTM D4633);
+    /// the same number as `w_h` in both models.
+    #[serde(default)]
+    pub e_top: f64,
+    /// e_top/(m_h g h).
+    #[serde(default)]
+    pub er_top: f64,
+    /// ∫F_soil·v_tip dt, J: the energy that entered the soil through the sampler.
+    #[serde(default)]
+    pub e_soil: f64,
+    /// N·er_top/0.6, the field's convention (None when Δρ ≤ 0).
+    #[serde(default)]
+    pub n60_top: Option<f64>,
+    /// Under `wave`: the hammer's impacts and the bars' energies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wave: Option<WaveBlow>,
 }
 
 impl BlowResult {
@@ -187,6 +206,12 @@ impl BlowResult {
             settling_steps: 0,
             settling_wall_seconds: 0.0,
             rest_last_unmet: None,
+            driving: DrivingModel::Fairhurst,
+            e_top: 0.0,
+            er_top: 0.0,
+            e_soil: 0.0,
+            n60_top: None,
+            wave: None,
         }
     }
 
@@ -242,6 +267,67 @@ impl BlowWalls {
             BlowWalls::Held => "held",
         }
     }
+}
+
+/// The driving model of a blow, model.md §6 and §6b.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DrivingModel {
+    /// Fairhurst's force history imposed on the rigid rod until t_max (the paper's).
+    #[default]
+    Fairhurst,
+    /// The hammer and the rod as elastic bars; the DEM sampler rides the rod's bottom end.
+    Wave,
+}
+
+impl DrivingModel {
+    /// Name as written in a preset.
+    pub fn name(self) -> &'static str {
+        match self {
+            DrivingModel::Fairhurst => "fairhurst",
+            DrivingModel::Wave => "wave",
+        }
+    }
+}
+
+/// One hammer impact of a `wave` blow: contact from `start` to `end`, s from the blow's
+/// start (`end` None: still in contact when the blow ended).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct HammerImpact {
+    pub start: f64,
+    pub end: Option<f64>,
+    /// Largest hammer–anvil force, N.
+    pub peak_force: f64,
+    /// The hammer's closing speed on the anvil as it struck, m/s.
+    pub speed: f64,
+}
+
+/// What the bars of a `wave` blow did, beside the measures both models share.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct WaveBlow {
+    /// The hammer's impacts, in order.
+    pub impacts: Vec<HammerImpact>,
+    /// The hammer ended on the anvil (else at rest apart from it, or still moving after the
+    /// hard stop).
+    pub hammer_on_anvil: bool,
+    /// The hammer bar's mass ρ_r·A_h·L, kg (m_h stays the normaliser m_h·g·h).
+    pub hammer_mass: f64,
+    /// Its kinetic energy at impact, ½·m·v0², J.
+    pub hammer_energy: f64,
+    /// Work of the hammer's weight over the blow, J.
+    pub hammer_gravity_work: f64,
+    /// The hammer's energy at the blow's end (kinetic + strain), J.
+    pub hammer_energy_end: f64,
+    /// The hammer's balance: hammer_energy + hammer_gravity_work − W_H − damping − end
+    /// energy, J (round-off only).
+    pub hammer_residual: f64,
+    /// Kinetic and strain energy of the rod bar at the blow's end, J.
+    pub rod_kinetic_end: f64,
+    pub rod_strain_end: f64,
+    /// The bars' grid: cell Δx (m), sub-step Δx/c (s), cells in hammer and rod.
+    pub cell: f64,
+    pub sub_step: f64,
+    pub cells: (usize, usize),
 }
 
 #[cfg(test)]

@@ -195,6 +195,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                     f.t_max * 1e3
                 ),
             );
+            e.on("driving model", driving_line(p, h, r, g));
             let servo = match b.walls {
                 BlowWalls::Held => "walls held still".to_string(),
                 _ => match b.servo_response {
@@ -307,4 +308,38 @@ pub fn render(p: &Preset, e: &Explanation) -> String {
         let _ = writeln!(s, "  - {:<32} {}", part.name, part.why);
     }
     s
+}
+
+/// What `driving.model` does to the blow, with the hammer bar's mass under `wave`.
+fn driving_line(
+    p: &Preset,
+    h: &crate::model::preset::Hammer,
+    r: &crate::model::preset::RodSpec,
+    g: f64,
+) -> String {
+    use crate::model::preset::DrivingModel;
+    match p.driving.model {
+        DrivingModel::Fairhurst => "\"fairhurst\" (driving.model): the force history on the rigid rod until t_max, then free".into(),
+        DrivingModel::Wave => {
+            let bars = crate::sim::wave::BarParams {
+                modulus: h.modulus,
+                density: r.density,
+                hammer_length: h.length,
+                hammer_area: h.area,
+                rod_length: r.length,
+                rod_area: r.area,
+                gravity: g,
+                max_cell: p.driving.cell,
+            };
+            let (nh, nr, dx) = bars.grid();
+            format!(
+                "\"wave\" (driving.model): hammer and rod as elastic bars (c = {:.1} m/s, Δx = {:.2} mm, {nh} + {nr} cells, sub-step {:.3e} s), the sampler on the rod's bottom end; hammer bar ρ_r·A_h·L = {:.2} kg struck at η_d·√(2gh), not hammer.mass = {} kg, which stays the normaliser m_h·g·h",
+                bars.wave_speed(),
+                dx * 1e3,
+                dx / bars.wave_speed(),
+                r.density * h.area * h.length,
+                h.mass
+            )
+        }
+    }
 }

@@ -84,12 +84,14 @@ pub enum Bottom {
 }
 
 /// One hammer impact: contact from `start` to `end` (bar time, s; `None` while it lasts).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Impact {
     pub start: f64,
     pub end: Option<f64>,
     /// Largest contact force during the impact, N.
     pub peak_force: f64,
+    /// Closing speed of the hammer on the anvil as it struck, m/s.
+    pub speed: f64,
 }
 
 /// One bar: P and M per cell, cell 0 at the top. Each is a ring (the transport moves its
@@ -354,11 +356,12 @@ impl Bars {
             rod.set_static(top, g);
         }
         let mut impacts = Vec::new();
-        if let HammerStart::Struck(_) = hammer {
+        if let HammerStart::Struck(v0) = hammer {
             impacts.push(Impact {
                 start: 0.0,
                 end: None,
                 peak_force: 0.0,
+                speed: v0,
             });
         }
         let f_bottom = if standing { top + rod.mass() * g } else { 0.0 };
@@ -472,6 +475,7 @@ impl Bars {
                         start: t,
                         end: None,
                         peak_force: 0.0,
+                        speed: v_h_free - v_r_free,
                     });
                 } else if !touching && self.in_contact {
                     if let Some(last) = self.impacts.last_mut() {

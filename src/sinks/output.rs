@@ -98,8 +98,9 @@ pub struct ResultsWriter {
 }
 
 /// Header of `blows.csv`: SI units, downwards positive for force, velocity and penetration.
-/// Between `t_s` and `unbalanced` the columns are [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities).
-pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,input_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced";
+/// Between `t_s` and `unbalanced` the columns are [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities);
+/// the force and velocity at the rod's top follow.
+pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,input_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced,f_top_N,v_top_m_s";
 
 impl ResultsWriter {
     pub fn new(dir: &Path, preset: &str) -> std::io::Result<Self> {
@@ -126,7 +127,7 @@ impl ResultsWriter {
         for v in s.quantities() {
             write!(f, ",{v:e}")?;
         }
-        writeln!(f, ",{:e}", s.unbalanced)
+        writeln!(f, ",{:e},{:e},{:e}", s.unbalanced, s.f_top, s.v_top)
     }
 
     fn flush_series(&mut self) -> std::io::Result<()> {

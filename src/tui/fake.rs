@@ -229,6 +229,8 @@ fn fake_run(
                     },
                     unbalanced: 0.5 * (1.0 - s),
                     settling: s > 0.3,
+                    f_top: 2.0e5 * eta_d * pulse,
+                    v_top: 4.0 * eta_d * pulse * (1.0 - s),
                 };
                 emit(sinks, SimEvent::Sample(last));
                 done_units += 1;
@@ -308,6 +310,12 @@ fn fake_run(
                 settling_steps: 0,
                 settling_wall_seconds: 0.0,
                 rest_last_unmet: None,
+                driving: Default::default(),
+                e_top: last.w_h,
+                er_top: 0.0,
+                e_soil: 0.0,
+                n60_top: None,
+                wave: None,
             };
             summary.blows.push(result.clone());
             emit(sinks, SimEvent::BlowDone(result));

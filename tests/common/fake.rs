@@ -122,6 +122,8 @@ pub fn sample(blow: u32, t: f64, sim_time: f64) -> BlowSample {
         ledger,
         unbalanced: 0.5 * (-t / 5e-3).exp(),
         settling: t > 5e-3,
+        f_top: 2.0e5 * (-t / 1e-3).exp(),
+        v_top: 4.0 * (-t / 2e-3).exp(),
     }
 }
 
@@ -159,6 +161,12 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         settling_steps: 0,
         settling_wall_seconds: 0.0,
         rest_last_unmet: None,
+        driving: Default::default(),
+        e_top: 1.02 * e,
+        er_top: 0.0,
+        e_soil: 0.0,
+        n60_top: None,
+        wave: None,
     }
 }
 

@@ -2,22 +2,38 @@
 //! dynamic and settling stages with the energy ledger and the settled set.
 
 use super::*;
-use crate::model::preset::{Blow, BlowWalls, Preset, SwitchAt};
+use crate::model::preset::{Blow, BlowWalls, DrivingModel, Hammer, Preset, RodSpec, SwitchAt};
 use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
-use crate::protocol::measures::RestLastUnmet;
+use crate::protocol::measures::{HammerImpact, RestLastUnmet, WaveBlow};
 use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
 use crate::sim::driving::Fairhurst;
+use crate::sim::wave::{BarParams, Bars, HammerStart};
+use crate::sim::world::WaveRod;
 
 /// Energies at the start of a blow, to measure changes against.
 struct Baseline {
     kinetic: f64,
     strain: f64,
     moment_z: f64,
+    /// The rod bar's kinetic and strain energy under `wave`.
+    bars: (f64, f64),
+}
+
+/// The rod bar's kinetic and strain energy under `wave` (None for the rigid rod, whose
+/// kinetic energy is the world's).
+fn bar_energies(w: &World) -> Option<(f64, f64)> {
+    let wr = w.rod.as_ref()?.wave.as_ref()?;
+    let e = wr.bars.energies();
+    Some((e.rod_kinetic, e.rod_strain))
 }
 
 fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
-    let kinetic = w.kinetic_energy() - base.kinetic;
-    let strain = w.strain_energy() - base.strain;
+    let mut kinetic = w.kinetic_energy() - base.kinetic;
+    let mut strain = w.strain_energy() - base.strain;
+    if let Some((k, s)) = bar_energies(w) {
+        kinetic += k - base.bars.0;
+        strain += s - base.bars.1;
+    }
     let slip = w.slip_energy();
     let damping = w.damping_energy() + w.ledger.rod_damping;
     let gravity = if w.params.particle_gravity > 0.0 {
@@ -93,7 +109,12 @@ impl RestWatch {
     /// After a step at time `t` (which measured the unbalanced ratio if `measured`): whether
     /// rest has now held for the whole `rest_duration`.
     fn update(&mut self, w: &World, b: &Blow, t: f64, measured: bool) -> bool {
-        let v = w.rod.as_ref().map_or(0.0, |r| r.velocity.abs());
+        let mut v = w.rod.as_ref().map_or(0.0, |r| r.velocity.abs());
+        // Under `wave` the rod and the hammer wait for every cell of both bars.
+        if let Some(wr) = w.rod.as_ref().and_then(|r| r.wave.as_ref()) {
+            let (vh, vr) = wr.bars.max_speeds();
+            v = v.max(vh).max(vr);
+        }
         self.slow = v < REST_WATCH * b.rest_velocity;
         let walls_still = w
             .walls
@@ -133,7 +154,79 @@ fn free_rod(w: &mut World, mass: f64, force: Option<Fairhurst>, alpha: f64) {
         r.mass = mass;
         r.drive = RodDrive::Free { force, t0 };
         r.damping = alpha;
+        r.wave = None;
     }
+}
+
+/// The bars of a `wave` blow (model.md §6b): the hammer struck at v0 = η_d·√(2gh) in
+/// contact with the anvil, the rod in its static state under its weight; the rod body
+/// follows the bar's bottom end with no mass of its own.
+fn wave_rod(w: &mut World, h: &Hammer, rod_p: &RodSpec, p: &Preset, eta_d: f64) {
+    let g = p.gravity.acceleration;
+    let params = BarParams {
+        modulus: h.modulus,
+        density: rod_p.density,
+        hammer_length: h.length,
+        hammer_area: h.area,
+        rod_length: rod_p.length,
+        rod_area: rod_p.area,
+        gravity: g,
+        max_cell: p.driving.cell,
+    };
+    let v0 = eta_d * (2.0 * g * h.drop).sqrt();
+    let bars = Bars::new(&params, HammerStart::Struck(v0), true);
+    let t0 = w.time;
+    if let Some(r) = &mut w.rod {
+        r.mass = 0.0;
+        r.damping = 0.0;
+        r.velocity = 0.0;
+        r.drive = RodDrive::Wave;
+        r.wave = Some(Box::new(WaveRod::new(bars, t0, r.tip_z)));
+    }
+}
+
+/// The mean velocity of the rod bar, m/s (upwards positive, as the body's), if `wave`.
+fn wave_mean_velocity(w: &World) -> Option<f64> {
+    let wr = w.rod.as_ref()?.wave.as_ref()?;
+    Some(-wr.bars.mean_velocities().1)
+}
+
+/// What the bars did in the blow, for its result.
+fn wave_result(w: &World) -> Option<WaveBlow> {
+    let wr = w.rod.as_ref()?.wave.as_ref()?;
+    let b = &wr.bars;
+    let e = b.energies();
+    let work = b.work();
+    let (m_h, _) = b.masses();
+    let e0 = b.initial_energies();
+    let hammer_energy = e0.hammer_kinetic + e0.hammer_strain;
+    let end = e.hammer_kinetic + e.hammer_strain;
+    Some(WaveBlow {
+        impacts: b
+            .impacts()
+            .iter()
+            .map(|i| HammerImpact {
+                start: i.start,
+                end: i.end,
+                peak_force: i.peak_force,
+                speed: i.speed,
+            })
+            .collect(),
+        hammer_on_anvil: b.in_contact(),
+        hammer_mass: m_h,
+        hammer_energy,
+        hammer_gravity_work: work.hammer_gravity,
+        hammer_energy_end: end,
+        hammer_residual: hammer_energy + work.hammer_gravity
+            - work.top
+            - work.hammer_damping
+            - end,
+        rod_kinetic_end: e.rod_kinetic,
+        rod_strain_end: e.rod_strain,
+        cell: b.dx(),
+        sub_step: b.dt(),
+        cells: b.cells(),
+    })
 }
 
 /// Seating (model.md §5.1): the rod, freed from the installation's hold, sinks under its
@@ -290,7 +383,12 @@ pub fn blow(
     let t0 = w.time;
     let steps0 = w.step_count;
     let rebuilds0 = w.rebuilds;
-    free_rod(w, rod_p.mass(), Some(force), 0.0);
+    let wave = p.driving.model == DrivingModel::Wave;
+    if wave {
+        wave_rod(w, h, rod_p, p, b.eta_d);
+    } else {
+        free_rod(w, rod_p.mass(), Some(force), 0.0);
+    }
     // The scene renumbers particles along a Morton curve from the start; turning it on again
     // rebuilds the lists here, so a blow starts from the same lists whether the state came
     // from a checkpoint or not.
@@ -300,6 +398,7 @@ pub fn blow(
         kinetic: w.kinetic_energy(),
         strain: w.strain_energy(),
         moment_z: w.mass_moment_z(),
+        bars: bar_energies(w).unwrap_or_default(),
     };
     let tip0 = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let top0 = ch.z_top(w);
@@ -318,12 +417,20 @@ pub fn blow(
     let mut switch: Option<(f64, f64, f64)> = None;
     let mut deepest: Option<f64> = None;
     let mut rose = false;
+    // Under `wave`: impacts seen so far (a new one starts the search for the deepest point
+    // again).
+    let mut impacts_seen = 1;
     let sample_now = |w: &World, settling: bool| {
         let rod = w
             .rod
             .as_ref()
             .map(|r| (r.velocity, r.soil_force, r.last_drive));
         let (vz, soil, drv) = rod.unwrap_or_default();
+        let (f_top, v_top) = w
+            .rod
+            .as_ref()
+            .and_then(|r| r.wave.as_ref())
+            .map_or((drv, -vz), |wr| wr.bars.top());
         BlowSample {
             blow: number,
             t: w.time - t0,
@@ -338,6 +445,8 @@ pub fn blow(
             ledger: ledger_now(w, &base, g),
             unbalanced: w.unbalanced,
             settling,
+            f_top,
+            v_top,
         }
     };
     let end;
@@ -364,7 +473,28 @@ pub fn blow(
             break;
         }
         let t = w.time - t0;
-        let vz = w.rod.as_ref().map_or(0.0, |r| r.velocity);
+        // Under `wave` the switch follows the rod bar's mean velocity: its bottom end's
+        // rings with every reflection.
+        let vz = wave_mean_velocity(w).unwrap_or_else(|| w.rod.as_ref().map_or(0.0, |r| r.velocity));
+        // Under `wave` the switch comes with the hammer on the anvil (resting or riding the
+        // rod), so that it cannot strike again from a height; a new impact at a hundredth
+        // of the first one's speed or more starts the search for the deepest point again
+        // (slower ones are the hammer settling on the anvil).
+        let hammer_down = match w.rod.as_ref().and_then(|r| r.wave.as_ref()) {
+            None => true,
+            Some(wr) => {
+                let imp = wr.bars.impacts();
+                if imp.len() > impacts_seen && switch.is_none() {
+                    let v0 = imp[0].speed;
+                    if imp[impacts_seen..].iter().any(|i| i.speed >= 0.01 * v0) {
+                        deepest = None;
+                        rose = false;
+                    }
+                    impacts_seen = imp.len();
+                }
+                wr.bars.in_contact()
+            }
+        };
         let now = set(w);
         peak = peak.max(now);
         sampled_last = t >= next_sample;
@@ -400,14 +530,15 @@ pub fn blow(
                 // upwards positive), unless it does not rise within the rest duration.
                 let at_switch = match (deepest, b.switch_at) {
                     (None, _) => false,
-                    (Some(_), SwitchAt::Deepest) => true,
+                    (Some(_), SwitchAt::Deepest) => hammer_down,
                     (Some(t_deep), SwitchAt::Rebound) => {
                         rose |= vz > b.rest_velocity;
-                        if rose {
-                            vz <= 0.0
-                        } else {
-                            t >= t_deep + b.rest_duration
-                        }
+                        hammer_down
+                            && if rose {
+                                vz <= 0.0
+                            } else {
+                                t >= t_deep + b.rest_duration
+                            }
                     }
                 };
                 if at_switch {
@@ -435,6 +566,9 @@ pub fn blow(
                     w.params.damping = p.damping.settle();
                     if let Some(r) = &mut w.rod {
                         r.damping = p.damping.settle();
+                        if let Some(wr) = &mut r.wave {
+                            wr.bars.set_damping(p.damping.settle());
+                        }
                     }
                 }
             }
@@ -454,6 +588,7 @@ pub fn blow(
     }
     let t_eq = w.time - t0;
     let ledger = ledger_now(w, &base, g);
+    let wave_blow = wave_result(w);
     let (w_h, u_r) = (w.ledger.w_h, w.ledger.u_r);
     let e_blow = w_h + u_r;
     let er = e_blow / (h.mass * g * h.drop);
@@ -492,6 +627,12 @@ pub fn blow(
         settling_steps: settle_from.map_or(0, |(s, _)| w.step_count - s),
         settling_wall_seconds: settle_from.map_or(0.0, |(_, t)| t.elapsed().as_secs_f64()),
         rest_last_unmet: watch.last_unmet,
+        driving: p.driving.model,
+        e_top: w_h,
+        er_top: w_h / (h.mass * g * h.drop),
+        e_soil: -w.ledger.w_soil,
+        n60_top: n.map(|n| n * w_h / (h.mass * g * h.drop) / 0.6),
+        wave: wave_blow,
     };
     w.set_ledger(false);
     match stop {

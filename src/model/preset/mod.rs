@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 pub use crate::protocol::events::{ColorBy, Subset};
-pub use crate::protocol::measures::BlowWalls;
+pub use crate::protocol::measures::{BlowWalls, DrivingModel};
 
 mod keys;
 mod load;
@@ -101,6 +101,9 @@ pub struct Preset {
     /// Blows (absent: no blow).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub blow: Option<Blow>,
+    /// How a blow drives the rod (absent: `fairhurst`, the paper's model).
+    #[serde(default, skip_serializing_if = "Driving::is_default")]
+    pub driving: Driving,
     /// A study's sweep (used by `spt-vcc study`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub sweep: Option<Sweep>,
@@ -457,6 +460,32 @@ impl Default for Hammer {
             modulus: 200e9,
             wave_speed: 4984.0,
         }
+    }
+}
+
+/// How a blow drives the rod, model.md §6b.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Driving {
+    /// `fairhurst` or `wave` (default: fairhurst).
+    pub model: DrivingModel,
+    /// Under `wave`: the bars' largest cell length Δx, m (default: 0.005; the sub-step is
+    /// Δx/c).
+    pub cell: f64,
+}
+
+impl Default for Driving {
+    fn default() -> Self {
+        Driving {
+            model: DrivingModel::Fairhurst,
+            cell: 0.005,
+        }
+    }
+}
+
+impl Driving {
+    fn is_default(&self) -> bool {
+        *self == Driving::default()
     }
 }
 

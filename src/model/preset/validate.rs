@@ -167,6 +167,33 @@ impl Preset {
             v.positive("hammer.modulus", h.modulus);
             v.positive("hammer.wave_speed", h.wave_speed);
         }
+        v.positive("driving.cell", self.driving.cell);
+        if self.driving.model == super::DrivingModel::Wave {
+            if let (Some(h), Some(r)) = (&self.hammer, &self.rod) {
+                // The bars' wave speed is the steel's; a preset that says otherwise would
+                // have the two models disagree on 2L/c and 2l/c.
+                let c = (h.modulus / r.density).sqrt();
+                if (h.wave_speed / c - 1.0).abs() > 1e-3 {
+                    v.err(
+                        "hammer.wave_speed",
+                        format!(
+                            "must equal √(hammer.modulus / rod.density) = {c:.1} m/s within 0.1 % under driving.model = \"wave\", got {}",
+                            h.wave_speed
+                        ),
+                    );
+                }
+                if self.driving.cell > h.length.min(r.length) {
+                    v.err(
+                        "driving.cell",
+                        format!(
+                            "must not exceed the hammer's or the rod's length ({} m), got {}",
+                            h.length.min(r.length),
+                            self.driving.cell
+                        ),
+                    );
+                }
+            }
+        }
         if let Some(b) = &self.blow {
             if self.rod.is_none() {
                 v.err("blow", "needs a [rod] section".into());

@@ -3,7 +3,7 @@
 //! particles); and the drift of the walls and the rod.
 
 use super::rebuild::radii_unchanged_in;
-use super::rod::{rod_half_kick, RodDrive};
+use super::rod::{rod_half_kick, wave_drift, RodDrive};
 use super::World;
 use crate::sim::neighbors::CHUNK;
 use glam::DVec3;
@@ -151,6 +151,12 @@ impl World {
         }
         let time = self.time;
         if let Some(rod) = &mut self.rod {
+            if rod.drive == RodDrive::Wave {
+                let dz = wave_drift(rod, &mut self.ledger, time, dt);
+                rod.moved += dz.abs();
+                self.time += dt;
+                return;
+            }
             rod_half_kick(rod, &mut self.ledger, time, half, self.params.rod_gravity);
             let dz = rod.velocity * dt;
             rod.tip_z += dz;

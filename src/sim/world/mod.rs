@@ -40,7 +40,7 @@ mod walls;
 mod tests;
 
 pub use ledger::{det_sum, LedgerAcc};
-pub use rod::{Rod, RodDrive};
+pub use rod::{Rod, RodDrive, WaveRod};
 pub use state::{StateMismatch, WorldState};
 pub use walls::{Servo, Shape, Wall};
 

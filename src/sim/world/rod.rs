@@ -7,6 +7,7 @@ use super::walls::Slot;
 use super::World;
 use crate::sim::contact::{self, ContactLaw};
 use crate::sim::driving::Fairhurst;
+use crate::sim::wave::{BarWork, Bars, Bottom};
 use glam::DVec3;
 
 /// How the rod moves.
@@ -17,6 +18,31 @@ pub enum RodDrive {
     /// Free body under gravity, soil and an optional driving force history starting at
     /// world time `t0`.
     Free { force: Option<Fairhurst>, t0: f64 },
+    /// The bottom end of an elastic rod struck by an elastic hammer ([`WaveRod`], in
+    /// [`Rod::wave`]): the body follows the bar's end and adds no mass of its own.
+    Wave,
+}
+
+/// The bars behind a [`RodDrive::Wave`] rod, from world time `t0` on, with the tip at
+/// `tip0` when the bottom end's displacement was 0.
+#[derive(Debug, Clone)]
+pub struct WaveRod {
+    pub bars: Bars,
+    pub t0: f64,
+    pub tip0: f64,
+    /// The bars' work terms already in the world's ledger.
+    booked: BarWork,
+}
+
+impl WaveRod {
+    pub fn new(bars: Bars, t0: f64, tip0: f64) -> Self {
+        WaveRod {
+            bars,
+            t0,
+            tip0,
+            booked: BarWork::default(),
+        }
+    }
 }
 
 /// The rod: a rigid, closed-ended cylinder along the z axis with a flat tip, moving in z.
@@ -48,6 +74,8 @@ pub struct Rod {
     /// Local damping α on the rod's net force while it is free (0: none; settling stages
     /// damp the rod as they damp the particles).
     pub damping: f64,
+    /// The elastic bars of a [`RodDrive::Wave`] drive.
+    pub wave: Option<Box<WaveRod>>,
 }
 
 impl Rod {
@@ -69,6 +97,7 @@ impl Rod {
             moved: 0.0,
             last_drive: 0.0,
             damping: 0.0,
+            wave: None,
         }
     }
 
@@ -147,6 +176,8 @@ impl World {
 /// U_R is integrated in the drift (= m_r g Δz), which differs from the kick form by O(Δt²).
 pub(super) fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half: f64, g: f64) {
     match rod.drive {
+        // The bars move the rod in the drift (`wave_drift`).
+        RodDrive::Wave => {}
         RodDrive::Velocity(v) => {
             rod.velocity = v;
             rod.last_drive = 0.0;
@@ -168,4 +199,31 @@ pub(super) fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half:
             }
         }
     }
+}
+
+/// The drift of a [`RodDrive::Wave`] rod over [t, t + dt]: the bars advance by whole
+/// sub-steps past t + dt under the soil force of the last contact pass, and the body takes
+/// the bottom end's displacement and velocity at t + dt. The ledger books the bars' work:
+/// W_H at the rod's top, U_R of the rod's weight, the soil's work at the bottom end.
+/// Returns the tip's move, m.
+pub(super) fn wave_drift(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, dt: f64) -> f64 {
+    let Some(wr) = &mut rod.wave else {
+        return 0.0;
+    };
+    let end = t + dt - wr.t0;
+    wr.bars.advance_to(end, Bottom::Force(rod.soil_force));
+    let tip = wr.tip0 - wr.bars.bottom_displacement_at(end);
+    let dz = tip - rod.tip_z;
+    rod.tip_z = tip;
+    rod.velocity = -wr.bars.bottom().0;
+    rod.last_drive = wr.bars.top().0;
+    let work = wr.bars.work();
+    if ledger.enabled {
+        ledger.w_h += work.top - wr.booked.top;
+        ledger.u_r += work.rod_gravity - wr.booked.rod_gravity;
+        ledger.w_soil += work.bottom - wr.booked.bottom;
+        ledger.rod_damping += work.rod_damping - wr.booked.rod_damping;
+    }
+    wr.booked = work;
+    dz
 }
