@@ -209,11 +209,6 @@ impl Bar {
         self.head_m = (slot + 1) % n;
     }
 
-    fn velocity(&self, k: usize) -> f64 {
-        let (p, m) = self.pm(k);
-        (p - m) / (2.0 * self.z)
-    }
-
     fn force(&self, k: usize) -> f64 {
         let (p, m) = self.pm(k);
         0.5 * (p + m)
