@@ -71,7 +71,10 @@ fn tiny_under_wave_agrees_on_threads_and_closes_its_ledger() {
     // The bars' own balance closes to round-off; the whole ledger within 0.5 % of E_blow.
     assert!(num(wv, "hammer_residual").abs() < 1e-6 * bound, "{wv}");
     let resid = num(&b["ledger"], "residual");
-    assert!(resid.abs() < 5e-3 * e_blow, "residual {resid} J of {e_blow} J");
+    assert!(
+        resid.abs() < 5e-3 * e_blow,
+        "residual {resid} J of {e_blow} J"
+    );
     // At least the first impact, and the blow ended at rest with the hammer on the anvil.
     assert!(!wv["impacts"].as_array().unwrap().is_empty());
     if b["end"] == "rest" {
@@ -90,7 +93,12 @@ fn tiny_under_wave_agrees_on_threads_and_closes_its_ledger() {
 fn a_hammer_wave_speed_off_the_steels_is_refused_under_wave() {
     let o = spt_vcc()
         .args(["run", "presets/tiny.toml", "--quiet"])
-        .args(["--set", "driving.model=wave", "--set", "hammer.wave_speed=5100"])
+        .args([
+            "--set",
+            "driving.model=wave",
+            "--set",
+            "hammer.wave_speed=5100",
+        ])
         .arg("--out")
         .arg(tempfile::tempdir().unwrap().path())
         .current_dir(root())

@@ -766,7 +766,10 @@ mod tests {
                 assert!((x - y).abs() < 1e-9 * weight, "{x} {y}");
             }
             let (_, f_bot) = b.bottom();
-            assert!((f_bot / weight - 1.0).abs() < 1e-9, "{f_bot} against {weight}");
+            assert!(
+                (f_bot / weight - 1.0).abs() < 1e-9,
+                "{f_bot} against {weight}"
+            );
             let (vh, vr) = b.max_speeds();
             assert!(vh < 1e-9 && vr < 1e-9, "{vh} {vr}");
             assert_eq!(b.in_contact(), hammer == HammerStart::Resting);
@@ -790,11 +793,15 @@ mod tests {
         let (m_h, m_r) = b.masses();
         let (_, f_bot) = b.bottom();
         let weight = (m_h + m_r) * p.gravity;
-        assert!((f_bot / weight - 1.0).abs() < 1e-3, "{f_bot} against {weight}");
+        assert!(
+            (f_bot / weight - 1.0).abs() < 1e-3,
+            "{f_bot} against {weight}"
+        );
         let w = b.work();
         let e = b.energies().total();
-        let balance =
-            e - e0 - (w.rod_gravity + w.hammer_gravity + w.bottom - w.rod_damping - w.hammer_damping);
+        let balance = e
+            - e0
+            - (w.rod_gravity + w.hammer_gravity + w.bottom - w.rod_damping - w.hammer_damping);
         assert!(balance.abs() < 1e-6 * e0, "off by {balance:e} J of {e0} J");
         // Nearly all of the hammer's energy went into the damping.
         assert!(w.rod_damping + w.hammer_damping > 0.9 * e0);

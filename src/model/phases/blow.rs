@@ -217,10 +217,7 @@ fn wave_result(w: &World) -> Option<WaveBlow> {
         hammer_energy,
         hammer_gravity_work: work.hammer_gravity,
         hammer_energy_end: end,
-        hammer_residual: hammer_energy + work.hammer_gravity
-            - work.top
-            - work.hammer_damping
-            - end,
+        hammer_residual: hammer_energy + work.hammer_gravity - work.top - work.hammer_damping - end,
         rod_kinetic_end: e.rod_kinetic,
         rod_strain_end: e.rod_strain,
         cell: b.dx(),
@@ -475,7 +472,8 @@ pub fn blow(
         let t = w.time - t0;
         // Under `wave` the switch follows the rod bar's mean velocity: its bottom end's
         // rings with every reflection.
-        let vz = wave_mean_velocity(w).unwrap_or_else(|| w.rod.as_ref().map_or(0.0, |r| r.velocity));
+        let vz =
+            wave_mean_velocity(w).unwrap_or_else(|| w.rod.as_ref().map_or(0.0, |r| r.velocity));
         // Under `wave` the switch comes with the hammer on the anvil (resting or riding the
         // rod), so that it cannot strike again from a height; a new impact at a hundredth
         // of the first one's speed or more starts the search for the deepest point again
