@@ -806,4 +806,39 @@ mod tests {
         // Nearly all of the hammer's energy went into the damping.
         assert!(w.rod_damping + w.hammer_damping > 0.9 * e0);
     }
+
+    /// A DEM of any Δt coupled through [`Bars::advance_to`]: the bottom end on a spring
+    /// F = k·u, read at irregular DEM steps. Over the first pulse after it reaches the
+    /// bottom, the end obeys Z·u' + k·u = 2·F_1, so u = (2F_1/k)(1 − e^{−k(t − l/c)/Z}); the
+    /// explicit coupling (the force of the last DEM step held over the next) lags that by
+    /// under k·Δt/Z of it.
+    #[test]
+    fn a_spring_under_the_rod_follows_its_closed_form() {
+        let f = fairhurst(&table3(3.0), 1.0);
+        let mut p = table3(3.0);
+        p.gravity = 0.0;
+        let z = p.rod_area * (p.modulus * p.density).sqrt();
+        // Relaxation time Z/k of half a pulse.
+        let k = z / (0.5 * f.pulse);
+        let mut b = Bars::new(&p, HammerStart::Struck(v0(1.0)), false);
+        let (c, dt_bar) = (p.wave_speed(), b.dt());
+        let t_a = p.rod_length / c;
+        let (mut t, mut force, mut worst, mut n) = (0.0, 0.0, 0.0f64, 0u64);
+        let steps = [0.37, 1.9, 0.8, 3.3];
+        let dt_max = 3.3 * dt_bar;
+        let u_inf = 2.0 * f.f_max / k;
+        while t < t_a + f.pulse {
+            t += steps[(n % 4) as usize] * dt_bar;
+            n += 1;
+            b.advance_to(t, Bottom::Force(force));
+            let u = b.bottom_displacement_at(t);
+            force = k * u;
+            if t > t_a {
+                let exact = u_inf * (1.0 - (-k * (t - t_a) / z).exp());
+                worst = worst.max((u - exact).abs());
+            }
+        }
+        let bound = k * dt_max / z * u_inf;
+        assert!(worst < bound, "off by {worst:e} m, bound {bound:e} m");
+    }
 }
