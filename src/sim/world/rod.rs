@@ -32,6 +32,8 @@ pub struct WaveRod {
     pub tip0: f64,
     /// The bars' work terms already in the world's ledger.
     booked: BarWork,
+    /// The soil force and Δt of the last DEM step, N and s.
+    last: Option<(f64, f64)>,
 }
 
 impl WaveRod {
@@ -41,6 +43,7 @@ impl WaveRod {
             t0,
             tip0,
             booked: BarWork::default(),
+            last: None,
         }
     }
 }
@@ -202,8 +205,10 @@ pub(super) fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half:
 }
 
 /// The drift of a [`RodDrive::Wave`] rod over [t, t + dt]: the bars advance by whole
-/// sub-steps past t + dt under the soil force of the last contact pass, and the body takes
-/// the bottom end's displacement and velocity at t + dt. The ledger books the bars' work:
+/// sub-steps past t + dt under the soil force of the last contact pass extrapolated to the
+/// step's middle from the pass before (held at the last pass's force, the end would do
+/// less work on the soil than the soil receives, by ½·ΔF·Δu a step), and the body takes
+/// the bottom end's displacement at t + dt. The ledger books the bars' work:
 /// W_H at the rod's top, U_R of the rod's weight, the soil's work at the bottom end.
 /// Returns the tip's move, m.
 pub(super) fn wave_drift(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, dt: f64) -> f64 {
@@ -211,11 +216,18 @@ pub(super) fn wave_drift(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, dt: f64)
         return 0.0;
     };
     let end = t + dt - wr.t0;
-    wr.bars.advance_to(end, Bottom::Force(rod.soil_force));
+    let f = rod.soil_force;
+    let mean = wr
+        .last
+        .map_or(f, |(f_prev, dt_prev)| f + 0.5 * dt / dt_prev * (f - f_prev));
+    wr.last = Some((f, dt));
+    wr.bars.advance_to(end, Bottom::Force(mean));
     let tip = wr.tip0 - wr.bars.bottom_displacement_at(end);
     let dz = tip - rod.tip_z;
     rod.tip_z = tip;
-    rod.velocity = -wr.bars.bottom().0;
+    // The step's mean velocity, as the rigid rod's drift moves it (the contacts' shear
+    // increments read it).
+    rod.velocity = dz / dt;
     rod.last_drive = wr.bars.top().0;
     let work = wr.bars.work();
     if ledger.enabled {
