@@ -300,6 +300,9 @@ pub struct HammerImpact {
     pub peak_force: f64,
     /// The hammer's closing speed on the anvil as it struck, m/s.
     pub speed: f64,
+    /// The hammer's work on the rod during the impact, J (the first impact's is what a
+    /// field EFV record of the first wave reads).
+    pub work: f64,
 }
 
 /// What the bars of a `wave` blow did, beside the measures both models share.

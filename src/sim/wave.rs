@@ -63,6 +63,11 @@ impl BarParams {
     }
 }
 
+/// Sub-steps between two applications of the settling's vibration damping (more than 1
+/// leaves the bars short of their static state: the decay between the transports then
+/// lags the waves it damps).
+const VIBRATION_EVERY: u64 = 1;
+
 /// How the hammer starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HammerStart {
@@ -92,6 +97,8 @@ pub struct Impact {
     pub peak_force: f64,
     /// Closing speed of the hammer on the anvil as it struck, m/s.
     pub speed: f64,
+    /// The hammer's work on the rod during the impact, J.
+    pub work: f64,
 }
 
 /// One bar: P and M per cell, cell 0 at the top. Each is a ring (the transport moves its
@@ -247,26 +254,38 @@ impl Bar {
         s / (2.0 * self.z)
     }
 
-    /// The settling's damping, after a sub-step that began with mean velocity `mean0`: the
-    /// bar's rigid motion as the rigid rod is damped (local damping α on its net force), and
-    /// its vibration about that motion decayed by `decay` (e^{−γΔt}). Cell by cell, local
-    /// damping would not do: a wave front changes a cell's velocity by its whole jump in one
-    /// sub-step, and α·|F| against it then overshoots and feeds energy in. Returns the
-    /// energy removed.
-    fn damp(&mut self, mean0: f64, alpha: f64, decay: f64) -> f64 {
+    /// The settling's damping of the bar's rigid motion, after a sub-step that began with
+    /// mean velocity `mean0`: local damping α on its net force, as the rigid rod is damped.
+    /// Every cell's velocity moves alike, through the offsets. Returns the energy removed.
+    fn damp_rigid(&mut self, mean0: f64, alpha: f64) -> f64 {
+        let sum_v = self.sum_velocity();
+        let n = self.cells() as f64;
+        let mean = sum_v / n;
+        let d = -alpha * (mean - mean0).abs() * mean0.signum();
+        self.off_p += self.z * d;
+        self.off_m -= self.z * d;
+        -self.cell_mass * (d * sum_v + 0.5 * d * d * n)
+    }
+
+    /// The settling's damping of the bar's vibration about its rigid motion: decayed by
+    /// `decay`. (Cell by cell, local damping would not do: a wave front changes a cell's
+    /// velocity by its whole jump in one sub-step, and α·|F| against it then overshoots and
+    /// feeds energy in.) Returns the energy removed.
+    fn damp_vibration(&mut self, decay: f64) -> f64 {
         let mean = self.mean_velocity();
-        let dv = mean - mean0;
-        let rigid = mean - alpha * dv.abs() * mean0.signum();
+        // In Z·v: P' = P + Z·δv and M' = M − Z·δv, δv = (1 − decay)·(mean − v) per cell.
         let (n, z, op, om) = (self.cells(), self.z, self.off_p, self.off_m);
+        let (zmean, keep) = (z * mean, 1.0 - decay);
         let (mut ip, mut im) = (self.head_p, self.head_m);
         let (mut sp, mut sm, mut removed) = (0.0, 0.0, 0.0);
         for _ in 0..n {
             let (p, m) = (self.p[ip] + op, self.m[im] + om);
-            let (f, v) = (0.5 * (p + m), (p - m) / (2.0 * z));
-            let vd = rigid + (v - mean) * decay;
-            removed += v * v - vd * vd;
-            self.p[ip] = f + z * vd - op;
-            self.m[im] = f - z * vd - om;
+            // Z·v and Z·(v' − v).
+            let zv = 0.5 * (p - m);
+            let dzv = keep * (zmean - zv);
+            removed -= dzv * (2.0 * zv + dzv);
+            self.p[ip] += dzv;
+            self.m[im] -= dzv;
             sp += self.p[ip];
             sm += self.m[im];
             ip = if ip + 1 == n { 0 } else { ip + 1 };
@@ -274,7 +293,7 @@ impl Bar {
         }
         self.sum_p = sp;
         self.sum_m = sm;
-        0.5 * self.cell_mass * removed
+        0.5 * self.cell_mass * removed / (z * z)
     }
 }
 
@@ -357,6 +376,7 @@ impl Bars {
                 end: None,
                 peak_force: 0.0,
                 speed: v0,
+                work: 0.0,
             });
         }
         let f_bottom = if standing { top + rod.mass() * g } else { 0.0 };
@@ -471,6 +491,7 @@ impl Bars {
                         end: None,
                         peak_force: 0.0,
                         speed: v_h_free - v_r_free,
+                        work: 0.0,
                     });
                 } else if !touching && self.in_contact {
                     if let Some(last) = self.impacts.last_mut() {
@@ -487,6 +508,11 @@ impl Bars {
             }
         };
         let v_top = (p_out - m_in) / (2.0 * zr);
+        if self.in_contact {
+            if let Some(last) = self.impacts.last_mut() {
+                last.work += f_top * v_top * dt;
+            }
+        }
         // The bottom end.
         let p_in = self.rod.pm(self.rod.cells() - 1).0;
         let (f_bot, v_bot) = match bottom {
@@ -506,14 +532,22 @@ impl Bars {
         }
         if damp {
             let alpha = self.damping;
-            // Vibration decays at γ = 2α·ω_1, ω_1 = πc/length the bar's first free mode: a
-            // damping ratio α on that mode, and more on none.
-            let decay = |cells: usize| (-2.0 * alpha * std::f64::consts::PI / cells as f64).exp();
-            let nr = self.rod.cells();
-            self.work.rod_damping += self.rod.damp(mean0.1, alpha, decay(nr));
+            self.work.rod_damping += self.rod.damp_rigid(mean0.1, alpha);
             if let Some(h) = &mut self.hammer {
-                let nh = h.cells();
-                self.work.hammer_damping += h.damp(mean0.0, alpha, decay(nh));
+                self.work.hammer_damping += h.damp_rigid(mean0.0, alpha);
+            }
+            // Vibration decays at γ = 2α·ω_1, ω_1 = πc/length the bar's first free mode (a
+            // damping ratio α on that mode, less on the others).
+            if self.steps % VIBRATION_EVERY == 0 {
+                let k = VIBRATION_EVERY as f64;
+                let decay =
+                    |cells: usize| (-2.0 * alpha * std::f64::consts::PI * k / cells as f64).exp();
+                let nr = self.rod.cells();
+                self.work.rod_damping += self.rod.damp_vibration(decay(nr));
+                if let Some(h) = &mut self.hammer {
+                    let nh = h.cells();
+                    self.work.hammer_damping += h.damp_vibration(decay(nh));
+                }
             }
         }
         self.steps += 1;
@@ -840,5 +874,35 @@ mod tests {
         }
         let bound = k * dt_max / z * u_inf;
         assert!(worst < bound, "off by {worst:e} m, bound {bound:e} m");
+    }
+
+    /// The first impact's work on a free rod is the energy of Fairhurst's history as a wave,
+    /// Σ F_n²·τ/Z_r up to 2l/c: model.md §9 gives 94 % of m_h·g·h at 3 m and 98 % from 8 m.
+    #[test]
+    fn the_first_impact_carries_the_wave_energy_bound() {
+        for (l, share) in [(3.0, 0.94), (8.0, 0.98), (12.0, 0.98)] {
+            let f = fairhurst(&table3(l), 1.0);
+            let mut p = table3(l);
+            // Without gravity the rod's top moves at F/Z exactly.
+            p.gravity = 0.0;
+            let z = p.rod_area * (p.modulus * p.density).sqrt();
+            let mut b = Bars::new(&p, HammerStart::Struck(v0(1.0)), false);
+            while b.impacts()[0].end.is_none() {
+                b.step(Bottom::Force(0.0));
+            }
+            let (mut bound, mut t) = (0.0, 0.0);
+            let dt = 1e-8;
+            while t < f.t_max {
+                bound += f.force(t + 0.5 * dt).powi(2) / z * dt;
+                t += dt;
+            }
+            let work = b.impacts()[0].work;
+            assert!(
+                (work / bound - 1.0).abs() < 1e-3,
+                "l = {l}: {work} J against {bound} J"
+            );
+            let er = work / (63.5 * 9.8 * 0.76);
+            assert!((er - share).abs() < 0.01, "l = {l}: {er}");
+        }
     }
 }

@@ -210,6 +210,7 @@ fn wave_result(w: &World) -> Option<WaveBlow> {
                 end: i.end,
                 peak_force: i.peak_force,
                 speed: i.speed,
+                work: i.work,
             })
             .collect(),
         hammer_on_anvil: b.in_contact(),
