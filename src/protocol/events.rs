@@ -213,7 +213,7 @@ pub enum SimEvent {
     Progress(Progress),
     Sample(BlowSample),
     Snapshot(Arc<Snapshot>),
-    BlowDone(BlowResult),
+    BlowDone(Box<BlowResult>),
     /// A line for a log pane.
     Log(String),
     /// The run ended (finished, cancelled or failed); the summary is complete.

@@ -166,7 +166,7 @@ pub struct BlowResult {
     pub n60_top: Option<f64>,
     /// Under `wave`: the hammer's impacts and the bars' energies.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub wave: Option<WaveBlow>,
+    pub wave: Option<Box<WaveBlow>>,
 }
 
 impl BlowResult {

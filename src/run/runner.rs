@@ -699,7 +699,7 @@ fn run_phases(
                         res.penetration_peak * 1e3
                     ));
                 }
-                d.emit(SimEvent::BlowDone(res.clone()));
+                d.emit(SimEvent::BlowDone(Box::new(res.clone())));
                 summary.blows.push(res);
             }
             Err(e) => {

@@ -63,11 +63,6 @@ impl BarParams {
     }
 }
 
-/// Sub-steps between two applications of the settling's vibration damping (more than 1
-/// leaves the bars short of their static state: the decay between the transports then
-/// lags the waves it damps).
-const VIBRATION_EVERY: u64 = 1;
-
 /// How the hammer starts.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum HammerStart {
@@ -537,17 +532,15 @@ impl Bars {
                 self.work.hammer_damping += h.damp_rigid(mean0.0, alpha);
             }
             // Vibration decays at γ = 2α·ω_1, ω_1 = πc/length the bar's first free mode (a
-            // damping ratio α on that mode, less on the others).
-            if self.steps % VIBRATION_EVERY == 0 {
-                let k = VIBRATION_EVERY as f64;
-                let decay =
-                    |cells: usize| (-2.0 * alpha * std::f64::consts::PI * k / cells as f64).exp();
-                let nr = self.rod.cells();
-                self.work.rod_damping += self.rod.damp_vibration(decay(nr));
-                if let Some(h) = &mut self.hammer {
-                    let nh = h.cells();
-                    self.work.hammer_damping += h.damp_vibration(decay(nh));
-                }
+            // damping ratio α on that mode, less on the others), every sub-step: applied
+            // less often it lags the waves it damps and leaves the bars short of their
+            // static state.
+            let decay = |cells: usize| (-2.0 * alpha * std::f64::consts::PI / cells as f64).exp();
+            let nr = self.rod.cells();
+            self.work.rod_damping += self.rod.damp_vibration(decay(nr));
+            if let Some(h) = &mut self.hammer {
+                let nh = h.cells();
+                self.work.hammer_damping += h.damp_vibration(decay(nh));
             }
         }
         self.steps += 1;

@@ -140,7 +140,7 @@ impl EventSink for ResultsWriter {
         let r = match e {
             SimEvent::Sample(s) => self.sample(s),
             SimEvent::BlowDone(b) => {
-                self.blows.push(b.clone());
+                self.blows.push(b.as_ref().clone());
                 let _ = self.flush_series();
                 let partial = Summary {
                     preset: self.preset.clone(),

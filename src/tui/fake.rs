@@ -318,7 +318,7 @@ fn fake_run(
                 wave: None,
             };
             summary.blows.push(result.clone());
-            emit(sinks, SimEvent::BlowDone(result));
+            emit(sinks, SimEvent::BlowDone(Box::new(result)));
             emit(
                 sinks,
                 SimEvent::PhaseEnded {

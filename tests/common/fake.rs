@@ -254,7 +254,7 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
         frames += 1;
         step += 10;
     }
-    events.push(SimEvent::BlowDone(blow_result(1, e_last)));
+    events.push(SimEvent::BlowDone(Box::new(blow_result(1, e_last))));
     events.push(SimEvent::PhaseEnded {
         phase: Phase::Blow(1),
         sim_time: t,

@@ -192,7 +192,7 @@ fn wave_mean_velocity(w: &World) -> Option<f64> {
 }
 
 /// What the bars did in the blow, for its result.
-fn wave_result(w: &World) -> Option<WaveBlow> {
+fn wave_result(w: &World) -> Option<Box<WaveBlow>> {
     let wr = w.rod.as_ref()?.wave.as_ref()?;
     let b = &wr.bars;
     let e = b.energies();
@@ -201,7 +201,7 @@ fn wave_result(w: &World) -> Option<WaveBlow> {
     let e0 = b.initial_energies();
     let hammer_energy = e0.hammer_kinetic + e0.hammer_strain;
     let end = e.hammer_kinetic + e.hammer_strain;
-    Some(WaveBlow {
+    Some(Box::new(WaveBlow {
         impacts: b
             .impacts()
             .iter()
@@ -224,7 +224,7 @@ fn wave_result(w: &World) -> Option<WaveBlow> {
         cell: b.dx(),
         sub_step: b.dt(),
         cells: b.cells(),
-    })
+    }))
 }
 
 /// Seating (model.md §5.1): the rod, freed from the installation's hold, sinks under its

@@ -564,7 +564,7 @@ impl App {
                 self.blows.push(BlowRow {
                     run: run_id,
                     seed,
-                    result: b,
+                    result: *b,
                 });
                 // Follow the newest row.
                 self.blow_scroll = self.blows.len().saturating_sub(1);
