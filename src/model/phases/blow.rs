@@ -418,6 +418,9 @@ pub fn blow(
     // Under `wave`: impacts seen so far (a new one starts the search for the deepest point
     // again).
     let mut impacts_seen = 1;
+    // Under `wave`: the rod has moved down since the last impact that restarted the search
+    // (the deepest point is where a descent stops, not the impact's own instant).
+    let mut descended = true;
     let sample_now = |w: &World, settling: bool| {
         let rod = w
             .rod
@@ -488,12 +491,14 @@ pub fn blow(
                     if imp[impacts_seen..].iter().any(|i| i.speed >= 0.01 * v0) {
                         deepest = None;
                         rose = false;
+                        descended = false;
                     }
                     impacts_seen = imp.len();
                 }
                 wr.bars.in_contact()
             }
         };
+        descended |= vz < 0.0;
         let now = set(w);
         peak = peak.max(now);
         sampled_last = t >= next_sample;
@@ -522,7 +527,7 @@ pub fn blow(
         } else {
             if switch.is_none() {
                 // The deepest point: the rod's velocity first falls to zero after t_max.
-                if deepest.is_none() && t > force.t_max && vz >= 0.0 {
+                if deepest.is_none() && descended && t > force.t_max && vz >= 0.0 {
                     deepest = Some(t);
                 }
                 // With `rebound`, the switch waits for the top of the rod's rise (vz is
