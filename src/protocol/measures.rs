@@ -303,6 +303,8 @@ pub struct HammerImpact {
     /// The hammer's work on the rod during the impact, J (the first impact's is what a
     /// field EFV record of the first wave reads).
     pub work: f64,
+    /// The hammer's mean velocity less the rod's as it struck, m/s.
+    pub body_speed: f64,
 }
 
 /// What the bars of a `wave` blow did, beside the measures both models share.

@@ -94,6 +94,9 @@ pub struct Impact {
     pub speed: f64,
     /// The hammer's work on the rod during the impact, J.
     pub work: f64,
+    /// The hammer's mean velocity less the rod's as it struck, m/s: small when the hammer
+    /// rides the rod and a passing wave opens and closes the contact.
+    pub body_speed: f64,
 }
 
 /// One bar: P and M per cell, cell 0 at the top. Each is a ring (the transport moves its
@@ -372,6 +375,7 @@ impl Bars {
                 peak_force: 0.0,
                 speed: v0,
                 work: 0.0,
+                body_speed: v0,
             });
         }
         let f_bottom = if standing { top + rod.mass() * g } else { 0.0 };
@@ -458,6 +462,7 @@ impl Bars {
         // The rod's top against the hammer's bottom.
         let zr = self.rod.z;
         let m_in = self.rod.pm(0).1;
+        let rod_mean = self.rod.mean_velocity();
         let (f_top, p_out) = match &mut self.hammer {
             None => (0.0, -m_in),
             Some(h) => {
@@ -487,6 +492,7 @@ impl Bars {
                         peak_force: 0.0,
                         speed: v_h_free - v_r_free,
                         work: 0.0,
+                        body_speed: h.mean_velocity() - rod_mean,
                     });
                 } else if !touching && self.in_contact {
                     if let Some(last) = self.impacts.last_mut() {

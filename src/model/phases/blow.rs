@@ -211,6 +211,7 @@ fn wave_result(w: &World) -> Option<Box<WaveBlow>> {
                 peak_force: i.peak_force,
                 speed: i.speed,
                 work: i.work,
+                body_speed: i.body_speed,
             })
             .collect(),
         hammer_on_anvil: b.in_contact(),
@@ -479,16 +480,17 @@ pub fn blow(
         let vz =
             wave_mean_velocity(w).unwrap_or_else(|| w.rod.as_ref().map_or(0.0, |r| r.velocity));
         // Under `wave` the switch comes with the hammer on the anvil (resting or riding the
-        // rod), so that it cannot strike again from a height; a new impact at a hundredth
-        // of the first one's speed or more starts the search for the deepest point again
-        // (slower ones are the hammer settling on the anvil).
+        // rod), so that it cannot strike again from a height; a new impact of the hammer as
+        // a body on the rod, at a tenth of the first one's speed or more, starts the search
+        // for the deepest point again (slower ones are the hammer riding the rod while its
+        // waves open and close the contact, or settling on the anvil).
         let hammer_down = match w.rod.as_ref().and_then(|r| r.wave.as_ref()) {
             None => true,
             Some(wr) => {
                 let imp = wr.bars.impacts();
                 if imp.len() > impacts_seen && switch.is_none() {
                     let v0 = imp[0].speed;
-                    if imp[impacts_seen..].iter().any(|i| i.speed >= 0.01 * v0) {
+                    if imp[impacts_seen..].iter().any(|i| i.body_speed >= 0.1 * v0) {
                         deepest = None;
                         rose = false;
                         descended = false;
