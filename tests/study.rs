@@ -42,12 +42,15 @@ fn quick_energy_study_trends_and_independent_cases() {
     let tmp = tempfile::tempdir().unwrap();
     let out: PathBuf = tmp.path().join("study");
     let out_s = out.to_str().unwrap();
+    // One blow per case: the sequence itself is tested on `tiny`.
     spt(
         &[
             "study",
             "presets/quick-energy.toml",
             "--seeds",
             "1",
+            "--set",
+            "blow.count=1",
             "--out",
             out_s,
         ],
@@ -79,6 +82,8 @@ fn quick_energy_study_trends_and_independent_cases() {
             "presets/quick-energy.toml",
             "--seeds",
             "1",
+            "--set",
+            "blow.count=1",
             "--case",
             "2",
             "--out",
@@ -89,8 +94,8 @@ fn quick_energy_study_trends_and_independent_cases() {
     let read = |p: PathBuf| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
     };
-    let a = read(out.join("cases/case-2.json"));
-    let b = read(alone.join("cases/case-2.json"));
+    let a = read(out.join("cases/eta1-l10-seed1.json"));
+    let b = read(alone.join("cases/eta1-l10-seed1.json"));
     for k in ["penetration", "e_blow", "w_h", "u_r"] {
         assert_eq!(
             a["summary"]["blows"][0][k], b["summary"]["blows"][0][k],
@@ -105,6 +110,8 @@ fn quick_energy_study_trends_and_independent_cases() {
             "presets/quick-energy.toml",
             "--seeds",
             "1",
+            "--set",
+            "blow.count=1",
             "--collect",
             out_s,
         ],
@@ -119,13 +126,22 @@ fn spt_status(args: &[&str], dir: &Path) -> std::process::Output {
 }
 
 /// Seeds: a two-point η_d sweep of `tiny` over seeds 1, 2, 3 (six cases, each seed its own
-/// specimen and installation). `study` and the same cases run one by one with `--case` and
-/// merged with `--collect` give the same `cases.csv` to the byte; `--collect` with a case
-/// missing names it and writes nothing.
+/// specimen and installation), each case a sequence of three blows counted from the second.
+/// `study` and the same cases run one by one with `--case` and merged with `--collect` give
+/// the same `seeds.csv` and `cases.csv` to the byte; the counted N and the log-scale
+/// intervals are those of the per-blow rows; `--collect` with a case missing names it and
+/// writes nothing.
 #[test]
-fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing() {
+fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_missing() {
     let tmp = tempfile::tempdir().unwrap();
-    let sweep = ["--set", "sweep.eta_d=[0.8, 1.0]", "--seeds", "1,2,3"];
+    let sweep = [
+        "--set",
+        "sweep.eta_d=[0.4, 0.5]",
+        "--set",
+        "blow.count=3",
+        "--seeds",
+        "1,2,3",
+    ];
     let whole = tmp.path().join("whole");
     let mut args = vec![
         "study",
@@ -139,18 +155,49 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     assert_eq!(cases.lines().count(), 3, "{cases}");
     assert_eq!(column(&cases, "n_seeds"), vec![3.0, 3.0]);
     let results = std::fs::read_to_string(whole.join("results.csv")).unwrap();
-    assert_eq!(column(&results, "seed"), vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
-    // The means and intervals are those of the per-seed rows.
+    let seed_col = column(&results, "seed");
+    assert_eq!(seed_col.len(), 18, "three blows per case: {results}");
+    let seeds = std::fs::read_to_string(whole.join("seeds.csv")).unwrap();
+    assert_eq!(column(&seeds, "seed"), vec![1.0, 2.0, 3.0, 1.0, 2.0, 3.0]);
+    assert_eq!(column(&seeds, "blows_counted"), vec![2.0; 6]);
+    // Each seed's N is 0.30 m · 2 over the sets of its blows 2 and 3.
     let pen = column(&results, "penetration");
-    let mean = column(&cases, "penetration_mean");
-    for (p, m) in [(0, mean[0]), (1, mean[1])] {
-        let x = &pen[3 * p..3 * p + 3];
-        let want = x.iter().sum::<f64>() / 3.0;
-        assert!((m - want).abs() <= 1e-12 * want.abs(), "{m} vs {want}");
-        let sd = (x.iter().map(|v| (v - want).powi(2)).sum::<f64>() / 2.0).sqrt();
-        let hi = column(&cases, "penetration_ci95_high")[p];
-        assert!((hi - (want + 4.303 * sd / 3f64.sqrt())).abs() <= 1e-9 * want.abs());
+    let n = column(&seeds, "N");
+    for k in 0..6 {
+        let s = pen[3 * k + 1] + pen[3 * k + 2];
+        assert!(
+            (n[k] - 0.6 / s).abs() <= 1e-12 * n[k],
+            "{} vs {}",
+            n[k],
+            0.6 / s
+        );
     }
+    // N per point: the geometric mean with its interval on the log scale.
+    let g = column(&cases, "N_gmean");
+    let hi = column(&cases, "N_ci95_high");
+    let lo = column(&cases, "N_ci95_low");
+    for p in 0..2 {
+        let ln: Vec<f64> = n[3 * p..3 * p + 3].iter().map(|x| x.ln()).collect();
+        let m = ln.iter().sum::<f64>() / 3.0;
+        let sd = (ln.iter().map(|v| (v - m).powi(2)).sum::<f64>() / 2.0).sqrt();
+        // t(0.975, 2) = 2 / sqrt(2 · 0.05 · (1 − 0.05 / 4))... rather, the textbook 4.302653.
+        let half = 4.302_652_729_749_464 * sd / 3f64.sqrt();
+        assert!((g[p] - m.exp()).abs() <= 1e-9 * g[p]);
+        assert!((hi[p] - (m + half).exp()).abs() <= 1e-9 * hi[p]);
+        assert!((lo[p] - (m - half).exp()).abs() <= 1e-9 * lo[p] && lo[p] > 0.0);
+    }
+    let verdicts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(whole.join("verdicts.json")).unwrap())
+            .unwrap();
+    assert_eq!(
+        verdicts["energy"]["b_N60"]["per_seed"]
+            .as_array()
+            .unwrap()
+            .len(),
+        3,
+        "{verdicts}"
+    );
+    assert!(whole.join("fig_sequence.svg").exists());
     // Two jobs side by side from an empty checkpoint folder: the same bytes, and each
     // specimen prepared and each rod seated once (timing.csv counts the runs that did work).
     let jobs = tmp.path().join("jobs");
@@ -159,13 +206,17 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     args.extend(sweep);
     let o = spt_in(&args, &tmp.path().join("jobs-ck"));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(
-        std::fs::read_to_string(jobs.join("cases.csv")).unwrap(),
-        cases
-    );
+    for f in ["cases.csv", "seeds.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(jobs.join(f)).unwrap(),
+            std::fs::read_to_string(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
     let timing = std::fs::read_to_string(jobs.join("timing.csv")).unwrap();
     let runs = column(&timing[..timing.find("\ntotal").unwrap()], "runs");
-    assert_eq!(runs, vec![3.0, 3.0, 3.0, 6.0, 6.0], "{timing}");
+    // Three preparations, installations and seatings; 18 blows, each a dynamic and a settling stage.
+    assert_eq!(runs, vec![3.0, 3.0, 3.0, 18.0, 18.0], "{timing}");
     // Split: stage 1 per seed, then every case alone, then the merge.
     let split = tmp.path().join("split");
     let split_s = split.to_str().unwrap();
@@ -197,41 +248,133 @@ fn tiny_seed_study_is_the_same_split_or_whole_and_collect_names_what_is_missing(
     run(with(&["--case", "5", "--rrd", rrd.to_str().unwrap()]));
     let size = std::fs::metadata(rrd.join("case-5.rrd")).unwrap().len();
     assert!(size > 1000, "case-5.rrd has {size} bytes");
-    std::fs::rename(
-        split.join("cases/case-4.json"),
-        tmp.path().join("case-4.json"),
-    )
-    .unwrap();
+    let seed2 = "cases/eta0.5-l10-seed2.json";
+    std::fs::rename(split.join(seed2), tmp.path().join("moved.json")).unwrap();
     let mut a = vec!["study", "presets/tiny.toml", "--collect", split_s];
     a.extend(sweep);
     let o = spt_status(&a, tmp.path());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "collect with a case missing succeeded");
-    assert!(err.contains("case 4 (η_d = 1, l = 10 m, seed 2)"), "{err}");
-    assert!(!split.join("cases.csv").exists());
-    std::fs::rename(
-        tmp.path().join("case-4.json"),
-        split.join("cases/case-4.json"),
-    )
-    .unwrap();
-    spt(&a, tmp.path());
-    assert_eq!(
-        std::fs::read_to_string(split.join("cases.csv")).unwrap(),
-        cases
+    assert!(
+        err.contains("case 4 (η_d = 0.5, l = 10 m, seed 2)"),
+        "{err}"
     );
+    assert!(!split.join("cases.csv").exists());
+    std::fs::rename(tmp.path().join("moved.json"), split.join(seed2)).unwrap();
+    spt(&a, tmp.path());
+    for f in ["cases.csv", "seeds.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(split.join(f)).unwrap(),
+            std::fs::read_to_string(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
     // A case file from another preset is refused by name.
-    let mut b = vec![
-        "study",
-        "presets/tiny.toml",
-        "--collect",
-        split_s,
-        "--set",
-        "blow.count=2",
-    ];
+    let mut b = vec!["study", "presets/tiny.toml", "--collect", split_s];
     b.extend(sweep);
+    b.extend(["--set", "blow.count=2"]);
     let o = spt_status(&b, tmp.path());
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("different preset"));
+    // More seeds keep every finished case: --resume with a fourth seed runs only its two.
+    let mut c = vec!["study", "presets/tiny.toml", "--resume", "--out", split_s];
+    c.extend(["--set", "sweep.eta_d=[0.4, 0.5]", "--set", "blow.count=3"]);
+    c.extend(["--seeds", "1,2,3,4"]);
+    let o = spt_status(&c, tmp.path());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("6 of 8 cases done, 2 to run"), "{err}");
+    assert_eq!(
+        column(
+            &std::fs::read_to_string(split.join("cases.csv")).unwrap(),
+            "n_seeds"
+        ),
+        vec![4.0, 4.0]
+    );
+}
+
+/// `--target-ci`: seeds are added one at a time until every point's N60 interval is narrow
+/// enough, and never beyond `--max-seeds`. A target no study of two seeds can meet (an
+/// interval of high/low ≤ 1.0002) runs exactly the cap; a loose one (high/low ≤ 19) stops at
+/// the first seed count whose interval meets it, which the printed widths show.
+#[test]
+fn target_ci_adds_seeds_until_the_interval_holds_and_never_past_max_seeds() {
+    let tmp = tempfile::tempdir().unwrap();
+    let base = ["study", "presets/tiny.toml", "--set", "sweep.eta_d=[]"];
+    let run = |extra: &[&str], out: &Path| {
+        let mut a = base.to_vec();
+        a.extend(["--out", out.to_str().unwrap()]);
+        a.extend(extra);
+        let o = spt_in(&a, &tmp.path().join("ck"));
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{err}");
+        err
+    };
+    let tight = tmp.path().join("tight");
+    let err = run(
+        &["--seeds", "1", "--target-ci", "0.0001", "--max-seeds", "3"],
+        &tight,
+    );
+    assert!(err.contains("not met at --max-seeds 3"), "{err}");
+    let seeds = std::fs::read_to_string(tight.join("seeds.csv")).unwrap();
+    assert_eq!(column(&seeds, "seed"), vec![1.0, 2.0, 3.0]);
+    // The loose target: the widths printed after each round decide where it stops.
+    let loose = tmp.path().join("loose");
+    let err = run(
+        &["--seeds", "1", "--target-ci", "0.9", "--max-seeds", "6"],
+        &loose,
+    );
+    let cases = std::fs::read_to_string(loose.join("cases.csv")).unwrap();
+    let n = column(&cases, "n_seeds")[0];
+    let width = column(&cases, "N60_ci95_high")[0] / column(&cases, "N60_ci95_low")[0];
+    assert!(
+        width <= 19.0 + 1e-9,
+        "stopped at {n} seeds with high/low {width}"
+    );
+    assert!(err.contains(&format!("met on {n} seeds")), "{err}");
+    // Every round before the last missed the target: one seed gives no interval, and each
+    // later round's printed width is above it.
+    let widths: Vec<&str> = err
+        .lines()
+        .filter(|l| l.starts_with("  η_d = "))
+        .map(|l| l.rsplit(": ").next().unwrap())
+        .collect();
+    assert_eq!(widths.len() as f64, n, "{err}");
+    assert_eq!(widths[0], "no interval");
+    for w in &widths[1..widths.len() - 1] {
+        assert!(w.parse::<f64>().unwrap() > 19.0, "{err}");
+    }
+}
+
+/// A case that fails at run time (injected by its key) does not end the study: the other
+/// cases run, the failure is named, the exit status is non-zero, and cases.csv is written
+/// from what finished.
+#[test]
+fn a_failed_case_leaves_the_others_and_is_named() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = spt_vcc()
+        .args([
+            "study",
+            "presets/tiny.toml",
+            "--set",
+            "sweep.eta_d=[0.8, 1.0]",
+        ])
+        .args(["--seeds", "1,2", "--out"])
+        .arg(&out)
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .env("SPT_VCC_TEST_FAIL_CASE", "eta1-l10-seed2")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("1 case(s) failed") && err.contains("case 3 (η_d = 1, l = 10 m, seed 2)"),
+        "{err}"
+    );
+    let cases = std::fs::read_to_string(out.join("cases.csv")).unwrap();
+    assert_eq!(column(&cases, "n_seeds"), vec![2.0, 1.0], "{cases}");
 }
 
 /// The overburden study: a `tiny` confinement sweep of two values over two seeds (four
@@ -244,7 +387,7 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
     let tmp = tempfile::tempdir().unwrap();
     let sweep = [
         "--set",
-        "sweep.confinement=[60e3, 150e3]",
+        "sweep.confinement=[100e3, 250e3]",
         "--set",
         "sweep.eta_d=[]",
         "--seeds",
@@ -260,11 +403,11 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
     args.extend(sweep);
     spt(&args, tmp.path());
     let cases = std::fs::read_to_string(whole.join("cases.csv")).unwrap();
-    assert_eq!(column(&cases, "confinement"), vec![60e3, 150e3], "{cases}");
+    assert_eq!(column(&cases, "confinement"), vec![100e3, 250e3], "{cases}");
     let results = std::fs::read_to_string(whole.join("results.csv")).unwrap();
     assert_eq!(
         column(&results, "confinement"),
-        vec![60e3, 60e3, 150e3, 150e3]
+        vec![100e3, 100e3, 250e3, 250e3]
     );
     let read = |p: PathBuf| -> serde_json::Value {
         serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
@@ -273,8 +416,8 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
     let n = o["n"].as_f64().unwrap();
     assert!(n.is_finite(), "{o}");
     // Two points: the exponent is the slope through the two means.
-    let n60 = column(&cases, "N60_mean");
-    let want = (n60[1] / n60[0]).ln() / (150e3f64 / 60e3).ln();
+    let n60 = column(&cases, "N60_gmean");
+    let want = (n60[1] / n60[0]).ln() / (250e3f64 / 100e3).ln();
     assert!(
         (n - want).abs() < 1e-9 * want.abs().max(1.0),
         "{n} vs {want}"
@@ -306,7 +449,7 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
         assert!(ok, "--prepare {k}: {err}");
     }
     let (ok, err) = run(&["--prepare", "4"]);
-    assert!(!ok && err.contains("σ' = 150 kPa, seed 2"), "{err}");
+    assert!(!ok && err.contains("σ' = 250 kPa, seed 2"), "{err}");
     for k in [3, 0, 2, 1] {
         let (ok, err) = run(&["--case", &k.to_string()]);
         assert!(ok, "--case {k}: {err}");
@@ -331,4 +474,125 @@ fn tiny_confinement_study_fits_the_overburden_exponent_split_or_whole() {
             .collect()
     };
     assert_eq!(physics(&split), physics(&whole));
+}
+
+/// A sequence of three `tiny` blows gives the same bits on 1 and 2 threads, blow by blow and
+/// in its counted sequence.
+#[test]
+fn a_tiny_sequence_is_the_same_on_one_and_two_threads() {
+    let tmp = tempfile::tempdir().unwrap();
+    let run = |threads: &str| -> serde_json::Value {
+        let out = tmp.path().join(format!("t{threads}"));
+        let o = spt_vcc()
+            .args(["run", "presets/tiny.toml", "--quiet", "--threads", threads])
+            .args(["--set", "blow.count=3", "--set", "blow.eta_d=0.5", "--out"])
+            .arg(&out)
+            .arg("--checkpoints")
+            .arg(tmp.path().join(format!("ck{threads}")))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert_eq!(one["sequence"], two["sequence"]);
+    assert_eq!(one["sequence"]["complete"], true, "{}", one["sequence"]);
+    assert_eq!(one["sequence"]["blows_counted"], 2);
+    for k in 0..3 {
+        for q in [
+            "penetration",
+            "penetration_peak",
+            "e_blow",
+            "w_h",
+            "quake",
+            "r_p",
+        ] {
+            assert_eq!(one["blows"][k][q], two["blows"][k][q], "blow {k} {q}");
+        }
+    }
+}
+
+/// `report` reads only the results format this build writes, and names the file it refuses.
+#[test]
+fn report_refuses_a_study_of_an_older_format_by_name() {
+    let tmp = tempfile::tempdir().unwrap();
+    let file = tmp.path().join("summary.json");
+    std::fs::write(
+        &file,
+        r#"{"preset": "old", "cases": [], "blows": [], "points": []}"#,
+    )
+    .unwrap();
+    let o = spt_vcc().arg("report").arg(tmp.path()).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        err.contains(&file.display().to_string()) && err.contains("results format 0"),
+        "{err}"
+    );
+}
+
+/// A study killed (SIGKILL) once its first case file exists, then run again with `--resume`,
+/// gives the same results.csv and cases.csv as a study never interrupted (wall-clock columns
+/// aside): finished cases are whole files and are skipped, the others run.
+#[test]
+fn a_killed_study_resumes_to_the_same_results() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = ["--set", "sweep.eta_d=[0.8, 1.0]", "--seeds", "1,2"];
+    let whole = tmp.path().join("whole");
+    let mut args = vec![
+        "study",
+        "presets/tiny.toml",
+        "--out",
+        whole.to_str().unwrap(),
+    ];
+    args.extend(sweep);
+    spt(&args, tmp.path());
+    let killed = tmp.path().join("killed");
+    let mut child = spt_vcc()
+        .args(["study", "presets/tiny.toml", "--out"])
+        .arg(&killed)
+        .args(sweep)
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck-killed"))
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let cases = killed.join("cases");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    while std::fs::read_dir(&cases).map_or(0, |d| {
+        d.filter(|e| {
+            e.as_ref()
+                .is_ok_and(|e| e.path().extension().is_some_and(|x| x == "json"))
+        })
+        .count()
+    }) == 0
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no case file appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!killed.join("cases.csv").exists());
+    let mut again = vec!["study", "presets/tiny.toml", "--resume", "--out"];
+    again.push(killed.to_str().unwrap());
+    again.extend(sweep);
+    let o = spt_in(&again, &tmp.path().join("ck-killed"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("cases done"), "{err}");
+    let physics = |dir: &Path| -> Vec<String> {
+        std::fs::read_to_string(dir.join("results.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    };
+    assert_eq!(physics(&killed), physics(&whole));
+    assert_eq!(
+        std::fs::read_to_string(killed.join("cases.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("cases.csv")).unwrap()
+    );
 }

@@ -307,15 +307,11 @@ fn fake_run(
                 steps: n as u64 * 10,
                 rebuilds: n as u64,
                 wall_seconds: 0.0,
-                settling_steps: 0,
-                settling_wall_seconds: 0.0,
-                rest_last_unmet: None,
-                driving: Default::default(),
                 e_top: last.w_h,
-                er_top: 0.0,
-                e_soil: 0.0,
-                n60_top: None,
-                wave: None,
+                quake: 0.1 * pen_final,
+                r_p: Some(2.0 * last.e_blow / (2.1 * pen_final)),
+                clearance: tip_z,
+                ..Default::default()
             };
             summary.blows.push(result.clone());
             emit(sinks, SimEvent::BlowDone(Box::new(result)));

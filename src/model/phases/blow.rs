@@ -84,6 +84,9 @@ fn blow_walls(w: &mut World, ch: &ChamberWalls, p: &Preset, b: &Blow) {
 /// smallest radius (ten times the quasi-static phases' cap, and no cap in m/s).
 const BLOW_WALL_STEP: f64 = 2e-3;
 
+/// Sim time between a blow's samples (`blows.csv` rows), s.
+pub const SAMPLE_INTERVAL: f64 = 2e-5;
+
 /// The settling criterion of model.md §5: the rod slower than `blow.rest_velocity`, the mean
 /// unbalanced-force ratio below `blow.rest_unbalanced` and every servo wall slower than
 /// `blow.rest_wall_speed`, all for `blow.rest_duration`.
@@ -407,7 +410,7 @@ pub fn blow(
         (tip0 - tip) - (top0 - ch.z_top(w))
     };
     let mut peak = 0.0f64;
-    let sample_dt = 2e-5;
+    let sample_dt = SAMPLE_INTERVAL;
     let mut next_sample = 0.0;
     let mut sampled_last = false;
     let mut settling = false;
@@ -620,6 +623,9 @@ pub fn blow(
         seating_sink: 0.0,
         e_blow_switch: switch.map_or(e_blow, |s| s.2),
         r_eff: (penetration > 0.0).then(|| e_blow / penetration),
+        quake: peak - penetration,
+        r_p: (peak + penetration > 0.0).then(|| 2.0 * e_blow / (peak + penetration)),
+        clearance: w.rod.as_ref().map_or(0.0, |r| r.tip_z) - ch.z_bottom(w),
         push_resistance: 0.0,
         walls: b.walls,
         end_velocity: -w.rod.as_ref().map_or(0.0, |r| r.velocity),

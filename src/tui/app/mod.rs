@@ -140,6 +140,8 @@ pub struct BlowRow {
     /// The run's seed (one realisation of the packing).
     pub seed: u64,
     pub result: BlowResult,
+    /// The run's counted sequence so far, up to this blow.
+    pub sequence: crate::protocol::measures::Sequence,
 }
 
 /// The active run.
@@ -149,6 +151,9 @@ pub struct ActiveRun {
     pub label: String,
     pub state: RunState,
     pub commands: Sender<Command>,
+    /// The first counted blow and the blows of the run's sequence.
+    pub counted_from: u32,
+    pub count: u32,
     pub started: Instant,
     pub finished: bool,
     pub seed: u64,
@@ -171,6 +176,11 @@ pub struct Live {
     stride: usize,
     seen: usize,
     pub frame: Option<Arc<Snapshot>>,
+    /// The run's settled sets before the blow the samples are of, m: the penetration chart
+    /// draws the cumulative set.
+    pub set_before: f64,
+    /// The run's finished blows' sets, m.
+    sets_done: f64,
 }
 
 impl Live {
@@ -179,6 +189,9 @@ impl Live {
             self.samples.clear();
             self.stride = 1;
             self.seen = 0;
+        }
+        if self.samples.is_empty() {
+            self.set_before = self.sets_done;
         }
         self.stride = self.stride.max(1);
         if self.seen.is_multiple_of(self.stride) {
@@ -207,6 +220,9 @@ pub struct App {
     /// The preset being edited and run, and where it came from.
     pub current: Option<(Preset, PathBuf)>,
     pub recording: Recording,
+    /// Where the latest run records (a ParaView folder as its `run-N`), kept after it ends
+    /// so the run view can say how to open it.
+    pub run_recording: Recording,
     pub param_index: usize,
     pub editing: Option<EditField>,
     /// Last editor outcome: Ok(note) or Err(message).
@@ -244,6 +260,7 @@ impl App {
             search: None,
             current: None,
             recording: Recording::Off,
+            run_recording: Recording::Off,
             param_index: 0,
             editing: None,
             param_message: None,
@@ -269,8 +286,12 @@ impl App {
         app
     }
 
-    /// (Re)read every `*.toml` in the presets folder, sorted by file name, then those of its
-    /// subfolders (the extreme suite), so every shipped preset can be picked.
+    /// (Re)read every `*.toml` in the presets folder, then those of its subfolders (the
+    /// extreme suite), so every shipped preset can be picked. The shipped presets of the
+    /// folder come first, in [`embedded::PRESETS`]' order (`tiny`, `quick`, the studies, the
+    /// full-scale ones), then its other files by name, then the subfolders'.
+    ///
+    /// [`embedded::PRESETS`]: crate::model::embedded::PRESETS
     pub fn scan_presets(&mut self) {
         // The folder's own presets, then each subfolder's.
         let top = toml_listing(&self.presets_dir).map(|(mut v, subdirs)| {
@@ -296,6 +317,15 @@ impl App {
             .into_iter()
             .map(|p| PresetEntry::load(p, &self.presets_dir))
             .collect();
+        // Stable: each group keeps the listing's order by path.
+        let dir = self.presets_dir.clone();
+        self.presets.sort_by_cached_key(|e| {
+            let top = e.path.parent() == Some(dir.as_path());
+            let rank = top
+                .then(|| crate::model::embedded::rank(&e.name()))
+                .flatten();
+            (!top, rank.unwrap_or(usize::MAX))
+        });
         self.picker_index = self.picker_index.min(self.presets.len().saturating_sub(1));
         let bad = self.presets.iter().filter(|e| e.preset.is_err()).count();
         self.push_log(
@@ -471,6 +501,10 @@ impl App {
 
     fn start(&mut self, label: String, preset: Preset) {
         let seed = preset.seed;
+        let (counted_from, count) = preset
+            .blow
+            .as_ref()
+            .map_or((1, 1), |b| (b.counted_from(), b.count));
         self.runs_started += 1;
         let id = self.runs_started;
         let frames = Some(SnapshotRequest {
@@ -487,15 +521,23 @@ impl App {
             recording: self.recording.clone(),
             frames,
         };
+        // Before the engine makes the folder, so the same run-N as its sink picks.
+        let run_recording = match &self.recording {
+            Recording::Vtk(base) => Recording::Vtk(crate::sinks::vtk::next_run_dir(base)),
+            r => r.clone(),
+        };
         match self.engine.start(request, self.tx.clone()) {
             Ok(commands) => {
                 self.live = Live::default();
+                self.run_recording = run_recording;
                 self.push_log(Level::Info, format!("run {id} started: {label}"));
                 self.run = Some(ActiveRun {
                     id,
                     label,
                     state: RunState::Running,
                     commands,
+                    counted_from,
+                    count,
                     started: Instant::now(),
                     finished: false,
                     seed,
@@ -561,10 +603,27 @@ impl App {
             SimEvent::Snapshot(f) => self.live.frame = Some(f),
             SimEvent::BlowDone(b) => {
                 self.push_log(Level::Info, b.describe());
+                self.live.sets_done += b.penetration;
+                let (j, k) = self
+                    .run
+                    .as_ref()
+                    .map_or((1, 1), |r| (r.counted_from, r.count));
+                let mut so_far: Vec<BlowResult> = self
+                    .blows
+                    .iter()
+                    .filter(|r| r.run == run_id)
+                    .map(|r| r.result.clone())
+                    .collect();
+                so_far.push(b.as_ref().clone());
+                // The sequence as if it ended here: counted up to this blow.
+                let upto = b.blow.max(j);
+                let sequence =
+                    crate::protocol::measures::Sequence::of(&so_far, j, upto.min(k), None);
                 self.blows.push(BlowRow {
                     run: run_id,
                     seed,
                     result: *b,
+                    sequence,
                 });
                 // Follow the newest row.
                 self.blow_scroll = self.blows.len().saturating_sub(1);
