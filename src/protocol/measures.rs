@@ -370,6 +370,16 @@ pub struct Sequence {
     pub r_eff: Option<f64>,
     /// The mean of the counted blows' R_p, N.
     pub r_p: Option<f64>,
+    /// The mean of the counted blows' er_top (W_H at the rod's top over m_h·g·h, the
+    /// field's energy ratio).
+    #[serde(default)]
+    pub er_top: f64,
+    /// N · er_top / 0.6: N60 as the field normalises it.
+    #[serde(default)]
+    pub n60_top: Option<f64>,
+    /// The mean of the counted blows' energy into the soil through the sampler, J.
+    #[serde(default)]
+    pub e_soil: f64,
     /// Every blow ran, ended at rest, and S > 0: only complete sequences enter a case's
     /// statistics.
     pub complete: bool,
@@ -434,6 +444,12 @@ impl Sequence {
             e_blow: mean(&|b| b.e_blow),
             r_eff: (set > 0.0 && n_counted > 0).then(|| sum(&|b| b.e_blow) / set),
             r_p: (!r_ps.is_empty()).then(|| r_ps.iter().sum::<f64>() / r_ps.len() as f64),
+            er_top: mean(&|b| b.er_top),
+            // Case files from before er_top was measured read it as 0.
+            n60_top: n
+                .filter(|_| mean(&|b| b.er_top) > 0.0)
+                .map(|n| n * mean(&|b| b.er_top) / 0.6),
+            e_soil: mean(&|b| b.e_soil),
             complete: incomplete.is_none(),
             incomplete,
         }

@@ -124,9 +124,10 @@ impl SeedRow {
 }
 
 /// The quantities `cases.csv` gives statistics of, with their column prefixes and scales.
-pub const CASE_QUANTITIES: [(&str, Scale); 9] = [
+pub const CASE_QUANTITIES: [(&str, Scale); 12] = [
     ("N", Scale::Log),
     ("N60", Scale::Log),
+    ("n60_top", Scale::Log),
     ("ER", Scale::Linear),
     ("counted_set", Scale::Linear),
     ("W_H", Scale::Linear),
@@ -134,6 +135,8 @@ pub const CASE_QUANTITIES: [(&str, Scale); 9] = [
     ("E_blow", Scale::Linear),
     ("r_eff", Scale::Linear),
     ("r_p", Scale::Linear),
+    ("er_top", Scale::Linear),
+    ("e_soil", Scale::Linear),
 ];
 
 fn case_quantity(s: &Sequence, q: &str) -> Option<f64> {
@@ -147,6 +150,9 @@ fn case_quantity(s: &Sequence, q: &str) -> Option<f64> {
         "E_blow" => Some(s.e_blow),
         "r_eff" => s.r_eff,
         "r_p" => s.r_p,
+        "n60_top" => s.n60_top,
+        "er_top" => Some(s.er_top),
+        "e_soil" => Some(s.e_soil),
         _ => None,
     }
 }
@@ -244,6 +250,9 @@ pub fn seeds_csv(rows: &[SeedRow]) -> String {
         "E_blow",
         "r_eff",
         "r_p",
+        "er_top",
+        "n60_top",
+        "e_soil",
         "complete",
     ];
     let _ = w.write_record(head);
@@ -265,6 +274,9 @@ pub fn seeds_csv(rows: &[SeedRow]) -> String {
             s.e_blow.to_string(),
             cell(s.r_eff),
             cell(s.r_p),
+            s.er_top.to_string(),
+            cell(s.n60_top),
+            s.e_soil.to_string(),
             s.complete.to_string(),
         ]);
     }

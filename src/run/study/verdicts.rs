@@ -60,6 +60,9 @@ pub struct EnergyVerdict {
     /// normalisation works; ln N's slope is this minus 1 identically).
     #[serde(rename = "b_N60")]
     pub b_n60: Verdict,
+    /// The same with the field's normalisation: ln n60_top on ln er_top.
+    #[serde(rename = "b_n60_top", default, skip_serializing_if = "Option::is_none")]
+    pub b_n60_top: Option<Verdict>,
 }
 
 /// N60 at one rod length over N60 at the reference length, paired by seed.
@@ -77,6 +80,11 @@ pub struct RodLengthVerdict {
     pub l_ref: f64,
     pub ratios: Vec<LengthRatio>,
     pub longest_over_shortest: Verdict,
+    /// The ratios of n60_top (N normalised by the energy at the rod's top, the field's way).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ratios_top: Vec<LengthRatio>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub longest_over_shortest_top: Option<Verdict>,
 }
 
 /// `verdicts.json`.
@@ -144,28 +152,41 @@ pub fn verdicts(rows: &[SeedRow]) -> Verdicts {
     }
 }
 
+/// The energy measure and the normalised N a verdict pairs: (ER, N60) or (er_top, n60_top).
+type Energy = fn(&Sequence) -> (f64, Option<f64>);
+
+const PAPER: Energy = |s| (s.er, s.n60);
+const FIELD: Energy = |s| (s.er_top, s.n60_top);
+
 fn energy(rows: &[SeedRow]) -> Option<EnergyVerdict> {
     let g = widest(
         rows,
         |r| r.eta_d,
         |r| (r.rod_length.to_bits(), r.confinement.to_bits()),
     )?;
-    let per_seed: Vec<SeedValue> = seeds_of(&g)
-        .into_iter()
-        .filter_map(|seed| {
-            let pts: Vec<(f64, f64)> = g
-                .iter()
-                .filter(|r| r.seed == seed)
-                .filter_map(|r| Some((r.sequence.er.ln(), r.sequence.n60?.ln())))
-                .filter(|(x, y)| x.is_finite() && y.is_finite())
-                .collect();
-            let (x, y): (Vec<f64>, Vec<f64>) = pts.into_iter().unzip();
-            let value = fit_line(&x, &y)?.slope;
-            Some(SeedValue { seed, value })
-        })
-        .collect();
+    let slope = |by: Energy| {
+        let per_seed: Vec<SeedValue> = seeds_of(&g)
+            .into_iter()
+            .filter_map(|seed| {
+                let pts: Vec<(f64, f64)> = g
+                    .iter()
+                    .filter(|r| r.seed == seed)
+                    .filter_map(|r| {
+                        let (er, n60) = by(&r.sequence);
+                        Some((er.ln(), n60?.ln()))
+                    })
+                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .collect();
+                let (x, y): (Vec<f64>, Vec<f64>) = pts.into_iter().unzip();
+                let value = fit_line(&x, &y)?.slope;
+                Some(SeedValue { seed, value })
+            })
+            .collect();
+        Verdict::of(per_seed, Scale::Linear)
+    };
     Some(EnergyVerdict {
-        b_n60: Verdict::of(per_seed, Scale::Linear)?,
+        b_n60: slope(PAPER)?,
+        b_n60_top: slope(FIELD),
     })
 }
 
@@ -179,36 +200,40 @@ fn rod_length(rows: &[SeedRow]) -> Option<RodLengthVerdict> {
     let l_ref = *lens
         .iter()
         .min_by(|a, b| (*a - 10.0).abs().total_cmp(&(*b - 10.0).abs()))?;
-    let n60 = |l: f64, seed: u64| {
+    let n60 = |l: f64, seed: u64, by: Energy| {
         g.iter()
             .find(|r| r.rod_length == l && r.seed == seed)
-            .and_then(|r| r.sequence.n60)
+            .and_then(|r| by(&r.sequence).1)
     };
-    let ratio = |num: f64, den: f64| -> Option<Verdict> {
+    let ratio = |num: f64, den: f64, by: Energy| -> Option<Verdict> {
         let per_seed: Vec<SeedValue> = seeds_of(&g)
             .into_iter()
             .filter_map(|seed| {
                 Some(SeedValue {
                     seed,
-                    value: n60(num, seed)? / n60(den, seed)?,
+                    value: n60(num, seed, by)? / n60(den, seed, by)?,
                 })
             })
             .collect();
         Verdict::of(per_seed, Scale::Log)
     };
-    let (short, long) = (*lens.first()?, *lens.last()?);
-    Some(RodLengthVerdict {
-        l_ref,
-        ratios: lens
-            .iter()
+    let ratios = |by: Energy| -> Vec<LengthRatio> {
+        lens.iter()
             .filter_map(|&l| {
                 Some(LengthRatio {
                     rod_length: l,
-                    ratio: ratio(l, l_ref)?,
+                    ratio: ratio(l, l_ref, by)?,
                 })
             })
-            .collect(),
-        longest_over_shortest: ratio(long, short)?,
+            .collect()
+    };
+    let (short, long) = (*lens.first()?, *lens.last()?);
+    Some(RodLengthVerdict {
+        l_ref,
+        ratios: ratios(PAPER),
+        longest_over_shortest: ratio(long, short, PAPER)?,
+        ratios_top: ratios(FIELD),
+        longest_over_shortest_top: ratio(long, short, FIELD),
     })
 }
 
@@ -226,6 +251,12 @@ pub fn markdown(v: &Verdicts) -> String {
                 None => "no interval",
             }
         );
+        if let Some(b) = &e.b_n60_top {
+            out += &format!(
+                "The same with the energy at the rod's top (ln n60_top on ln er_top, the field's normalisation): {}\n",
+                b.describe(3)
+            );
+        }
     }
     if let Some(r) = &v.rod_length {
         out += &format!(
@@ -250,6 +281,12 @@ pub fn markdown(v: &Verdicts) -> String {
                 None => "no interval",
             }
         );
+        if let Some(t) = &r.longest_over_shortest_top {
+            out += &format!(
+                "The same with the energy at the rod's top (n60_top, the field's normalisation): {}\n",
+                t.describe(2)
+            );
+        }
     }
     out
 }
