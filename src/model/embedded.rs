@@ -19,6 +19,10 @@ pub const PRESETS: &[(&str, &str)] = &[
         include_str!("../../presets/quick-rod-length.toml"),
     ),
     (
+        "quick-rod-length-wave",
+        include_str!("../../presets/quick-rod-length-wave.toml"),
+    ),
+    (
         "quick-confinement",
         include_str!("../../presets/quick-confinement.toml"),
     ),
@@ -30,6 +34,10 @@ pub const PRESETS: &[(&str, &str)] = &[
     (
         "paper-rod-length",
         include_str!("../../presets/paper-rod-length.toml"),
+    ),
+    (
+        "paper-rod-length-wave",
+        include_str!("../../presets/paper-rod-length-wave.toml"),
     ),
     (
         "paper-confinement",
@@ -44,6 +52,7 @@ pub const FULL_SCALE: &[(&str, &str)] = &[
     ("paper", "≈ 10 min"),
     ("paper-energy", "≈ 45 min"),
     ("paper-rod-length", "≈ 1 h"),
+    ("paper-rod-length-wave", "≈ 1 h"),
     ("paper-confinement", "≈ 2 h"),
 ];
 

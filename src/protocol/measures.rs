@@ -159,6 +159,25 @@ pub struct BlowResult {
     /// When each part of the settling criterion last failed (None: no settling stage ran).
     #[serde(default)]
     pub rest_last_unmet: Option<RestLastUnmet>,
+    /// The driving model of the blow.
+    #[serde(default)]
+    pub driving: DrivingModel,
+    /// ∫F_top·v_top dt at the rod's top, J: W_H as the field measures it (EFV, ASTM D4633);
+    /// the same number as `w_h` in both models.
+    #[serde(default)]
+    pub e_top: f64,
+    /// e_top/(m_h g h).
+    #[serde(default)]
+    pub er_top: f64,
+    /// ∫F_soil·v_tip dt, J: the energy that entered the soil through the sampler.
+    #[serde(default)]
+    pub e_soil: f64,
+    /// N·er_top/0.6, the field's convention (None when Δρ ≤ 0).
+    #[serde(default)]
+    pub n60_top: Option<f64>,
+    /// Under `wave`: the hammer's impacts and the bars' energies.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wave: Option<Box<WaveBlow>>,
 }
 
 impl BlowResult {
@@ -227,6 +246,72 @@ impl BlowWalls {
     }
 }
 
+/// The driving model of a blow, model.md §6 and §6b.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum DrivingModel {
+    /// Fairhurst's force history imposed on the rigid rod until t_max (the paper's).
+    #[default]
+    Fairhurst,
+    /// The hammer and the rod as elastic bars; the DEM sampler rides the rod's bottom end.
+    Wave,
+}
+
+impl DrivingModel {
+    /// Name as written in a preset.
+    pub fn name(self) -> &'static str {
+        match self {
+            DrivingModel::Fairhurst => "fairhurst",
+            DrivingModel::Wave => "wave",
+        }
+    }
+}
+
+/// One hammer impact of a `wave` blow: contact from `start` to `end`, s from the blow's
+/// start (`end` None: still in contact when the blow ended).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub struct HammerImpact {
+    pub start: f64,
+    pub end: Option<f64>,
+    /// Largest hammer–anvil force, N.
+    pub peak_force: f64,
+    /// The hammer's closing speed on the anvil as it struck, m/s.
+    pub speed: f64,
+    /// The hammer's work on the rod during the impact, J (the first impact's is what a
+    /// field EFV record of the first wave reads).
+    pub work: f64,
+    /// The hammer's mean velocity less the rod's as it struck, m/s.
+    pub body_speed: f64,
+}
+
+/// What the bars of a `wave` blow did, beside the measures both models share.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
+pub struct WaveBlow {
+    /// The hammer's impacts, in order.
+    pub impacts: Vec<HammerImpact>,
+    /// The hammer ended on the anvil (else at rest apart from it, or still moving after the
+    /// hard stop).
+    pub hammer_on_anvil: bool,
+    /// The hammer bar's mass ρ_r·A_h·L, kg (m_h stays the normaliser m_h·g·h).
+    pub hammer_mass: f64,
+    /// Its kinetic energy at impact, ½·m·v0², J.
+    pub hammer_energy: f64,
+    /// Work of the hammer's weight over the blow, J.
+    pub hammer_gravity_work: f64,
+    /// The hammer's energy at the blow's end (kinetic + strain), J.
+    pub hammer_energy_end: f64,
+    /// The hammer's balance: hammer_energy + hammer_gravity_work − W_H − damping − end
+    /// energy, J (round-off only).
+    pub hammer_residual: f64,
+    /// Kinetic and strain energy of the rod bar at the blow's end, J.
+    pub rod_kinetic_end: f64,
+    pub rod_strain_end: f64,
+    /// The bars' grid: cell Δx (m), sub-step Δx/c (s), cells in hammer and rod.
+    pub cell: f64,
+    pub sub_step: f64,
+    pub cells: (usize, usize),
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -285,6 +370,16 @@ pub struct Sequence {
     pub r_eff: Option<f64>,
     /// The mean of the counted blows' R_p, N.
     pub r_p: Option<f64>,
+    /// The mean of the counted blows' er_top (W_H at the rod's top over m_h·g·h, the
+    /// field's energy ratio).
+    #[serde(default)]
+    pub er_top: f64,
+    /// N · er_top / 0.6: N60 as the field normalises it.
+    #[serde(default)]
+    pub n60_top: Option<f64>,
+    /// The mean of the counted blows' energy into the soil through the sampler, J.
+    #[serde(default)]
+    pub e_soil: f64,
     /// Every blow ran, ended at rest, and S > 0: only complete sequences enter a case's
     /// statistics.
     pub complete: bool,
@@ -349,6 +444,12 @@ impl Sequence {
             e_blow: mean(&|b| b.e_blow),
             r_eff: (set > 0.0 && n_counted > 0).then(|| sum(&|b| b.e_blow) / set),
             r_p: (!r_ps.is_empty()).then(|| r_ps.iter().sum::<f64>() / r_ps.len() as f64),
+            er_top: mean(&|b| b.er_top),
+            // Case files from before er_top was measured read it as 0.
+            n60_top: n
+                .filter(|_| mean(&|b| b.er_top) > 0.0)
+                .map(|n| n * mean(&|b| b.er_top) / 0.6),
+            e_soil: mean(&|b| b.e_soil),
             complete: incomplete.is_none(),
             incomplete,
         }

@@ -719,7 +719,7 @@ fn run_phases(
                         res.penetration_peak * 1e3
                     ));
                 }
-                d.emit(SimEvent::BlowDone(res.clone()));
+                d.emit(SimEvent::BlowDone(Box::new(res.clone())));
                 let clearance = res.clearance;
                 summary.blows.push(res);
                 let min = p.min_clearance();

@@ -229,6 +229,8 @@ fn fake_run(
                     },
                     unbalanced: 0.5 * (1.0 - s),
                     settling: s > 0.3,
+                    f_top: 2.0e5 * eta_d * pulse,
+                    v_top: 4.0 * eta_d * pulse * (1.0 - s),
                 };
                 emit(sinks, SimEvent::Sample(last));
                 done_units += 1;
@@ -305,13 +307,14 @@ fn fake_run(
                 steps: n as u64 * 10,
                 rebuilds: n as u64,
                 wall_seconds: 0.0,
+                e_top: last.w_h,
                 quake: 0.1 * pen_final,
                 r_p: Some(2.0 * last.e_blow / (2.1 * pen_final)),
                 clearance: tip_z,
                 ..Default::default()
             };
             summary.blows.push(result.clone());
-            emit(sinks, SimEvent::BlowDone(result));
+            emit(sinks, SimEvent::BlowDone(Box::new(result)));
             emit(
                 sinks,
                 SimEvent::PhaseEnded {

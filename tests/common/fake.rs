@@ -122,6 +122,8 @@ pub fn sample(blow: u32, t: f64, sim_time: f64) -> BlowSample {
         ledger,
         unbalanced: 0.5 * (-t / 5e-3).exp(),
         settling: t > 5e-3,
+        f_top: 2.0e5 * (-t / 1e-3).exp(),
+        v_top: 4.0 * (-t / 2e-3).exp(),
     }
 }
 
@@ -156,6 +158,7 @@ pub fn blow_result(blow: u32, e: f64) -> BlowResult {
         steps: 1000,
         rebuilds: 7,
         wall_seconds: 1.0,
+        e_top: 1.02 * e,
         quake: 0.002,
         r_p: Some(2.0 * e / 0.042),
         clearance: 0.15,
@@ -247,7 +250,7 @@ pub fn scripted_run(n: usize, install_frames: usize, blow_frames: usize) -> Sent
         frames += 1;
         step += 10;
     }
-    events.push(SimEvent::BlowDone(blow_result(1, e_last)));
+    events.push(SimEvent::BlowDone(Box::new(blow_result(1, e_last))));
     events.push(SimEvent::PhaseEnded {
         phase: Phase::Blow(1),
         sim_time: t,

@@ -614,7 +614,7 @@ impl App {
                     .filter(|r| r.run == run_id)
                     .map(|r| r.result.clone())
                     .collect();
-                so_far.push(b.clone());
+                so_far.push(b.as_ref().clone());
                 // The sequence as if it ended here: counted up to this blow.
                 let upto = b.blow.max(j);
                 let sequence =
@@ -622,7 +622,7 @@ impl App {
                 self.blows.push(BlowRow {
                     run: run_id,
                     seed,
-                    result: b,
+                    result: *b,
                     sequence,
                 });
                 // Follow the newest row.
