@@ -386,3 +386,41 @@ fn sigint_during_a_real_run_leaves_recording_and_summary_readable() {
     assert!(frames > 0);
     check(&rrd, serde_json::json!({ "particle_frames": frames }));
 }
+
+/// A `tiny` blow under `driving.model = "wave"`: the recording holds the axial force along
+/// the rod and the hammer's gap at every frame, beside every path of a rigid-rod recording.
+#[test]
+fn wave_run_recording_holds_the_bars() {
+    if !rerun_tools() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = tmp.path().join("wave.rrd");
+    let out = spt_vcc()
+        .args([
+            "run",
+            "presets/tiny.toml",
+            "--quiet",
+            "--set",
+            "driving.model=wave",
+            "--set",
+            "record.every_steps=500",
+            "--out",
+        ])
+        .arg(tmp.path().join("out"))
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .arg("--rrd")
+        .arg(&rrd)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let mut paths = entity_paths();
+    paths.extend(spt_vcc::sinks::record::wave_entity_paths());
+    check(&rrd, serde_json::json!({ "entity_paths": paths }));
+}

@@ -257,6 +257,7 @@ fn editor_shows_values_units_and_limits() {
         );
         assert!(row("blows").contains("1…1000"));
         assert!(row("seed").contains('7'));
+        assert!(row("driving model").contains("fairhurst"));
         assert!(row("recording").contains("off"));
         // Columns line up: values start in the same column.
         assert_eq!(col_of(&eta, "1.000"), col_of(&sigma, "100.0"));
@@ -334,6 +335,12 @@ fn editor_converts_units_and_steps_values() {
     press(&mut app, KeyCode::Down);
     press(&mut app, KeyCode::Down);
     press(&mut app, KeyCode::Right);
+    assert_eq!(
+        app.current.as_ref().unwrap().0.driving.model,
+        spt_vcc::protocol::measures::DrivingModel::Wave
+    );
+    press(&mut app, KeyCode::Down);
+    press(&mut app, KeyCode::Right);
     assert!(text(&screen(&app, 80, 24)).contains("save results/tiny/run.rrd"));
     press(&mut app, KeyCode::Enter);
     type_str(&mut app, "connect");
@@ -378,7 +385,7 @@ fn select_edit_run_and_blow_row_appears() {
         assert!(all.contains("Blows (1)") && all.contains("N60") && all.contains("resid J"));
         assert!(
             all.contains("Blow 1 time series")
-                && all.contains("F_drv kN")
+                && all.contains("F_top F_soil kN")
                 && all.contains("W_H U_R E_blow J")
         );
         assert!(all.contains("cumulative set mm") && all.contains("v rod m/s"));

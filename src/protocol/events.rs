@@ -157,6 +157,19 @@ pub struct Snapshot {
     /// request asked for vectors.
     pub displacements: Option<Vec<[f32; 3]>>,
     pub geometry: Geometry,
+    /// The hammer and rod bars under `driving.model = "wave"` (None for the rigid rod).
+    pub bars: Option<BarsFrame>,
+}
+
+/// The bars at one frame: the rod's axial force along its length and the hammer's gap.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BarsFrame {
+    /// Cell length, m: cell k's centre is (k + ½)·dx below the rod's top.
+    pub dx: f64,
+    /// Axial force at each rod cell's centre, compression positive, top first, N.
+    pub rod_force: Vec<f32>,
+    /// Gap between the hammer and the anvil, m (0 in contact).
+    pub hammer_gap: f64,
 }
 
 /// Which particles a frame holds, and how often frames come.

@@ -249,6 +249,13 @@ impl Driver<'_> {
             velocities,
             displacements,
             geometry: geometry(w, ch),
+            bars: w.rod.as_ref().and_then(|r| r.wave.as_ref()).map(|wr| {
+                crate::protocol::events::BarsFrame {
+                    dx: wr.bars.dx(),
+                    rod_force: wr.bars.rod_forces().map(|f| f as f32).collect(),
+                    hammer_gap: wr.bars.gap(),
+                }
+            }),
         }
     }
 

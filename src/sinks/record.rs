@@ -40,6 +40,13 @@ pub const PATH_PARTICLES: &str = "world/sand/particles";
 pub const PATH_LOG: &str = "log";
 /// The colour scale of the particles (the scalar mapped to the top of the colormap).
 pub const PATH_COLOR_SCALE: &str = "plots/sand/color_scale";
+/// The force and velocity at the rod's top (F_drv and v_r for the rigid rod).
+pub const PATH_TOP_FORCE: &str = "rod/top/force";
+pub const PATH_TOP_VELOCITY: &str = "rod/top/velocity";
+/// Under `wave`: the axial force along the rod at each frame (a line over depth, kN against
+/// m below the top: scrub the timeline to watch the wave) and the hammer's gap above the anvil.
+pub const PATH_AXIAL_FORCE: &str = "rod/axial_force";
+pub const PATH_HAMMER_GAP: &str = "rod/hammer/gap";
 
 /// Scalar series: entity path, legend name with unit, colour; in the order of
 /// [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities).
@@ -69,9 +76,16 @@ pub fn entity_paths() -> Vec<&'static str> {
         PATH_PARTICLES,
         PATH_LOG,
         PATH_COLOR_SCALE,
+        PATH_TOP_FORCE,
+        PATH_TOP_VELOCITY,
     ];
     paths.extend(SERIES.iter().map(|s| s.0));
     paths
+}
+
+/// The entity paths a recording under `driving.model = "wave"` adds.
+pub fn wave_entity_paths() -> Vec<&'static str> {
+    vec![PATH_AXIAL_FORCE, PATH_HAMMER_GAP]
 }
 
 /// The frames a recording asks for, from the preset's `[record]` section.
@@ -251,14 +265,20 @@ fn grpc_url(addr: Option<&str>) -> String {
 fn blueprint() -> rerun::blueprint::Blueprint {
     use rerun::blueprint::components::PanelState;
     use rerun::blueprint::{
-        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView, TextLogView,
-        TimePanel, TimeSeriesView, Vertical,
+        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView,
+        TextLogView, TimePanel, TimeSeriesView, Vertical,
     };
     let plots = Vertical::new([
         TimeSeriesView::new("forces")
             .with_origin("plots/force")
             .into(),
         TimeSeriesView::new("rod").with_origin("plots/rod").into(),
+        TimeSeriesView::new("rod top and hammer")
+            .with_origin("rod")
+            .into(),
+        Spatial2DView::new("axial force along the rod (kN against m below the top)")
+            .with_origin(PATH_AXIAL_FORCE)
+            .into(),
         TimeSeriesView::new("energy")
             .with_origin("plots/energy")
             .into(),
@@ -267,7 +287,7 @@ fn blueprint() -> rerun::blueprint::Blueprint {
             .into(),
         TextLogView::new("log").with_origin(PATH_LOG).into(),
     ])
-    .with_row_shares([1.0, 1.0, 1.0, 1.0, 1.5]);
+    .with_row_shares([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.5]);
     Blueprint::new(
         Horizontal::new([
             Spatial3DView::new("chamber").with_origin(PATH_WORLD).into(),
@@ -354,7 +374,12 @@ impl Recorder {
         let result = (|| {
             self.rec
                 .log_static(PATH_WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
-            for (path, name, color) in SERIES {
+            let more = [
+                (PATH_TOP_FORCE, "F_top (N)", [230, 85, 13]),
+                (PATH_TOP_VELOCITY, "v_top (m/s)", [117, 107, 177]),
+                (PATH_HAMMER_GAP, "hammer gap (m)", [140, 86, 75]),
+            ];
+            for (path, name, color) in SERIES.into_iter().chain(more) {
                 self.rec.log_static(
                     path,
                     &rerun::SeriesLines::new()
@@ -444,6 +469,10 @@ impl Recorder {
                 for ((path, _, _), v) in SERIES.iter().zip(s.quantities()) {
                     self.rec.log(*path, &rerun::Scalars::single(v))?;
                 }
+                self.rec
+                    .log(PATH_TOP_FORCE, &rerun::Scalars::single(s.f_top))?;
+                self.rec
+                    .log(PATH_TOP_VELOCITY, &rerun::Scalars::single(s.v_top))?;
                 Ok(())
             }
             SimEvent::Snapshot(frame) => {
@@ -529,6 +558,18 @@ impl Recorder {
             self.ids = Some(frame.ids.clone());
         }
         self.rec.log(PATH_PARTICLES, &points)?;
+        if let Some(b) = &frame.bars {
+            let line: Vec<[f32; 2]> = b
+                .rod_force
+                .iter()
+                .enumerate()
+                .map(|(k, f)| [((k as f64 + 0.5) * b.dx) as f32, f / 1e3])
+                .collect();
+            self.rec
+                .log(PATH_AXIAL_FORCE, &rerun::LineStrips2D::new([line]))?;
+            self.rec
+                .log(PATH_HAMMER_GAP, &rerun::Scalars::single(b.hammer_gap))?;
+        }
         self.rec
             .log(PATH_COLOR_SCALE, &rerun::Scalars::single(f64::from(scale)))
     }

@@ -372,6 +372,7 @@ fn fake_frame(
         scalars,
         velocities: None,
         displacements: None,
+        bars: None,
         geometry: Geometry {
             radius,
             z_bottom: 0.0,

@@ -3,6 +3,7 @@
 
 use super::engine::Recording;
 use crate::model::preset::{Preset, PresetError};
+use crate::protocol::measures::DrivingModel;
 use std::path::PathBuf;
 
 /// One editable parameter.
@@ -13,16 +14,18 @@ pub enum Param {
     Confinement,
     BlowCount,
     Seed,
+    Driving,
     Recording,
 }
 
 impl Param {
-    pub const ALL: [Param; 6] = [
+    pub const ALL: [Param; 7] = [
         Param::EtaD,
         Param::RodLength,
         Param::Confinement,
         Param::BlowCount,
         Param::Seed,
+        Param::Driving,
         Param::Recording,
     ];
 
@@ -33,6 +36,7 @@ impl Param {
             Param::Confinement => "σ confinement",
             Param::BlowCount => "blows",
             Param::Seed => "seed",
+            Param::Driving => "driving model",
             Param::Recording => "recording",
         }
     }
@@ -45,6 +49,7 @@ impl Param {
             Param::Confinement => "specimen.confinement",
             Param::BlowCount => "blow.count",
             Param::Seed => "seed",
+            Param::Driving => "driving.model",
             Param::Recording => "",
         }
     }
@@ -65,6 +70,7 @@ impl Param {
             Param::Confinement => "> 0",
             Param::BlowCount => "1…1000",
             Param::Seed => "integer ≥ 0",
+            Param::Driving => "fairhurst|wave",
             Param::Recording => "off|FILE.rrd|connect|vtk DIR",
         }
     }
@@ -84,6 +90,7 @@ impl Param {
             Param::Confinement => format!("{:.1}", p.specimen.confinement / 1e3),
             Param::BlowCount => p.blow.as_ref().map_or_else(dash, |b| b.count.to_string()),
             Param::Seed => p.seed.to_string(),
+            Param::Driving => p.driving.model.name().into(),
             Param::Recording => rec.label(),
         }
     }
@@ -96,7 +103,7 @@ impl Param {
             Param::Confinement => Some(p.specimen.confinement / 1e3),
             Param::BlowCount => p.blow.as_ref().map(|b| f64::from(b.count)),
             Param::Seed => Some(p.seed as f64),
-            Param::Recording => None,
+            Param::Driving | Param::Recording => None,
         }
     }
 
@@ -122,6 +129,9 @@ pub fn apply_text(param: Param, text: &str, p: &Preset, rec: &Recording) -> Edit
     let text = text.trim();
     if param == Param::Recording {
         return parse_recording(text).map(|r| (p.clone(), r));
+    }
+    if param == Param::Driving {
+        return set_driving(text, p).map(|p| (p, rec.clone()));
     }
     let x: f64 = text
         .parse()
@@ -153,11 +163,24 @@ pub fn adjust(param: Param, dir: i32, p: &Preset, rec: &Recording) -> EditResult
         let next = (k + dir).rem_euclid(kinds.len() as i32) as usize;
         return Ok((p.clone(), kinds[next].clone()));
     }
+    if param == Param::Driving {
+        let next = match p.driving.model {
+            DrivingModel::Fairhurst => DrivingModel::Wave,
+            DrivingModel::Wave => DrivingModel::Fairhurst,
+        };
+        return set_driving(next.name(), p).map(|p| (p, rec.clone()));
+    }
     let base = param.number(p).unwrap_or(0.0);
     let mut x = base + f64::from(dir) * param.step();
     // Keep stepped decimals clean (0.9500000001 → 0.95).
     x = ((x / param.step()).round() * param.step() * 1e6).round() / 1e6;
     set_number(param, x, p).map(|p| (p, rec.clone()))
+}
+
+/// `driving.model` by name: the preset's validation names the models it takes.
+fn set_driving(name: &str, p: &Preset) -> Result<Preset, String> {
+    p.with_override("driving.model", &format!("\"{name}\""))
+        .map_err(|e| describe(&e))
 }
 
 fn set_number(param: Param, x: f64, p: &Preset) -> Result<Preset, String> {
@@ -276,6 +299,21 @@ mod tests {
         assert!(apply_text(Param::BlowCount, "0", &p, &Recording::Off)
             .unwrap_err()
             .contains("blow.count must lie in [1, 1000], got 0"));
+    }
+
+    /// The driving model toggles with ←/→, takes its name typed, and refuses any other
+    /// name through the preset's own validation.
+    #[test]
+    fn the_driving_model_toggles_and_refuses_other_names() {
+        let p = tiny();
+        let (q, _) = adjust(Param::Driving, 1, &p, &Recording::Off).unwrap();
+        assert_eq!(q.driving.model, DrivingModel::Wave);
+        let (q, _) = adjust(Param::Driving, 1, &q, &Recording::Off).unwrap();
+        assert_eq!(q.driving.model, DrivingModel::Fairhurst);
+        let (q, _) = apply_text(Param::Driving, "wave", &p, &Recording::Off).unwrap();
+        assert_eq!(Param::Driving.value_text(&q, &Recording::Off), "wave");
+        let err = apply_text(Param::Driving, "rigid", &p, &Recording::Off).unwrap_err();
+        assert!(err.contains("driving.model"), "{err}");
     }
 
     #[test]

@@ -80,6 +80,7 @@ impl Particles {
             scalars,
             velocities: None,
             displacements: None,
+            bars: None,
             geometry: Geometry {
                 radius: RADIUS,
                 z_bottom: 0.0,

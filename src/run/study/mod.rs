@@ -621,6 +621,8 @@ mod tests {
             w_h: 90.0 * er,
             u_r: 10.0 * er,
             r_p: Some(2.0 * 100.0 * er / (3.0 * set)),
+            er_top: 0.9 * er,
+            e_soil: 80.0 * er,
             ..BlowResult::blank()
         }
     }
@@ -666,11 +668,14 @@ mod tests {
         assert!((seq.n60.unwrap() - 37.5 * 0.4 / 0.6).abs() < 1e-9);
         assert!((seq.r_eff.unwrap() - 3.0 * 40.0 / 0.024).abs() < 1e-6);
         assert!(seq.complete && seq.blows_counted == 3);
+        // The field's normalisation: er_top = 0.36 on every blow, e_soil = 32 J.
+        assert!((seq.n60_top.unwrap() - 37.5 * 0.36 / 0.6).abs() < 1e-9);
+        assert!((seq.er_top - 0.36).abs() < 1e-15 && (seq.e_soil - 32.0).abs() < 1e-12);
         let csv = seeds_csv(&s.seeds);
         let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
         assert_eq!(
             head,
-            "point,seed,eta_d,rod_length,confinement,blows_counted,counted_set,N,ER,N60,W_H,U_R,E_blow,r_eff,r_p,complete"
+            "point,seed,eta_d,rod_length,confinement,blows_counted,counted_set,N,ER,N60,W_H,U_R,E_blow,r_eff,r_p,er_top,n60_top,e_soil,complete"
                 .split(',')
                 .collect::<Vec<_>>()
         );

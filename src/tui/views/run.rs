@@ -246,9 +246,14 @@ fn render_charts(live: &crate::tui::app::Live, focused: bool, area: Rect, buf: &
         Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(top);
     let [c, d] =
         Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(bot);
+    // F_top is the force at the rod's top: the imposed F_drv on the rigid rod, the hammer's
+    // contact force under `wave`; F_soil is what the sand returns at the sampler.
     chart(
-        "F_drv kN",
-        &[("F_drv", Color::Red, series(|s| s.f_drv / 1e3))],
+        "F_top F_soil kN",
+        &[
+            ("F_top", Color::Red, series(|s| s.f_top / 1e3)),
+            ("F_soil", Color::Green, series(|s| s.f_soil / 1e3)),
+        ],
         x_max,
         focused,
         a,

@@ -111,7 +111,7 @@ pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                     ));
                 }
                 lines.push(Line::raw(""));
-                for param in &Param::ALL[..5] {
+                for param in &Param::ALL[..6] {
                     lines.push(Line::from(vec![
                         Span::styled(
                             format!("{:<24}", param.label()),
