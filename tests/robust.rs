@@ -188,6 +188,26 @@ fn output_folders_that_cannot_be_written_are_refused_before_work() {
         err.contains("cannot write in") && err.contains(&parent.display().to_string()),
         "{err}"
     );
+    // A study checks its folders the same way before its first case.
+    for (out, ck, why) in [
+        (missing.clone(), tmp.path().join("ck"), "does not exist"),
+        (
+            tmp.path().join("study"),
+            tmp.path().join("file/ck"),
+            "is not a folder",
+        ),
+    ] {
+        let o = spt_vcc()
+            .args(["study", "tiny", "--seeds", "1", "--out"])
+            .arg(&out)
+            .arg("--checkpoints")
+            .arg(&ck)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{why}: {}", stderr(&o));
+        assert!(stderr(&o).contains(why), "{why}: {}", stderr(&o));
+        assert!(!tmp.path().join("study").exists() && !tmp.path().join("ck").exists());
+    }
 }
 
 fn summary(dir: &Path) -> Value {

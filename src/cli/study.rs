@@ -69,6 +69,9 @@ pub struct StudyArgs {
     #[arg(long, value_name = "T", requires = "plan",
           value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..))]
     tasks: Option<usize>,
+    /// Run even if a case's estimated memory exceeds this machine's.
+    #[arg(long)]
+    force: bool,
     #[command(flatten)]
     checkpoints: CheckpointArgs,
     #[command(flatten)]
@@ -84,6 +87,44 @@ fn threads_per_job(threads: usize, jobs: usize) -> usize {
         0 => (cores / jobs.max(1)).max(1),
         t => t,
     }
+}
+
+/// Before any work: every case fits in this machine's memory (unless `--force`), and the
+/// results and checkpoint folders can be written and have room for what the study plans
+/// to write (each case's results and states, the collected files).
+fn check_outputs(
+    a: &StudyArgs,
+    plan: &Plan,
+    out: &std::path::Path,
+    ckpt: &std::path::Path,
+) -> anyhow::Result<()> {
+    use spt_vcc::model::estimate::{self, MachineMemory};
+    use spt_vcc::run::output_check::{self, Planned};
+    let (mut results, mut checkpoints) = (1u64 << 20, 0u64);
+    for p in &plan.presets {
+        let est = estimate::estimate(p);
+        if !a.force {
+            estimate::check_memory(&est, MachineMemory::read())?;
+        }
+        let (r, c) = estimate::planned_bytes(p, &est);
+        results += r;
+        checkpoints += c;
+    }
+    output_check::check(&[
+        Planned {
+            dir: out.to_path_buf(),
+            bytes: results,
+            what: "results",
+            create_parents: a.out.out.is_none(),
+        },
+        Planned {
+            dir: ckpt.to_path_buf(),
+            bytes: checkpoints,
+            what: "checkpoints",
+            create_parents: a.checkpoints.checkpoints.is_none(),
+        },
+    ])?;
+    Ok(())
 }
 
 /// The cost plan of the `selected` cases of `plan` (states in `ckpt` reused).
@@ -246,6 +287,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         print!("{}", cost.render(a.jobs, a.tasks));
         return Ok(());
     }
+    check_outputs(&a, &plan, &out, &ckpt)?;
     if let Some(k) = a.prepare {
         return prepare(&a, &plan, k, &out, ckpt);
     }

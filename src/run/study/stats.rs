@@ -124,10 +124,11 @@ impl SeedRow {
 }
 
 /// The quantities `cases.csv` gives statistics of, with their column prefixes and scales.
+/// A collected `summary.json` stores each point's statistics in this order, so new
+/// quantities go at the end (an older file then simply lacks them).
 pub const CASE_QUANTITIES: [(&str, Scale); 12] = [
     ("N", Scale::Log),
     ("N60", Scale::Log),
-    ("n60_top", Scale::Log),
     ("ER", Scale::Linear),
     ("counted_set", Scale::Linear),
     ("W_H", Scale::Linear),
@@ -135,6 +136,7 @@ pub const CASE_QUANTITIES: [(&str, Scale); 12] = [
     ("E_blow", Scale::Linear),
     ("r_eff", Scale::Linear),
     ("r_p", Scale::Linear),
+    ("n60_top", Scale::Log),
     ("er_top", Scale::Linear),
     ("e_soil", Scale::Linear),
 ];
@@ -178,7 +180,7 @@ pub struct PointStats {
 impl PointStats {
     pub fn get(&self, name: &str) -> Option<Stats> {
         let k = CASE_QUANTITIES.iter().position(|q| q.0 == name)?;
-        self.stats[k]
+        self.stats.get(k).copied().flatten()
     }
 }
 
