@@ -7,7 +7,9 @@
 #![allow(clippy::unwrap_used)]
 
 use proptest::prelude::*;
-use proptest::test_runner::{Config, FileFailurePersistence, TestCaseError, TestRunner};
+use proptest::test_runner::{
+    Config, FileFailurePersistence, RngAlgorithm, TestCaseError, TestRng, TestRunner,
+};
 use spt_vcc::model::estimate;
 use spt_vcc::model::preset::{Preset, PresetError};
 use std::collections::BTreeMap;
@@ -191,14 +193,21 @@ fn every_generated_preset_is_valid_or_refused_by_field() {
         text(shipped()),
         prop::collection::vec(override_item(fields.clone()), 0..5),
     );
-    let mut runner = TestRunner::new(Config {
+    let config = Config {
         cases: CASES,
         failure_persistence: Some(Box::new(FileFailurePersistence::WithSource(
             "proptest-regressions",
         ))),
         source_file: Some(file!()),
         ..Config::default()
-    });
+    };
+    // The same presets on every run, so a CI failure reproduces; SPT_VCC_FUZZ_RANDOM=1 draws
+    // new ones (what it finds goes to the regressions file, which every run replays).
+    let mut runner = if std::env::var_os("SPT_VCC_FUZZ_RANDOM").is_some() {
+        TestRunner::new(config)
+    } else {
+        TestRunner::new_with_rng(config, TestRng::deterministic_rng(RngAlgorithm::ChaCha))
+    };
     runner
         .run(&strategy, |(text, set)| {
             let r = Preset::from_toml_str(&text, "generated", &set);
