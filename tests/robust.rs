@@ -274,3 +274,32 @@ fn a_full_disk_names_the_file_leaves_no_half_file_and_the_rerun_completes() {
     assert_eq!(files(&tmp.path().join("ck")), Vec::<String>::new());
     assert_eq!(blows(&summary(tmp.path())), blows(&clean_summary));
 }
+
+/// A process killed halfway through writing a checkpoint (the specimen's, then the seated
+/// state's) leaves at most a stray temporary, never a checkpoint file that is half written;
+/// the rerun makes the state again and gives the clean run's blow to the bit.
+#[test]
+fn a_kill_while_a_checkpoint_is_written_loses_only_that_state() {
+    let clean = tempfile::tempdir().unwrap();
+    let o = run_tiny(clean.path(), &[], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let clean_summary = summary(clean.path());
+    for (kind, before) in [("specimen-", 0), ("seated-", 2)] {
+        let tmp = tempfile::tempdir().unwrap();
+        let o = run_tiny(tmp.path(), &[], &[("SPT_VCC_TEST_KILL_IN_WRITE", kind)]);
+        assert!(!o.status.success(), "{kind}: the process was not killed");
+        let ck = files(&tmp.path().join("ck"));
+        let whole: Vec<&String> = ck.iter().filter(|f| f.ends_with(".ckpt")).collect();
+        assert_eq!(whole.len(), before, "{kind}: {ck:?}");
+        assert!(whole.iter().all(|f| !f.starts_with(kind)), "{kind}: {ck:?}");
+        assert!(
+            ck.iter()
+                .any(|f| f.starts_with(kind) && f.ends_with(".tmp")),
+            "{ck:?}"
+        );
+        let o = run_tiny(tmp.path(), &[], &[]);
+        assert!(o.status.success(), "{kind}: {}", stderr(&o));
+        let again = summary(tmp.path());
+        assert_eq!(blows(&again), blows(&clean_summary), "{kind}");
+    }
+}

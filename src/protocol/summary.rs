@@ -168,6 +168,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
             f.write_all(&bytes[..bytes.len() / 2])?;
             return Err(e);
         }
+        if injected_kill(path) {
+            // The process dies with half a temporary written, as under `kill -9` (the exit
+            // status a shell gives a SIGKILL; no core file).
+            f.write_all(&bytes[..bytes.len() / 2])?;
+            let _ = f.sync_all();
+            std::process::exit(137);
+        }
         f.write_all(bytes)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)
@@ -199,4 +206,20 @@ fn injected_failure(path: &Path) -> Option<std::io::Error> {
 #[cfg(not(feature = "testing"))]
 fn injected_failure(_: &Path) -> Option<std::io::Error> {
     None
+}
+
+/// Test builds only: `SPT_VCC_TEST_KILL_IN_WRITE=NAME` kills the process halfway through the
+/// first atomic write of a file whose name contains NAME.
+#[cfg(feature = "testing")]
+fn injected_kill(path: &Path) -> bool {
+    let Ok(pattern) = std::env::var("SPT_VCC_TEST_KILL_IN_WRITE") else {
+        return false;
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+    !pattern.is_empty() && name.is_some_and(|n| n.contains(pattern.as_str()))
+}
+
+#[cfg(not(feature = "testing"))]
+fn injected_kill(_: &Path) -> bool {
+    false
 }
