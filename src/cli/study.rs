@@ -601,8 +601,9 @@ fn run_cases(
             selected.len(),
             eta.line(start.elapsed().as_secs_f64(), &done)
         );
+        let t = std::time::Instant::now();
         match ctx.run(k, Box::new(StderrProgress::new(false))) {
-            CaseEnd::Done => done.push(n),
+            CaseEnd::Done => done.push((n, t.elapsed().as_secs_f64())),
             CaseEnd::Cancelled => {
                 outcome.cancelled = true;
                 break;
@@ -641,14 +642,16 @@ struct Eta {
 
 impl Eta {
     /// "plan ≈ …, ETA …": the plan's remaining work at the pace the finished cases (their
-    /// positions in `done`) kept against it; the plan itself before any is finished.
-    fn line(&self, elapsed: f64, done: &[usize]) -> String {
+    /// positions in `done`, each with the seconds it took) kept against it; the plan itself
+    /// before any is finished.
+    fn line(&self, elapsed: f64, done: &[(usize, f64)]) -> String {
         use spt_vcc::run::study::plan::duration;
         let total: f64 = self.planned.iter().sum();
-        let finished: f64 = done.iter().map(|&i| self.planned[i]).sum();
+        let finished: f64 = done.iter().map(|&(i, _)| self.planned[i]).sum();
+        let took: f64 = done.iter().map(|&(_, t)| t).sum();
         let left = (total - finished).max(0.0) / self.jobs as f64;
-        let pace = if finished > 0.0 {
-            elapsed / (finished / self.jobs as f64)
+        let pace = if finished > 0.0 && took > 0.0 {
+            took / finished
         } else {
             1.0
         };
@@ -817,7 +820,7 @@ fn run_parallel(
     let schedule = std::sync::Mutex::new((
         study::Schedule::new(keys),
         Outcome::default(),
-        Vec::<usize>::new(),
+        Vec::<(usize, f64)>::new(),
     ));
     let wake = std::sync::Condvar::new();
     eprintln!(
@@ -858,7 +861,7 @@ fn run_parallel(
                 s.0.finish(i);
                 match end {
                     CaseEnd::Done => {
-                        s.2.push(i);
+                        s.2.push((i, t.elapsed().as_secs_f64()));
                         eprintln!(
                             "{} done in {:.0} s ({}/{}; {})",
                             ctx.cases[k].label(),
