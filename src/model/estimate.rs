@@ -87,6 +87,8 @@ pub struct PhaseDt {
     pub installation: f64,
     /// Seating and the blows (the blow fraction, physical masses).
     pub blow: f64,
+    /// A blow's settling stage.
+    pub settling: f64,
 }
 
 /// Δt_Rayleigh = π·r_min·√(ρ·scale/G)/(0.1631ν + 0.8766) of `p`'s sand.
@@ -103,6 +105,7 @@ pub fn phase_dt(p: &Preset) -> PhaseDt {
         preparation: n.dt_fraction * rayleigh(p, n.density_scale),
         installation: n.install_fraction() * rayleigh(p, n.install_density_scale),
         blow: n.blow_fraction() * rayleigh(p, 1.0),
+        settling: n.settle_fraction() * rayleigh(p, 1.0),
     }
 }
 

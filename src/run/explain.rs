@@ -269,6 +269,15 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
                     servo
                 ),
             );
+            if let Some(f) = p.numerics.settle_dt_fraction {
+                e.on(
+                    "settling Δt",
+                    format!(
+                        "numerics.settle_dt_fraction = {f}: each blow's settling stage at Δt = {f}·min(Δt_R, …) instead of the blow's {} (a candidate to make the quiet stage cheaper, not yet shown harmless)",
+                        p.numerics.blow_fraction()
+                    ),
+                );
+            }
             e.on(
                 "energy ledger",
                 "during blows only (W_H, U_R, wall work, kinetic, strain, slip, damping)".into(),

@@ -573,6 +573,7 @@ pub fn blow(
                     settling = true;
                     settle_from = Some((w.step_count, std::time::Instant::now()));
                     w.params.damping = p.damping.settle();
+                    w.params.dt_fraction = p.numerics.settle_fraction();
                     if let Some(r) = &mut w.rod {
                         r.damping = p.damping.settle();
                         if let Some(wr) = &mut r.wave {

@@ -14,6 +14,7 @@ impl Preset {
             install_density_scale: 1.0,
             blow_dt_fraction: None,
             install_dt_fraction: None,
+            settle_dt_fraction: None,
             ..self.numerics.clone()
         };
         let key = serde_json::json!({

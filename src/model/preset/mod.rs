@@ -259,6 +259,10 @@ pub struct Numerics {
     /// velocity-controlled, so its step count goes as 1/f.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub install_dt_fraction: Option<f64>,
+    /// f of each blow's settling stage (default: the blow's f): the stage after the switch,
+    /// where the rod and the packing come to rest, may take a longer step than the impact.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settle_dt_fraction: Option<f64>,
 }
 
 impl Numerics {
@@ -270,6 +274,12 @@ impl Numerics {
     /// The fraction f the installation runs at.
     pub fn install_fraction(&self) -> f64 {
         self.install_dt_fraction.unwrap_or(self.dt_fraction)
+    }
+
+    /// The fraction f of a blow's settling stage.
+    pub fn settle_fraction(&self) -> f64 {
+        self.settle_dt_fraction
+            .unwrap_or_else(|| self.blow_fraction())
     }
 }
 
@@ -284,6 +294,7 @@ impl Default for Numerics {
             max_stage_steps: 400_000,
             blow_dt_fraction: None,
             install_dt_fraction: None,
+            settle_dt_fraction: None,
         }
     }
 }

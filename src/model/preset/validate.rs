@@ -95,6 +95,10 @@ impl Preset {
             v.range_open("numerics.install_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.install_dt_fraction", f);
         }
+        if let Some(f) = n.settle_dt_fraction {
+            v.range_open("numerics.settle_dt_fraction", f, 0.0, 1.0);
+            v.fraction("numerics.settle_dt_fraction", f);
+        }
         if let Some(f) = n.blow_dt_fraction {
             v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.blow_dt_fraction", f);

@@ -73,6 +73,7 @@ impl Phase {
         match self {
             Phase::Preparation => d.preparation,
             Phase::Installation => d.installation,
+            Phase::FirstSettling | Phase::LaterSettling => d.settling,
             _ => d.blow,
         }
     }

@@ -1,0 +1,57 @@
+//! `numerics.settle_dt_fraction`: a longer step in each blow's settling stage only. The
+//! dynamic stage keeps its step, so everything up to the switch is the same bits; the
+//! settling stage takes fewer steps.
+#![allow(clippy::unwrap_used)]
+
+mod common;
+use common::spt_vcc;
+
+fn run(ck: &std::path::Path, out: &std::path::Path, set: &[&str]) -> serde_json::Value {
+    let mut c = spt_vcc();
+    c.args(["run", "tiny", "--quiet", "--threads", "1", "--out"])
+        .arg(out)
+        .arg("--checkpoints")
+        .arg(ck);
+    for s in set {
+        c.args(["--set", s]);
+    }
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn a_longer_settling_step_leaves_the_dynamic_stage_alone_and_settles_in_fewer_steps() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let base = run(&ck, &tmp.path().join("a"), &[]);
+    let fast = run(
+        &ck,
+        &tmp.path().join("b"),
+        &["numerics.settle_dt_fraction=0.4"],
+    );
+    let (a, b) = (&base["blows"][0], &fast["blows"][0]);
+    // The same states: the field is no part of the specimen, installation or seating.
+    assert_eq!(
+        fast["seating"]["from_checkpoint"],
+        serde_json::Value::Bool(true)
+    );
+    for k in [
+        "t_switch",
+        "penetration_switch",
+        "e_blow_switch",
+        "penetration_peak",
+    ] {
+        assert_eq!(a[k], b[k], "{k}");
+    }
+    let settle = |x: &serde_json::Value| x["settling_steps"].as_u64().unwrap();
+    let dynamic = |x: &serde_json::Value| x["steps"].as_u64().unwrap() - settle(x);
+    assert_eq!(dynamic(a), dynamic(b));
+    assert!(
+        settle(b) < settle(a),
+        "settling: {} steps at the blow's f, {} at 0.4",
+        settle(a),
+        settle(b)
+    );
+    assert_eq!(b["end"], serde_json::Value::String("rest".into()));
+}
