@@ -595,4 +595,29 @@ fn a_killed_study_resumes_to_the_same_results() {
         std::fs::read_to_string(killed.join("cases.csv")).unwrap(),
         std::fs::read_to_string(whole.join("cases.csv")).unwrap()
     );
+
+    // Killed halfway through writing the first installed state (a test hook at that point,
+    // so not a race): the resumed study makes it again and ends as the whole one.
+    let hooked = tmp.path().join("hooked");
+    let ck = tmp.path().join("ck-hooked");
+    let mut first = vec!["study", "presets/tiny.toml", "--out"];
+    first.push(hooked.to_str().unwrap());
+    first.extend(sweep);
+    let o = spt_vcc()
+        .args(&first)
+        .arg("--checkpoints")
+        .arg(&ck)
+        .env("SPT_VCC_TEST_KILL_IN_WRITE", "installed-")
+        .output()
+        .unwrap();
+    assert!(!o.status.success(), "the hook did not stop the study");
+    let mut again = first.clone();
+    again.push("--resume");
+    let o = spt_in(&again, &ck);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(physics(&hooked), physics(&whole));
+    assert_eq!(
+        std::fs::read_to_string(hooked.join("cases.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("cases.csv")).unwrap()
+    );
 }
