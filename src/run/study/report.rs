@@ -71,6 +71,31 @@ pub fn markdown(s: &StudySummary) -> String {
             show(p.get("r_p"), 1e-3, 1),
         );
     }
+    if s.points.iter().any(|p| p.get("n60_top").is_some()) {
+        out += "\nThe energy at the rod's top, as the field measures it (er_top = W_H/(m_h·g·h), n60_top = N·er_top/0.6), the work of the rod's weight and the energy into the soil through the sampler:\n\n";
+        if swept {
+            out += "| σ' (kPa) ";
+        }
+        out += "| η_d | l (m) | er_top | n60_top | U_R (J) | e_soil (J) |\n";
+        if swept {
+            out += "|---";
+        }
+        out += "|---|---|---|---|---|---|\n";
+        for p in &s.points {
+            if swept {
+                out += &format!("| {} ", p.confinement / 1e3);
+            }
+            out += &format!(
+                "| {} | {} | {} | {} | {} | {} |\n",
+                p.eta_d,
+                p.rod_length,
+                show(p.get("er_top"), 1.0, 3),
+                show(p.get("n60_top"), 1.0, 1),
+                show(p.get("U_R"), 1.0, 1),
+                show(p.get("e_soil"), 1.0, 1),
+            );
+        }
+    }
     let left_out: Vec<String> = s
         .points
         .iter()
