@@ -43,8 +43,8 @@ pub const PATH_COLOR_SCALE: &str = "plots/sand/color_scale";
 /// The force and velocity at the rod's top (F_drv and v_r for the rigid rod).
 pub const PATH_TOP_FORCE: &str = "rod/top/force";
 pub const PATH_TOP_VELOCITY: &str = "rod/top/velocity";
-/// Under `wave`: the axial force along the rod at each frame (a line over depth, kN against
-/// m below the top: scrub the timeline to watch the wave) and the hammer's gap above the anvil.
+/// Under `wave`: the axial force along the rod at each frame (a bar chart over depth; scrub the
+/// timeline to watch the wave) and the hammer's gap above the anvil.
 pub const PATH_AXIAL_FORCE: &str = "rod/axial_force";
 pub const PATH_HAMMER_GAP: &str = "rod/hammer/gap";
 
@@ -265,20 +265,27 @@ fn grpc_url(addr: Option<&str>) -> String {
 fn blueprint() -> rerun::blueprint::Blueprint {
     use rerun::blueprint::components::PanelState;
     use rerun::blueprint::{
-        Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView, Spatial3DView,
+        BarChartView, Blueprint, BlueprintPanel, Horizontal, SelectionPanel, Spatial3DView,
         TextLogView, TimePanel, TimeSeriesView, Vertical,
     };
     let plots = Vertical::new([
+        // F_top beside the other forces and v_top beside the rod's velocity: one unit a view.
         TimeSeriesView::new("forces")
-            .with_origin("plots/force")
+            .with_origin("/")
+            .with_contents(["+ /plots/force/**", "+ /rod/top/force"])
             .into(),
-        TimeSeriesView::new("rod").with_origin("plots/rod").into(),
-        TimeSeriesView::new("rod top and hammer")
-            .with_origin("rod")
+        TimeSeriesView::new("rod")
+            .with_origin("/")
+            .with_contents(["+ /plots/rod/**", "+ /rod/top/velocity"])
             .into(),
-        Spatial2DView::new("axial force along the rod (kN against m below the top)")
-            .with_origin(PATH_AXIAL_FORCE)
+        TimeSeriesView::new("hammer gap (m)")
+            .with_origin("rod/hammer")
             .into(),
+        BarChartView::new(
+            "axial force along the rod (kN, compression up, against m below the top)",
+        )
+        .with_origin(PATH_AXIAL_FORCE)
+        .into(),
         TimeSeriesView::new("energy")
             .with_origin("plots/energy")
             .into(),
@@ -559,14 +566,17 @@ impl Recorder {
         }
         self.rec.log(PATH_PARTICLES, &points)?;
         if let Some(b) = &frame.bars {
-            let line: Vec<[f32; 2]> = b
-                .rod_force
-                .iter()
-                .enumerate()
-                .map(|(k, f)| [((k as f64 + 0.5) * b.dx) as f32, f / 1e3])
+            // A bar per rod cell: its axial force (compression positive, kN) at its depth.
+            let force: Vec<f32> = b.rod_force.iter().map(|f| f / 1e3).collect();
+            let depth: Vec<f32> = (0..force.len())
+                .map(|k| ((k as f64 + 0.5) * b.dx) as f32)
                 .collect();
-            self.rec
-                .log(PATH_AXIAL_FORCE, &rerun::LineStrips2D::new([line]))?;
+            self.rec.log(
+                PATH_AXIAL_FORCE,
+                &rerun::BarChart::new(force.as_slice())
+                    .with_abscissa(depth.as_slice())
+                    .with_color([0, 200, 200]),
+            )?;
             self.rec
                 .log(PATH_HAMMER_GAP, &rerun::Scalars::single(b.hammer_gap))?;
         }
