@@ -46,14 +46,14 @@ pub const PRESETS: &[(&str, &str)] = &[
 ];
 
 /// (name, expected wall time on 2 cores from nothing) of the full-scale shipped presets, the
-/// study presets run as `spt-vcc study` runs them; the estimate's derivation is in the
-/// README's Set-up section.
+/// study presets run as `spt-vcc study --jobs 2` runs them: `study --plan` from an empty
+/// checkpoint folder, rounded (the README's Set-up section).
 pub const FULL_SCALE: &[(&str, &str)] = &[
-    ("paper", "≈ 10 min"),
-    ("paper-energy", "≈ 45 min"),
-    ("paper-rod-length", "≈ 1 h"),
-    ("paper-rod-length-wave", "≈ 1 h"),
-    ("paper-confinement", "≈ 2 h"),
+    ("paper", "≈ 12 min"),
+    ("paper-energy", "≈ 2.5 h"),
+    ("paper-rod-length", "≈ 3.5 h"),
+    ("paper-rod-length-wave", "≈ 3.5 h"),
+    ("paper-confinement", "≈ 4 h"),
 ];
 
 /// Where a shipped preset's name comes in [`PRESETS`], `None` for any other name.
