@@ -31,6 +31,19 @@ fn main() {
             }
         }
     }
+    // A checkout's HEAD is watched even when git failed this time (a lock held by a commit
+    // under way), so the next commit reruns this script instead of keeping "unknown".
+    let git_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".git");
+    let head = git_dir.join("HEAD");
+    if head.exists() {
+        println!("cargo:rerun-if-changed={}", head.display());
+        let branch = std::fs::read_to_string(&head)
+            .ok()
+            .and_then(|t| t.strip_prefix("ref: ").map(|r| git_dir.join(r.trim())));
+        if let Some(b) = branch.filter(|b| b.exists()) {
+            println!("cargo:rerun-if-changed={}", b.display());
+        }
+    }
     // Without a git checkout, the build script's own file is the only input.
     println!("cargo:rerun-if-changed=build.rs");
 }
