@@ -248,27 +248,26 @@ fn sigint_midway_leaves_a_readable_recording() {
     }
 }
 
-/// A real `tiny` run: the recording verifies, holds every entity path, one particle frame
-/// per frame the run reports, and its last E_blow equals the summary's (relative 1e-9).
-#[test]
-fn tiny_run_recording_matches_summary() {
-    if !rerun_tools() {
-        return;
+/// `spt-vcc run tiny` with a frame every 500 steps and `--set` each of `set`, its output,
+/// checkpoints and recording (returned) in `dir`; it must succeed.
+fn record_tiny(dir: &Path, set: &[&str]) -> std::path::PathBuf {
+    let rrd = dir.join("tiny.rrd");
+    let mut c = spt_vcc();
+    c.args([
+        "run",
+        "presets/tiny.toml",
+        "--quiet",
+        "--set",
+        "record.every_steps=500",
+    ]);
+    for s in set {
+        c.args(["--set", s]);
     }
-    let tmp = tempfile::tempdir().unwrap();
-    let rrd = tmp.path().join("tiny.rrd");
-    let out = spt_vcc()
-        .args([
-            "run",
-            "presets/tiny.toml",
-            "--quiet",
-            "--set",
-            "record.every_steps=500",
-            "--out",
-        ])
-        .arg(tmp.path().join("out"))
+    let out = c
+        .arg("--out")
+        .arg(dir.join("out"))
         .arg("--checkpoints")
-        .arg(tmp.path().join("ck"))
+        .arg(dir.join("ck"))
         .arg("--rrd")
         .arg(&rrd)
         .current_dir(env!("CARGO_MANIFEST_DIR"))
@@ -279,6 +278,18 @@ fn tiny_run_recording_matches_summary() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    rrd
+}
+
+/// A real `tiny` run: the recording verifies, holds every entity path, one particle frame
+/// per frame the run reports, and its last E_blow equals the summary's (relative 1e-9).
+#[test]
+fn tiny_run_recording_matches_summary() {
+    if !rerun_tools() {
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let rrd = record_tiny(tmp.path(), &[]);
     let summary: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(tmp.path().join("out/summary.json")).unwrap(),
     )
@@ -395,31 +406,7 @@ fn wave_run_recording_holds_the_bars() {
         return;
     }
     let tmp = tempfile::tempdir().unwrap();
-    let rrd = tmp.path().join("wave.rrd");
-    let out = spt_vcc()
-        .args([
-            "run",
-            "presets/tiny.toml",
-            "--quiet",
-            "--set",
-            "driving.model=wave",
-            "--set",
-            "record.every_steps=500",
-            "--out",
-        ])
-        .arg(tmp.path().join("out"))
-        .arg("--checkpoints")
-        .arg(tmp.path().join("ck"))
-        .arg("--rrd")
-        .arg(&rrd)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let rrd = record_tiny(tmp.path(), &["driving.model=wave"]);
     let mut paths = entity_paths();
     paths.extend(spt_vcc::sinks::record::wave_entity_paths());
     check(&rrd, serde_json::json!({ "entity_paths": paths }));
