@@ -98,6 +98,15 @@ fn rayleigh(p: &Preset, scale: f64) -> f64 {
     PI * r_min * (s.density * scale / s.shear_modulus).sqrt() / (0.1631 * s.poisson + 0.8766)
 }
 
+/// The steps of the installation's push and pull-back at `install.speed` at the longest
+/// installation step (0 without a rod or an installation).
+pub fn push_steps(p: &Preset, dt: &PhaseDt) -> f64 {
+    match (&p.rod, &p.install) {
+        (Some(_), Some(i)) => (i.depth + 2.0 * i.pullback) / (i.speed * dt.installation),
+        _ => 0.0,
+    }
+}
+
 /// `p`'s Δt per kind of phase.
 pub fn phase_dt(p: &Preset) -> PhaseDt {
     let n = &p.numerics;
@@ -123,8 +132,8 @@ pub fn estimate(p: &Preset) -> Estimate {
         preparation_max: budget + fixed + budget + fixed + budget,
         ..Steps::default()
     };
-    if let (Some(_), Some(i)) = (&p.rod, &p.install) {
-        let push = (i.depth + 2.0 * i.pullback) / (i.speed * dt.installation);
+    if p.rod.is_some() && p.install.is_some() {
+        let push = push_steps(p, &dt);
         steps.installation_min = push;
         steps.installation_max = push + budget;
     }

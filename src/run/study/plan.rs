@@ -10,7 +10,7 @@
 //! else from [`DEFAULT_RATE_PER_THREAD`].
 
 use super::Case;
-use crate::model::estimate::{expected_particles, phase_dt, PhaseDt};
+use crate::model::estimate::{expected_particles, phase_dt, push_steps, PhaseDt};
 use crate::model::preset::Preset;
 use crate::protocol::summary::Summary;
 use crate::run::checkpoint::{Key, Kind};
@@ -114,14 +114,6 @@ pub struct Record {
 /// in simulated time.
 pub fn scale_key(p: &Preset) -> String {
     serde_json::json!({"chamber": p.chamber, "sand": p.sand}).to_string()
-}
-
-/// The steps of the installation's push and pull-back at `install.speed` (0 without one).
-pub fn push_steps(p: &Preset, d: &PhaseDt) -> f64 {
-    match (&p.rod, &p.install) {
-        (Some(_), Some(i)) => (i.depth + 2.0 * i.pullback) / (i.speed * d.installation),
-        _ => 0.0,
-    }
 }
 
 /// The history records of what a run did itself (states loaded from checkpoints cost
