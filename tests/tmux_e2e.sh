@@ -51,7 +51,7 @@ if [ -f "$PRESETS_DIR/quick.toml" ]; then
     wait_for '▶ tiny +tiny\.toml' 5 || fail "the picker does not open on tiny"
     # The list's first rows, in order: each entry is a name line and a description line.
     firsts=$(screen | grep -Eo '^│(▶| ) [a-z-]+  ' | sed -E 's/^│(▶| ) //; s/ +$//' | head -5 | tr '\n' ' ')
-    [ "$firsts" = "tiny quick quick-energy quick-rod-length quick-confinement " ] \
+    [ "$firsts" = "tiny quick quick-energy quick-rod-length quick-rod-length-wave " ] \
         || fail "first rows are '$firsts'"
     screen | grep -Eq 'paper-confinement +full scale ≈' || fail "paper-confinement not marked full scale"
     # Exact name first: /quick selects quick, not the quick-* studies listed after it.
