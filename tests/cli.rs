@@ -111,7 +111,10 @@ fn tiny_specimen_meets_targets_and_threads_agree() {
     let csv2 = std::fs::read_to_string(tmp.path().join("t2/blows.csv")).unwrap();
     assert_eq!(csv1, csv2);
     let mut lines = csv1.lines();
-    assert_eq!(lines.next(), Some(spt_vcc::sinks::output::SERIES_HEADER));
+    assert_eq!(
+        lines.next(),
+        Some(spt_vcc::protocol::series::header().as_str())
+    );
     let rows: Vec<Vec<f64>> = lines
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();

@@ -98,31 +98,6 @@ pub struct BlowSample {
     pub v_top: f64,
 }
 
-impl BlowSample {
-    /// The sample's scalars in the order every sink names them: F_drv, F_soil, rod velocity,
-    /// penetration, W_H, U_R, E_blow, then the ledger's input, kinetic, strain, slip, damping,
-    /// wall work and residual.
-    pub fn quantities(&self) -> [f64; 14] {
-        let l = &self.ledger;
-        [
-            self.f_drv,
-            self.f_soil,
-            self.velocity,
-            self.penetration,
-            self.w_h,
-            self.u_r,
-            self.e_blow,
-            l.input,
-            l.kinetic,
-            l.strain,
-            l.slip,
-            l.damping,
-            l.wall_work,
-            l.residual,
-        ]
-    }
-}
-
 /// Geometry a frame needs to draw the chamber and the rod.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
 pub struct Geometry {

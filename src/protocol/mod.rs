@@ -2,4 +2,5 @@
 
 pub mod events;
 pub mod measures;
+pub mod series;
 pub mod summary;

@@ -3,6 +3,7 @@
 //! leaves them readable).
 
 use crate::protocol::events::{EventSink, SimEvent};
+use crate::protocol::series::{self, BLOW_SERIES};
 use crate::protocol::summary::{write_atomic, write_json, Summary};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -123,11 +124,6 @@ impl WriteFailure {
     }
 }
 
-/// Header of `blows.csv`: SI units, downwards positive for force, velocity and penetration.
-/// Between `t_s` and `unbalanced` the columns are [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities);
-/// the force and velocity at the rod's top follow.
-pub const SERIES_HEADER: &str = "blow,t_s,f_drv_N,f_soil_N,velocity_m_s,penetration_m,w_h_J,u_r_J,e_blow_J,input_J,kinetic_J,strain_J,slip_J,damping_J,wall_work_J,residual_J,unbalanced,f_top_N,v_top_m_s";
-
 impl ResultsWriter {
     pub fn new(dir: &Path, preset: &str) -> std::io::Result<Self> {
         std::fs::create_dir_all(dir)?;
@@ -150,10 +146,10 @@ impl ResultsWriter {
     fn sample(&mut self, s: &crate::protocol::events::BlowSample) {
         let f = &mut self.pending;
         let _ = write!(f, "{},{:e}", s.blow, s.t);
-        for v in s.quantities() {
-            let _ = write!(f, ",{v:e}");
+        for q in &BLOW_SERIES {
+            let _ = write!(f, ",{:e}", (q.get)(s));
         }
-        let _ = writeln!(f, ",{:e},{:e},{:e}", s.unbalanced, s.f_top, s.v_top);
+        let _ = writeln!(f);
     }
 
     /// `blows.csv` with the pending rows added, written whole beside the old one.
@@ -163,9 +159,9 @@ impl ResultsWriter {
         }
         let mut text = match std::fs::read(&self.series_path) {
             Ok(t) if self.series_written => t,
-            Ok(_) => format!("{SERIES_HEADER}\n").into_bytes(),
+            Ok(_) => format!("{}\n", series::header()).into_bytes(),
             Err(e) if e.kind() == std::io::ErrorKind::NotFound && !self.series_written => {
-                format!("{SERIES_HEADER}\n").into_bytes()
+                format!("{}\n", series::header()).into_bytes()
             }
             Err(e) => {
                 return Err(std::io::Error::new(

@@ -17,6 +17,7 @@
 
 use crate::model::preset::{ColorBy, Record};
 use crate::protocol::events::{EventSink, Geometry, Phase, SimEvent, Snapshot, SnapshotRequest};
+use crate::protocol::series::{SeriesQuantity, BLOW_SERIES};
 use std::path::Path;
 use std::sync::mpsc::{self, Receiver, Sender};
 use std::sync::Arc;
@@ -40,32 +41,16 @@ pub const PATH_PARTICLES: &str = "world/sand/particles";
 pub const PATH_LOG: &str = "log";
 /// The colour scale of the particles (the scalar mapped to the top of the colormap).
 pub const PATH_COLOR_SCALE: &str = "plots/sand/color_scale";
-/// The force and velocity at the rod's top (F_drv and v_r for the rigid rod).
-pub const PATH_TOP_FORCE: &str = "rod/top/force";
-pub const PATH_TOP_VELOCITY: &str = "rod/top/velocity";
+pub use crate::protocol::series::{PATH_TOP_FORCE, PATH_TOP_VELOCITY};
 /// Under `wave`: the axial force along the rod at each frame (a bar chart over depth; scrub the
 /// timeline to watch the wave) and the hammer's gap above the anvil.
 pub const PATH_AXIAL_FORCE: &str = "rod/axial_force";
 pub const PATH_HAMMER_GAP: &str = "rod/hammer/gap";
 
-/// Scalar series: entity path, legend name with unit, colour; in the order of
-/// [`BlowSample::quantities`](crate::protocol::events::BlowSample::quantities).
-const SERIES: [(&str, &str, [u8; 3]); 14] = [
-    ("plots/force/F_drv", "F_drv (N)", [230, 85, 13]),
-    ("plots/force/F_soil", "F_soil (N)", [49, 130, 189]),
-    ("plots/rod/velocity", "rod velocity (m/s)", [117, 107, 177]),
-    ("plots/rod/penetration", "penetration (m)", [49, 163, 84]),
-    ("plots/energy/W_H", "W_H (J)", [230, 85, 13]),
-    ("plots/energy/U_R", "U_R (J)", [49, 130, 189]),
-    ("plots/energy/E_blow", "E_blow (J)", [255, 200, 0]),
-    ("plots/ledger/input", "input (J)", [200, 200, 200]),
-    ("plots/ledger/kinetic", "kinetic (J)", [230, 85, 13]),
-    ("plots/ledger/strain", "strain (J)", [49, 130, 189]),
-    ("plots/ledger/slip", "slip (J)", [49, 163, 84]),
-    ("plots/ledger/damping", "damping (J)", [117, 107, 177]),
-    ("plots/ledger/wall_work", "wall work (J)", [140, 86, 75]),
-    ("plots/ledger/residual", "residual (J)", [214, 39, 40]),
-];
+/// The recorded series: those of [`BLOW_SERIES`] with an entity path.
+fn recorded_series() -> impl Iterator<Item = (&'static str, &'static SeriesQuantity)> {
+    BLOW_SERIES.iter().filter_map(|q| q.path.map(|p| (p, q)))
+}
 
 /// Every entity path a full recording holds (for checks).
 pub fn entity_paths() -> Vec<&'static str> {
@@ -76,10 +61,8 @@ pub fn entity_paths() -> Vec<&'static str> {
         PATH_PARTICLES,
         PATH_LOG,
         PATH_COLOR_SCALE,
-        PATH_TOP_FORCE,
-        PATH_TOP_VELOCITY,
     ];
-    paths.extend(SERIES.iter().map(|s| s.0));
+    paths.extend(recorded_series().map(|(p, _)| p));
     paths
 }
 
@@ -381,12 +364,9 @@ impl Recorder {
         let result = (|| {
             self.rec
                 .log_static(PATH_WORLD, &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())?;
-            let more = [
-                (PATH_TOP_FORCE, "F_top (N)", [230, 85, 13]),
-                (PATH_TOP_VELOCITY, "v_top (m/s)", [117, 107, 177]),
-                (PATH_HAMMER_GAP, "hammer gap (m)", [140, 86, 75]),
-            ];
-            for (path, name, color) in SERIES.into_iter().chain(more) {
+            let gap = (PATH_HAMMER_GAP, "hammer gap (m)", [140, 86, 75]);
+            let series = recorded_series().map(|(p, q)| (p, q.label, q.color));
+            for (path, name, color) in series.chain([gap]) {
                 self.rec.log_static(
                     path,
                     &rerun::SeriesLines::new()
@@ -473,13 +453,9 @@ impl Recorder {
                 // start event.
                 self.blow_start = s.sim_time - s.t;
                 self.set_time(s.sim_time, Some(s.blow));
-                for ((path, _, _), v) in SERIES.iter().zip(s.quantities()) {
-                    self.rec.log(*path, &rerun::Scalars::single(v))?;
+                for (path, q) in recorded_series() {
+                    self.rec.log(path, &rerun::Scalars::single((q.get)(s)))?;
                 }
-                self.rec
-                    .log(PATH_TOP_FORCE, &rerun::Scalars::single(s.f_top))?;
-                self.rec
-                    .log(PATH_TOP_VELOCITY, &rerun::Scalars::single(s.v_top))?;
                 Ok(())
             }
             SimEvent::Snapshot(frame) => {

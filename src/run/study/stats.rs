@@ -4,6 +4,7 @@
 
 use super::*;
 use statrs::distribution::{ContinuousCDF, StudentsT};
+use std::collections::BTreeMap;
 
 /// Two-sided 95 % quantile of Student's t with `dof` degrees of freedom (NaN for 0).
 pub fn t95(dof: usize) -> f64 {
@@ -123,9 +124,9 @@ impl SeedRow {
     }
 }
 
-/// The quantities `cases.csv` gives statistics of, with their column prefixes and scales.
-/// A collected `summary.json` stores each point's statistics in this order, so new
-/// quantities go at the end (an older file then simply lacks them).
+/// The quantities `cases.csv` gives statistics of, in its column order, with their column
+/// prefixes and scales. A collected `summary.json` stores them by name; files written before
+/// that stored a list in this order, so the first twelve keep their places.
 pub const CASE_QUANTITIES: [(&str, Scale); 12] = [
     ("N", Scale::Log),
     ("N60", Scale::Log),
@@ -173,15 +174,50 @@ pub struct PointStats {
     /// Seeds whose sequence was cut short, with the reason: left out of the statistics.
     #[serde(default)]
     pub incomplete: Vec<(u64, String)>,
-    /// In the order of [`CASE_QUANTITIES`].
-    pub stats: Vec<Option<Stats>>,
+    /// Each quantity of [`CASE_QUANTITIES`] that has statistics, by name.
+    #[serde(deserialize_with = "stats_by_name")]
+    pub stats: BTreeMap<String, Stats>,
 }
 
 impl PointStats {
     pub fn get(&self, name: &str) -> Option<Stats> {
-        let k = CASE_QUANTITIES.iter().position(|q| q.0 == name)?;
-        self.stats.get(k).copied().flatten()
+        self.stats.get(name).copied()
     }
+}
+
+/// A point's statistics as stored: by name, or (files of earlier versions) a list in the
+/// order of [`CASE_QUANTITIES`].
+#[derive(Deserialize)]
+#[serde(untagged)]
+enum StoredStats {
+    ByName(BTreeMap<String, Option<Stats>>),
+    ByPosition(Vec<Option<Stats>>),
+}
+
+fn stats_by_name<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<BTreeMap<String, Stats>, D::Error> {
+    let named: Vec<(String, Option<Stats>)> = match StoredStats::deserialize(d)? {
+        StoredStats::ByName(m) => m.into_iter().collect(),
+        StoredStats::ByPosition(v) => {
+            if v.len() > CASE_QUANTITIES.len() {
+                return Err(serde::de::Error::custom(format!(
+                    "{} statistics by position, this spt-vcc knows {} quantities",
+                    v.len(),
+                    CASE_QUANTITIES.len()
+                )));
+            }
+            CASE_QUANTITIES
+                .iter()
+                .map(|q| q.0.to_string())
+                .zip(v)
+                .collect()
+        }
+    };
+    Ok(named
+        .into_iter()
+        .filter_map(|(k, st)| st.map(|st| (k, st)))
+        .collect())
 }
 
 /// Every finished case's row, in case order.
@@ -200,15 +236,16 @@ pub fn points(rows: &[SeedRow]) -> Vec<PointStats> {
             let done: Vec<&SeedRow> = rs.iter().copied().filter(|r| r.sequence.complete).collect();
             let stats = CASE_QUANTITIES
                 .iter()
-                .map(|&(q, scale)| {
+                .filter_map(|&(q, scale)| {
                     let x: Vec<f64> = done
                         .iter()
                         .filter_map(|r| case_quantity(&r.sequence, q))
                         .collect();
-                    match scale {
+                    let st = match scale {
                         Scale::Linear => Stats::of(&x),
                         Scale::Log => Stats::of_log(&x),
-                    }
+                    };
+                    st.map(|st| (q.to_string(), st))
                 })
                 .collect();
             PointStats {
@@ -322,8 +359,8 @@ pub fn cases_csv(points: &[PointStats]) -> String {
             p.confinement.to_string(),
             p.seeds.len().to_string(),
         ];
-        for st in &p.stats {
-            match st {
+        for (q, _) in CASE_QUANTITIES {
+            match p.get(q) {
                 Some(st) => row.extend([
                     st.mean.to_string(),
                     cell(st.sd),
@@ -387,5 +424,32 @@ mod tests {
         assert!(lo > 0.0 && Stats::of(&x).unwrap().ci95.unwrap().0 < 0.0);
         assert!((s.ratio_width().unwrap() - hi / lo).abs() < 1e-12);
         assert!(Stats::of_log(&[1.0, 0.0]).is_none());
+    }
+
+    #[test]
+    fn point_statistics_are_stored_by_name_and_read_from_older_lists_by_position() {
+        let n = Stats::of_log(&[10.0, 20.0]).unwrap();
+        let er = Stats::of(&[0.5, 0.7]).unwrap();
+        let point = |stats: serde_json::Value| {
+            serde_json::json!({"point": 0, "eta_d": 1.0, "rod_length": 10.0, "seeds": [1, 2],
+                               "stats": stats})
+        };
+        // An older file: N, N60 (absent), ER, and nothing after.
+        let old: PointStats =
+            serde_json::from_value(point(serde_json::json!([n, null, er]))).unwrap();
+        assert_eq!(
+            (old.get("N"), old.get("N60"), old.get("ER")),
+            (Some(n), None, Some(er))
+        );
+        assert_eq!(old.get("e_soil"), None);
+        // Written again, it is an object by name and reads back the same.
+        let text = serde_json::to_value(&old).unwrap();
+        assert_eq!(text["stats"]["ER"]["mean"], serde_json::json!(er.mean));
+        let again: PointStats = serde_json::from_value(text).unwrap();
+        assert_eq!(again.stats, old.stats);
+        // A list longer than the quantities this binary knows is refused, not shifted.
+        let long =
+            serde_json::Value::Array(vec![serde_json::json!(null); CASE_QUANTITIES.len() + 1]);
+        assert!(serde_json::from_value::<PointStats>(point(long)).is_err());
     }
 }

@@ -3,7 +3,7 @@
 
 use super::app::{App, Level, Overlay, Pane, RunState, Screen};
 use super::params::Param;
-use crate::protocol::events::{BlowEnd, BlowSample};
+use crate::protocol::events::BlowEnd;
 use ratatui::buffer::Buffer;
 use ratatui::layout::{Alignment, Constraint, Layout, Rect};
 use ratatui::style::{Color, Modifier, Style};

@@ -2,6 +2,7 @@
 
 use super::chamber::render_chamber;
 use super::*;
+use crate::protocol::series;
 
 pub(super) fn render_run(app: &App, area: Rect, buf: &mut Buffer) {
     let recording = recording_line(&app.run_recording);
@@ -236,8 +237,10 @@ fn render_charts(live: &crate::tui::app::Live, focused: bool, area: Rect, buf: &
         .border_style(focus_style(focused));
     let inner = outer.inner(area);
     outer.render(area, buf);
-    let series = |f: fn(&BlowSample) -> f64| -> Vec<(f64, f64)> {
-        samples.iter().map(|s| (s.t * 1e3, f(s))).collect()
+    // A series of the shared table, divided by `unit` (1e3 for kN).
+    let series = |column: &str, unit: f64| -> Vec<(f64, f64)> {
+        let get = series::series(column).get;
+        samples.iter().map(|s| (s.t * 1e3, get(s) / unit)).collect()
     };
     let x_max = samples.last().map_or(1.0, |s| (s.t * 1e3).max(1e-6));
     let [top, bot] =
@@ -251,8 +254,8 @@ fn render_charts(live: &crate::tui::app::Live, focused: bool, area: Rect, buf: &
     chart(
         "F_top F_soil kN",
         &[
-            ("F_top", Color::Red, series(|s| s.f_top / 1e3)),
-            ("F_soil", Color::Green, series(|s| s.f_soil / 1e3)),
+            ("F_top", Color::Red, series("f_top_N", 1e3)),
+            ("F_soil", Color::Green, series("f_soil_N", 1e3)),
         ],
         x_max,
         focused,
@@ -261,7 +264,7 @@ fn render_charts(live: &crate::tui::app::Live, focused: bool, area: Rect, buf: &
     );
     chart(
         "v rod m/s",
-        &[("v", Color::Cyan, series(|s| s.velocity))],
+        &[("v", Color::Cyan, series("velocity_m_s", 1.0))],
         x_max,
         focused,
         b,
@@ -291,9 +294,9 @@ fn render_charts(live: &crate::tui::app::Live, focused: bool, area: Rect, buf: &
     chart(
         "W_H U_R E_blow J",
         &[
-            ("W_H", Color::Yellow, series(|s| s.w_h)),
-            ("U_R", Color::Magenta, series(|s| s.u_r)),
-            ("E_blow", Color::White, series(|s| s.e_blow)),
+            ("W_H", Color::Yellow, series("w_h_J", 1.0)),
+            ("U_R", Color::Magenta, series("u_r_J", 1.0)),
+            ("E_blow", Color::White, series("e_blow_J", 1.0)),
         ],
         x_max,
         focused,
