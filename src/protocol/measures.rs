@@ -22,6 +22,11 @@ pub struct Ledger {
     pub residual: f64,
 }
 
+/// The SPT's counted penetration (model.md §7): N blows drive the sampler this far, m.
+pub const SPT_DEPTH: f64 = 0.30;
+/// The reference energy ratio of N60 (N60 = N·ER/ER_REFERENCE).
+pub const ER_REFERENCE: f64 = 0.6;
+
 /// Why a blow ended.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Eq, Default)]
 #[serde(rename_all = "snake_case")]
@@ -407,7 +412,7 @@ impl Sequence {
             }
         };
         let set = sum(&|b| b.penetration);
-        let n = (n_counted > 0 && set > 0.0).then(|| 0.30 * n_counted as f64 / set);
+        let n = (n_counted > 0 && set > 0.0).then(|| SPT_DEPTH * n_counted as f64 / set);
         let er = mean(&|b| b.er);
         let r_ps: Vec<f64> = counted.iter().filter_map(|b| b.r_p).collect();
         let incomplete = if let Some(why) = cut {
@@ -438,7 +443,7 @@ impl Sequence {
             counted_set: set,
             n,
             er,
-            n60: n.map(|n| n * er / 0.6),
+            n60: n.map(|n| n * er / ER_REFERENCE),
             w_h: mean(&|b| b.w_h),
             u_r: mean(&|b| b.u_r),
             e_blow: mean(&|b| b.e_blow),
@@ -448,7 +453,7 @@ impl Sequence {
             // Case files from before er_top was measured read it as 0.
             n60_top: n
                 .filter(|_| mean(&|b| b.er_top) > 0.0)
-                .map(|n| n * mean(&|b| b.er_top) / 0.6),
+                .map(|n| n * mean(&|b| b.er_top) / ER_REFERENCE),
             e_soil: mean(&|b| b.e_soil),
             complete: incomplete.is_none(),
             incomplete,

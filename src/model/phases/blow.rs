@@ -4,7 +4,7 @@
 use super::*;
 use crate::model::preset::{Blow, BlowWalls, DrivingModel, Hammer, Preset, RodSpec, SwitchAt};
 use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
-use crate::protocol::measures::{HammerImpact, RestLastUnmet, WaveBlow};
+use crate::protocol::measures::{HammerImpact, RestLastUnmet, WaveBlow, ER_REFERENCE, SPT_DEPTH};
 use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
 use crate::sim::driving::Fairhurst;
 use crate::sim::wave::{BarParams, Bars, HammerStart};
@@ -347,6 +347,209 @@ pub fn equilibrium_check(
     })
 }
 
+/// What a blow measures against: its start in sim time, steps and wall clock, the energies
+/// then, and the tip and top plate's heights.
+struct BlowStart {
+    t0: f64,
+    steps0: u64,
+    rebuilds0: u64,
+    clock: std::time::Instant,
+    base: Baseline,
+    tip0: f64,
+    top0: f64,
+}
+
+impl BlowStart {
+    /// The set relative to the top plate (held with `lid`; with `servo` it moves too).
+    fn set(&self, w: &World, ch: &ChamberWalls) -> f64 {
+        let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
+        (self.tip0 - tip) - (self.top0 - ch.z_top(w))
+    }
+}
+
+/// The end of a blow's dynamic stage: its time since the blow's start, the set and E_blow.
+#[derive(Debug, Clone, Copy)]
+struct Switch {
+    t: f64,
+    set: f64,
+    e_blow: f64,
+}
+
+/// A blow's stages (model.md §5).
+enum Stage {
+    /// At `damping.blow`, searching for the switch.
+    Dynamic,
+    /// The switch found; the settling starts `blow.switch_delay` after it.
+    Switched(Switch),
+    /// At the settling damping until at rest, since this step count and wall clock.
+    Settling {
+        switch: Switch,
+        steps0: u64,
+        clock: std::time::Instant,
+    },
+}
+
+impl Stage {
+    fn settling(&self) -> bool {
+        matches!(self, Stage::Settling { .. })
+    }
+
+    fn switch(&self) -> Option<Switch> {
+        match self {
+            Stage::Dynamic => None,
+            Stage::Switched(s) | Stage::Settling { switch: s, .. } => Some(*s),
+        }
+    }
+}
+
+/// Under `wave`, a later impact of the hammer as a body on the rod at this fraction of the
+/// first impact's speed or more is a new strike: the search for the deepest point restarts.
+/// Slower ones are the hammer riding the rod while its waves open and close the contact.
+const RESTRIKE_SPEED_FRACTION: f64 = 0.1;
+
+/// The dynamic stage's search for the switch: the deepest point (the rod's velocity first
+/// at zero after t_max), then with `rebound` the top of the rise.
+struct SwitchSearch {
+    deepest: Option<f64>,
+    rose: bool,
+    /// Under `wave`: impacts seen so far.
+    impacts_seen: usize,
+    /// The rod has moved down since the last restrike (the deepest point is where a descent
+    /// stops, not the impact's own instant).
+    descended: bool,
+}
+
+impl SwitchSearch {
+    fn new() -> Self {
+        SwitchSearch {
+            deepest: None,
+            rose: false,
+            impacts_seen: 1,
+            descended: true,
+        }
+    }
+
+    /// After a step with the rod's velocity `vz` (upwards positive): restart on a restrike
+    /// and return whether the hammer is down. Under `wave` the switch waits for the hammer
+    /// on the anvil (resting or riding the rod), so that it cannot strike again from a height.
+    fn observe(&mut self, w: &World, vz: f64) -> bool {
+        let hammer_down = match w.rod.as_ref().and_then(|r| r.wave.as_ref()) {
+            None => true,
+            Some(wr) => {
+                let imp = wr.bars.impacts();
+                if imp.len() > self.impacts_seen {
+                    let v0 = imp[0].speed;
+                    if imp[self.impacts_seen..]
+                        .iter()
+                        .any(|i| i.body_speed >= RESTRIKE_SPEED_FRACTION * v0)
+                    {
+                        self.deepest = None;
+                        self.rose = false;
+                        self.descended = false;
+                    }
+                    self.impacts_seen = imp.len();
+                }
+                wr.bars.in_contact()
+            }
+        };
+        self.descended |= vz < 0.0;
+        hammer_down
+    }
+
+    /// Whether the switch comes at time `t` (since the blow's start).
+    fn reached(&mut self, b: &Blow, t_max: f64, t: f64, vz: f64, hammer_down: bool) -> bool {
+        if self.deepest.is_none() && self.descended && t > t_max && vz >= 0.0 {
+            self.deepest = Some(t);
+        }
+        // With `rebound`, the switch waits for the top of the rod's rise (vz is upwards
+        // positive), unless it does not rise within the rest duration.
+        match (self.deepest, b.switch_at) {
+            (None, _) => false,
+            (Some(_), SwitchAt::Deepest) => hammer_down,
+            (Some(t_deep), SwitchAt::Rebound) => {
+                self.rose |= vz > b.rest_velocity;
+                hammer_down
+                    && if self.rose {
+                        vz <= 0.0
+                    } else {
+                        t >= t_deep + b.rest_duration
+                    }
+            }
+        }
+    }
+}
+
+/// The blow's driving: the bars under `wave`, else the rigid rod freed under the Fairhurst
+/// force. Returns the force history (its t_max and F_max are reported under both models).
+fn start_driving(w: &mut World, p: &Preset, b: &Blow, h: &Hammer, rod_p: &RodSpec) -> Fairhurst {
+    let g = p.gravity.acceleration;
+    let force = Fairhurst::new(
+        &h.params(),
+        b.eta_d,
+        rod_p.area,
+        rod_p.density,
+        rod_p.length,
+        g,
+    );
+    if p.driving.model == DrivingModel::Wave {
+        wave_rod(w, h, rod_p, p, b.eta_d);
+    } else {
+        free_rod(w, rod_p.mass(), Some(force), 0.0);
+    }
+    force
+}
+
+/// One row of the blow's series at the current state.
+fn sample_now(
+    w: &World,
+    ch: &ChamberWalls,
+    start: &BlowStart,
+    number: u32,
+    g: f64,
+    settling: bool,
+) -> BlowSample {
+    let rod = w
+        .rod
+        .as_ref()
+        .map(|r| (r.velocity, r.soil_force, r.last_drive));
+    let (vz, soil, drv) = rod.unwrap_or_default();
+    let (f_top, v_top) = w
+        .rod
+        .as_ref()
+        .and_then(|r| r.wave.as_ref())
+        .map_or((drv, -vz), |wr| wr.bars.top());
+    BlowSample {
+        blow: number,
+        t: w.time - start.t0,
+        sim_time: w.time,
+        f_drv: drv,
+        f_soil: soil,
+        velocity: -vz,
+        penetration: start.set(w, ch),
+        w_h: w.ledger.w_h,
+        u_r: w.ledger.u_r,
+        e_blow: w.ledger.w_h + w.ledger.u_r,
+        ledger: ledger_now(w, &start.base, g),
+        unbalanced: w.unbalanced,
+        settling,
+        f_top,
+        v_top,
+    }
+}
+
+/// Enter the settling stage: the settling damping on the packing, the rod and the bars, and
+/// the settling Δt fraction.
+fn start_settling(w: &mut World, p: &Preset) {
+    w.params.damping = p.damping.settle();
+    w.params.dt_fraction = p.numerics.settle_fraction();
+    if let Some(r) = &mut w.rod {
+        r.damping = p.damping.settle();
+        if let Some(wr) = &mut r.wave {
+            wr.bars.set_damping(p.damping.settle());
+        }
+    }
+}
+
 /// Run one blow from the current state and measure it (model.md §5–7): the dynamic stage
 /// at `damping.blow` until the rod's velocity first falls to zero after t_max (t_switch),
 /// then the settling stage at the settling damping (on the rod too) until at rest. Δρ is
@@ -365,7 +568,7 @@ pub fn blow(
         )));
     };
     let g = p.gravity.acceleration;
-    let wall_clock = std::time::Instant::now();
+    let clock = std::time::Instant::now();
     // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
     w.params.dt_fraction = p.numerics.blow_fraction();
     w.set_density_scale(1.0);
@@ -374,86 +577,32 @@ pub fn blow(
     w.set_unbalanced_on_request(true);
     w.params.damping = p.damping.blow;
     blow_walls(w, ch, p, b);
-    let force = Fairhurst::new(
-        &h.params(),
-        b.eta_d,
-        rod_p.area,
-        rod_p.density,
-        rod_p.length,
-        g,
-    );
-    let t0 = w.time;
-    let steps0 = w.step_count;
-    let rebuilds0 = w.rebuilds;
-    let wave = p.driving.model == DrivingModel::Wave;
-    if wave {
-        wave_rod(w, h, rod_p, p, b.eta_d);
-    } else {
-        free_rod(w, rod_p.mass(), Some(force), 0.0);
-    }
+    let (t0, steps0, rebuilds0) = (w.time, w.step_count, w.rebuilds);
+    let force = start_driving(w, p, b, h, rod_p);
     // The scene renumbers particles along a Morton curve from the start; turning it on again
     // rebuilds the lists here, so a blow starts from the same lists whether the state came
     // from a checkpoint or not.
     w.set_spatial_sort(true);
     w.set_ledger(true);
-    let base = Baseline {
-        kinetic: w.kinetic_energy(),
-        strain: w.strain_energy(),
-        moment_z: w.mass_moment_z(),
-        bars: bar_energies(w).unwrap_or_default(),
-    };
-    let tip0 = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
-    let top0 = ch.z_top(w);
-    // The set relative to the top plate (held with `lid`; with `servo` it moves too).
-    let set = |w: &World| {
-        let tip = w.rod.as_ref().map_or(0.0, |r| r.tip_z);
-        (tip0 - tip) - (top0 - ch.z_top(w))
+    let start = BlowStart {
+        t0,
+        steps0,
+        rebuilds0,
+        clock,
+        base: Baseline {
+            kinetic: w.kinetic_energy(),
+            strain: w.strain_energy(),
+            moment_z: w.mass_moment_z(),
+            bars: bar_energies(w).unwrap_or_default(),
+        },
+        tip0: w.rod.as_ref().map_or(0.0, |r| r.tip_z),
+        top0: ch.z_top(w),
     };
     let mut peak = 0.0f64;
-    let sample_dt = SAMPLE_INTERVAL;
     let mut next_sample = 0.0;
     let mut sampled_last = false;
-    let mut settling = false;
-    // Step count and clock when the settling stage began.
-    let mut settle_from: Option<(u64, std::time::Instant)> = None;
-    let mut switch: Option<(f64, f64, f64)> = None;
-    let mut deepest: Option<f64> = None;
-    let mut rose = false;
-    // Under `wave`: impacts seen so far (a new one starts the search for the deepest point
-    // again).
-    let mut impacts_seen = 1;
-    // Under `wave`: the rod has moved down since the last impact that restarted the search
-    // (the deepest point is where a descent stops, not the impact's own instant).
-    let mut descended = true;
-    let sample_now = |w: &World, settling: bool| {
-        let rod = w
-            .rod
-            .as_ref()
-            .map(|r| (r.velocity, r.soil_force, r.last_drive));
-        let (vz, soil, drv) = rod.unwrap_or_default();
-        let (f_top, v_top) = w
-            .rod
-            .as_ref()
-            .and_then(|r| r.wave.as_ref())
-            .map_or((drv, -vz), |wr| wr.bars.top());
-        BlowSample {
-            blow: number,
-            t: w.time - t0,
-            sim_time: w.time,
-            f_drv: drv,
-            f_soil: soil,
-            velocity: -vz,
-            penetration: set(w),
-            w_h: w.ledger.w_h,
-            u_r: w.ledger.u_r,
-            e_blow: w.ledger.w_h + w.ledger.u_r,
-            ledger: ledger_now(w, &base, g),
-            unbalanced: w.unbalanced,
-            settling,
-            f_top,
-            v_top,
-        }
-    };
+    let mut stage = Stage::Dynamic;
+    let mut search = SwitchSearch::new();
     let end;
     let mut stop: Option<Stop> = None;
     let mut watch = RestWatch::new();
@@ -468,7 +617,8 @@ pub fn blow(
         // The rest test needs the ratio only on steps that end with the rod slower than
         // rest_velocity: measured after every settling step that ended below REST_WATCH
         // times it.
-        let measured = ahead >= next_sample || ahead >= b.max_duration || (settling && watch.slow);
+        let measured =
+            ahead >= next_sample || ahead >= b.max_duration || (stage.settling() && watch.slow);
         if measured {
             w.measure_unbalanced_next_step();
         }
@@ -482,104 +632,55 @@ pub fn blow(
         // rings with every reflection.
         let vz =
             wave_mean_velocity(w).unwrap_or_else(|| w.rod.as_ref().map_or(0.0, |r| r.velocity));
-        // Under `wave` the switch comes with the hammer on the anvil (resting or riding the
-        // rod), so that it cannot strike again from a height; a new impact of the hammer as
-        // a body on the rod, at a tenth of the first one's speed or more, starts the search
-        // for the deepest point again (slower ones are the hammer riding the rod while its
-        // waves open and close the contact, or settling on the anvil).
-        let hammer_down = match w.rod.as_ref().and_then(|r| r.wave.as_ref()) {
-            None => true,
-            Some(wr) => {
-                let imp = wr.bars.impacts();
-                if imp.len() > impacts_seen && switch.is_none() {
-                    let v0 = imp[0].speed;
-                    if imp[impacts_seen..].iter().any(|i| i.body_speed >= 0.1 * v0) {
-                        deepest = None;
-                        rose = false;
-                        descended = false;
-                    }
-                    impacts_seen = imp.len();
-                }
-                wr.bars.in_contact()
-            }
-        };
-        descended |= vz < 0.0;
-        let now = set(w);
+        let hammer_down = matches!(stage, Stage::Dynamic) && search.observe(w, vz);
+        let now = start.set(w, ch);
         peak = peak.max(now);
         sampled_last = t >= next_sample;
         if sampled_last {
-            next_sample = t + sample_dt;
+            next_sample = t + SAMPLE_INTERVAL;
             w.settle();
-            mon.sample(w, ch, &sample_now(w, settling));
+            mon.sample(
+                w,
+                ch,
+                &sample_now(w, ch, &start, number, g, stage.settling()),
+            );
         }
+        // Against the hard stop: the ETA is then an upper bound.
         if !tick(
             mon,
             w,
             ch,
             Phase::Blow(number),
-            // Against the hard stop: the ETA is then an upper bound.
             (t / b.max_duration).min(0.99),
         ) {
             stop = Some(Stop::Cancelled);
             end = BlowEnd::Cancelled;
             break;
         }
-        if settling {
+        if stage.settling() {
             if watch.update(w, b, t, measured) {
                 end = BlowEnd::Rest;
                 break;
             }
         } else {
-            if switch.is_none() {
-                // The deepest point: the rod's velocity first falls to zero after t_max.
-                if deepest.is_none() && descended && t > force.t_max && vz >= 0.0 {
-                    deepest = Some(t);
-                }
-                // With `rebound`, the switch waits for the top of the rod's rise (vz is
-                // upwards positive), unless it does not rise within the rest duration.
-                let at_switch = match (deepest, b.switch_at) {
-                    (None, _) => false,
-                    (Some(_), SwitchAt::Deepest) => hammer_down,
-                    (Some(t_deep), SwitchAt::Rebound) => {
-                        rose |= vz > b.rest_velocity;
-                        hammer_down
-                            && if rose {
-                                vz <= 0.0
-                            } else {
-                                t >= t_deep + b.rest_duration
-                            }
-                    }
+            if matches!(stage, Stage::Dynamic) && search.reached(b, force.t_max, t, vz, hammer_down)
+            {
+                let switch = Switch {
+                    t,
+                    set: now,
+                    e_blow: w.ledger.w_h + w.ledger.u_r,
                 };
-                if at_switch {
-                    switch = Some((t, now, w.ledger.w_h + w.ledger.u_r));
-                    mon.log(format!(
-                        "blow {number}: {} at {:.2} ms, {:.3} mm; settling{}",
-                        match b.switch_at {
-                            SwitchAt::Deepest => "deepest",
-                            SwitchAt::Rebound => "rebound's top",
-                        },
-                        t * 1e3,
-                        now * 1e3,
-                        if b.switch_delay > 0.0 {
-                            format!(" from {:.2} ms", (t + b.switch_delay) * 1e3)
-                        } else {
-                            String::new()
-                        }
-                    ));
-                }
+                log_switch(mon, b, number, &switch);
+                stage = Stage::Switched(switch);
             }
-            if let Some((t_switch, _, _)) = switch {
-                if t >= t_switch + b.switch_delay {
-                    settling = true;
-                    settle_from = Some((w.step_count, std::time::Instant::now()));
-                    w.params.damping = p.damping.settle();
-                    w.params.dt_fraction = p.numerics.settle_fraction();
-                    if let Some(r) = &mut w.rod {
-                        r.damping = p.damping.settle();
-                        if let Some(wr) = &mut r.wave {
-                            wr.bars.set_damping(p.damping.settle());
-                        }
-                    }
+            if let Stage::Switched(switch) = stage {
+                if t >= switch.t + b.switch_delay {
+                    stage = Stage::Settling {
+                        switch,
+                        steps0: w.step_count,
+                        clock: std::time::Instant::now(),
+                    };
+                    start_settling(w, p);
                 }
             }
         }
@@ -591,20 +692,73 @@ pub fn blow(
     w.settle();
     // The series ends on the blow's final state, so its last row is the summary's.
     if !sampled_last && !matches!(end, BlowEnd::Cancelled) {
-        mon.sample(w, ch, &sample_now(w, settling));
+        mon.sample(
+            w,
+            ch,
+            &sample_now(w, ch, &start, number, g, stage.settling()),
+        );
     }
     if let Some(r) = &mut w.rod {
         r.damping = 0.0;
     }
-    let t_eq = w.time - t0;
-    let ledger = ledger_now(w, &base, g);
-    let wave_blow = wave_result(w);
+    let result = measure(w, ch, p, number, &start, &force, peak, end, &stage, &watch);
+    w.set_ledger(false);
+    match stop {
+        Some(s) => Err(Box::new((s, Some(result)))),
+        None => Ok(result),
+    }
+}
+
+fn log_switch(mon: &mut dyn Monitor, b: &Blow, number: u32, switch: &Switch) {
+    mon.log(format!(
+        "blow {number}: {} at {:.2} ms, {:.3} mm; settling{}",
+        match b.switch_at {
+            SwitchAt::Deepest => "deepest",
+            SwitchAt::Rebound => "rebound's top",
+        },
+        switch.t * 1e3,
+        switch.set * 1e3,
+        if b.switch_delay > 0.0 {
+            format!(" from {:.2} ms", (switch.t + b.switch_delay) * 1e3)
+        } else {
+            String::new()
+        }
+    ));
+}
+
+/// The blow's measures (model.md §7) at its end.
+#[allow(clippy::too_many_arguments)]
+fn measure(
+    w: &World,
+    ch: &ChamberWalls,
+    p: &Preset,
+    number: u32,
+    start: &BlowStart,
+    force: &Fairhurst,
+    peak: f64,
+    end: BlowEnd,
+    stage: &Stage,
+    watch: &RestWatch,
+) -> BlowResult {
+    // `blow` checked these before it ran.
+    let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
+        return BlowResult::default();
+    };
+    let g = p.gravity.acceleration;
+    let t_eq = w.time - start.t0;
+    let ledger = ledger_now(w, &start.base, g);
     let (w_h, u_r) = (w.ledger.w_h, w.ledger.u_r);
     let e_blow = w_h + u_r;
-    let er = e_blow / (h.mass * g * h.drop);
-    let penetration = set(w);
-    let n = (penetration > 0.0).then(|| 0.30 / penetration);
-    let result = BlowResult {
+    let potential = h.mass * g * h.drop;
+    let er = e_blow / potential;
+    let penetration = start.set(w, ch);
+    let n = (penetration > 0.0).then(|| SPT_DEPTH / penetration);
+    let switch = stage.switch();
+    let settle_from = match stage {
+        Stage::Settling { steps0, clock, .. } => Some((*steps0, *clock)),
+        _ => None,
+    };
+    BlowResult {
         blow: number,
         eta_d: b.eta_d,
         rod_length: rod_p.length,
@@ -613,16 +767,16 @@ pub fn blow(
         t_max: force.t_max,
         t_eq,
         end,
-        t_switch: switch.map(|s| s.0),
+        t_switch: switch.map(|s| s.t),
         w_h,
         u_r,
         e_blow,
         er,
         penetration,
         penetration_peak: peak,
-        penetration_switch: switch.map_or(0.0, |s| s.1),
+        penetration_switch: switch.map_or(0.0, |s| s.set),
         seating_sink: 0.0,
-        e_blow_switch: switch.map_or(e_blow, |s| s.2),
+        e_blow_switch: switch.map_or(e_blow, |s| s.e_blow),
         r_eff: (penetration > 0.0).then(|| e_blow / penetration),
         quake: peak - penetration,
         r_p: (peak + penetration > 0.0).then(|| 2.0 * e_blow / (peak + penetration)),
@@ -631,25 +785,20 @@ pub fn blow(
         walls: b.walls,
         end_velocity: -w.rod.as_ref().map_or(0.0, |r| r.velocity),
         n,
-        n60: n.map(|n| n * er / 0.6),
+        n60: n.map(|n| n * er / ER_REFERENCE),
         ledger,
         confinement: p.specimen.confinement,
-        steps: w.step_count - steps0,
-        rebuilds: w.rebuilds - rebuilds0,
-        wall_seconds: wall_clock.elapsed().as_secs_f64(),
+        steps: w.step_count - start.steps0,
+        rebuilds: w.rebuilds - start.rebuilds0,
+        wall_seconds: start.clock.elapsed().as_secs_f64(),
         settling_steps: settle_from.map_or(0, |(s, _)| w.step_count - s),
         settling_wall_seconds: settle_from.map_or(0.0, |(_, t)| t.elapsed().as_secs_f64()),
         rest_last_unmet: watch.last_unmet,
         driving: p.driving.model,
         e_top: w_h,
-        er_top: w_h / (h.mass * g * h.drop),
+        er_top: w_h / potential,
         e_soil: -w.ledger.w_soil,
-        n60_top: n.map(|n| n * w_h / (h.mass * g * h.drop) / 0.6),
-        wave: wave_blow,
-    };
-    w.set_ledger(false);
-    match stop {
-        Some(s) => Err(Box::new((s, Some(result)))),
-        None => Ok(result),
+        n60_top: n.map(|n| n * w_h / potential / ER_REFERENCE),
+        wave: wave_result(w),
     }
 }
