@@ -2,12 +2,13 @@
 //! Emits [`SimEvent`]s to every sink; the last event is always `Finished`.
 
 use crate::model::phases::{self, Monitor, Stop};
-use crate::model::preset::{ColorBy, Preset, Subset};
+use crate::model::preset::{Blow, ColorBy, Preset, RodSpec, Subset};
 use crate::model::scene::{self, ChamberWalls};
 use crate::protocol::events::{
-    BlowSample, Command, EventSink, Geometry, Phase, Progress, SimEvent, Snapshot, SnapshotRequest,
+    BlowEnd, BlowResult, BlowSample, Command, EventSink, Geometry, Phase, Progress, SimEvent,
+    Snapshot, SnapshotRequest,
 };
-use crate::protocol::summary::{InstallSummary, SpecimenSummary, Summary};
+use crate::protocol::summary::{InstallSummary, SeatingSummary, SpecimenSummary, Summary};
 use crate::run::checkpoint::{Key, Kind};
 use crate::sim::World;
 use glam::DVec3;
@@ -523,6 +524,26 @@ fn specimen_info(w: &World, ch: &ChamberWalls) -> SpecimenSummary {
     }
 }
 
+/// What the phases share: the preset, the run's options, the world and its chamber, and the
+/// steps taken so far (loaded states take none).
+struct Run<'p> {
+    p: &'p Preset,
+    opts: &'p RunOptions,
+    w: World,
+    ch: ChamberWalls,
+    steps: u64,
+}
+
+impl Run<'_> {
+    /// The checkpoint key of `kind`'s state, if the run keeps checkpoints.
+    fn key(&self, kind: Kind) -> Option<Key> {
+        self.opts
+            .checkpoint_dir
+            .as_deref()
+            .map(|dir| Key::new(kind, self.p, dir))
+    }
+}
+
 /// Run the phases into `summary`; `cut` gets the reason when a sequence stops short of its
 /// blows without a failure (the tip too close to the base plate).
 fn run_phases(
@@ -532,8 +553,7 @@ fn run_phases(
     summary: &mut Summary,
     cut: &mut Option<String>,
 ) -> Result<(), Stop> {
-    let (mut w, mut ch, final_radii) =
-        scene::specimen_world(p).map_err(|e| Stop::Failed(e.to_string()))?;
+    let (w, ch, final_radii) = scene::specimen_world(p).map_err(|e| Stop::Failed(e.to_string()))?;
     summary.particles = w.len();
     d.log(format!(
         "{} particles in a {:.3} m × {:.3} m chamber",
@@ -541,30 +561,61 @@ fn run_phases(
         p.chamber.diameter,
         p.chamber.height
     ));
-    let steps_at = |w: &World| w.step_count;
-    let mut steps = 0u64;
-
-    // Specimen: from checkpoint, or prepared and saved.
-    let key = |kind| {
-        opts.checkpoint_dir
-            .as_deref()
-            .map(|dir| Key::new(kind, p, dir))
+    let mut run = Run {
+        p,
+        opts,
+        w,
+        ch,
+        steps: 0,
     };
-    let spec_key = key(Kind::Specimen);
-    let loaded = try_restore(&mut w, d, spec_key.as_ref()).is_some();
+    specimen_phase(&mut run, d, summary, &final_radii)?;
+    let Some(rod) = &p.rod else {
+        return Ok(());
+    };
+    let push = install_phase(&mut run, d, summary, rod)?;
+    let Some(blow_p) = &p.blow else {
+        return Ok(());
+    };
+    let seating_sink = if blow_p.seating {
+        seating_phase(&mut run, d, summary)?
+    } else {
+        0.0
+    };
+    blow_phases(
+        &mut run,
+        d,
+        summary,
+        cut,
+        blow_p,
+        seating_sink,
+        push.final_mean,
+    )
+}
+
+/// The specimen: from its checkpoint, or prepared and saved.
+fn specimen_phase(
+    run: &mut Run,
+    d: &mut Driver,
+    summary: &mut Summary,
+    final_radii: &[f64],
+) -> Result<(), Stop> {
+    let p = run.p;
+    let key = run.key(Kind::Specimen);
+    let loaded = try_restore(&mut run.w, d, key.as_ref()).is_some();
     let t = Instant::now();
     let mut prepare_steps = 0;
     if !loaded {
-        w.law.friction = p.specimen.prep_friction;
-        let s0 = steps_at(&w);
-        phases::prepare(&mut w, &ch, &final_radii, p, d)?;
-        prepare_steps = w.step_count - s0;
-        steps += prepare_steps;
-        store(&mut w, d, spec_key.as_ref(), String::new());
+        run.w.law.friction = p.specimen.prep_friction;
+        let s0 = run.w.step_count;
+        phases::prepare(&mut run.w, &run.ch, final_radii, p, d)?;
+        prepare_steps = run.w.step_count - s0;
+        run.steps += prepare_steps;
+        store(&mut run.w, d, key.as_ref(), String::new());
     }
+    let (w, ch) = (&mut run.w, &mut run.ch);
     w.law.friction = p.sand.friction;
-    ch.update_areas(&mut w);
-    summary.specimen = specimen_info(&w, &ch);
+    ch.update_areas(w);
+    summary.specimen = specimen_info(w, ch);
     summary.specimen.from_checkpoint = loaded;
     summary.specimen.wall_seconds = t.elapsed().as_secs_f64();
     summary.specimen.steps = prepare_steps;
@@ -577,20 +628,27 @@ fn run_phases(
         summary.specimen.stress_lateral,
         summary.specimen.coordination
     ));
-    summary.run.steps = steps;
+    summary.run.steps = run.steps;
+    Ok(())
+}
 
-    let Some(rod_preset) = &p.rod else {
-        return Ok(());
-    };
-    // Installation: the rod's tip starts flush with the top wall, sealing the hole.
-    ch.open_hole(&mut w, rod_preset.diameter / 2.0);
-    let start_tip = ch.z_top(&w);
-    w.set_rod(scene::rod_part(p, start_tip));
-    let inst_key = key(Kind::Installed);
-    let info = try_restore(&mut w, d, inst_key.as_ref());
+/// The installation: the rod's tip starts flush with the top wall, sealing the hole, and is
+/// pushed to depth; from its checkpoint (with the push's figures) or run and saved.
+fn install_phase(
+    run: &mut Run,
+    d: &mut Driver,
+    summary: &mut Summary,
+    rod: &RodSpec,
+) -> Result<phases::PushForce, Stop> {
+    let p = run.p;
+    run.ch.open_hole(&mut run.w, rod.diameter / 2.0);
+    let start_tip = run.ch.z_top(&run.w);
+    run.w.set_rod(scene::rod_part(p, start_tip));
+    let key = run.key(Kind::Installed);
+    let info = try_restore(&mut run.w, d, key.as_ref());
     let loaded = info.is_some();
     // Wall areas follow the walls a restored state moved.
-    ch.update_areas(&mut w);
+    run.ch.update_areas(&mut run.w);
     let t = Instant::now();
     // The push's figures travel with the installed state, so a summary reads the same
     // whether or not the state was loaded.
@@ -599,42 +657,27 @@ fn run_phases(
         .unwrap_or_default();
     let mut install_steps = 0;
     if !loaded {
-        let s0 = w.step_count;
-        push = phases::install(&mut w, &ch, p, d)?;
-        install_steps = w.step_count - s0;
-        d.log(format!(
-            "push resistance: max {:.0} N, last quarter {:.0} N (rod weight at l = {} m: {:.0} N)",
-            push.max,
-            push.final_mean,
-            rod_preset.length,
-            rod_preset.mass() * p.gravity.acceleration
-        ));
-        d.log(format!(
-            "push: largest contact overlap {:.3} of the smaller radius (install.overlap_cap {}; the blows run under numerics.overlap_cap {})",
-            push.max_overlap,
-            p.install_overlap_cap(),
-            p.numerics.overlap_cap
-        ));
-        if let Some(z) = push.refusal_depth {
-            d.log(format!(
-                "refusal: the push resistance reached the push capacity {:.0} N (install.max_force; by default the peak hammer force at η_d = 1) at a tip depth of {z:.4} m, short of install.depth; the blows start from there",
-                p.push_limit()
-            ));
-        }
-        steps += w.step_count - s0;
+        let s0 = run.w.step_count;
+        push = phases::install(&mut run.w, &run.ch, p, d)?;
+        install_steps = run.w.step_count - s0;
+        log_push(d, p, rod, &push);
+        run.steps += install_steps;
         store(
-            &mut w,
+            &mut run.w,
             d,
-            inst_key.as_ref(),
+            key.as_ref(),
             serde_json::to_string(&push).unwrap_or_default(),
         );
     }
-    let rod = w.rod.as_ref().map(|r| (r.tip_z, r.soil_force));
-    let (tip_z, soil) = rod.unwrap_or_default();
-    let depth = ch.z_top(&w) - tip_z;
+    let (tip_z, soil) = run
+        .w
+        .rod
+        .as_ref()
+        .map(|r| (r.tip_z, r.soil_force))
+        .unwrap_or_default();
     summary.install = Some(InstallSummary {
         tip_z,
-        depth,
+        depth: run.ch.z_top(&run.w) - tip_z,
         soil_force: soil,
         push_force_max: push.max,
         push_force_final: push.final_mean,
@@ -645,80 +688,117 @@ fn run_phases(
         wall_seconds: t.elapsed().as_secs_f64(),
         steps: install_steps,
     });
-    summary.run.steps = steps;
+    summary.run.steps = run.steps;
+    Ok(push)
+}
 
-    let Some(blow_p) = &p.blow else {
-        return Ok(());
-    };
-    let mut seating_sink = 0.0;
-    if blow_p.seating {
-        // Seated states are checkpointed too: every η_d of a rod length seats alike.
-        let seat_key = key(Kind::Seated);
-        let info = try_restore(&mut w, d, seat_key.as_ref());
-        ch.update_areas(&mut w);
-        let restored = info
-            .and_then(|i| serde_json::from_str::<crate::protocol::summary::SeatingSummary>(&i).ok())
-            .map(|s| crate::protocol::summary::SeatingSummary {
-                from_checkpoint: true,
-                wall_seconds: 0.0,
-                ..s
-            });
-        let mut seat = match restored {
-            Some(s) => {
-                d.log(format!(
-                    "seating: the rod sank {:.3} mm under its weight (from the checkpoint)",
-                    s.sink * 1e3
-                ));
-                s
-            }
-            None => {
-                let s0 = w.step_count;
-                let s = phases::seat(&mut w, &ch, p, d)?;
-                steps += w.step_count - s0;
-                store(
-                    &mut w,
-                    d,
-                    seat_key.as_ref(),
-                    serde_json::to_string(&s).unwrap_or_default(),
-                );
-                s
-            }
-        };
-        summary.run.steps = steps;
-        seating_sink = seat.sink;
-        if let Some(duration) = opts.equilibrium_check {
-            let c = phases::equilibrium_check(&w, &ch, p, duration)?;
-            d.log(format!(
-                "pre-blow equilibrium, every wall and the rod held for {:.1} ms at damping {}: stresses {:.1} / {:.1} / {:.1} → {:.1} / {:.1} / {:.1} kPa, largest change {:.2} %",
-                c.duration * 1e3,
-                p.damping.blow,
-                c.start[0] / 1e3,
-                c.start[1] / 1e3,
-                c.start[2] / 1e3,
-                c.end[0] / 1e3,
-                c.end[1] / 1e3,
-                c.end[2] / 1e3,
-                c.max_relative_change * 100.0
-            ));
-            seat.equilibrium = Some(c);
-        }
-        summary.seating = Some(seat);
+fn log_push(d: &mut Driver, p: &Preset, rod: &RodSpec, push: &phases::PushForce) {
+    d.log(format!(
+        "push resistance: max {:.0} N, last quarter {:.0} N (rod weight at l = {} m: {:.0} N)",
+        push.max,
+        push.final_mean,
+        rod.length,
+        rod.mass() * p.gravity.acceleration
+    ));
+    d.log(format!(
+        "push: largest contact overlap {:.3} of the smaller radius (install.overlap_cap {}; the blows run under numerics.overlap_cap {})",
+        push.max_overlap,
+        p.install_overlap_cap(),
+        p.numerics.overlap_cap
+    ));
+    if let Some(z) = push.refusal_depth {
+        d.log(format!(
+            "refusal: the push resistance reached the push capacity {:.0} N (install.max_force; by default the peak hammer force at η_d = 1) at a tip depth of {z:.4} m, short of install.depth; the blows start from there",
+            p.push_limit()
+        ));
     }
+}
+
+/// Seating: the rod sinks under its weight to rest; from its checkpoint (every η_d of a rod
+/// length seats alike) or run and saved. Returns the sink, m.
+fn seating_phase(run: &mut Run, d: &mut Driver, summary: &mut Summary) -> Result<f64, Stop> {
+    let p = run.p;
+    let key = run.key(Kind::Seated);
+    let info = try_restore(&mut run.w, d, key.as_ref());
+    run.ch.update_areas(&mut run.w);
+    let restored = info
+        .and_then(|i| serde_json::from_str::<SeatingSummary>(&i).ok())
+        .map(|s| SeatingSummary {
+            from_checkpoint: true,
+            wall_seconds: 0.0,
+            ..s
+        });
+    let mut seat = match restored {
+        Some(s) => {
+            d.log(format!(
+                "seating: the rod sank {:.3} mm under its weight (from the checkpoint)",
+                s.sink * 1e3
+            ));
+            s
+        }
+        None => {
+            let s0 = run.w.step_count;
+            let s = phases::seat(&mut run.w, &run.ch, p, d)?;
+            run.steps += run.w.step_count - s0;
+            store(
+                &mut run.w,
+                d,
+                key.as_ref(),
+                serde_json::to_string(&s).unwrap_or_default(),
+            );
+            s
+        }
+    };
+    summary.run.steps = run.steps;
+    if let Some(duration) = run.opts.equilibrium_check {
+        let c = phases::equilibrium_check(&run.w, &run.ch, p, duration)?;
+        d.log(format!(
+            "pre-blow equilibrium, every wall and the rod held for {:.1} ms at damping {}: stresses {:.1} / {:.1} / {:.1} → {:.1} / {:.1} / {:.1} kPa, largest change {:.2} %",
+            c.duration * 1e3,
+            p.damping.blow,
+            c.start[0] / 1e3,
+            c.start[1] / 1e3,
+            c.start[2] / 1e3,
+            c.end[0] / 1e3,
+            c.end[1] / 1e3,
+            c.end[2] / 1e3,
+            c.max_relative_change * 100.0
+        ));
+        seat.equilibrium = Some(c);
+    }
+    let sink = seat.sink;
+    summary.seating = Some(seat);
+    Ok(sink)
+}
+
+/// The blows of the sequence, each from the previous one at rest, until `blow.count` or the
+/// tip closer to the base plate than `blow.min_clearance` (the reason goes to `cut`).
+#[allow(clippy::too_many_arguments)]
+fn blow_phases(
+    run: &mut Run,
+    d: &mut Driver,
+    summary: &mut Summary,
+    cut: &mut Option<String>,
+    blow_p: &Blow,
+    seating_sink: f64,
+    push_resistance: f64,
+) -> Result<(), Stop> {
+    let p = run.p;
     for k in 1..=blow_p.count {
-        let s0 = w.step_count;
-        let r = phases::blow(&mut w, &ch, p, k, d);
-        d.closing_frame(&w, &ch);
-        steps += w.step_count - s0;
-        summary.run.steps = steps;
-        summary.run.dt = w.dt;
-        let attach = |mut res: crate::protocol::events::BlowResult| {
+        let s0 = run.w.step_count;
+        let r = phases::blow(&mut run.w, &run.ch, p, k, d);
+        d.closing_frame(&run.w, &run.ch);
+        run.steps += run.w.step_count - s0;
+        summary.run.steps = run.steps;
+        summary.run.dt = run.w.dt;
+        let attach = |mut res: BlowResult| {
             res.seating_sink = seating_sink;
-            res.push_resistance = push.final_mean;
+            res.push_resistance = push_resistance;
             res
         };
         match r.map(attach) {
             Ok(res) => {
-                if res.end == crate::protocol::events::BlowEnd::MaxDuration {
+                if res.end == BlowEnd::MaxDuration {
                     d.log(format!(
                         "blow {k}: the rod was still moving at {:.2} mm/s when blow.max_duration = {} s stopped it (deepest {:.2} mm): Δρ had not settled",
                         res.end_velocity * 1e3,
