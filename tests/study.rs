@@ -293,6 +293,57 @@ fn tiny_sequence_study_is_the_same_split_or_whole_and_collect_names_what_is_miss
     );
 }
 
+/// Under `driving.model = "wave"` a study is the same whole or split: a two-length rod sweep
+/// of `tiny` over two seeds, two blows a case, run by `study` and case by case with
+/// `--case` then `--collect`, gives the same seeds.csv, cases.csv and verdicts.json to the
+/// byte, and the rows carry the energy at the rod's top (er_top > 0, n60_top = N·er_top/0.6).
+#[test]
+fn a_wave_study_is_the_same_split_or_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let sweep = [
+        "--set",
+        "driving.model=wave",
+        "--set",
+        "sweep.rod_length=[3.0, 10.0]",
+        "--set",
+        "blow.count=2",
+        "--seeds",
+        "1,2",
+    ];
+    let run = |dir: &Path, extra: &[&str]| {
+        let mut a = vec!["study", "presets/tiny.toml", "--out", dir.to_str().unwrap()];
+        a.extend(sweep);
+        a.extend(extra);
+        spt(&a, tmp.path());
+    };
+    let whole = tmp.path().join("whole");
+    run(&whole, &[]);
+    let split = tmp.path().join("split");
+    for k in [3, 1, 0, 2] {
+        run(&split, &["--case", &k.to_string()]);
+    }
+    let split_s = split.to_str().unwrap().to_string();
+    run(&split, &["--collect", &split_s]);
+    for f in ["seeds.csv", "cases.csv", "verdicts.json"] {
+        assert_eq!(
+            std::fs::read_to_string(split.join(f)).unwrap(),
+            std::fs::read_to_string(whole.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    let seeds = std::fs::read_to_string(whole.join("seeds.csv")).unwrap();
+    let (n, er_top, n60_top) = (
+        column(&seeds, "N"),
+        column(&seeds, "er_top"),
+        column(&seeds, "n60_top"),
+    );
+    assert_eq!(n.len(), 4, "{seeds}");
+    for k in 0..4 {
+        assert!(er_top[k] > 0.0, "{seeds}");
+        assert!((n60_top[k] - n[k] * er_top[k] / 0.6).abs() <= 1e-12 * n60_top[k]);
+    }
+}
+
 /// `--target-ci`: seeds are added one at a time until every point's N60 interval is narrow
 /// enough, and never beyond `--max-seeds`. A target no study of two seeds can meet (an
 /// interval of high/low ≤ 1.0002) runs exactly the cap; a loose one (high/low ≤ 19) stops at
