@@ -78,7 +78,8 @@ impl Monitor for Probe {
 fn main() -> anyhow::Result<()> {
     let (p, mut w, ch) = common::installed_from_args("settling_probe")?;
     let mut probe = Probe::default();
-    let seat = phases::seat(&mut w, &ch, &p, &mut probe).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    let seat = phases::seat(&mut w, &ch, &p.seating_inputs(), &mut probe)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     println!("seating sink {:.3} mm", seat.sink * 1e3);
     // SETTLING_PROBE_BLOW_ONLY=1 leaves the equilibrium checks out.
     let checks = std::env::var_os("SETTLING_PROBE_BLOW_ONLY").is_none();

@@ -77,7 +77,8 @@ fn main() -> anyhow::Result<()> {
         work: Vec::new(),
         last: Vec::new(),
     };
-    phases::seat(&mut w, &ch, &p, &mut probe).map_err(|e| anyhow::anyhow!("{e:?}"))?;
+    phases::seat(&mut w, &ch, &p.seating_inputs(), &mut probe)
+        .map_err(|e| anyhow::anyhow!("{e:?}"))?;
     let b =
         phases::blow(&mut w, &ch, &p, 1, &mut probe).map_err(|e| anyhow::anyhow!("{:?}", e.0))?;
     println!(

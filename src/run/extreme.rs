@@ -193,7 +193,7 @@ fn run_preset(p: &Preset, checkpoints: &Path, threads: usize) -> anyhow::Result<
         };
         // Seating is part of the blow protocol, watched like the blow.
         let seated = match p.blow.as_ref().is_some_and(|b| b.seating) {
-            true => phases::seat(&mut w, &ch, p, &mut watch).map(|_| ()),
+            true => phases::seat(&mut w, &ch, &p.seating_inputs(), &mut watch).map(|_| ()),
             false => Ok(()),
         };
         let result = match seated {

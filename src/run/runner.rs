@@ -738,7 +738,7 @@ fn seating_phase(run: &mut Run, d: &mut Driver, summary: &mut Summary) -> Result
         }
         None => {
             let s0 = run.w.step_count;
-            let s = phases::seat(&mut run.w, &run.ch, p, d)?;
+            let s = phases::seat(&mut run.w, &run.ch, &p.seating_inputs(), d)?;
             run.steps += run.w.step_count - s0;
             store(
                 &mut run.w,

@@ -2,7 +2,9 @@
 //! dynamic and settling stages with the energy ledger and the settled set.
 
 use super::*;
-use crate::model::preset::{Blow, BlowWalls, DrivingModel, Hammer, Preset, RodSpec, SwitchAt};
+use crate::model::preset::{
+    Blow, BlowWalls, DrivingModel, Hammer, Preset, Rest, RodSpec, SeatingInputs, SwitchAt,
+};
 use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
 use crate::protocol::measures::{HammerImpact, RestLastUnmet, WaveBlow, ER_REFERENCE, SPT_DEPTH};
 use crate::protocol::summary::{EquilibriumCheck, SeatingSummary};
@@ -56,10 +58,16 @@ fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
 }
 
 /// Walls from seating on, as `blow.walls` says, with the servo's response fixed in sim time
-/// (so that Δρ does not depend on Δt). Call after Δt is set: the servo's speed cap follows it.
-fn blow_walls(w: &mut World, ch: &ChamberWalls, p: &Preset, b: &Blow) {
-    let target = p.specimen.confinement;
-    match b.walls {
+/// (so that Δρ does not depend on Δt); `target` is the servo's stress, Pa. Call after Δt is
+/// set: the servo's speed cap follows it.
+fn blow_walls(
+    w: &mut World,
+    ch: &ChamberWalls,
+    target: f64,
+    walls: BlowWalls,
+    servo_response: Option<f64>,
+) {
+    match walls {
         BlowWalls::Servo => ch.set_servo(w, Some(target)),
         BlowWalls::Held => ch.set_servo(w, None),
         BlowWalls::Lid => {
@@ -67,7 +75,7 @@ fn blow_walls(w: &mut World, ch: &ChamberWalls, p: &Preset, b: &Blow) {
             ch.hold(w, ch.top);
         }
     }
-    let tau = b.servo_response.unwrap_or_else(|| w.rayleigh_dt());
+    let tau = servo_response.unwrap_or_else(|| w.rayleigh_dt());
     ch.set_servo_response(w, tau);
     // A servo wall in a blow follows a packing whose grains move at up to the rod's speed:
     // the quasi-static cap would hold it back and let its stress run above the target.
@@ -111,20 +119,20 @@ impl RestWatch {
 
     /// After a step at time `t` (which measured the unbalanced ratio if `measured`): whether
     /// rest has now held for the whole `rest_duration`.
-    fn update(&mut self, w: &World, b: &Blow, t: f64, measured: bool) -> bool {
+    fn update(&mut self, w: &World, rest: &Rest, t: f64, measured: bool) -> bool {
         let mut v = w.rod.as_ref().map_or(0.0, |r| r.velocity.abs());
         // Under `wave` the rod and the hammer wait for every cell of both bars.
         if let Some(wr) = w.rod.as_ref().and_then(|r| r.wave.as_ref()) {
             let (vh, vr) = wr.bars.max_speeds();
             v = v.max(vh).max(vr);
         }
-        self.slow = v < REST_WATCH * b.rest_velocity;
+        self.slow = v < REST_WATCH * rest.velocity;
         let walls_still = w
             .walls
             .iter()
-            .all(|wall| wall.servo.is_none() || wall.speed.abs() < b.rest_wall_speed);
-        let rod_still = v < b.rest_velocity;
-        let balanced = measured && w.unbalanced < b.rest_unbalanced;
+            .all(|wall| wall.servo.is_none() || wall.speed.abs() < rest.wall_speed);
+        let rod_still = v < rest.velocity;
+        let balanced = measured && w.unbalanced < rest.unbalanced;
         let last = self.last_unmet.get_or_insert(RestLastUnmet {
             rod: t,
             unbalanced: t,
@@ -145,7 +153,7 @@ impl RestWatch {
             return false;
         }
         let since = *self.since.get_or_insert(t);
-        t - since >= b.rest_duration
+        t - since >= rest.duration
     }
 }
 
@@ -233,32 +241,33 @@ fn wave_result(w: &World) -> Option<Box<WaveBlow>> {
 
 /// Seating (model.md §5.1): the rod, freed from the installation's hold, sinks under its
 /// own weight (no driving force) at the settling damping, with the blows' walls, until at
-/// rest by the settling criterion or `blow.max_duration`.
+/// rest by the settling criterion or `blow.max_duration`. It reads only `inputs`, the
+/// seated state's key.
 pub fn seat(
     w: &mut World,
     ch: &ChamberWalls,
-    p: &Preset,
+    inputs: &SeatingInputs,
     mon: &mut dyn Monitor,
 ) -> Result<SeatingSummary, Stop> {
-    settled(w, |w| seat_steps(w, ch, p, mon))
+    settled(w, |w| seat_steps(w, ch, inputs, mon))
 }
 
 fn seat_steps(
     w: &mut World,
     ch: &ChamberWalls,
-    p: &Preset,
+    s: &SeatingInputs,
     mon: &mut dyn Monitor,
 ) -> Result<SeatingSummary, Stop> {
-    let (Some(b), Some(rod_p)) = (&p.blow, &p.rod) else {
-        return Err(Stop::Failed("seating needs [blow] and [rod]".into()));
+    let Some(rod_p) = &s.rod else {
+        return Err(Stop::Failed("seating needs [rod]".into()));
     };
     let wall_clock = std::time::Instant::now();
-    w.params.dt_fraction = p.numerics.blow_fraction();
+    w.params.dt_fraction = s.blow_fraction;
     w.set_density_scale(1.0);
     w.set_unbalanced_on_request(true);
-    w.params.damping = p.damping.seat();
-    blow_walls(w, ch, p, b);
-    free_rod(w, rod_p.mass(), None, p.damping.seat());
+    w.params.damping = s.settle;
+    blow_walls(w, ch, s.confinement, s.walls, s.servo_response);
+    free_rod(w, rod_p.mass(), None, s.settle);
     // As the blow does: the lists rebuilt here, so seating starts from the same lists
     // whether the installed state came from a checkpoint (whose save rebuilds) or not.
     w.set_spatial_sort(true);
@@ -274,19 +283,19 @@ fn seat_steps(
         }
         step(w, ch)?;
         let t = w.time - t0;
-        if !tick(mon, w, ch, Phase::Seating, (t / b.max_duration).min(0.99)) {
+        if !tick(mon, w, ch, Phase::Seating, (t / s.max_duration).min(0.99)) {
             return Err(Stop::Cancelled);
         }
-        if watch.update(w, b, t, measured) {
+        if watch.update(w, &s.rest, t, measured) {
             end = BlowEnd::Rest;
             break;
         }
-        if t >= b.max_duration {
+        if t >= s.max_duration {
             end = BlowEnd::MaxDuration;
             break;
         }
     }
-    let s = SeatingSummary {
+    let summary = SeatingSummary {
         sink: depth(w) - depth0,
         duration: w.time - t0,
         end: Some(end),
@@ -299,18 +308,18 @@ fn seat_steps(
     };
     mon.log(format!(
         "seating: the rod sank {:.3} mm under its weight in {:.1} ms ({}), stresses {:.1} / {:.1} / {:.1} kPa, unbalanced {:.1e}",
-        s.sink * 1e3,
-        s.duration * 1e3,
+        summary.sink * 1e3,
+        summary.duration * 1e3,
         match end {
             BlowEnd::Rest => "at rest".to_string(),
-            _ => format!("stopped by blow.max_duration = {} s before rest", b.max_duration),
+            _ => format!("stopped by blow.max_duration = {} s before rest", s.max_duration),
         },
-        s.stresses[0] / 1e3,
-        s.stresses[1] / 1e3,
-        s.stresses[2] / 1e3,
-        s.unbalanced
+        summary.stresses[0] / 1e3,
+        summary.stresses[1] / 1e3,
+        summary.stresses[2] / 1e3,
+        summary.unbalanced
     ));
-    Ok(s)
+    Ok(summary)
 }
 
 /// The pre-blow equilibrium check: a copy of the state with every wall and the rod held,
@@ -576,7 +585,7 @@ pub fn blow(
     // the rod is slow in the settling, the rest test (see the loop).
     w.set_unbalanced_on_request(true);
     w.params.damping = p.damping.blow;
-    blow_walls(w, ch, p, b);
+    blow_walls(w, ch, p.specimen.confinement, b.walls, b.servo_response);
     let (t0, steps0, rebuilds0) = (w.time, w.step_count, w.rebuilds);
     let force = start_driving(w, p, b, h, rod_p);
     // The scene renumbers particles along a Morton curve from the start; turning it on again
@@ -606,6 +615,7 @@ pub fn blow(
     let end;
     let mut stop: Option<Stop> = None;
     let mut watch = RestWatch::new();
+    let rest = b.rest();
     loop {
         // The step that reaches the next sample time sums the strain energy and the
         // unbalanced force on the way (the same test as `sampled_last` below, in the same
@@ -658,7 +668,7 @@ pub fn blow(
             break;
         }
         if stage.settling() {
-            if watch.update(w, b, t, measured) {
+            if watch.update(w, &rest, t, measured) {
                 end = BlowEnd::Rest;
                 break;
             }

@@ -1,7 +1,8 @@
 //! What decides a checkpoint: the hashes of the specimen, the installation and the seated
 //! state, and the derived values they contain.
 
-use super::{Numerics, Preset};
+use super::{Blow, BlowWalls, Gravity, Numerics, Preset, RodSpec};
+use serde::Serialize;
 use sha2::{Digest, Sha256};
 
 impl Preset {
@@ -102,21 +103,82 @@ impl Preset {
     }
 }
 
+/// The settling criterion (model.md §5): rod speed, how long, unbalanced-force ratio and
+/// servo-wall speed. Its key is the list `[velocity, duration, unbalanced, wall_speed]`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(into = "[f64; 4]")]
+pub struct Rest {
+    pub velocity: f64,
+    pub duration: f64,
+    pub unbalanced: f64,
+    pub wall_speed: f64,
+}
+
+impl From<Rest> for [f64; 4] {
+    fn from(r: Rest) -> Self {
+        [r.velocity, r.duration, r.unbalanced, r.wall_speed]
+    }
+}
+
+impl Blow {
+    /// The settling criterion of seating and of every blow.
+    pub fn rest(&self) -> Rest {
+        Rest {
+            velocity: self.rest_velocity,
+            duration: self.rest_duration,
+            unbalanced: self.rest_unbalanced,
+            wall_speed: self.rest_wall_speed,
+        }
+    }
+}
+
+/// Everything seating (model.md §5.1) reads beyond the installed state, declared once: the
+/// seated state's checkpoint key is this struct as JSON, and `phases::seat` takes its
+/// settings from it and from nothing else, so a field it reads cannot be left out of the
+/// key. The field names are the key's.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeatingInputs {
+    /// The installed state's key ([`Preset::install_hash`]).
+    pub installed: String,
+    /// The whole rod (its mass sets the sink).
+    pub rod: Option<RodSpec>,
+    pub walls: BlowWalls,
+    pub servo_response: Option<f64>,
+    pub rest: Rest,
+    pub max_duration: f64,
+    /// Seating's damping (under the key `settle`, which it was before seating had its own
+    /// field).
+    pub settle: f64,
+    /// Seating runs at the blows' Δt fraction.
+    pub blow_fraction: f64,
+    pub gravity: Gravity,
+    /// The servo walls' target, Pa: the specimen's confinement, already in `installed`.
+    #[serde(skip)]
+    pub confinement: f64,
+}
+
 impl Preset {
-    /// Hash of what decides the seated state: the installed state, the whole rod (its mass
-    /// sets the sink), the blows' walls and servo, the settling criterion, seating's damping
-    /// (under the key `settle`, which it was before seating had its own field), and
-    /// the blow's Δt fraction (seating runs at it). A rod-length study seats once per length
-    /// and seed; an η_d study once per seed.
-    pub fn seating_hash(&self) -> String {
+    /// What seating reads (the defaults of `[blow]` without one). A rod-length study seats
+    /// once per length and seed; an η_d study once per seed.
+    pub fn seating_inputs(&self) -> SeatingInputs {
         let b = self.blow.clone().unwrap_or_default();
-        let key = serde_json::json!({
-            "installed": self.install_hash(), "rod": self.rod, "walls": b.walls,
-            "servo_response": b.servo_response,
-            "rest": [b.rest_velocity, b.rest_duration, b.rest_unbalanced, b.rest_wall_speed],
-            "max_duration": b.max_duration, "settle": self.damping.seat(),
-            "blow_fraction": self.numerics.blow_fraction(), "gravity": self.gravity,
-        });
+        SeatingInputs {
+            installed: self.install_hash(),
+            rod: self.rod.clone(),
+            walls: b.walls,
+            servo_response: b.servo_response,
+            rest: b.rest(),
+            max_duration: b.max_duration,
+            settle: self.damping.seat(),
+            blow_fraction: self.numerics.blow_fraction(),
+            gravity: self.gravity.clone(),
+            confinement: self.specimen.confinement,
+        }
+    }
+
+    /// Hash of what decides the seated state: [`SeatingInputs`].
+    pub fn seating_hash(&self) -> String {
+        let key = serde_json::to_value(self.seating_inputs()).unwrap_or_default();
         hex_sha256(key.to_string().as_bytes())
     }
 }
@@ -124,4 +186,272 @@ impl Preset {
 fn hex_sha256(bytes: &[u8]) -> String {
     let d = Sha256::digest(bytes);
     d.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    /// The checkpoint keys of every shipped preset (as is, under `wave`, with a 3 m rod), the
+    /// first 16 hex digits of the specimen, installed and seated keys: stored checkpoints
+    /// stay valid only while these hold. Seating reads nothing of the driving model, so
+    /// `wave` seats from the same state.
+    const PINNED: &[(&str, &str, &str, &str, &str)] = &[
+        (
+            "tiny",
+            "",
+            "d0463d5038e51d9c",
+            "2414b0148de8592a",
+            "361b07e29d4ebb3b",
+        ),
+        (
+            "tiny",
+            "driving.model=wave",
+            "d0463d5038e51d9c",
+            "2414b0148de8592a",
+            "361b07e29d4ebb3b",
+        ),
+        (
+            "tiny",
+            "rod.length=3.0",
+            "d0463d5038e51d9c",
+            "2414b0148de8592a",
+            "317fdbe13aa416d4",
+        ),
+        (
+            "quick",
+            "",
+            "ea29475d4da82c88",
+            "9c12794eeaae3e2f",
+            "defd40c8bf20e2c9",
+        ),
+        (
+            "quick",
+            "driving.model=wave",
+            "ea29475d4da82c88",
+            "9c12794eeaae3e2f",
+            "defd40c8bf20e2c9",
+        ),
+        (
+            "quick",
+            "rod.length=3.0",
+            "ea29475d4da82c88",
+            "9c12794eeaae3e2f",
+            "56e8f35db0288bf6",
+        ),
+        (
+            "quick-energy",
+            "",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "480a6bb69b9da735",
+        ),
+        (
+            "quick-energy",
+            "driving.model=wave",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "480a6bb69b9da735",
+        ),
+        (
+            "quick-energy",
+            "rod.length=3.0",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "4382d9333bd00c6a",
+        ),
+        (
+            "quick-rod-length",
+            "",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "480a6bb69b9da735",
+        ),
+        (
+            "quick-rod-length",
+            "driving.model=wave",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "480a6bb69b9da735",
+        ),
+        (
+            "quick-rod-length",
+            "rod.length=3.0",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "4382d9333bd00c6a",
+        ),
+        (
+            "quick-rod-length-wave",
+            "",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "480a6bb69b9da735",
+        ),
+        (
+            "quick-rod-length-wave",
+            "driving.model=wave",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "480a6bb69b9da735",
+        ),
+        (
+            "quick-rod-length-wave",
+            "rod.length=3.0",
+            "cc90e03d1911aea7",
+            "ad74c0d8d657214d",
+            "4382d9333bd00c6a",
+        ),
+        (
+            "quick-confinement",
+            "",
+            "cc90e03d1911aea7",
+            "40da3f6ed3b3eb7b",
+            "310a6505f961832f",
+        ),
+        (
+            "quick-confinement",
+            "driving.model=wave",
+            "cc90e03d1911aea7",
+            "40da3f6ed3b3eb7b",
+            "310a6505f961832f",
+        ),
+        (
+            "quick-confinement",
+            "rod.length=3.0",
+            "cc90e03d1911aea7",
+            "40da3f6ed3b3eb7b",
+            "3f92c3f03d3702b8",
+        ),
+        (
+            "paper",
+            "",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper",
+            "driving.model=wave",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper",
+            "rod.length=3.0",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "90ffd5888fb843ed",
+        ),
+        (
+            "paper-energy",
+            "",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-energy",
+            "driving.model=wave",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-energy",
+            "rod.length=3.0",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "90ffd5888fb843ed",
+        ),
+        (
+            "paper-rod-length",
+            "",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-rod-length",
+            "driving.model=wave",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-rod-length",
+            "rod.length=3.0",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "90ffd5888fb843ed",
+        ),
+        (
+            "paper-rod-length-wave",
+            "",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-rod-length-wave",
+            "driving.model=wave",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-rod-length-wave",
+            "rod.length=3.0",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "90ffd5888fb843ed",
+        ),
+        (
+            "paper-confinement",
+            "",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-confinement",
+            "driving.model=wave",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "16079e78b6739806",
+        ),
+        (
+            "paper-confinement",
+            "rod.length=3.0",
+            "a1b2fe82353f560a",
+            "bb8178ead7376811",
+            "90ffd5888fb843ed",
+        ),
+    ];
+
+    #[test]
+    fn the_checkpoint_keys_of_the_shipped_presets_keep_their_values() {
+        for &(name, set, specimen, install, seating) in PINNED {
+            let text = crate::model::embedded::PRESETS
+                .iter()
+                .find(|(n, _)| *n == name)
+                .unwrap()
+                .1;
+            let sets: Vec<String> = [set]
+                .into_iter()
+                .filter(|s| !s.is_empty())
+                .map(String::from)
+                .collect();
+            let p = Preset::from_toml_str(text, name, &sets).unwrap();
+            let got = (
+                &p.specimen_hash()[..16],
+                &p.install_hash()[..16],
+                &p.seating_hash()[..16],
+            );
+            assert_eq!(got, (specimen, install, seating), "{name} {set}");
+        }
+        assert_eq!(PINNED.len(), 3 * crate::model::embedded::PRESETS.len());
+    }
 }

@@ -12,6 +12,7 @@ pub use crate::protocol::events::{ColorBy, Subset};
 pub use crate::protocol::measures::{BlowWalls, DrivingModel};
 
 mod keys;
+pub use keys::{Rest, SeatingInputs};
 mod load;
 mod validate;
 
