@@ -297,8 +297,27 @@ fn a_kill_while_a_checkpoint_is_written_loses_only_that_state() {
                 .any(|f| f.starts_with(kind) && f.ends_with(".tmp")),
             "{ck:?}"
         );
+        // The stray temporary, aged past the age a live writer could have, is removed by
+        // the rerun, which names it in its log.
+        let stray = tmp
+            .path()
+            .join("ck")
+            .join(ck.iter().find(|f| f.ends_with(".tmp")).unwrap());
+        let aged =
+            std::time::SystemTime::now() - 2 * spt_vcc::protocol::summary::STALE_TEMPORARY_AGE;
+        std::fs::File::options()
+            .write(true)
+            .open(&stray)
+            .unwrap()
+            .set_modified(aged)
+            .unwrap();
         let o = run_tiny(tmp.path(), &[], &[]);
         assert!(o.status.success(), "{kind}: {}", stderr(&o));
+        assert!(
+            !stray.exists() && stderr(&o).contains("temporary file(s) that killed writes left"),
+            "{kind}: {}",
+            stderr(&o)
+        );
         let again = summary(tmp.path());
         assert_eq!(blows(&again), blows(&clean_summary), "{kind}");
     }

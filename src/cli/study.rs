@@ -288,6 +288,11 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     check_outputs(&a, &plan, &out, &ckpt)?;
+    // Case files are written atomically too: a study killed mid-write leaves a temporary.
+    use spt_vcc::protocol::summary::{remove_stale_temporaries, STALE_TEMPORARY_AGE};
+    for f in remove_stale_temporaries(&out.join("cases"), STALE_TEMPORARY_AGE) {
+        eprintln!("removed {}, left by a killed write", f.display());
+    }
     if let Some(k) = a.prepare {
         return prepare(&a, &plan, k, &out, ckpt);
     }

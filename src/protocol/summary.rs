@@ -3,7 +3,7 @@
 
 use crate::protocol::measures::BlowResult;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The prepared specimen.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq, Default)]
@@ -146,6 +146,47 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> std::io::Result
     write_atomic(path, (text + "\n").as_bytes())
 }
 
+/// How old a temporary of [`write_atomic`] must be to count as left by a killed writer: a
+/// writer renames its temporary within seconds of creating it, also on a shared filesystem.
+pub const STALE_TEMPORARY_AGE: std::time::Duration = std::time::Duration::from_secs(3600);
+
+/// Remove the temporaries [`write_atomic`] left in `dir` (a writer killed before its rename)
+/// that are older than `age`; returns the files removed. Other files are never touched.
+pub fn remove_stale_temporaries(dir: &Path, age: std::time::Duration) -> Vec<PathBuf> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let now = std::time::SystemTime::now();
+    entries
+        .filter_map(Result::ok)
+        .filter(|e| is_temporary_name(&e.file_name().to_string_lossy()))
+        .filter(|e| {
+            e.metadata()
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| now.duration_since(t).is_ok_and(|d| d > age))
+        })
+        .map(|e| e.path())
+        .filter(|p| std::fs::remove_file(p).is_ok())
+        .collect()
+}
+
+/// Whether `name` is one [`write_atomic`] gives a temporary: `NAME.PID-NANOS.tmp`.
+fn is_temporary_name(name: &str) -> bool {
+    let Some(stem) = name.strip_suffix(".tmp") else {
+        return false;
+    };
+    let Some((_, tail)) = stem.rsplit_once('.') else {
+        return false;
+    };
+    let Some((pid, stamp)) = tail.split_once('-') else {
+        return false;
+    };
+    !pid.is_empty()
+        && !stamp.is_empty()
+        && pid.bytes().all(|b| b.is_ascii_digit())
+        && stamp.bytes().all(|b| b.is_ascii_digit())
+}
+
 /// Write `bytes` to `path` atomically: into a temporary file beside it, named by this
 /// writer's process and clock (so writers of one file on one machine or a shared filesystem
 /// never share a temporary), synced, then renamed over `path`. A reader sees the old file or
@@ -222,4 +263,48 @@ fn injected_kill(path: &Path) -> bool {
 #[cfg(not(feature = "testing"))]
 fn injected_kill(_: &Path) -> bool {
     false
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_old_temporaries_of_write_atomic_are_removed() {
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path();
+        let old = std::time::SystemTime::now() - 2 * STALE_TEMPORARY_AGE;
+        let make = |name: &str, aged: bool| {
+            let f = std::fs::File::create(d.join(name)).unwrap();
+            if aged {
+                f.set_modified(old).unwrap();
+            }
+        };
+        make("seated-abc.ckpt.4242-1766540000123456789.tmp", true);
+        make("seated-abd.ckpt.4243-1766540000123456790.tmp", false);
+        // Old, but not a temporary of ours: a user's file and a checkpoint.
+        make("notes.tmp", true);
+        make("seated-abc.ckpt", true);
+        write_atomic(&d.join("summary.json"), b"{}").unwrap();
+        let removed = remove_stale_temporaries(d, STALE_TEMPORARY_AGE);
+        assert_eq!(
+            removed,
+            vec![d.join("seated-abc.ckpt.4242-1766540000123456789.tmp")]
+        );
+        let mut left: Vec<String> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(
+            left,
+            [
+                "notes.tmp",
+                "seated-abc.ckpt",
+                "seated-abd.ckpt.4243-1766540000123456790.tmp",
+                "summary.json"
+            ]
+        );
+    }
 }

@@ -8,7 +8,10 @@ use crate::protocol::events::{
     BlowEnd, BlowResult, BlowSample, Command, EventSink, Geometry, Phase, Progress, SimEvent,
     Snapshot, SnapshotRequest,
 };
-use crate::protocol::summary::{InstallSummary, SeatingSummary, SpecimenSummary, Summary};
+use crate::protocol::summary::{
+    remove_stale_temporaries, InstallSummary, SeatingSummary, SpecimenSummary, Summary,
+    STALE_TEMPORARY_AGE,
+};
 use crate::run::checkpoint::{Key, Kind};
 use crate::sim::World;
 use glam::DVec3;
@@ -568,6 +571,17 @@ fn run_phases(
         ch,
         steps: 0,
     };
+    if let Some(dir) = &opts.checkpoint_dir {
+        let removed = remove_stale_temporaries(dir, STALE_TEMPORARY_AGE);
+        if !removed.is_empty() {
+            d.log(format!(
+                "removed {} temporary file(s) that killed writes left in {} (older than {} s)",
+                removed.len(),
+                dir.display(),
+                STALE_TEMPORARY_AGE.as_secs()
+            ));
+        }
+    }
     specimen_phase(&mut run, d, summary, &final_radii)?;
     let Some(rod) = &p.rod else {
         return Ok(());
