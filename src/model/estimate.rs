@@ -95,7 +95,7 @@ pub struct PhaseDt {
 fn rayleigh(p: &Preset, scale: f64) -> f64 {
     let r_min = p.sand.grading.first().map_or(f64::NAN, |r| r[0] / 2.0);
     let s = &p.sand;
-    PI * r_min * (s.density * scale / s.shear_modulus).sqrt() / (0.1631 * s.poisson + 0.8766)
+    crate::sim::rayleigh_step(r_min, s.density * scale, s.shear_modulus, s.poisson)
 }
 
 /// The steps of the installation's push and pull-back at `install.speed` at the longest

@@ -78,8 +78,7 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
         estimate: est,
     };
     let s = &p.sand;
-    let rayleigh = std::f64::consts::PI * r_min * (s.density / s.shear_modulus).sqrt()
-        / (0.1631 * s.poisson + 0.8766);
+    let rayleigh = crate::sim::rayleigh_step(r_min, s.density, s.shear_modulus, s.poisson);
     e.on(
         "particles",
         format!(

@@ -9,4 +9,4 @@ pub mod phase_timers;
 pub mod wave;
 pub mod world;
 
-pub use world::{Divergence, Rod, RodDrive, Servo, Shape, Wall, World, WorldParams};
+pub use world::{rayleigh_step, Divergence, Rod, RodDrive, Servo, Shape, Wall, World, WorldParams};

@@ -310,10 +310,12 @@ impl World {
     }
 
     fn rayleigh_dt_for(&self, r_min: f64) -> f64 {
-        std::f64::consts::PI
-            * r_min
-            * (self.particle_density * self.density_scale / self.particle_g).sqrt()
-            / (0.1631 * self.particle_nu + 0.8766)
+        rayleigh_step(
+            r_min,
+            self.particle_density * self.density_scale,
+            self.particle_g,
+            self.particle_nu,
+        )
     }
 
     /// Critical step: min(Rayleigh, 2√(m_min/k_max)).
@@ -390,4 +392,11 @@ impl World {
 /// The smallest value (the fold `next_dt` has always used, so Δt keeps its bits).
 fn fold_min(x: &[f64]) -> f64 {
     x.iter().cloned().fold(f64::INFINITY, f64::min)
+}
+
+/// The Rayleigh step π·r_min·√(ρ/G)/(0.1631ν + 0.8766) of the smallest particle, s: the time
+/// a Rayleigh wave takes across it. `density` includes any density scaling. The world's Δt,
+/// the size estimate and `--explain` all take it from here.
+pub fn rayleigh_step(r_min: f64, density: f64, shear_modulus: f64, poisson: f64) -> f64 {
+    std::f64::consts::PI * r_min * (density / shear_modulus).sqrt() / (0.1631 * poisson + 0.8766)
 }
