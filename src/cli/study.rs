@@ -4,10 +4,11 @@ use super::args::{CheckpointArgs, OutArgs, PresetArgs, RecordArgs, ThreadArgs};
 use anyhow::{bail, Context};
 use clap::Args;
 use spt_vcc::model::preset::Preset;
-use spt_vcc::protocol::events::{Command as SimCommand, EventSink};
+use spt_vcc::protocol::events::EventSink;
 use spt_vcc::run::runner::{self, RunOptions};
+use spt_vcc::run::study::jobs::{self, cancel_all, CaseRun, Eta, Outcome, Running};
+use spt_vcc::run::study::Case;
 use spt_vcc::sinks::output::StderrProgress;
-use std::sync::mpsc;
 
 /// `study`'s arguments.
 #[derive(Args)]
@@ -448,32 +449,6 @@ fn prepare(
     Ok(())
 }
 
-/// What a run of cases left: the failed ones with their reasons, and whether it was
-/// cancelled.
-#[derive(Default)]
-struct Outcome {
-    failed: Vec<(spt_vcc::run::study::Case, String)>,
-    cancelled: bool,
-}
-
-impl Outcome {
-    /// An error naming every failed case, or that the run was cancelled.
-    fn into_result(self) -> anyhow::Result<()> {
-        if !self.failed.is_empty() {
-            let list: Vec<String> = self
-                .failed
-                .iter()
-                .map(|(c, why)| format!("  {}: {why}", c.label()))
-                .collect();
-            bail!("{} case(s) failed:\n{}", self.failed.len(), list.join("\n"));
-        }
-        if self.cancelled {
-            bail!("cancelled");
-        }
-        Ok(())
-    }
-}
-
 /// The whole study (the cases not finished yet, with `resume`), then the collection from
 /// what finished. Failed cases are named at the end, after the collection, and make it an
 /// error.
@@ -561,8 +536,8 @@ fn run_cases(
         cancel_all(&handler_running);
     });
     let jobs = a.jobs.clamp(1, selected.len().max(1));
+    let sinks = |c: &Case, p: &Preset| a.record.sinks(Some(c.index), &p.record);
     let ctx = CaseRun {
-        a,
         cases: &plan.cases,
         presets: &plan.presets,
         expected: &plan.expected,
@@ -573,6 +548,14 @@ fn run_cases(
             (std::thread::available_parallelism().map_or(1, |n| n.get()) / jobs).max(1)
         } else {
             a.threads.threads
+        },
+        keep_going: a.keep_going,
+        sinks: &sinks,
+        progress: &|label: Option<String>| -> Box<dyn EventSink> {
+            match label {
+                None => Box::new(StderrProgress::new(false)),
+                Some(l) => Box::new(StderrProgress::labelled(l)),
+            }
         },
     };
     let cost = cost_plan(
@@ -593,307 +576,11 @@ fn run_cases(
         jobs,
     };
     let start = std::time::Instant::now();
-    if jobs > 1 {
-        return run_parallel(&ctx, selected, &eta, start);
-    }
-    let mut outcome = Outcome::default();
-    let mut done = Vec::new();
-    for (n, &k) in selected.iter().enumerate() {
-        eprintln!(
-            "{} ({}/{})   {}",
-            plan.cases[k].label(),
-            n + 1,
-            selected.len(),
-            eta.line(start.elapsed().as_secs_f64(), &done)
-        );
-        let t = std::time::Instant::now();
-        match ctx.run(k, Box::new(StderrProgress::new(false))) {
-            CaseEnd::Done => done.push((n, t.elapsed().as_secs_f64())),
-            CaseEnd::Cancelled => {
-                outcome.cancelled = true;
-                break;
-            }
-            CaseEnd::Failed(why) => {
-                eprintln!("{}: failed: {why}", plan.cases[k].label());
-                outcome.failed.push((plan.cases[k].clone(), why));
-                if !a.keep_going {
-                    break;
-                }
-            }
-        }
-    }
-    Ok(outcome)
-}
-
-/// The cancel channels of the cases running, by case index.
-type Running =
-    std::sync::Arc<std::sync::Mutex<std::collections::HashMap<usize, mpsc::Sender<SimCommand>>>>;
-
-/// Ask every running case to stop.
-fn cancel_all(running: &Running) {
-    if let Ok(guard) = running.lock() {
-        for tx in guard.values() {
-            let _ = tx.send(SimCommand::Cancel);
-        }
-    }
-}
-
-/// The study's time left against its plan.
-struct Eta {
-    /// Planned job seconds of each selected case.
-    planned: Vec<f64>,
-    jobs: usize,
-}
-
-impl Eta {
-    /// "plan ≈ …, ETA …": the plan's remaining work at the pace the finished cases (their
-    /// positions in `done`, each with the seconds it took) kept against it; the plan itself
-    /// before any is finished.
-    fn line(&self, elapsed: f64, done: &[(usize, f64)]) -> String {
-        use spt_vcc::run::study::plan::duration;
-        let total: f64 = self.planned.iter().sum();
-        let finished: f64 = done.iter().map(|&(i, _)| self.planned[i]).sum();
-        let took: f64 = done.iter().map(|&(_, t)| t).sum();
-        let left = (total - finished).max(0.0) / self.jobs as f64;
-        let pace = if finished > 0.0 && took > 0.0 {
-            took / finished
-        } else {
-            1.0
-        };
-        format!(
-            "study {} of plan ≈ {}, ETA {}",
-            duration(elapsed),
-            duration(total / self.jobs as f64),
-            duration(left * pace)
-        )
-    }
-}
-
-/// What every case of a plain study runs with.
-struct CaseRun<'a> {
-    a: &'a StudyArgs,
-    cases: &'a [spt_vcc::run::study::Case],
-    presets: &'a [Preset],
-    expected: &'a [(spt_vcc::run::study::Case, String)],
-    out: &'a std::path::Path,
-    ckpt: &'a std::path::Path,
-    running: &'a Running,
-    /// Worker threads of each case (0: all cores).
-    threads: usize,
-}
-
-impl CaseRun<'_> {
-    fn threads_label(&self) -> String {
-        match self.threads {
-            0 => std::thread::available_parallelism()
-                .map_or(1, |n| n.get())
-                .to_string(),
-            t => t.to_string(),
-        }
-    }
-
-    /// Run case `k` into its case file, reporting through `progress`. A panic in the case
-    /// is its failure, not the study's.
-    fn run(&self, k: usize, progress: Box<dyn EventSink>) -> CaseEnd {
-        let run = std::panic::AssertUnwindSafe(|| self.run_case(k, progress));
-        let end = match std::panic::catch_unwind(run) {
-            Ok(end) => end,
-            Err(panic) => {
-                if let Ok(mut guard) = self.running.lock() {
-                    guard.remove(&k);
-                }
-                let msg = panic
-                    .downcast_ref::<String>()
-                    .cloned()
-                    .or_else(|| panic.downcast_ref::<&str>().map(|s| s.to_string()))
-                    .unwrap_or_else(|| "unknown".into());
-                CaseEnd::Failed(format!("panicked: {msg}"))
-            }
-        };
-        if let CaseEnd::Failed(_) = end {
-            // A file of an earlier run of this case must not be collected in its place.
-            let _ = std::fs::remove_file(spt_vcc::run::study::case_file(self.out, &self.cases[k]));
-        }
-        end
-    }
-
-    fn run_case(&self, k: usize, progress: Box<dyn EventSink>) -> CaseEnd {
-        use spt_vcc::run::study;
-        let (c, cp) = (&self.cases[k], &self.presets[k]);
-        // Tests make one case fail at run time by naming its key.
-        if std::env::var("SPT_VCC_TEST_FAIL_CASE").is_ok_and(|key| key == c.key()) {
-            return CaseEnd::Failed("injected failure (SPT_VCC_TEST_FAIL_CASE)".into());
-        }
-        let mut sinks: Vec<Box<dyn EventSink>> = vec![progress];
-        match self.a.record.sinks(Some(c.index), &cp.record) {
-            Ok(more) => sinks.extend(more),
-            Err(e) => return CaseEnd::Failed(format!("recording: {e:#}")),
-        }
-        let (tx, rx) = mpsc::channel();
-        if let Ok(mut guard) = self.running.lock() {
-            guard.insert(k, tx);
-        }
-        let opts = RunOptions {
-            threads: self.threads,
-            checkpoint_dir: Some(self.ckpt.to_path_buf()),
-            ..Default::default()
-        };
-        let summary = runner::run(cp, &opts, &mut sinks, Some(rx));
-        if let Ok(mut guard) = self.running.lock() {
-            guard.remove(&k);
-        }
-        drop(sinks);
-        let summary = match summary {
-            Ok(s) => s,
-            Err(e) => return CaseEnd::Failed(format!("{e:#}")),
-        };
-        if summary.run.cancelled {
-            return CaseEnd::Cancelled;
-        }
-        if let Some(f) = &summary.run.failure {
-            return CaseEnd::Failed(format!("numerical failure: {f}"));
-        }
-        let source = study::plan::case_source(&self.expected[k].1, c);
-        if let Err(e) = study::plan::add_to_history(self.ckpt, cp, &summary, &source) {
-            eprintln!(
-                "could not add to the timing history in {}: {e}",
-                self.ckpt.display()
-            );
-        }
-        let file = study::case_file(self.out, c);
-        match study::write_case(
-            self.out,
-            &study::CaseResult {
-                case: c.clone(),
-                preset_hash: self.expected[k].1.clone(),
-                summary,
-            },
-        ) {
-            Ok(()) => CaseEnd::Done,
-            Err(e) => CaseEnd::Failed(format!("cannot write {}: {e}", file.display())),
-        }
-    }
-}
-
-/// How one case ended.
-enum CaseEnd {
-    Done,
-    Cancelled,
-    Failed(String),
-}
-
-/// `study --jobs J`: the cases on J jobs in this process, each job a case at a time. A case
-/// that must make a specimen or a seated state runs before the cases that start from it
-/// ([`spt_vcc::run::study::Schedule`]). A failed case leaves the others running unless
-/// `--keep-going false`.
-fn run_parallel(
-    ctx: &CaseRun,
-    selected: &[usize],
-    eta: &Eta,
-    start: std::time::Instant,
-) -> anyhow::Result<Outcome> {
-    let jobs = eta.jobs;
-    use spt_vcc::run::study;
-    let p0 = &ctx.presets[selected[0]];
-    let specimens = study::specimens(p0);
-    let mut groups: Vec<(usize, u64)> = Vec::new();
-    let keys: Vec<(usize, usize)> = selected
-        .iter()
-        .map(|&k| {
-            let c = &ctx.cases[k];
-            let sp = specimens
-                .iter()
-                .position(|s| *s == c.specimen())
-                .unwrap_or(0);
-            // Cases share a seated state when they share the specimen and the rod.
-            let seated = ctx.presets[k].blow.as_ref().is_some_and(|b| b.seating);
-            let key = (
-                sp,
-                if seated {
-                    c.rod_length.to_bits()
-                } else {
-                    k as u64
-                },
-            );
-            let g = groups.iter().position(|x| *x == key).unwrap_or_else(|| {
-                groups.push(key);
-                groups.len() - 1
-            });
-            (sp, g)
-        })
-        .collect();
-    let schedule = std::sync::Mutex::new((
-        study::Schedule::new(keys),
-        Outcome::default(),
-        Vec::<(usize, f64)>::new(),
-    ));
-    let wake = std::sync::Condvar::new();
-    eprintln!(
-        "{} cases on {jobs} jobs of {} thread(s); each line names its case",
-        selected.len(),
-        ctx.threads_label()
-    );
-    let stop = |o: &Outcome| o.cancelled || (!ctx.a.keep_going && !o.failed.is_empty());
-    std::thread::scope(|scope| {
-        for _ in 0..jobs {
-            scope.spawn(|| loop {
-                let next = {
-                    let Ok(mut s) = schedule.lock() else { return };
-                    loop {
-                        if stop(&s.1) || s.0.all_taken() {
-                            break None;
-                        }
-                        if let Some(i) = s.0.start_next() {
-                            break Some(i);
-                        }
-                        s = match wake.wait(s) {
-                            Ok(s) => s,
-                            Err(_) => return,
-                        };
-                    }
-                };
-                let Some(i) = next else {
-                    wake.notify_all();
-                    return;
-                };
-                let k = selected[i];
-                let label = format!("case {k}: ");
-                eprintln!("{} started", ctx.cases[k].label());
-                let t = std::time::Instant::now();
-                let end = ctx.run(k, Box::new(StderrProgress::labelled(label)));
-                let Ok(mut s) = schedule.lock() else { return };
-                // A failed case frees the cases after it too: they make their own states.
-                s.0.finish(i);
-                match end {
-                    CaseEnd::Done => {
-                        s.2.push((i, t.elapsed().as_secs_f64()));
-                        eprintln!(
-                            "{} done in {:.0} s ({}/{}; {})",
-                            ctx.cases[k].label(),
-                            t.elapsed().as_secs_f64(),
-                            s.2.len(),
-                            selected.len(),
-                            eta.line(start.elapsed().as_secs_f64(), &s.2)
-                        );
-                    }
-                    CaseEnd::Cancelled => s.1.cancelled = true,
-                    CaseEnd::Failed(why) => {
-                        eprintln!("{}: failed: {why}", ctx.cases[k].label());
-                        s.1.failed.push((ctx.cases[k].clone(), why));
-                        if !ctx.a.keep_going {
-                            cancel_all(ctx.running);
-                        }
-                    }
-                }
-                drop(s);
-                wake.notify_all();
-            });
-        }
-    });
-    let (_, outcome, _) = schedule
-        .into_inner()
-        .map_err(|_| anyhow::anyhow!("a study job panicked"))?;
-    Ok(outcome)
+    Ok(if jobs > 1 {
+        jobs::run_parallel(&ctx, selected, &eta, start)?
+    } else {
+        jobs::run_serial(&ctx, selected, &eta, start)
+    })
 }
 
 /// `study --slurm`: the scripts of the stages with work left, submitted one after another.

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 mod figures;
+pub mod jobs;
 pub mod plan;
 mod report;
 mod schedule;
