@@ -19,6 +19,16 @@ impl Preset {
     /// All field errors of this preset.
     pub fn validate(&self) -> Vec<FieldError> {
         let mut v = Validator::default();
+        self.validate_materials(&mut v);
+        self.validate_specimen(&mut v);
+        self.validate_rod_and_install(&mut v);
+        self.validate_hammer_and_blow(&mut v);
+        self.validate_sweep_and_record(&mut v);
+        v.errors
+    }
+
+    /// The sand and the chamber.
+    fn validate_materials(&self, v: &mut Validator) {
         if self.name.trim().is_empty() {
             v.err("name", "must not be empty, got ''".into());
         }
@@ -56,6 +66,10 @@ impl Preset {
         v.positive("chamber.wall_shear_modulus", c.wall_shear_modulus);
         v.poisson("chamber.wall_poisson", c.wall_poisson);
         v.range_closed("chamber.wall_friction", c.wall_friction, 0.0, 10.0);
+    }
+
+    /// The specimen and the numerics, damping and gravity of its preparation.
+    fn validate_specimen(&self, v: &mut Validator) {
         let sp = &self.specimen;
         v.range_open("specimen.porosity", sp.porosity, 0.25, 0.6);
         // Zero confinement: without gravity a packing at zero stress has no contacts, and
@@ -131,6 +145,11 @@ impl Preset {
             v.range_closed_open("damping.seat", a, 0.0, 1.0);
         }
         v.positive("gravity.acceleration", self.gravity.acceleration);
+    }
+
+    /// The rod and its installation.
+    fn validate_rod_and_install(&self, v: &mut Validator) {
+        let c = &self.chamber;
         if let Some(r) = &self.rod {
             v.positive("rod.shear_modulus", r.shear_modulus);
             v.within(
@@ -214,6 +233,10 @@ impl Preset {
                 );
             }
         }
+    }
+
+    /// The hammer, the driving model and the blow protocol.
+    fn validate_hammer_and_blow(&self, v: &mut Validator) {
         if let Some(h) = &self.hammer {
             v.positive("hammer.mass", h.mass);
             v.within(
@@ -317,6 +340,10 @@ impl Preset {
                 );
             }
         }
+    }
+
+    /// The sweep and the recording.
+    fn validate_sweep_and_record(&self, v: &mut Validator) {
         if let Some(sw) = &self.sweep {
             if self.blow.is_none() {
                 v.err("sweep", "needs a [blow] section".into());
@@ -366,7 +393,6 @@ impl Preset {
         }
         v.non_negative("record.every_sim_time", rc.every_sim_time);
         v.positive("record.subset_width", rc.subset_width);
-        v.errors
     }
 }
 
