@@ -409,6 +409,49 @@ impl Stage {
             Stage::Switched(s) | Stage::Settling { switch: s, .. } => Some(*s),
         }
     }
+
+    /// After a step outside the settling: the switch when the search reaches it, then the
+    /// settling stage `blow.switch_delay` after it (its damping and Δt set on `w`).
+    fn advance(
+        &mut self,
+        search: &mut SwitchSearch,
+        after: &StepEnd,
+        w: &mut World,
+        p: &Preset,
+        mon: &mut dyn Monitor,
+        number: u32,
+    ) {
+        let Some(b) = &p.blow else { return };
+        if matches!(self, Stage::Dynamic) && search.reached(b, after.t, after.vz, after.hammer_down)
+        {
+            let switch = Switch {
+                t: after.t,
+                set: after.set,
+                e_blow: w.ledger.w_h + w.ledger.u_r,
+            };
+            log_switch(mon, b, number, &switch);
+            *self = Stage::Switched(switch);
+        }
+        if let Stage::Switched(switch) = *self {
+            if after.t >= switch.t + b.switch_delay {
+                *self = Stage::Settling {
+                    switch,
+                    steps0: w.step_count,
+                    clock: std::time::Instant::now(),
+                };
+                start_settling(w, p);
+            }
+        }
+    }
+}
+
+/// What a blow's step ended with: its time since the blow's start, the rod's velocity
+/// (upwards positive), whether the hammer is down and the set.
+struct StepEnd {
+    t: f64,
+    vz: f64,
+    hammer_down: bool,
+    set: f64,
 }
 
 /// Under `wave`, a later impact of the hammer as a body on the rod at this fraction of the
@@ -419,6 +462,8 @@ const RESTRIKE_SPEED_FRACTION: f64 = 0.1;
 /// The dynamic stage's search for the switch: the deepest point (the rod's velocity first
 /// at zero after t_max), then with `rebound` the top of the rise.
 struct SwitchSearch {
+    /// The end of the driving force's history, s: the deepest point comes after it.
+    t_max: f64,
     deepest: Option<f64>,
     rose: bool,
     /// Under `wave`: impacts seen so far.
@@ -429,8 +474,9 @@ struct SwitchSearch {
 }
 
 impl SwitchSearch {
-    fn new() -> Self {
+    fn new(t_max: f64) -> Self {
         SwitchSearch {
+            t_max,
             deepest: None,
             rose: false,
             impacts_seen: 1,
@@ -466,8 +512,8 @@ impl SwitchSearch {
     }
 
     /// Whether the switch comes at time `t` (since the blow's start).
-    fn reached(&mut self, b: &Blow, t_max: f64, t: f64, vz: f64, hammer_down: bool) -> bool {
-        if self.deepest.is_none() && self.descended && t > t_max && vz >= 0.0 {
+    fn reached(&mut self, b: &Blow, t: f64, vz: f64, hammer_down: bool) -> bool {
+        if self.deepest.is_none() && self.descended && t > self.t_max && vz >= 0.0 {
             self.deepest = Some(t);
         }
         // With `rebound`, the switch waits for the top of the rod's rise (vz is upwards
@@ -559,24 +605,16 @@ fn start_settling(w: &mut World, p: &Preset) {
     }
 }
 
-/// Run one blow from the current state and measure it (model.md §5–7): the dynamic stage
-/// at `damping.blow` until the rod's velocity first falls to zero after t_max (t_switch),
-/// then the settling stage at the settling damping (on the rod too) until at rest. Δρ is
-/// the set relative to the top plate.
-pub fn blow(
+/// Set a blow up from the current state: its Δt, damping and walls, the driving started, the
+/// lists rebuilt and the ledger on; returns what it is measured against and the force history.
+fn begin(
     w: &mut World,
     ch: &ChamberWalls,
     p: &Preset,
-    number: u32,
-    mon: &mut dyn Monitor,
-) -> Result<BlowResult, Box<(Stop, Option<BlowResult>)>> {
-    let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
-        return Err(Box::new((
-            Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()),
-            None,
-        )));
-    };
-    let g = p.gravity.acceleration;
+    b: &Blow,
+    h: &Hammer,
+    rod_p: &RodSpec,
+) -> (BlowStart, Fairhurst) {
     let clock = std::time::Instant::now();
     // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
     w.params.dt_fraction = p.numerics.blow_fraction();
@@ -607,11 +645,34 @@ pub fn blow(
         tip0: w.rod.as_ref().map_or(0.0, |r| r.tip_z),
         top0: ch.z_top(w),
     };
+    (start, force)
+}
+
+/// Run one blow from the current state and measure it (model.md §5–7): the dynamic stage
+/// at `damping.blow` until the rod's velocity first falls to zero after t_max (t_switch),
+/// then the settling stage at the settling damping (on the rod too) until at rest. Δρ is
+/// the set relative to the top plate.
+pub fn blow(
+    w: &mut World,
+    ch: &ChamberWalls,
+    p: &Preset,
+    number: u32,
+    mon: &mut dyn Monitor,
+) -> Result<BlowResult, Box<(Stop, Option<BlowResult>)>> {
+    let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
+        return Err(Box::new((
+            Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()),
+            None,
+        )));
+    };
+    let g = p.gravity.acceleration;
+    let (start, force) = begin(w, ch, p, b, h, rod_p);
+    let t0 = start.t0;
     let mut peak = 0.0f64;
     let mut next_sample = 0.0;
     let mut sampled_last = false;
     let mut stage = Stage::Dynamic;
-    let mut search = SwitchSearch::new();
+    let mut search = SwitchSearch::new(force.t_max);
     let end;
     let mut stop: Option<Stop> = None;
     let mut watch = RestWatch::new();
@@ -673,26 +734,13 @@ pub fn blow(
                 break;
             }
         } else {
-            if matches!(stage, Stage::Dynamic) && search.reached(b, force.t_max, t, vz, hammer_down)
-            {
-                let switch = Switch {
-                    t,
-                    set: now,
-                    e_blow: w.ledger.w_h + w.ledger.u_r,
-                };
-                log_switch(mon, b, number, &switch);
-                stage = Stage::Switched(switch);
-            }
-            if let Stage::Switched(switch) = stage {
-                if t >= switch.t + b.switch_delay {
-                    stage = Stage::Settling {
-                        switch,
-                        steps0: w.step_count,
-                        clock: std::time::Instant::now(),
-                    };
-                    start_settling(w, p);
-                }
-            }
+            let after = StepEnd {
+                t,
+                vz,
+                hammer_down,
+                set: now,
+            };
+            stage.advance(&mut search, &after, w, p, mon, number);
         }
         if t >= b.max_duration {
             end = BlowEnd::MaxDuration;
