@@ -79,6 +79,20 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
     };
     let s = &p.sand;
     let rayleigh = crate::sim::rayleigh_step(r_min, s.density, s.shear_modulus, s.poisson);
+    specimen_parts(&mut e, p, checkpoints);
+    rod_parts(&mut e, p, checkpoints);
+    blow_parts(&mut e, p, rayleigh);
+    if p.damping.prepare == 0.0 {
+        e.off("preparation damping", "damping.prepare = 0".into());
+    }
+    sink_parts(&mut e, p, sinks);
+    e
+}
+
+/// The particles, walls, specimen, gravity and density scaling.
+fn specimen_parts(e: &mut Explanation, p: &Preset, checkpoints: Option<&Path>) {
+    let s = &p.sand;
+    let g = p.gravity.acceleration;
     e.on(
         "particles",
         format!(
@@ -142,7 +156,6 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             ),
         ),
     }
-    let g = p.gravity.acceleration;
     if p.gravity.on_particles {
         e.on("gravity on particles", format!("g = {g} m/s²"));
     } else {
@@ -168,6 +181,11 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
     } else {
         e.off("density scaling", "numerics.density_scale = 1".into());
     }
+}
+
+/// The rod and its installation.
+fn rod_parts(e: &mut Explanation, p: &Preset, checkpoints: Option<&Path>) {
+    let g = p.gravity.acceleration;
     match (&p.rod, &p.install) {
         (Some(r), Some(i)) => {
             e.on(
@@ -205,6 +223,11 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             e.off("installation", "no rod".into());
         }
     }
+}
+
+/// The hammer, the driving model, seating, the blows and the ledger; `rayleigh` is Δt_R.
+fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
+    let g = p.gravity.acceleration;
     match (&p.blow, &p.hammer, &p.rod) {
         (Some(b), Some(h), Some(r)) => {
             let f = Fairhurst::new(&h.params(), b.eta_d, r.area, r.density, r.length, g);
@@ -297,9 +320,10 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             );
         }
     }
-    if p.damping.prepare == 0.0 {
-        e.off("preparation damping", "damping.prepare = 0".into());
-    }
+}
+
+/// The particle frames the sinks ask for.
+fn sink_parts(e: &mut Explanation, p: &Preset, sinks: Sinks) {
     if sinks.rrd || sinks.connect || sinks.vtk {
         let rc = &p.record;
         let every = if rc.every_sim_time > 0.0 {
@@ -325,7 +349,6 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
             "no recording sink (--rrd/--connect/--vtk): no frames are built".into(),
         );
     }
-    e
 }
 
 /// The explanation as text for the terminal.
