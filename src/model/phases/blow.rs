@@ -410,18 +410,18 @@ impl Stage {
         }
     }
 
-    /// After a step outside the settling: the switch when the search reaches it, then the
-    /// settling stage `blow.switch_delay` after it (its damping and Δt set on `w`).
+    /// After a step outside the settling: the switch when the search reaches it (returned
+    /// on the step it is found), then the settling stage `blow.switch_delay` after it (its
+    /// damping and Δt set on `w`).
     fn advance(
         &mut self,
         search: &mut SwitchSearch,
         after: &StepEnd,
         w: &mut World,
         p: &Preset,
-        mon: &mut dyn Monitor,
-        number: u32,
-    ) {
-        let Some(b) = &p.blow else { return };
+        b: &Blow,
+    ) -> Option<Switch> {
+        let mut found = None;
         if matches!(self, Stage::Dynamic) && search.reached(b, after.t, after.vz, after.hammer_down)
         {
             let switch = Switch {
@@ -429,7 +429,7 @@ impl Stage {
                 set: after.set,
                 e_blow: w.ledger.w_h + w.ledger.u_r,
             };
-            log_switch(mon, b, number, &switch);
+            found = Some(switch);
             *self = Stage::Switched(switch);
         }
         if let Stage::Switched(switch) = *self {
@@ -442,6 +442,7 @@ impl Stage {
                 start_settling(w, p);
             }
         }
+        found
     }
 }
 
@@ -740,7 +741,9 @@ pub fn blow(
                 hammer_down,
                 set: now,
             };
-            stage.advance(&mut search, &after, w, p, mon, number);
+            if let Some(switch) = stage.advance(&mut search, &after, w, p, b) {
+                log_switch(mon, b, number, &switch);
+            }
         }
         if t >= b.max_duration {
             end = BlowEnd::MaxDuration;
@@ -759,7 +762,19 @@ pub fn blow(
     if let Some(r) = &mut w.rod {
         r.damping = 0.0;
     }
-    let result = measure(w, ch, p, number, &start, &force, peak, end, &stage, &watch);
+    let result = measure(
+        w,
+        ch,
+        p,
+        number,
+        &start,
+        &force,
+        peak,
+        end,
+        &stage,
+        &watch,
+        (b, h, rod_p),
+    );
     w.set_ledger(false);
     match stop {
         Some(s) => Err(Box::new((s, Some(result)))),
@@ -797,11 +812,8 @@ fn measure(
     end: BlowEnd,
     stage: &Stage,
     watch: &RestWatch,
+    (b, h, rod_p): (&Blow, &Hammer, &RodSpec),
 ) -> BlowResult {
-    // `blow` checked these before it ran.
-    let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
-        return BlowResult::default();
-    };
     let g = p.gravity.acceleration;
     let t_eq = w.time - start.t0;
     let ledger = ledger_now(w, &start.base, g);
