@@ -1,5 +1,6 @@
-//! `numerics.settle_dt_fraction`: a longer step in each blow's settling stage only. The
-//! dynamic stage keeps its step, so everything up to the switch is the same bits; the
+//! The quiet stage made cheaper: `numerics.settle_dt_fraction` (a longer step in each blow's
+//! settling stage) and `numerics.settle_rod_inertia` (a lighter rod there, its weight kept).
+//! The dynamic stage is untouched, so everything up to the switch is the same bits; the
 //! settling stage takes fewer steps.
 #![allow(clippy::unwrap_used)]
 
@@ -50,6 +51,50 @@ fn a_longer_settling_step_leaves_the_dynamic_stage_alone_and_settles_in_fewer_st
     assert!(
         settle(b) < settle(a),
         "settling: {} steps at the blow's f, {} at 0.4",
+        settle(a),
+        settle(b)
+    );
+    assert_eq!(b["end"], serde_json::Value::String("rest".into()));
+}
+
+#[test]
+fn a_lighter_rod_in_settling_keeps_the_dynamic_stage_and_the_ledger_and_settles_sooner() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let base = run(&ck, &tmp.path().join("a"), &[]);
+    let light = run(
+        &ck,
+        &tmp.path().join("b"),
+        &["numerics.settle_rod_inertia=0.1"],
+    );
+    let (a, b) = (&base["blows"][0], &light["blows"][0]);
+    for k in [
+        "t_switch",
+        "penetration_switch",
+        "e_blow_switch",
+        "penetration_peak",
+        "w_h",
+    ] {
+        assert_eq!(a[k], b[k], "{k}");
+    }
+    let f = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
+    // The stage starts with the rod at rest, so the lighter rod changes no kinetic energy:
+    // model.md §5 allows a quasi-static stage 0.5 % of E_blow.
+    let moved = (f(b, "e_blow") / f(a, "e_blow") - 1.0).abs();
+    assert!(moved < 5e-3, "E_blow moved by {moved:e}");
+    // The rod's kinetic energy is booked with its inertial mass, so the ledger still closes
+    // as well as the unscaled blow's does.
+    let residual = |x: &serde_json::Value| (f(&x["ledger"], "residual") / f(x, "e_blow")).abs();
+    assert!(
+        residual(b) < 2.0 * residual(a).max(1e-4),
+        "residual/E_blow {:e} against {:e}",
+        residual(b),
+        residual(a)
+    );
+    let settle = |x: &serde_json::Value| x["settling_steps"].as_u64().unwrap();
+    assert!(
+        settle(b) < settle(a),
+        "settling: {} steps with m_r, {} with 0.1·m_r",
         settle(a),
         settle(b)
     );

@@ -300,6 +300,14 @@ fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
                     ),
                 );
             }
+            if let Some(s) = p.numerics.settle_rod_inertia.filter(|&s| s != 1.0) {
+                e.on(
+                    "settling rod inertia",
+                    format!(
+                        "numerics.settle_rod_inertia = {s}: in each blow's settling stage the rod moves as {s}·m_r under its full weight m_r·g (a candidate to make the quiet stage cheaper)"
+                    ),
+                );
+            }
             e.on(
                 "energy ledger",
                 "during blows only (W_H, U_R, wall work, kinetic, strain, slip, damping)".into(),

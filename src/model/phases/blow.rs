@@ -600,6 +600,9 @@ fn start_settling(w: &mut World, p: &Preset) {
     w.params.dt_fraction = p.numerics.settle_fraction();
     if let Some(r) = &mut w.rod {
         r.damping = p.damping.settle();
+        if r.wave.is_none() {
+            r.inertia_scale = p.numerics.settle_rod_inertia.unwrap_or(1.0);
+        }
         if let Some(wr) = &mut r.wave {
             wr.bars.set_damping(p.damping.settle());
         }
@@ -761,6 +764,7 @@ pub fn blow(
     }
     if let Some(r) = &mut w.rod {
         r.damping = 0.0;
+        r.inertia_scale = 1.0;
     }
     let result = measure(
         w,

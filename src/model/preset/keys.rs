@@ -16,6 +16,7 @@ impl Preset {
             blow_dt_fraction: None,
             install_dt_fraction: None,
             settle_dt_fraction: None,
+            settle_rod_inertia: None,
             ..self.numerics.clone()
         };
         let key = serde_json::json!({

@@ -264,6 +264,11 @@ pub struct Numerics {
     /// where the rod and the packing come to rest, may take a longer step than the impact.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settle_dt_fraction: Option<f64>,
+    /// Factor on the rigid rod's inertial mass in each blow's settling stage (default: 1); its
+    /// weight stays m_r·g. The stage starts where the rod stands still, so the change moves no
+    /// energy, and a lighter rod follows the packing's slow return to rest in fewer steps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settle_rod_inertia: Option<f64>,
 }
 
 impl Numerics {
@@ -296,6 +301,7 @@ impl Default for Numerics {
             blow_dt_fraction: None,
             install_dt_fraction: None,
             settle_dt_fraction: None,
+            settle_rod_inertia: None,
         }
     }
 }
@@ -671,6 +677,33 @@ mod tests {
         assert_eq!(e.fields(), vec!["sand.poisson"]);
         assert!(e.to_string().contains("sand.poisson must lie in (-1, 0.5)"));
         assert!(e.to_string().contains("got 0.52"));
+    }
+
+    #[test]
+    fn a_settling_rod_inertia_outside_0_1_or_under_wave_is_refused_by_name() {
+        for bad in ["0", "1.5", "-0.1"] {
+            let e =
+                Preset::from_toml_str(MIN, "x", &[format!("numerics.settle_rod_inertia={bad}")])
+                    .unwrap_err();
+            assert_eq!(e.fields(), vec!["numerics.settle_rod_inertia"], "{bad}");
+            assert!(e.to_string().contains("must lie in (0, 1]"), "{e}");
+        }
+        let e = Preset::from_toml_str(
+            MIN,
+            "x",
+            &[
+                "numerics.settle_rod_inertia=0.1".into(),
+                "driving.model=\"wave\"".into(),
+            ],
+        )
+        .unwrap_err();
+        assert_eq!(e.fields(), vec!["numerics.settle_rod_inertia"]);
+        assert!(e.to_string().contains("scales the rigid rod only"), "{e}");
+        // Unset or 1 leaves every hash as it was.
+        let a = Preset::from_toml_str(MIN, "x", &[]).unwrap();
+        let b =
+            Preset::from_toml_str(MIN, "x", &["numerics.settle_rod_inertia=0.1".into()]).unwrap();
+        assert_eq!(a.specimen_hash(), b.specimen_hash());
     }
 
     #[test]

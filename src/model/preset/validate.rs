@@ -113,6 +113,16 @@ impl Preset {
             v.range_open("numerics.settle_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.settle_dt_fraction", f);
         }
+        if let Some(s) = n.settle_rod_inertia {
+            v.range_open_closed("numerics.settle_rod_inertia", s, 0.0, 1.0);
+            // Under `wave` the rod is a bar of its own mass, not the rigid body this scales.
+            if s != 1.0 && self.driving.model == super::DrivingModel::Wave {
+                v.err(
+                    "numerics.settle_rod_inertia",
+                    format!("scales the rigid rod only; driving.model = \"wave\" keeps the bars' mass, got {s}"),
+                );
+            }
+        }
         if let Some(f) = n.blow_dt_fraction {
             v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.blow_dt_fraction", f);
@@ -482,6 +492,11 @@ impl Validator {
     fn range_closed(&mut self, field: &str, x: f64, lo: f64, hi: f64) {
         if self.finite(field, x) && !(x >= lo && x <= hi) {
             self.err(field, format!("must lie in [{lo}, {hi}], got {x}"));
+        }
+    }
+    fn range_open_closed(&mut self, field: &str, x: f64, lo: f64, hi: f64) {
+        if self.finite(field, x) && !(x > lo && x <= hi) {
+            self.err(field, format!("must lie in ({lo}, {hi}], got {x}"));
         }
     }
     fn range_closed_open(&mut self, field: &str, x: f64, lo: f64, hi: f64) {

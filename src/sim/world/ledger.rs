@@ -72,10 +72,9 @@ impl World {
                     .sum::<f64>()
             })
             .collect();
-        let rod = self
-            .rod
-            .as_ref()
-            .map_or(0.0, |r| 0.5 * r.mass * r.velocity * r.velocity);
+        let rod = self.rod.as_ref().map_or(0.0, |r| {
+            0.5 * r.mass * r.inertia_scale * r.velocity * r.velocity
+        });
         parts.iter().sum::<f64>() + rod
     }
 

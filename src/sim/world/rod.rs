@@ -77,6 +77,9 @@ pub struct Rod {
     /// Local damping α on the rod's net force while it is free (0: none; settling stages
     /// damp the rod as they damp the particles).
     pub damping: f64,
+    /// Factor on m_r in the rod's inertia, not in its weight: 1 but in a settling stage
+    /// that scales it (a quasi-static stage may, as density scaling does for grains).
+    pub inertia_scale: f64,
     /// The elastic bars of a [`RodDrive::Wave`] drive.
     pub wave: Option<Box<WaveRod>>,
 }
@@ -100,6 +103,7 @@ impl Rod {
             moved: 0.0,
             last_drive: 0.0,
             damping: 0.0,
+            inertia_scale: 1.0,
             wave: None,
         }
     }
@@ -193,7 +197,7 @@ pub(super) fn rod_half_kick(rod: &mut Rod, ledger: &mut LedgerAcc, t: f64, half:
             let fz = -f_drv - weight + rod.soil_force;
             // Local damping as on the particles: F(1 − α sgn(F v)).
             let f_damp = -rod.damping * fz.abs() * sgn(v0);
-            rod.velocity += (fz + f_damp) / rod.mass * half;
+            rod.velocity += (fz + f_damp) / (rod.mass * rod.inertia_scale) * half;
             if ledger.enabled {
                 let down = -0.5 * (v0 + rod.velocity) * half;
                 ledger.w_h += f_drv * down;
