@@ -428,6 +428,69 @@ fn a_failed_case_leaves_the_others_and_is_named() {
     assert_eq!(column(&cases, "n_seeds"), vec![2.0, 1.0], "{cases}");
 }
 
+/// A case stopped by a numerical failure (here a contact overlap cap of 0.03 R, which the
+/// tiny scene's blows pass at η_d = 1) keeps its case file: the study names it and exits
+/// non-zero, the report lists it as incomplete with the reason, and `--resume` counts it as
+/// run (the failure is the preset's result, the same on every rerun).
+#[test]
+fn a_numerical_failure_is_recorded_listed_and_not_rerun() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let args = |resume: bool| {
+        let mut a = vec![
+            "study",
+            "presets/tiny.toml",
+            "--set",
+            "sweep.eta_d=[0.2, 1.0]",
+            "--set",
+            "numerics.overlap_cap=0.03",
+            "--set",
+            "install.overlap_cap=0.1",
+            "--seeds",
+            "1",
+        ];
+        if resume {
+            a.push("--resume");
+        }
+        a
+    };
+    let run = |resume: bool| {
+        spt_vcc()
+            .args(args(resume))
+            .arg("--out")
+            .arg(&out)
+            .arg("--checkpoints")
+            .arg(tmp.path().join("ck"))
+            .output()
+            .unwrap()
+    };
+    let o = run(false);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("1 case(s) failed") && err.contains("exceeds the cap 0.03"),
+        "{err}"
+    );
+    let file = out.join("cases/eta1-l10-seed1.json");
+    let case: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert!(case["summary"]["run"]["failure"].is_string(), "{case}");
+    assert_eq!(case["summary"]["sequence"]["complete"], false);
+    let report = spt_vcc().arg("report").arg(&out).output().unwrap();
+    let text = String::from_utf8_lossy(&report.stdout);
+    assert!(
+        text.contains("Sequences left out of the statistics")
+            && text.contains("η_d = 1, l = 10 m, seed 1: numerical failure"),
+        "{text}"
+    );
+    let before = std::fs::read(&file).unwrap();
+    let o = run(true);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("2 of 2 cases done"), "{err}");
+    assert_eq!(std::fs::read(&file).unwrap(), before);
+}
+
 /// The overburden study: a `tiny` confinement sweep of two values over two seeds (four
 /// specimens). `cases.csv` carries each point's σ', `overburden.json` a finite exponent from
 /// the two means and an interval from the two seeds' own fits, both figures are drawn, and

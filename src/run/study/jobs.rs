@@ -154,6 +154,8 @@ impl CaseRun<'_> {
     /// Run case `k` into its case file, reporting through `progress`. A panic in the case
     /// is its failure, not the study's.
     pub fn run(&self, k: usize, progress: Box<dyn EventSink>) -> CaseEnd {
+        // A file of an earlier run of this case must not be collected in its place.
+        let _ = std::fs::remove_file(crate::run::study::case_file(self.out, &self.cases[k]));
         let run = std::panic::AssertUnwindSafe(|| self.run_case(k, progress));
         let end = match std::panic::catch_unwind(run) {
             Ok(end) => end,
@@ -169,10 +171,6 @@ impl CaseRun<'_> {
                 CaseEnd::Failed(format!("panicked: {msg}"))
             }
         };
-        if let CaseEnd::Failed(_) = end {
-            // A file of an earlier run of this case must not be collected in its place.
-            let _ = std::fs::remove_file(crate::run::study::case_file(self.out, &self.cases[k]));
-        }
         end
     }
 
@@ -209,8 +207,29 @@ impl CaseRun<'_> {
         if summary.run.cancelled {
             return CaseEnd::Cancelled;
         }
-        if let Some(f) = &summary.run.failure {
-            return CaseEnd::Failed(format!("numerical failure: {f}"));
+        // A numerical failure is the preset's result, the same on every rerun: its case file
+        // keeps the blows that ran and the reason, and the collected study lists the case as
+        // incomplete instead of leaving it out unseen.
+        let failure = summary.run.failure.clone();
+        if let Some(f) = &failure {
+            let file = study::case_file(self.out, c);
+            return match study::write_case(
+                self.out,
+                &study::CaseResult {
+                    case: c.clone(),
+                    preset_hash: self.expected[k].1.clone(),
+                    summary,
+                },
+            ) {
+                Ok(()) => CaseEnd::Failed(format!(
+                    "numerical failure: {f} (the blows before it and the reason are in {})",
+                    file.display()
+                )),
+                Err(e) => CaseEnd::Failed(format!(
+                    "numerical failure: {f} (and cannot write {}: {e})",
+                    file.display()
+                )),
+            };
         }
         let source = study::plan::case_source(&self.expected[k].1, c);
         if let Err(e) = study::plan::add_to_history(self.ckpt, cp, &summary, &source) {

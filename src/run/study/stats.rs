@@ -106,9 +106,20 @@ pub struct SeedRow {
 }
 
 impl SeedRow {
-    /// The row of a finished case (None: it ran no blow).
+    /// The row of a finished case (None: it ran no blow and did not fail).
     pub fn of(r: &CaseResult) -> Option<SeedRow> {
-        let sequence = r.summary.sequence.clone()?;
+        // A case stopped by a numerical failure before its first blow is an incomplete
+        // sequence, listed as such, not a case that was never run.
+        let sequence = r.summary.sequence.clone().or_else(|| {
+            r.summary.run.failure.as_ref().map(|f| {
+                crate::protocol::measures::Sequence::of(
+                    &[],
+                    0,
+                    0,
+                    Some(format!("numerical failure before the first blow: {f}")),
+                )
+            })
+        })?;
         Some(SeedRow {
             point: r.case.point,
             seed: r.case.seed,
