@@ -3,7 +3,8 @@
 (`DIR/cases/*.json`): the first blow, which starts from the same state in both and so shows
 the change's own effect, and the counted sequence (blows `counted_from` … `count`), whose later
 blows start from states the change has already moved. Prints a Markdown table and the paired
-geometric mean of N60(B)/N60(A) over the cases with its 95 % Student-t interval.
+geometric mean of N60(B)/N60(A) over the cases with its 95 % Student-t interval, and the
+settling and total steps of each study's blows.
 
     python3 scripts/paired_cases.py STUDY_A STUDY_B
 """
@@ -50,14 +51,19 @@ def counted(blows):
     return s, 0.30 * len(c) / s * er / 0.6
 
 
+def steps(blows, key):
+    """A key's sum over the blows (0 where a file predates it)."""
+    return sum(b.get(key, 0) for b in blows)
+
+
 def main(a_dir, b_dir):
     a, b = cases(a_dir), cases(b_dir)
     names = [n for n in a if n in b]
     if not names:
         sys.exit(f"no case of {a_dir} is in {b_dir}")
     print("| case | blow 1 set A → B (mm) | change | t_switch A → B (ms) | E_blow change | "
-          "counted set A → B (mm) | change | N60 A → B |")
-    print("|---|---|---|---|---|---|---|---|")
+          "counted set A → B (mm) | change | N60 A → B | settling steps A → B | steps A → B |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     logs = []
     for n in names:
         x, y = a[n], b[n]
@@ -68,7 +74,9 @@ def main(a_dir, b_dir):
         print(f"| {n} | {s1 * 1e3:.3f} → {s2 * 1e3:.3f} | {(s2 / s1 - 1) * 100:+.3f} % | "
               f"{x[0]['t_switch'] * 1e3:.1f} → {y[0]['t_switch'] * 1e3:.1f} | "
               f"{(e2 / e1 - 1) * 100:+.3f} % | {ca * 1e3:.2f} → {cb * 1e3:.2f} | "
-              f"{(cb / ca - 1) * 100:+.1f} % | {na:.2f} → {nb:.2f} |")
+              f"{(cb / ca - 1) * 100:+.1f} % | {na:.2f} → {nb:.2f} | "
+              f"{steps(x, 'settling_steps'):,} → {steps(y, 'settling_steps'):,} | "
+              f"{steps(x, 'steps'):,} → {steps(y, 'steps'):,} |")
     m = sum(logs) / len(logs)
     if len(logs) > 1:
         sd = math.sqrt(sum((v - m) ** 2 for v in logs) / (len(logs) - 1))

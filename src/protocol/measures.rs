@@ -142,6 +142,10 @@ pub struct BlowResult {
     /// stop means Δρ was still changing.
     #[serde(default)]
     pub end_velocity: f64,
+    /// The largest contact overlap of the blow over the smaller radius, against
+    /// `numerics.overlap_cap` (0 in files from before it was recorded).
+    #[serde(default)]
+    pub max_overlap: f64,
     /// 0.30 m / Δρ (None when Δρ ≤ 0).
     #[serde(rename = "N")]
     pub n: Option<f64>,

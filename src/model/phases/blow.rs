@@ -673,6 +673,7 @@ pub fn blow(
     let (start, force) = begin(w, ch, p, b, h, rod_p);
     let t0 = start.t0;
     let mut peak = 0.0f64;
+    let mut max_overlap = 0.0f64;
     let mut next_sample = 0.0;
     let mut sampled_last = false;
     let mut stage = Stage::Dynamic;
@@ -710,6 +711,7 @@ pub fn blow(
         let hammer_down = matches!(stage, Stage::Dynamic) && search.observe(w, vz);
         let now = start.set(w, ch);
         peak = peak.max(now);
+        max_overlap = max_overlap.max(w.overlap_ratio);
         sampled_last = t >= next_sample;
         if sampled_last {
             next_sample = t + SAMPLE_INTERVAL;
@@ -766,7 +768,7 @@ pub fn blow(
         r.damping = 0.0;
         r.inertia_scale = 1.0;
     }
-    let result = measure(
+    let mut result = measure(
         w,
         ch,
         p,
@@ -779,6 +781,7 @@ pub fn blow(
         &watch,
         (b, h, rod_p),
     );
+    result.max_overlap = max_overlap;
     w.set_ledger(false);
     match stop {
         Some(s) => Err(Box::new((s, Some(result)))),
@@ -858,6 +861,8 @@ fn measure(
         push_resistance: 0.0,
         walls: b.walls,
         end_velocity: -w.rod.as_ref().map_or(0.0, |r| r.velocity),
+        // Tracked step by step in the loop and set by the caller.
+        max_overlap: 0.0,
         n,
         n60: n.map(|n| n * er / ER_REFERENCE),
         ledger,
