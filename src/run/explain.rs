@@ -211,7 +211,9 @@ fn rod_parts(e: &mut Explanation, p: &Preset, checkpoints: Option<&Path>) {
                         i.depth,
                         p.push_limit() / 1e3,
                         p.install_overlap_cap(),
-                        p.numerics.overlap_cap,
+                        p.blow
+                            .as_ref()
+                            .map_or(p.numerics.overlap_cap, |b| b.overlap_cap(&p.numerics)),
                         i.pullback,
                         p.damping.prepare
                     ),

@@ -627,6 +627,7 @@ fn begin(
     // the rod is slow in the settling, the rest test (see the loop).
     w.set_unbalanced_on_request(true);
     w.params.damping = p.damping.blow;
+    w.params.overlap_cap = b.overlap_cap(&p.numerics);
     blow_walls(w, ch, p.specimen.confinement, b.walls, b.servo_response);
     let (t0, steps0, rebuilds0) = (w.time, w.step_count, w.rebuilds);
     let force = start_driving(w, p, b, h, rod_p);

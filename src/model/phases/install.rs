@@ -121,12 +121,12 @@ fn install_steps(
         p.specimen.stress_tolerance,
     )
     .map_err(|e| in_install(w, e))?;
-    // The blows run under the general cap: a contact the pull-back and hold did not relax
-    // below it would stop the first blow, so say so here, where it was made.
+    // Seating runs under the general cap: a contact the pull-back and hold did not relax
+    // below it would stop seating, so say so here, where it was made.
     w.params.overlap_cap = blow_cap;
     if w.overlap_ratio > blow_cap {
         return Err(Stop::Failed(format!(
-            "after the pull-back and hold a contact still overlaps {:.3} of the smaller radius, above numerics.overlap_cap {blow_cap} that the blows run under (install.overlap_cap {} allowed it while pushing)",
+            "after the pull-back and hold a contact still overlaps {:.3} of the smaller radius, above numerics.overlap_cap {blow_cap} that seating runs under (install.overlap_cap {} allowed it while pushing)",
             w.overlap_ratio,
             inst.overlap_cap.unwrap_or(blow_cap)
         )));

@@ -588,12 +588,22 @@ pub struct Blow {
     pub rest_wall_speed: f64,
     /// Hard stop of seating and of each blow, s after it starts (default: 0.3); reported.
     pub max_duration: f64,
+    /// Overlap cap of the blows alone (default: `numerics.overlap_cap`): left out of every
+    /// checkpoint key, so a study may allow its blows more than the preparation without
+    /// making its specimens again.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overlap_cap: Option<f64>,
 }
 
 impl Blow {
     /// The first counted blow j: `counted_from`, else min(2, count).
     pub fn counted_from(&self) -> u32 {
         self.counted_from.unwrap_or(self.count.min(2))
+    }
+
+    /// The overlap cap the blows run under.
+    pub fn overlap_cap(&self, numerics: &Numerics) -> f64 {
+        self.overlap_cap.unwrap_or(numerics.overlap_cap)
     }
 }
 
@@ -614,6 +624,7 @@ impl Default for Blow {
             rest_unbalanced: 1e-3,
             rest_wall_speed: 1e-4,
             max_duration: 0.3,
+            overlap_cap: None,
         }
     }
 }
@@ -704,6 +715,25 @@ mod tests {
         let b =
             Preset::from_toml_str(MIN, "x", &["numerics.settle_rod_inertia=0.1".into()]).unwrap();
         assert_eq!(a.specimen_hash(), b.specimen_hash());
+    }
+
+    #[test]
+    fn the_blows_overlap_cap_is_checked_and_left_out_of_every_checkpoint_key() {
+        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
+        let e = Preset::from_toml_str(text, "x", &["blow.overlap_cap=0.5".into()]).unwrap_err();
+        assert_eq!(e.fields(), vec!["blow.overlap_cap"]);
+        let a = Preset::from_toml_str(text, "x", &[]).unwrap();
+        let b = Preset::from_toml_str(text, "x", &["blow.overlap_cap=0.15".into()]).unwrap();
+        assert_eq!(a.specimen_hash(), b.specimen_hash());
+        assert_eq!(a.install_hash(), b.install_hash());
+        assert_eq!(a.seating_hash(), b.seating_hash());
+        assert_ne!(a.case_hash(), b.case_hash());
+        let blow = b.blow.as_ref().unwrap();
+        assert_eq!(blow.overlap_cap(&b.numerics), 0.15);
+        assert_eq!(
+            a.blow.as_ref().unwrap().overlap_cap(&a.numerics),
+            a.numerics.overlap_cap
+        );
     }
 
     #[test]

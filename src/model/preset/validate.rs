@@ -329,6 +329,9 @@ impl Preset {
             v.range_open("blow.rest_unbalanced", b.rest_unbalanced, 0.0, 1.0);
             v.positive("blow.rest_wall_speed", b.rest_wall_speed);
             v.positive("blow.max_duration", b.max_duration);
+            if let Some(cap) = b.overlap_cap {
+                v.range_open("blow.overlap_cap", cap, 0.0, 0.5);
+            }
             v.within(
                 "blow.max_duration",
                 b.max_duration,
