@@ -297,7 +297,7 @@ fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
                 e.on(
                     "settling Δt",
                     format!(
-                        "numerics.settle_dt_fraction = {f}: each blow's settling stage at Δt = {f}·min(Δt_R, …) instead of the blow's {} (a candidate to make the quiet stage cheaper, not yet shown harmless)",
+                        "numerics.settle_dt_fraction = {f}: each blow's settling stage at Δt = {f}·min(Δt_R, …) instead of the blow's {} (the first blow's set moves by under 0.1 % at twice the blows' f: docs/numerics.md)",
                         p.numerics.blow_fraction()
                     ),
                 );
@@ -306,7 +306,7 @@ fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
                 e.on(
                     "settling rod inertia",
                     format!(
-                        "numerics.settle_rod_inertia = {s}: in each blow's settling stage the rod moves as {s}·m_r under its full weight m_r·g (a candidate to make the quiet stage cheaper)"
+                        "numerics.settle_rod_inertia = {s}: in each blow's settling stage the rod moves as {s}·m_r under its full weight m_r·g (a candidate that lowers the full-scale set by up to 3 %: docs/numerics.md)"
                     ),
                 );
             }
