@@ -590,21 +590,78 @@ fn slurm_study(
     out: &std::path::Path,
     expected: &[(spt_vcc::run::study::Case, String)],
 ) -> anyhow::Result<()> {
-    use spt_vcc::run::{slurm, study};
+    use spt_vcc::run::slurm;
     let s = &a.slurm;
     let res = s.resources();
     res.check()?;
     if !s.dry_run {
         slurm::check_sbatch()?;
     }
-    let abs = |p: &std::path::Path| -> anyhow::Result<String> {
-        slurm::path_word(&std::path::absolute(p)?)
-    };
     let out = std::path::absolute(out)?;
-    let ckpt = a.checkpoints.dir_or(|| out.join("checkpoints"));
-    // What is done: without --resume nothing may be; with it, done cases are skipped and a
-    // case file of another preset stops everything.
-    let inv = study::inventory(&out, expected)?;
+    let inv = slurm_inventory(a, &out, expected)?;
+    let plan = slurm_plan(a, p, &out, &inv, expected.len(), res)?;
+    let scripts = plan.scripts()?;
+    slurm::write(&scripts)?;
+    if a.resume {
+        eprintln!(
+            "--resume: {} of {} cases done, {} to run",
+            inv.done.len(),
+            expected.len(),
+            inv.missing.len()
+        );
+    }
+    if s.dry_run {
+        for (n, sc) in scripts.iter().enumerate() {
+            let dep = if n > 0 {
+                format!(
+                    " --dependency=afterok:<{} job>",
+                    scripts[n - 1].stage.name()
+                )
+            } else {
+                String::new()
+            };
+            println!(
+                "{} ({}): sbatch --parsable{dep} {}",
+                sc.stage.name(),
+                describe_script(&plan, sc),
+                sc.path.display()
+            );
+        }
+        println!("--dry-run: scripts written, nothing submitted");
+        return Ok(());
+    }
+    let ids = slurm::submit(&out, &scripts)?;
+    for (n, (sc, (_, id))) in scripts.iter().zip(&ids).enumerate() {
+        let after = if n > 0 {
+            format!(", after job {}", ids[n - 1].1)
+        } else {
+            String::new()
+        };
+        println!(
+            "{}: job {id} ({}{after})",
+            sc.stage.name(),
+            describe_script(&plan, sc)
+        );
+    }
+    let all: Vec<&str> = ids.iter().map(|(_, id)| id.as_str()).collect();
+    println!("watch: squeue -j {}", all.join(","));
+    println!(
+        "states: sacct -j {} (or scontrol show job ID while Slurm keeps it)",
+        all.join(",")
+    );
+    Ok(())
+}
+
+/// What a Slurm submission finds in `out`: without --resume nothing may be done; with it,
+/// done cases are skipped, and a case file of another preset or a job of the earlier
+/// submission still queued stops everything.
+fn slurm_inventory(
+    a: &StudyArgs,
+    out: &std::path::Path,
+    expected: &[(spt_vcc::run::study::Case, String)],
+) -> anyhow::Result<spt_vcc::run::study::Inventory> {
+    use spt_vcc::run::{slurm, study};
+    let inv = study::inventory(out, expected)?;
     if !inv.foreign.is_empty() {
         bail!(
             "{} case file(s) in {} do not belong to this study (move them away or choose \
@@ -623,8 +680,8 @@ fn slurm_study(
             expected.len()
         );
     }
-    if a.resume && !s.dry_run {
-        let left = slurm::still_queued(&out)?;
+    if a.resume && !a.slurm.dry_run {
+        let left = slurm::still_queued(out)?;
         anyhow::ensure!(
             left.is_empty(),
             "--resume: job(s) {} of the earlier submission are still in the queue; wait for \
@@ -633,6 +690,24 @@ fn slurm_study(
             left.join(" ")
         );
     }
+    Ok(inv)
+}
+
+/// The submission's tasks: the specimens and cases still missing, and the command lines
+/// that run them (absolute paths, the same seeds and `--set`s).
+fn slurm_plan(
+    a: &StudyArgs,
+    p: &Preset,
+    out: &std::path::Path,
+    inv: &spt_vcc::run::study::Inventory,
+    total_cases: usize,
+    res: spt_vcc::run::slurm::Resources,
+) -> anyhow::Result<spt_vcc::run::slurm::Plan> {
+    use spt_vcc::run::{slurm, study};
+    let abs = |p: &std::path::Path| -> anyhow::Result<String> {
+        slurm::path_word(&std::path::absolute(p)?)
+    };
+    let ckpt = a.checkpoints.dir_or(|| out.join("checkpoints"));
     let specimens = study::specimens(p);
     let cases: Vec<usize> = inv.missing.iter().map(|c| c.index).collect();
     let mut specimen_tasks: Vec<usize> = inv
@@ -668,75 +743,34 @@ fn slurm_study(
     if let Some(d) = &a.record.vtk {
         task.extend(["--vtk".into(), abs(d)?]);
     }
-    let plan = slurm::Plan {
+    Ok(slurm::Plan {
         name: p.name.clone(),
         study: words,
-        out: out.clone(),
+        out: out.to_path_buf(),
         task,
         specimens: specimen_tasks,
         cases,
-        total_cases: expected.len(),
+        total_cases,
         res,
-    };
-    let scripts = plan.scripts()?;
-    slurm::write(&scripts)?;
-    if a.resume {
-        eprintln!(
-            "--resume: {} of {} cases done, {} to run",
-            inv.done.len(),
-            expected.len(),
-            inv.missing.len()
-        );
-    }
-    let describe = |sc: &slurm::Script| match sc.stage {
-        slurm::Stage::Prepare => format!(
+    })
+}
+
+/// One line on what a stage's script runs.
+fn describe_script(plan: &spt_vcc::run::slurm::Plan, sc: &spt_vcc::run::slurm::Script) -> String {
+    use spt_vcc::run::slurm::Stage;
+    match sc.stage {
+        Stage::Prepare => format!(
             "{} specimen(s), array {}",
             plan.specimens.len(),
             sc.array.as_deref().unwrap_or("")
         ),
-        slurm::Stage::Cases => format!(
+        Stage::Cases => format!(
             "{} case(s), array {}",
             plan.cases.len(),
             sc.array.as_deref().unwrap_or("")
         ),
-        slurm::Stage::Collect => format!("into {}", out.display()),
-    };
-    if s.dry_run {
-        for (n, sc) in scripts.iter().enumerate() {
-            let dep = if n > 0 {
-                format!(
-                    " --dependency=afterok:<{} job>",
-                    scripts[n - 1].stage.name()
-                )
-            } else {
-                String::new()
-            };
-            println!(
-                "{} ({}): sbatch --parsable{dep} {}",
-                sc.stage.name(),
-                describe(sc),
-                sc.path.display()
-            );
-        }
-        println!("--dry-run: scripts written, nothing submitted");
-        return Ok(());
+        Stage::Collect => format!("into {}", plan.out.display()),
     }
-    let ids = slurm::submit(&out, &scripts)?;
-    for (n, (sc, (_, id))) in scripts.iter().zip(&ids).enumerate() {
-        let after = if n > 0 {
-            format!(", after job {}", ids[n - 1].1)
-        } else {
-            String::new()
-        };
-        println!("{}: job {id} ({}{after})", sc.stage.name(), describe(sc));
-    }
-    let all: Vec<&str> = ids.iter().map(|(_, id)| id.as_str()).collect();
-    println!("watch: squeue -j {}", all.join(","));
-    println!(
-        "states: sacct -j {} (or scontrol show job ID while Slurm keeps it)",
-        all.join(",")
-    );
-    Ok(())
 }
 
 /// `study --collect`: every expected case must be there and from this preset, but for the

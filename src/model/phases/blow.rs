@@ -665,18 +665,18 @@ pub fn blow(
     mon: &mut dyn Monitor,
 ) -> Result<BlowResult, Box<(Stop, Option<BlowResult>)>> {
     let (Some(b), Some(h), Some(rod_p)) = (&p.blow, &p.hammer, &p.rod) else {
-        return Err(Box::new((
-            Stop::Failed("a blow needs [blow], [hammer] and [rod]".into()),
-            None,
-        )));
+        let why = Stop::Failed("a blow needs [blow], [hammer] and [rod]".into());
+        return Err(Box::new((why, None)));
     };
-    let g = p.gravity.acceleration;
     let (start, force) = begin(w, ch, p, b, h, rod_p);
     let t0 = start.t0;
-    let mut peak = 0.0f64;
-    let mut max_overlap = 0.0f64;
-    let mut next_sample = 0.0;
-    let mut sampled_last = false;
+    let mut sampler = Sampler {
+        number,
+        g: p.gravity.acceleration,
+        next: 0.0,
+        last: false,
+    };
+    let (mut peak, mut max_overlap) = (0.0f64, 0.0f64);
     let mut stage = Stage::Dynamic;
     let mut search = SwitchSearch::new(force.t_max);
     let end;
@@ -688,14 +688,14 @@ pub fn blow(
         // unbalanced force on the way (the same test as `sampled_last` below, in the same
         // floating-point operations), and so does the last one.
         let ahead = w.time + w.dt - t0;
-        if ahead >= next_sample {
+        if ahead >= sampler.next {
             w.measure_strain_next_step();
         }
         // The rest test needs the ratio only on steps that end with the rod slower than
         // rest_velocity: measured after every settling step that ended below REST_WATCH
         // times it.
         let measured =
-            ahead >= next_sample || ahead >= b.max_duration || (stage.settling() && watch.slow);
+            ahead >= sampler.next || ahead >= b.max_duration || (stage.settling() && watch.slow);
         if measured {
             w.measure_unbalanced_next_step();
         }
@@ -713,16 +713,7 @@ pub fn blow(
         let now = start.set(w, ch);
         peak = peak.max(now);
         max_overlap = max_overlap.max(w.overlap_ratio);
-        sampled_last = t >= next_sample;
-        if sampled_last {
-            next_sample = t + SAMPLE_INTERVAL;
-            w.settle();
-            mon.sample(
-                w,
-                ch,
-                &sample_now(w, ch, &start, number, g, stage.settling()),
-            );
-        }
+        sampler.after_step(w, ch, mon, &start, t, stage.settling());
         // Against the hard stop: the ETA is then an upper bound.
         if !tick(
             mon,
@@ -758,12 +749,8 @@ pub fn blow(
     }
     w.settle();
     // The series ends on the blow's final state, so its last row is the summary's.
-    if !sampled_last && !matches!(end, BlowEnd::Cancelled) {
-        mon.sample(
-            w,
-            ch,
-            &sample_now(w, ch, &start, number, g, stage.settling()),
-        );
+    if !sampler.last && !matches!(end, BlowEnd::Cancelled) {
+        sampler.sample(w, ch, mon, &start, stage.settling());
     }
     if let Some(r) = &mut w.rod {
         r.damping = 0.0;
@@ -787,6 +774,48 @@ pub fn blow(
     match stop {
         Some(s) => Err(Box::new((s, Some(result)))),
         None => Ok(result),
+    }
+}
+
+/// The blow's series: a sample every `SAMPLE_INTERVAL` of sim time, and the final state.
+struct Sampler {
+    number: u32,
+    g: f64,
+    /// Sim time since the blow's start of the next sample, s.
+    next: f64,
+    /// Whether the last step was sampled.
+    last: bool,
+}
+
+impl Sampler {
+    fn sample(
+        &self,
+        w: &mut World,
+        ch: &ChamberWalls,
+        mon: &mut dyn Monitor,
+        start: &BlowStart,
+        settling: bool,
+    ) {
+        w.settle();
+        let s = sample_now(w, ch, start, self.number, self.g, settling);
+        mon.sample(w, ch, &s);
+    }
+
+    /// After the step that ended `t` into the blow.
+    fn after_step(
+        &mut self,
+        w: &mut World,
+        ch: &ChamberWalls,
+        mon: &mut dyn Monitor,
+        start: &BlowStart,
+        t: f64,
+        settling: bool,
+    ) {
+        self.last = t >= self.next;
+        if self.last {
+            self.next = t + SAMPLE_INTERVAL;
+            self.sample(w, ch, mon, start, settling);
+        }
     }
 }
 
