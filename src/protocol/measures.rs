@@ -190,6 +190,14 @@ pub struct BlowResult {
 }
 
 impl BlowResult {
+    /// Under `wave`: the hammer's work on the rod in its first impact over m_h·g·h, the
+    /// energy a field record integrated to the first separation reads (None for the rigid
+    /// rod). m_h·g·h is E_blow/ER, so case files written before this was reported give it.
+    pub fn er_first(&self) -> Option<f64> {
+        let first = self.wave.as_ref()?.impacts.first()?;
+        (self.er > 0.0).then(|| first.work * self.er / self.e_blow)
+    }
+
     /// A blow of zeros but for its number, η_d and rod length, for tests to fill in.
     #[cfg(test)]
     pub(crate) fn blank() -> BlowResult {
@@ -326,6 +334,50 @@ mod tests {
     use super::*;
 
     #[test]
+    fn er_first_is_the_first_impacts_work_over_the_hammers_potential_and_none_when_rigid() {
+        let potential = 63.5 * 9.8 * 0.76;
+        let impact = |work| HammerImpact {
+            start: 0.0,
+            end: Some(1e-3),
+            peak_force: 2e5,
+            speed: 3.86,
+            work,
+            body_speed: 3.86,
+        };
+        let blow = |k, work: Option<f64>| BlowResult {
+            blow: k,
+            penetration: 0.01,
+            e_blow: 500.0,
+            er: 500.0 / potential,
+            end: BlowEnd::Rest,
+            wave: work.map(|w| {
+                Box::new(WaveBlow {
+                    impacts: vec![impact(w), impact(1.0)],
+                    ..Default::default()
+                })
+            }),
+            ..BlowResult::blank()
+        };
+        let b = blow(2, Some(446.0));
+        assert!((b.er_first().unwrap() - 446.0 / potential).abs() < 1e-12);
+        assert_eq!(blow(2, None).er_first(), None);
+        // The counted blows' mean: blow 1 (uncounted) is left out.
+        let seq = Sequence::of(
+            &[
+                blow(1, Some(100.0)),
+                blow(2, Some(440.0)),
+                blow(3, Some(460.0)),
+            ],
+            2,
+            3,
+            None,
+        );
+        assert!((seq.er_first.unwrap() - 450.0 / potential).abs() < 1e-12);
+        let rigid = Sequence::of(&[blow(1, None), blow(2, None)], 2, 2, None);
+        assert_eq!(rigid.er_first, None);
+    }
+
+    #[test]
     fn the_part_that_failed_last_is_what_settling_waited_for() {
         let u = |rod, unbalanced, walls| RestLastUnmet {
             rod,
@@ -389,6 +441,9 @@ pub struct Sequence {
     /// The mean of the counted blows' energy into the soil through the sampler, J.
     #[serde(default)]
     pub e_soil: f64,
+    /// Under `wave`: the mean of the counted blows' [`BlowResult::er_first`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub er_first: Option<f64>,
     /// Every blow ran, ended at rest, and S > 0: only complete sequences enter a case's
     /// statistics.
     pub complete: bool,
@@ -459,6 +514,12 @@ impl Sequence {
                 .filter(|_| mean(&|b| b.er_top) > 0.0)
                 .map(|n| n * mean(&|b| b.er_top) / ER_REFERENCE),
             e_soil: mean(&|b| b.e_soil),
+            er_first: counted
+                .iter()
+                .map(|b| b.er_first())
+                .sum::<Option<f64>>()
+                .filter(|_| !counted.is_empty())
+                .map(|s| s / counted.len() as f64),
             complete: incomplete.is_none(),
             incomplete,
         }

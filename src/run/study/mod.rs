@@ -676,7 +676,7 @@ mod tests {
         let head: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
         assert_eq!(
             head,
-            "point,seed,eta_d,rod_length,confinement,blows_counted,counted_set,N,ER,N60,W_H,U_R,E_blow,r_eff,r_p,er_top,n60_top,e_soil,complete"
+            "point,seed,eta_d,rod_length,confinement,blows_counted,counted_set,N,ER,N60,W_H,U_R,E_blow,r_eff,r_p,er_top,n60_top,e_soil,er_first,complete"
                 .split(',')
                 .collect::<Vec<_>>()
         );

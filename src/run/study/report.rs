@@ -72,15 +72,24 @@ pub fn markdown(s: &StudySummary) -> String {
         );
     }
     if s.points.iter().any(|p| p.get("n60_top").is_some()) {
-        out += "\nThe energy at the rod's top, as the field measures it (er_top = W_H/(m_h·g·h), n60_top = N·er_top/0.6), the work of the rod's weight and the energy into the soil through the sampler:\n\n";
+        // Under `wave` also the energy to the first separation, a shorter field record's.
+        let first = s.points.iter().any(|p| p.get("er_first").is_some());
+        out += "\nThe energy at the rod's top, as the field measures it (er_top = W_H/(m_h·g·h), n60_top = N·er_top/0.6), the work of the rod's weight and the energy into the soil through the sampler";
+        out += if first {
+            "; er_first is the hammer's work in its first impact over m_h·g·h, what a record cut at the first separation reads:\n\n"
+        } else {
+            ":\n\n"
+        };
         if swept {
             out += "| σ' (kPa) ";
         }
-        out += "| η_d | l (m) | er_top | n60_top | U_R (J) | e_soil (J) |\n";
+        out += "| η_d | l (m) | er_top | n60_top | U_R (J) | e_soil (J) |";
+        out += if first { " er_first |\n" } else { "\n" };
         if swept {
             out += "|---";
         }
-        out += "|---|---|---|---|---|---|\n";
+        out += "|---|---|---|---|---|---|";
+        out += if first { "---|\n" } else { "\n" };
         for p in &s.points {
             if swept {
                 out += &format!("| {} ", p.confinement / 1e3);
@@ -94,6 +103,10 @@ pub fn markdown(s: &StudySummary) -> String {
                 show(p.get("U_R"), 1.0, 1),
                 show(p.get("e_soil"), 1.0, 1),
             );
+            if first {
+                out.pop();
+                out += &format!(" {} |\n", show(p.get("er_first"), 1.0, 3));
+            }
         }
     }
     let left_out: Vec<String> = s

@@ -110,7 +110,7 @@ impl SeedRow {
     pub fn of(r: &CaseResult) -> Option<SeedRow> {
         // A case stopped by a numerical failure before its first blow is an incomplete
         // sequence, listed as such, not a case that was never run.
-        let sequence = r.summary.sequence.clone().or_else(|| {
+        let mut sequence = r.summary.sequence.clone().or_else(|| {
             r.summary.run.failure.as_ref().map(|f| {
                 crate::protocol::measures::Sequence::of(
                     &[],
@@ -120,6 +120,16 @@ impl SeedRow {
                 )
             })
         })?;
+        // Case files from before er_first was reported hold the impacts it is read from.
+        if sequence.er_first.is_none() {
+            sequence.er_first = crate::protocol::measures::Sequence::of(
+                &r.summary.blows,
+                sequence.counted_from,
+                sequence.count,
+                None,
+            )
+            .er_first;
+        }
         Some(SeedRow {
             point: r.case.point,
             seed: r.case.seed,
@@ -138,7 +148,7 @@ impl SeedRow {
 /// The quantities `cases.csv` gives statistics of, in its column order, with their column
 /// prefixes and scales. A collected `summary.json` stores them by name; files written before
 /// that stored a list in this order, so the first twelve keep their places.
-pub const CASE_QUANTITIES: [(&str, Scale); 12] = [
+pub const CASE_QUANTITIES: [(&str, Scale); 13] = [
     ("N", Scale::Log),
     ("N60", Scale::Log),
     ("ER", Scale::Linear),
@@ -151,6 +161,7 @@ pub const CASE_QUANTITIES: [(&str, Scale); 12] = [
     ("n60_top", Scale::Log),
     ("er_top", Scale::Linear),
     ("e_soil", Scale::Linear),
+    ("er_first", Scale::Linear),
 ];
 
 fn case_quantity(s: &Sequence, q: &str) -> Option<f64> {
@@ -167,6 +178,7 @@ fn case_quantity(s: &Sequence, q: &str) -> Option<f64> {
         "n60_top" => s.n60_top,
         "er_top" => Some(s.er_top),
         "e_soil" => Some(s.e_soil),
+        "er_first" => s.er_first,
         _ => None,
     }
 }
@@ -303,6 +315,7 @@ pub fn seeds_csv(rows: &[SeedRow]) -> String {
         "er_top",
         "n60_top",
         "e_soil",
+        "er_first",
         "complete",
     ];
     let _ = w.write_record(head);
@@ -327,6 +340,7 @@ pub fn seeds_csv(rows: &[SeedRow]) -> String {
             s.er_top.to_string(),
             cell(s.n60_top),
             s.e_soil.to_string(),
+            cell(s.er_first),
             s.complete.to_string(),
         ]);
     }
