@@ -330,6 +330,7 @@ pub struct WaveBlow {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
