@@ -37,6 +37,8 @@ pub(super) fn plot(
         }
     };
     let (px, py) = (pad(x0, x1), pad(y0, y1));
+    let (xs, ys) = ((x0 - px)..(x1 + px), (y0 - py).min(0.0)..(y1 + py));
+    let corner = emptiest_corner(&all, &xs, &ys);
     let e = plot_error;
     let root = SVGBackend::new(path, (720, 480)).into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
@@ -45,7 +47,7 @@ pub(super) fn plot(
         .margin(12)
         .x_label_area_size(40)
         .y_label_area_size(56)
-        .build_cartesian_2d((x0 - px)..(x1 + px), (y0 - py).min(0.0)..(y1 + py))
+        .build_cartesian_2d(xs, ys)
         .map_err(e)?;
     chart
         .configure_mesh()
@@ -81,7 +83,42 @@ pub(super) fn plot(
             )
             .map_err(e)?;
     }
-    finish(&mut chart, &root, None)
+    finish(&mut chart, &root, Some(corner))
+}
+
+/// The corner of the plot whose legend-sized box (a third of the width, a quarter of the
+/// height) the fewest markers and error bars cross, so the legend hides no data; the upper
+/// right when none is free of them all.
+fn emptiest_corner(
+    bars: &[Bar],
+    xs: &std::ops::Range<f64>,
+    ys: &std::ops::Range<f64>,
+) -> SeriesLabelPosition {
+    let (w, h) = ((xs.end - xs.start) / 3.0, (ys.end - ys.start) / 4.0);
+    let crossing = |left: bool, upper: bool| {
+        let (bx0, bx1) = if left {
+            (xs.start, xs.start + w)
+        } else {
+            (xs.end - w, xs.end)
+        };
+        let (by0, by1) = if upper {
+            (ys.end - h, ys.end)
+        } else {
+            (ys.start, ys.start + h)
+        };
+        bars.iter()
+            .filter(|b| b.x >= bx0 && b.x <= bx1 && b.hi.max(b.y) >= by0 && b.lo.min(b.y) <= by1)
+            .count()
+    };
+    [
+        (SeriesLabelPosition::UpperRight, crossing(false, true)),
+        (SeriesLabelPosition::UpperLeft, crossing(true, true)),
+        (SeriesLabelPosition::LowerRight, crossing(false, false)),
+        (SeriesLabelPosition::LowerLeft, crossing(true, false)),
+    ]
+    .into_iter()
+    .min_by_key(|&(_, n)| n)
+    .map_or(SeriesLabelPosition::UpperRight, |(p, _)| p)
 }
 
 /// The penetrogram (`fig_sequence.svg`): each case's cumulative settled set against the
@@ -164,4 +201,27 @@ pub(super) fn penetrogram(path: &Path, s: &StudySummary) -> anyhow::Result<()> {
             .map_err(e)?;
     }
     finish(&mut chart, &root, Some(SeriesLabelPosition::UpperLeft))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_legend_goes_to_a_corner_no_bar_crosses() {
+        let bar = |x, y, lo, hi| Bar { x, y, lo, hi };
+        let (xs, ys) = (0.0..10.0, 0.0..100.0);
+        // Falling data fills the upper left and the lower right: the legend goes upper right.
+        let falling = [bar(0.5, 95.0, 90.0, 99.0), bar(9.5, 5.0, 1.0, 9.0)];
+        assert_eq!(
+            emptiest_corner(&falling, &xs, &ys),
+            SeriesLabelPosition::UpperRight
+        );
+        // A tall error bar at the right edge rules both right corners out.
+        let tall = [bar(9.5, 50.0, 2.0, 98.0), bar(0.5, 95.0, 90.0, 99.0)];
+        assert_eq!(
+            emptiest_corner(&tall, &xs, &ys),
+            SeriesLabelPosition::LowerLeft
+        );
+    }
 }
