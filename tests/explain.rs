@@ -112,3 +112,40 @@ fn explain_follows_the_sinks_and_the_preset() {
     // Without a checkpoint folder the specimen is prepared.
     assert!(e.runs("specimen preparation"));
 }
+
+/// The stage table is the phases' own settings: a settling fraction set in the preset shows
+/// in the settling row only, and a preset without seating has no seating row.
+#[test]
+fn explain_prints_the_stages_the_phases_apply() {
+    use spt_vcc::model::phases::stage::{Stage, StageSettings};
+    let tiny = root().join("presets/tiny.toml");
+    let p = Preset::load(
+        &tiny,
+        &[
+            "numerics.settle_dt_fraction=0.35".into(),
+            "blow.seating=false".into(),
+        ],
+    )
+    .unwrap();
+    let e = explain(&p, Sinks::default(), None);
+    let rows: Vec<_> = e.stages.iter().map(|s| s.stage).collect();
+    assert_eq!(
+        rows,
+        [
+            Stage::Preparation,
+            Stage::Installation,
+            Stage::Dynamic,
+            Stage::Settling
+        ]
+    );
+    assert_eq!(e.stages[3], StageSettings::of(&p, Stage::Settling).unwrap());
+    assert_eq!(e.stages[3].dt_fraction, 0.35);
+    assert_eq!(e.stages[2].dt_fraction, p.numerics.blow_fraction());
+    let text = spt_vcc::run::explain::render(&p, &e);
+    let settling = text
+        .lines()
+        .find(|l| l.trim_start().starts_with("blow, settling"))
+        .unwrap();
+    assert!(settling.contains(" 0.35 "), "{settling}");
+    assert!(!text.lines().any(|l| l.trim_start().starts_with("seating ")));
+}

@@ -4,6 +4,7 @@
 //! only look at the disk is whether the checkpoints exist.
 
 use crate::model::estimate::{self, Estimate, MachineMemory};
+use crate::model::phases::stage::{Stage, StageRod, StageSettings, StageWalls, BLOW_WALL_STEP};
 use crate::model::preset::BlowWalls;
 use crate::model::preset::Preset;
 use crate::model::scene;
@@ -26,6 +27,10 @@ pub struct ScenePart {
 pub struct Explanation {
     pub runs: Vec<ScenePart>,
     pub left_out: Vec<ScenePart>,
+    /// The settings of each stage the run has, as the phases apply them.
+    pub stages: Vec<StageSettings>,
+    /// Δt_R of the sampled (or estimated) smallest radius at the sand's density, s.
+    pub rayleigh: f64,
     pub estimate: Estimate,
     /// The particle count of this seed's sample, where the estimate is small enough to sample
     /// it (up to [`SAMPLE_UP_TO`] particles).
@@ -71,17 +76,22 @@ pub fn explain(p: &Preset, sinks: Sinks, checkpoints: Option<&Path>) -> Explanat
     let r_min = radii.as_ref().map_or(est.r_min, |r| {
         r.iter().cloned().fold(f64::INFINITY, f64::min)
     });
+    let s = &p.sand;
+    let rayleigh = crate::sim::rayleigh_step(r_min, s.density, s.shear_modulus, s.poisson);
     let mut e = Explanation {
         runs: Vec::new(),
         left_out: Vec::new(),
+        stages: Stage::ALL
+            .iter()
+            .filter_map(|&stage| StageSettings::of(p, stage))
+            .collect(),
+        rayleigh,
         sampled: radii.as_ref().map(Vec::len),
         estimate: est,
     };
-    let s = &p.sand;
-    let rayleigh = crate::sim::rayleigh_step(r_min, s.density, s.shear_modulus, s.poisson);
     specimen_parts(&mut e, p, checkpoints);
     rod_parts(&mut e, p, checkpoints);
-    blow_parts(&mut e, p, rayleigh);
+    blow_parts(&mut e, p);
     if p.damping.prepare == 0.0 {
         e.off("preparation damping", "damping.prepare = 0".into());
     }
@@ -227,8 +237,8 @@ fn rod_parts(e: &mut Explanation, p: &Preset, checkpoints: Option<&Path>) {
     }
 }
 
-/// The hammer, the driving model, seating, the blows and the ledger; `rayleigh` is Δt_R.
-fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
+/// The hammer, the driving model, seating, the blows and the ledger.
+fn blow_parts(e: &mut Explanation, p: &Preset) {
     let g = p.gravity.acceleration;
     match (&p.blow, &p.hammer, &p.rod) {
         (Some(b), Some(h), Some(r)) => {
@@ -243,22 +253,10 @@ fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
                 ),
             );
             e.on("driving model", driving_line(p, h, r, g));
-            let servo = match b.walls {
-                BlowWalls::Held => "walls held still".to_string(),
-                _ => match b.servo_response {
-                    Some(tau) => format!(
-                        "servo walls relax with time constant {tau:e} s (blow.servo_response)"
-                    ),
-                    None => "servo walls relax with time constant Δt_R (not per step)".into(),
-                },
-            };
             if b.seating {
                 e.on(
                     "seating",
-                    format!(
-                        "before the first blow the rod sinks under its weight at damping α = {} (rod too) until at rest; not part of Δρ",
-                        p.damping.seat()
-                    ),
+                    "before the first blow the rod sinks under its weight until at rest; not part of Δρ".into(),
                 );
             } else {
                 e.off("seating", "blow.seating = false".into());
@@ -266,10 +264,9 @@ fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
             e.on(
                 "blows",
                 format!(
-                    "{} blow(s), walls \"{}\": dynamic stage at damping α = {} to {} (blow.switch_at = \"{}\"){}, then settling at α = {} (rod too) until at rest (|v| < {:e} m/s for {:e} s, unbalanced < {:e}, servo walls < {:e} m/s) or blow.max_duration = {} s; no density scaling, Δt = {}·min(Δt_R ≈ {:.3e} s, 2√(m_min/k_max)) recomputed every step; {}",
+                    "{} blow(s), walls \"{}\": a dynamic stage to {} (blow.switch_at = \"{}\"){}, then settling until at rest (|v| < {:e} m/s for {:e} s, unbalanced < {:e}, servo walls < {:e} m/s) or blow.max_duration = {} s; no density scaling; the stages' f, α and walls in the table below",
                     b.count,
                     b.walls.name(),
-                    p.damping.blow,
                     match b.switch_at {
                         crate::model::preset::SwitchAt::Deepest =>
                             "the rod's first stop after t_max",
@@ -282,15 +279,11 @@ fn blow_parts(e: &mut Explanation, p: &Preset, rayleigh: f64) {
                     } else {
                         String::new()
                     },
-                    p.damping.settle(),
                     b.rest_velocity,
                     b.rest_duration,
                     b.rest_unbalanced,
                     b.rest_wall_speed,
                     b.max_duration,
-                    p.numerics.blow_fraction(),
-                    rayleigh,
-                    servo
                 ),
             );
             if let Some(f) = p.numerics.settle_dt_fraction {
@@ -376,7 +369,87 @@ pub fn render(p: &Preset, e: &Explanation) -> String {
     for part in &e.left_out {
         let _ = writeln!(s, "  - {:<32} {}", part.name, part.why);
     }
+    s += &render_stages(&e.stages, e.rayleigh);
     s
+}
+
+/// The stages' settings as a table, one row a stage; `rayleigh` is Δt_R of the blows.
+pub fn render_stages(stages: &[StageSettings], rayleigh: f64) -> String {
+    let mut s = String::from(
+        "\nstages (Δt = f·min(Δt_R, 2√(m_min/k_max)), recomputed as the state changes):\n",
+    );
+    let _ = writeln!(
+        s,
+        "  {:<16} {:>5} {:>8} {:>6} {:>8}  {:<26} walls",
+        "stage", "f", "density", "α", "overlap", "rod"
+    );
+    for st in stages {
+        let _ = writeln!(
+            s,
+            "  {:<16} {:>5} {:>8} {:>6} {:>6} R  {:<26} {}",
+            st.stage.name(),
+            st.dt_fraction,
+            format!("×{}", st.density_scale),
+            st.damping,
+            st.overlap_cap,
+            rod_cell(&st.rod),
+            walls_cell(&st.walls, rayleigh)
+        );
+    }
+    if stages
+        .iter()
+        .any(|st| matches!(st.walls, StageWalls::Blow { .. }))
+    {
+        let _ = writeln!(
+            s,
+            "  (from seating on a servo wall moves at most {BLOW_WALL_STEP} of the smallest radius a step)"
+        );
+    }
+    s
+}
+
+fn walls_cell(w: &StageWalls, rayleigh: f64) -> String {
+    let kpa = |t: f64| format!("{} kPa", t / 1e3);
+    match *w {
+        StageWalls::Preparation => "fixed while the radii grow, then servo".into(),
+        StageWalls::Servo { target, response } => format!(
+            "servo to {}, {}",
+            kpa(target),
+            response.map_or_else(|| "relaxed per step".into(), |t| format!("τ = {t:e} s"))
+        ),
+        StageWalls::Blow {
+            walls,
+            target,
+            response,
+        } => {
+            let servo = format!(
+                "servo to {}, τ = {}",
+                kpa(target),
+                response.map_or_else(
+                    || format!("Δt_R ≈ {rayleigh:.2e} s"),
+                    |t| format!("{t:e} s")
+                )
+            );
+            match walls {
+                BlowWalls::Held => "\"held\": every wall still".into(),
+                BlowWalls::Lid => format!("\"lid\": top held, base and lateral {servo}"),
+                BlowWalls::Servo => format!("\"servo\": every wall {servo}"),
+            }
+        }
+        StageWalls::AsBefore => "as the dynamic stage left them".into(),
+    }
+}
+
+fn rod_cell(r: &StageRod) -> String {
+    match *r {
+        StageRod::Absent => "—".into(),
+        StageRod::Velocity => "driven at a set velocity".into(),
+        StageRod::Rigid { damping, inertia } if inertia != 1.0 => {
+            format!("rigid, free, α = {damping}, inertia ×{inertia}")
+        }
+        StageRod::Rigid { damping, .. } => format!("rigid, free, α = {damping}"),
+        StageRod::Bars { damping } => format!("elastic bars, α = {damping}"),
+    }
 }
 
 /// What `driving.model` does to the blow, with the hammer bar's mass under `wave`.

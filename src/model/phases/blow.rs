@@ -1,9 +1,10 @@
 //! Seating and blows (model.md §5–7): the rod freed under its weight, then each blow's
 //! dynamic and settling stages with the energy ledger and the settled set.
 
+use super::stage::{Stage as RunStage, StageRod, StageSettings};
 use super::*;
 use crate::model::preset::{
-    Blow, BlowWalls, DrivingModel, Hammer, Preset, Rest, RodSpec, SeatingInputs, SwitchAt,
+    Blow, DrivingModel, Hammer, Preset, Rest, RodSpec, SeatingInputs, SwitchAt,
 };
 use crate::protocol::events::{BlowEnd, BlowResult, Ledger};
 use crate::protocol::measures::{HammerImpact, RestLastUnmet, WaveBlow, ER_REFERENCE, SPT_DEPTH};
@@ -56,41 +57,6 @@ fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
         residual: input - (kinetic + strain + slip + damping),
     }
 }
-
-/// Walls from seating on, as `blow.walls` says, with the servo's response fixed in sim time
-/// (so that Δρ does not depend on Δt); `target` is the servo's stress, Pa. Call after Δt is
-/// set: the servo's speed cap follows it.
-fn blow_walls(
-    w: &mut World,
-    ch: &ChamberWalls,
-    target: f64,
-    walls: BlowWalls,
-    servo_response: Option<f64>,
-) {
-    match walls {
-        BlowWalls::Servo => ch.set_servo(w, Some(target)),
-        BlowWalls::Held => ch.set_servo(w, None),
-        BlowWalls::Lid => {
-            ch.set_servo(w, Some(target));
-            ch.hold(w, ch.top);
-        }
-    }
-    let tau = servo_response.unwrap_or_else(|| w.rayleigh_dt());
-    ch.set_servo_response(w, tau);
-    // A servo wall in a blow follows a packing whose grains move at up to the rod's speed:
-    // the quasi-static cap would hold it back and let its stress run above the target.
-    let r_min = w.radii.iter().cloned().fold(f64::INFINITY, f64::min);
-    let cap = BLOW_WALL_STEP * r_min / w.dt;
-    for wall in &mut w.walls {
-        if let Some(s) = &mut wall.servo {
-            s.max_speed = cap;
-        }
-    }
-}
-
-/// How far a servo wall may move in one step of seating or a blow, as a fraction of the
-/// smallest radius (ten times the quasi-static phases' cap, and no cap in m/s).
-const BLOW_WALL_STEP: f64 = 2e-3;
 
 /// Sim time between a blow's samples (`blows.csv` rows), s.
 pub const SAMPLE_INTERVAL: f64 = 2e-5;
@@ -262,12 +228,10 @@ fn seat_steps(
         return Err(Stop::Failed("seating needs [rod]".into()));
     };
     let wall_clock = std::time::Instant::now();
-    w.params.dt_fraction = s.blow_fraction;
-    w.set_density_scale(1.0);
+    let stage = StageSettings::seating(s, w.params.overlap_cap);
+    stage.enter(w, ch);
     w.set_unbalanced_on_request(true);
-    w.params.damping = s.settle;
-    blow_walls(w, ch, s.confinement, s.walls, s.servo_response);
-    free_rod(w, rod_p.mass(), None, s.settle);
+    free_rod(w, rod_p.mass(), None, stage.rod_damping());
     // As the blow does: the lists rebuilt here, so seating starts from the same lists
     // whether the installed state came from a checkpoint (whose save rebuilds) or not.
     w.set_spatial_sort(true);
@@ -418,6 +382,7 @@ impl Stage {
         search: &mut SwitchSearch,
         after: &StepEnd,
         w: &mut World,
+        ch: &ChamberWalls,
         p: &Preset,
         b: &Blow,
     ) -> Option<Switch> {
@@ -439,7 +404,7 @@ impl Stage {
                     steps0: w.step_count,
                     clock: std::time::Instant::now(),
                 };
-                start_settling(w, p);
+                start_settling(w, ch, p);
             }
         }
         found
@@ -550,7 +515,8 @@ fn start_driving(w: &mut World, p: &Preset, b: &Blow, h: &Hammer, rod_p: &RodSpe
     if p.driving.model == DrivingModel::Wave {
         wave_rod(w, h, rod_p, p, b.eta_d);
     } else {
-        free_rod(w, rod_p.mass(), Some(force), 0.0);
+        let rod_damping = StageSettings::of(p, RunStage::Dynamic).map_or(0.0, |s| s.rod_damping());
+        free_rod(w, rod_p.mass(), Some(force), rod_damping);
     }
     force
 }
@@ -595,16 +561,17 @@ fn sample_now(
 
 /// Enter the settling stage: the settling damping on the packing, the rod and the bars, and
 /// the settling Δt fraction.
-fn start_settling(w: &mut World, p: &Preset) {
-    w.params.damping = p.damping.settle();
-    w.params.dt_fraction = p.numerics.settle_fraction();
+fn start_settling(w: &mut World, ch: &ChamberWalls, p: &Preset) {
+    let Some(stage) = StageSettings::of(p, RunStage::Settling) else {
+        return;
+    };
+    stage.enter(w, ch);
     if let Some(r) = &mut w.rod {
-        r.damping = p.damping.settle();
-        if r.wave.is_none() {
-            r.inertia_scale = p.numerics.settle_rod_inertia.unwrap_or(1.0);
-        }
-        if let Some(wr) = &mut r.wave {
-            wr.bars.set_damping(p.damping.settle());
+        r.damping = stage.rod_damping();
+        match (&mut r.wave, stage.rod) {
+            (None, StageRod::Rigid { inertia, .. }) => r.inertia_scale = inertia,
+            (Some(wr), _) => wr.bars.set_damping(stage.rod_damping()),
+            (None, _) => {}
         }
     }
 }
@@ -620,15 +587,12 @@ fn begin(
     rod_p: &RodSpec,
 ) -> (BlowStart, Fairhurst) {
     let clock = std::time::Instant::now();
-    // The blow's own Δt fraction; `set_density_scale` recomputes Δt with it.
-    w.params.dt_fraction = p.numerics.blow_fraction();
-    w.set_density_scale(1.0);
+    if let Some(stage) = StageSettings::of(p, RunStage::Dynamic) {
+        stage.enter(w, ch);
+    }
     // The unbalanced-force ratio is measured for the samples, the last step and, while
     // the rod is slow in the settling, the rest test (see the loop).
     w.set_unbalanced_on_request(true);
-    w.params.damping = p.damping.blow;
-    w.params.overlap_cap = b.overlap_cap(&p.numerics);
-    blow_walls(w, ch, p.specimen.confinement, b.walls, b.servo_response);
     let (t0, steps0, rebuilds0) = (w.time, w.step_count, w.rebuilds);
     let force = start_driving(w, p, b, h, rod_p);
     // The scene renumbers particles along a Morton curve from the start; turning it on again
@@ -738,7 +702,7 @@ pub fn blow(
                 hammer_down,
                 set: now,
             };
-            if let Some(switch) = stage.advance(&mut search, &after, w, p, b) {
+            if let Some(switch) = stage.advance(&mut search, &after, w, ch, p, b) {
                 log_switch(mon, b, number, &switch);
             }
         }

@@ -47,20 +47,15 @@ fn install_steps(
     };
     let mut push = PushForce::default();
     let (mut sum, mut count) = (0.0, 0u64);
-    // `set_density_scale` recomputes Δt with the installation's fraction.
-    w.params.dt_fraction = p.numerics.install_fraction();
-    w.set_density_scale(p.numerics.install_density_scale);
-    w.params.damping = p.damping.prepare;
-    ch.set_servo(w, Some(p.specimen.confinement));
-    if let Some(tau) = inst.servo_response {
-        ch.set_servo_response(w, tau);
+    // The cap seating runs under, handed back after the hold.
+    let blow_cap = w.params.overlap_cap;
+    if let Some(stage) = StageSettings::of(p, Stage::Installation) {
+        stage.enter(w, ch);
     }
     let total = inst.depth + inst.pullback;
     let rod_tip = |w: &World| w.rod.as_ref().map_or(0.0, |r| r.tip_z);
     let start = rod_tip(w);
     let limit = p.push_limit();
-    let blow_cap = w.params.overlap_cap;
-    w.params.overlap_cap = inst.overlap_cap.unwrap_or(blow_cap);
     set_drive(w, RodDrive::Velocity(-inst.speed));
     // A log line per centimetre of depth: where the tip load builds up.
     let (mut next_cm, mut cm_overlap, mut cm_force) = (1u32, 0.0f64, 0.0f64);

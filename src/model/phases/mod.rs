@@ -8,10 +8,12 @@ use crate::model::preset::Preset;
 use crate::model::scene::ChamberWalls;
 use crate::protocol::events::{BlowSample, Phase};
 use crate::sim::{RodDrive, World};
+use stage::{Stage, StageSettings};
 
 mod blow;
 mod install;
 mod prepare;
+pub mod stage;
 
 pub use blow::{blow, equilibrium_check, seat, SAMPLE_INTERVAL};
 pub use install::{install, PushForce};

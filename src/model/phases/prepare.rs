@@ -25,14 +25,64 @@ fn prepare_steps(
     let sp = &p.specimen;
     // The stages read the unbalanced-force ratio every CHECK_EVERY steps only.
     w.set_unbalanced_on_request(true);
-    w.set_density_scale(p.numerics.density_scale);
-    w.params.damping = p.damping.prepare;
+    if let Some(stage) = StageSettings::of(p, Stage::Preparation) {
+        stage.enter(w, ch);
+    }
     w.law.friction = sp.prep_friction;
-    ch.set_servo(w, None);
-    // 1. Radius expansion at fixed walls. Growth slows as the wall stress approaches a
-    // limit (the confinement, at least 4× the initial stress) and pauses above it, so the packing rearranges instead
-    // of being crushed; a target the packing cannot reach at this friction jams it, and is
-    // reported rather than forced.
+    let expand_steps = expand(w, ch, final_radii, p, mon)?;
+    settle_expanded(w, ch, p, mon, expand_steps)?;
+    mon.log(format!(
+        "expanded over {expand_steps} steps to porosity {:.4}, stresses {:?} Pa",
+        ch.porosity(w),
+        ch.stresses(w).map(|s| s.round())
+    ));
+    // 2. Isotropic compression to the initial stress at the reduced friction.
+    // A frictionless packing at a few kPa keeps creeping; its balance is checked at the end
+    // of the confinement stage, with the calibrated friction.
+    hold_stress(
+        w,
+        ch,
+        p,
+        mon,
+        Phase::Compress,
+        sp.initial_stress,
+        f64::INFINITY,
+        0.1,
+    )?;
+    mon.log(format!(
+        "compressed to {:.0} Pa, porosity {:.4}",
+        sp.initial_stress,
+        ch.porosity(w)
+    ));
+    // 3. Friction reset, stress ramp, equilibrium.
+    w.law.friction = p.sand.friction;
+    ramp_confinement(w, ch, p, mon)?;
+    hold_stress(
+        w,
+        ch,
+        p,
+        mon,
+        Phase::Confine,
+        sp.confinement,
+        sp.unbalanced_ratio,
+        sp.stress_tolerance,
+    )?;
+    Ok(())
+}
+
+/// Radius expansion at fixed walls (the first stage). Growth slows as the wall stress
+/// approaches a limit (the confinement, at least 4× the initial stress) and pauses above
+/// it, so the packing rearranges instead of being crushed; a target the packing cannot
+/// reach at this friction jams it, and is reported rather than forced. Returns the
+/// expansion's step count.
+fn expand(
+    w: &mut World,
+    ch: &ChamberWalls,
+    final_radii: &[f64],
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<u64, Stop> {
+    let sp = &p.specimen;
     let mut expand_steps = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
     let limit = (4.0 * sp.initial_stress).max(sp.confinement).max(1e3);
     // Keep the largest radius growing no faster than EXPAND_SPEED: a stiffer material or a
@@ -91,10 +141,19 @@ fn prepare_steps(
     for (r, &id) in radii.iter_mut().zip(ids) {
         *r = final_radii[id as usize];
     }
-    // Let the expanded packing settle a little; a loose (unjammed) one has nothing to
-    // settle and goes on to the compression.
+    Ok(expand_steps)
+}
+
+/// Let the expanded packing settle a little (up to `budget` steps); a loose (unjammed) one
+/// has nothing to settle and goes on to the compression.
+fn settle_expanded(
+    w: &mut World,
+    ch: &ChamberWalls,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+    budget: u64,
+) -> Result<(), Stop> {
     let mut settled = Settled { streak: 0 };
-    let budget = expand_steps;
     for k in 0..budget {
         if k % CHECK_EVERY == 0 {
             w.measure_unbalanced_next_step();
@@ -109,35 +168,21 @@ fn prepare_steps(
         ) {
             return Err(Stop::Cancelled);
         }
-        if k % CHECK_EVERY == 0 && settled.update(w.unbalanced < sp.unbalanced_ratio) {
+        if k % CHECK_EVERY == 0 && settled.update(w.unbalanced < p.specimen.unbalanced_ratio) {
             break;
         }
     }
-    mon.log(format!(
-        "expanded over {expand_steps} steps to porosity {:.4}, stresses {:?} Pa",
-        ch.porosity(w),
-        ch.stresses(w).map(|s| s.round())
-    ));
-    // 2. Isotropic compression to the initial stress at the reduced friction.
-    // A frictionless packing at a few kPa keeps creeping; its balance is checked at the end
-    // of the confinement stage, with the calibrated friction.
-    hold_stress(
-        w,
-        ch,
-        p,
-        mon,
-        Phase::Compress,
-        sp.initial_stress,
-        f64::INFINITY,
-        0.1,
-    )?;
-    mon.log(format!(
-        "compressed to {:.0} Pa, porosity {:.4}",
-        sp.initial_stress,
-        ch.porosity(w)
-    ));
-    // 3. Friction reset, stress ramp, equilibrium.
-    w.law.friction = p.sand.friction;
+    Ok(())
+}
+
+/// The servo walls' target ramped from the initial stress to the confinement.
+fn ramp_confinement(
+    w: &mut World,
+    ch: &ChamberWalls,
+    p: &Preset,
+    mon: &mut dyn Monitor,
+) -> Result<(), Stop> {
+    let sp = &p.specimen;
     let ramp = (p.numerics.max_stage_steps / 20).clamp(2000, 40_000);
     ch.set_servo(w, Some(sp.initial_stress));
     for k in 0..ramp {
@@ -153,15 +198,5 @@ fn prepare_steps(
             return Err(Stop::Cancelled);
         }
     }
-    hold_stress(
-        w,
-        ch,
-        p,
-        mon,
-        Phase::Confine,
-        sp.confinement,
-        sp.unbalanced_ratio,
-        sp.stress_tolerance,
-    )?;
     Ok(())
 }

@@ -44,15 +44,87 @@ impl World {
     fn advance(&mut self, defer: bool) {
         let mut clock = phase_timers::start();
         let dt = self.dt;
-        let radii_unchanged;
         // 1. First half-kick and drift (and the last step's second half-kick, if deferred).
+        let radii_unchanged = self.kick_and_drift(dt);
+        self.spin_kick(0.5 * dt, false);
+        phase_timers::lap(&mut clock, StepPart::Drift);
+        // 2. Rebuild if needed (radii may have been changed between steps).
+        if !radii_unchanged {
+            self.refresh_pair_cache();
+        }
+        if self.needs_rebuild() {
+            self.rebuild();
+        }
+        self.update_near();
+        phase_timers::lap(&mut clock, StepPart::Rebuild);
+        // 3. Contact forces at the new positions: the rod's, then, chunk by chunk, the
+        // walls' and the pairs' into the particles' sums; the bodies' own sums after.
+        let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
+        let nseg = self.len().div_ceil(CHUNK);
+        if self.scratch.wall_at.len() != nseg * self.walls.len() + 1
+            || self
+                .rod
+                .as_ref()
+                .is_some_and(|r| r.cand_chunk.len() != nseg + 1)
+        {
+            // A wall or rod put in without a rebuild (`add_wall` and `set_rod` rebuild): no
+            // candidates until the next one.
+            self.layout_body_slots();
+        }
+        self.rod_contacts(dt);
+        phase_timers::lap(&mut clock, StepPart::BodySums);
+        let mut stats = self.pair_forces(dt, measure);
+        phase_timers::lap(&mut clock, StepPart::Contacts);
+        let (body_k, body_sum, body_contacts) = self.body_sums(dt);
+        phase_timers::lap(&mut clock, StepPart::BodySums);
+        self.k_max = stats.k_max.max(body_k);
+        self.pair_contacts = stats.contacts;
+        if self.scratch.body_overlap.0 > stats.overlap_ratio {
+            stats.overlap_ratio = self.scratch.body_overlap.0;
+            stats.worst = self.scratch.body_overlap.1;
+        }
+        // 4. The pairs across chunks, gravity, damping, second half-kick: now, or in the
+        // next drift. The divergence report below reads the forces.
+        let pk = self.kick_params(dt);
+        if defer
+            && !measure
+            && self.spin.is_none()
+            && stats.overlap_ratio <= self.params.overlap_cap
+        {
+            self.pending = Some(pk);
+        } else {
+            let unbalanced = self.finish_and_kick(
+                pk,
+                measure.then_some((stats.sum_force + body_sum, stats.contacts + body_contacts)),
+            );
+            self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
+        }
+        self.spin_kick(0.5 * dt, true);
+        phase_timers::lap(&mut clock, StepPart::Kick);
+        if let Some(rod) = &mut self.rod {
+            let half = 0.5 * dt;
+            let t = self.time - half;
+            rod_half_kick(rod, &mut self.ledger, t, half, self.params.rod_gravity);
+        }
+        // 5. Servo, checks, next Δt.
+        let dt_next = self.next_dt();
+        self.servo_walls(dt_next);
+        self.check_overlap(&stats);
+        self.dt = dt_next;
+        self.step_count += 1;
+        phase_timers::lap(&mut clock, StepPart::Tail);
+    }
+
+    /// The first half-kick and the drift, or the last step's deferred second half-kick with
+    /// this step's first; returns whether the radii are those of the pair cache.
+    fn kick_and_drift(&mut self, dt: f64) -> bool {
         if let Some(pk) = self.pending.take() {
             let (disp2, speed2, unchanged) = self.kick_pass(pk, false, Some(dt));
             self.scratch.disp2 = disp2;
             self.scratch.near.speed = speed2.sqrt();
             self.scratch.near.moved += self.scratch.near.speed * dt;
-            radii_unchanged = unchanged;
             self.drift_bodies(dt);
+            unchanged
         } else {
             let ledger_on = self.ledger.enabled;
             let df = &self.ledger.damping_force;
@@ -126,71 +198,13 @@ impl World {
             self.scratch.disp2 = disp2;
             self.scratch.near.speed = speed2.sqrt();
             self.scratch.near.moved += self.scratch.near.speed * dt;
-            radii_unchanged = unchanged;
             self.drift_bodies(dt);
+            unchanged
         }
-        self.spin_kick(0.5 * dt, false);
-        phase_timers::lap(&mut clock, StepPart::Drift);
-        // 2. Rebuild if needed (radii may have been changed between steps).
-        if !radii_unchanged {
-            self.refresh_pair_cache();
-        }
-        if self.needs_rebuild() {
-            self.rebuild();
-        }
-        self.update_near();
-        phase_timers::lap(&mut clock, StepPart::Rebuild);
-        // 3. Contact forces at the new positions: the rod's, then, chunk by chunk, the
-        // walls' and the pairs' into the particles' sums; the bodies' own sums after.
-        let measure = !self.unbalanced_on_request || std::mem::take(&mut self.unbalanced_request);
-        let nseg = self.len().div_ceil(CHUNK);
-        if self.scratch.wall_at.len() != nseg * self.walls.len() + 1
-            || self
-                .rod
-                .as_ref()
-                .is_some_and(|r| r.cand_chunk.len() != nseg + 1)
-        {
-            // A wall or rod put in without a rebuild (`add_wall` and `set_rod` rebuild): no
-            // candidates until the next one.
-            self.layout_body_slots();
-        }
-        self.rod_contacts(dt);
-        phase_timers::lap(&mut clock, StepPart::BodySums);
-        let mut stats = self.pair_forces(dt, measure);
-        phase_timers::lap(&mut clock, StepPart::Contacts);
-        let (body_k, body_sum, body_contacts) = self.body_sums(dt);
-        phase_timers::lap(&mut clock, StepPart::BodySums);
-        self.k_max = stats.k_max.max(body_k);
-        self.pair_contacts = stats.contacts;
-        if self.scratch.body_overlap.0 > stats.overlap_ratio {
-            stats.overlap_ratio = self.scratch.body_overlap.0;
-            stats.worst = self.scratch.body_overlap.1;
-        }
-        // 4. The pairs across chunks, gravity, damping, second half-kick: now, or in the
-        // next drift. The divergence report below reads the forces.
-        let pk = self.kick_params(dt);
-        if defer
-            && !measure
-            && self.spin.is_none()
-            && stats.overlap_ratio <= self.params.overlap_cap
-        {
-            self.pending = Some(pk);
-        } else {
-            let unbalanced = self.finish_and_kick(
-                pk,
-                measure.then_some((stats.sum_force + body_sum, stats.contacts + body_contacts)),
-            );
-            self.unbalanced = unbalanced.unwrap_or(self.unbalanced);
-        }
-        self.spin_kick(0.5 * dt, true);
-        phase_timers::lap(&mut clock, StepPart::Kick);
-        if let Some(rod) = &mut self.rod {
-            let half = 0.5 * dt;
-            let t = self.time - half;
-            rod_half_kick(rod, &mut self.ledger, t, half, self.params.rod_gravity);
-        }
-        // 5. Servo, checks, next Δt.
-        let dt_next = self.next_dt();
+    }
+
+    /// Each servo wall's speed for the next step, from its stress error.
+    fn servo_walls(&mut self, dt_next: f64) {
         for w in &mut self.walls {
             if let Some(s) = w.servo {
                 let err = (w.stress() - s.target) * w.area;
@@ -205,27 +219,28 @@ impl World {
                 w.speed = w.outward() * v.clamp(-s.max_speed, s.max_speed);
             }
         }
+    }
+
+    /// Record the first contact past the overlap cap (the phases stop on it).
+    fn check_overlap(&mut self, stats: &PairStats) {
         self.overlap_ratio = stats.overlap_ratio;
         if stats.overlap_ratio > self.params.overlap_cap && self.divergence.is_none() {
             self.divergence = Some(Divergence {
-                step: self.step_count,
-                particle: self.ids[stats.worst] as usize,
-                force: self.forces.get(stats.worst).map_or(f64::NAN, |f| f.length()),
-                what: format!(
-                    "contact overlap {:.3} of the smaller radius exceeds the cap {} (at {:.4?} m, radius {:.4} m, force {:.3e} N, k_max {:.3e} N/m{})",
-                    stats.overlap_ratio,
-                    self.params.overlap_cap,
-                    self.positions[stats.worst].to_array(),
-                    self.radii[stats.worst],
-                    self.forces[stats.worst].length(),
-                    self.k_max,
-                    self.rod.as_ref().map_or(String::new(), |r| format!(", rod tip at z = {:.4} m", r.tip_z))
-                ),
-            });
+            step: self.step_count,
+            particle: self.ids[stats.worst] as usize,
+            force: self.forces.get(stats.worst).map_or(f64::NAN, |f| f.length()),
+            what: format!(
+                "contact overlap {:.3} of the smaller radius exceeds the cap {} (at {:.4?} m, radius {:.4} m, force {:.3e} N, k_max {:.3e} N/m{})",
+                stats.overlap_ratio,
+                self.params.overlap_cap,
+                self.positions[stats.worst].to_array(),
+                self.radii[stats.worst],
+                self.forces[stats.worst].length(),
+                self.k_max,
+                self.rod.as_ref().map_or(String::new(), |r| format!(", rod tip at z = {:.4} m", r.tip_z))
+            ),
+        });
         }
-        self.dt = dt_next;
-        self.step_count += 1;
-        phase_timers::lap(&mut clock, StepPart::Tail);
     }
 
     fn pair_forces(&mut self, dt: f64, force_sum: bool) -> PairStats {

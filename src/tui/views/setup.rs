@@ -18,42 +18,7 @@ fn full_scale(p: &crate::model::preset::Preset) -> Option<String> {
 pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
     let [list_area, detail_area] =
         Layout::horizontal([Constraint::Percentage(50), Constraint::Percentage(50)]).areas(area);
-    let items: Vec<ListItem<'_>> = app
-        .presets
-        .iter()
-        .map(|e| {
-            let mut head = vec![Span::styled(e.name(), Style::new().bold())];
-            if let Some(note) = e.preset.as_ref().ok().and_then(full_scale) {
-                head.push(Span::styled(
-                    format!("  {note}"),
-                    Style::new().fg(Color::Yellow),
-                ));
-            }
-            head.push(Span::styled(
-                format!("  {}", e.file_name()),
-                Style::new().fg(Color::DarkGray),
-            ));
-            let head = Line::from(head);
-            let second = match &e.preset {
-                Ok(p) if p.description.is_empty() => {
-                    Line::styled("  (no description)", Style::new().fg(Color::DarkGray))
-                }
-                Ok(p) => Line::raw(format!("  {}", p.description)),
-                Err(err) => Line::styled(
-                    format!(
-                        "  ✗ {}",
-                        err.lines()
-                            .last()
-                            .unwrap_or("")
-                            .trim()
-                            .trim_start_matches("- ")
-                    ),
-                    Style::new().fg(Color::Red),
-                ),
-            };
-            ListItem::new(Text::from(vec![head, second]))
-        })
-        .collect();
+    let items: Vec<ListItem<'_>> = app.presets.iter().map(picker_item).collect();
     let mut title_bottom = " Enter open · / find · u rescan ".to_string();
     if let Some(s) = &app.search {
         title_bottom = format!(" find: {s}▏ ");
@@ -82,7 +47,50 @@ pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
     let block = Block::bordered()
         .title(" Details ")
         .border_style(focus_style(false));
-    let text = match app.presets.get(app.picker_index) {
+    Paragraph::new(preset_details(app))
+        .wrap(Wrap { trim: false })
+        .block(block)
+        .render(detail_area, buf);
+}
+
+/// A preset's two lines in the picker: name, scale and file; description or load error.
+fn picker_item(e: &crate::tui::app::PresetEntry) -> ListItem<'_> {
+    let mut head = vec![Span::styled(e.name(), Style::new().bold())];
+    if let Some(note) = e.preset.as_ref().ok().and_then(full_scale) {
+        head.push(Span::styled(
+            format!("  {note}"),
+            Style::new().fg(Color::Yellow),
+        ));
+    }
+    head.push(Span::styled(
+        format!("  {}", e.file_name()),
+        Style::new().fg(Color::DarkGray),
+    ));
+    let head = Line::from(head);
+    let second = match &e.preset {
+        Ok(p) if p.description.is_empty() => {
+            Line::styled("  (no description)", Style::new().fg(Color::DarkGray))
+        }
+        Ok(p) => Line::raw(format!("  {}", p.description)),
+        Err(err) => Line::styled(
+            format!(
+                "  ✗ {}",
+                err.lines()
+                    .last()
+                    .unwrap_or("")
+                    .trim()
+                    .trim_start_matches("- ")
+            ),
+            Style::new().fg(Color::Red),
+        ),
+    };
+    ListItem::new(Text::from(vec![head, second]))
+}
+
+/// The picker's details of the selected preset: its main values and sweeps, or why it
+/// does not load.
+fn preset_details(app: &App) -> Text<'_> {
+    match app.presets.get(app.picker_index) {
         None => Text::raw(""),
         Some(e) => match &e.preset {
             Err(err) => Text::from(
@@ -139,11 +147,7 @@ pub(super) fn render_picker(app: &App, area: Rect, buf: &mut Buffer) {
                 Text::from(lines)
             }
         },
-    };
-    Paragraph::new(text)
-        .wrap(Wrap { trim: false })
-        .block(block)
-        .render(detail_area, buf);
+    }
 }
 
 // ---------------------------------------------------------------- parameters
@@ -208,8 +212,29 @@ pub(super) fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
     let mut state = TableState::default().with_selected(Some(app.param_index));
     StatefulWidget::render(table, table_area, buf, &mut state);
 
+    let msg = edit_message(app);
+    Paragraph::new(msg)
+        .wrap(Wrap { trim: true })
+        .block(Block::bordered().title(" Edit "))
+        .render(msg_area, buf);
+
+    if let Some((p, _)) = &app.current {
+        let lines = preset_info(app, p);
+        Paragraph::new(lines)
+            .wrap(Wrap { trim: true })
+            .block(
+                Block::bordered()
+                    .title(" Preset ")
+                    .border_style(focus_style(false)),
+            )
+            .render(info_area, buf);
+    }
+}
+
+/// The edit box's lines: the field being typed, the last edit's verdict, or the keys.
+fn edit_message(app: &App) -> Vec<Line<'_>> {
     let param = app.selected_param();
-    let msg: Vec<Line<'_>> = if let Some(f) = &app.editing {
+    if let Some(f) = &app.editing {
         vec![
             Line::raw(format!(
                 "Type {} in {} {}",
@@ -244,46 +269,36 @@ pub(super) fn render_params(app: &App, area: Rect, buf: &mut Buffer) {
                 Style::new().fg(Color::DarkGray),
             )],
         }
-    };
-    Paragraph::new(msg)
-        .wrap(Wrap { trim: true })
-        .block(Block::bordered().title(" Edit "))
-        .render(msg_area, buf);
-
-    if let Some((p, _)) = &app.current {
-        let mut lines = vec![];
-        if let Some(r) = &p.rod {
-            lines.push(Line::raw(format!(
-                "rod: d = {} m, a = {} m², m_r = {:.1} kg",
-                r.diameter,
-                r.area,
-                r.mass()
-            )));
-        }
-        if let Some(h) = &p.hammer {
-            lines.push(Line::raw(format!(
-                "hammer: {} kg dropped {} m (theoretical energy {:.0} J)",
-                h.mass,
-                h.drop,
-                h.mass * p.gravity.acceleration * h.drop
-            )));
-        }
-        lines.push(Line::raw(format!(
-            "chamber: D = {} m, H = {} m, porosity {}",
-            p.chamber.diameter, p.chamber.height, p.specimen.porosity
-        )));
-        if !app.queue.is_empty() {
-            lines.push(Line::raw(format!("queued runs: {}", app.queue.len())));
-        }
-        Paragraph::new(lines)
-            .wrap(Wrap { trim: true })
-            .block(
-                Block::bordered()
-                    .title(" Preset ")
-                    .border_style(focus_style(false)),
-            )
-            .render(info_area, buf);
     }
+}
+
+/// The preset box's lines: rod, hammer, chamber and the queue.
+fn preset_info<'a>(app: &App, p: &crate::model::preset::Preset) -> Vec<Line<'a>> {
+    let mut lines = vec![];
+    if let Some(r) = &p.rod {
+        lines.push(Line::raw(format!(
+            "rod: d = {} m, a = {} m², m_r = {:.1} kg",
+            r.diameter,
+            r.area,
+            r.mass()
+        )));
+    }
+    if let Some(h) = &p.hammer {
+        lines.push(Line::raw(format!(
+            "hammer: {} kg dropped {} m (theoretical energy {:.0} J)",
+            h.mass,
+            h.drop,
+            h.mass * p.gravity.acceleration * h.drop
+        )));
+    }
+    lines.push(Line::raw(format!(
+        "chamber: D = {} m, H = {} m, porosity {}",
+        p.chamber.diameter, p.chamber.height, p.specimen.porosity
+    )));
+    if !app.queue.is_empty() {
+        lines.push(Line::raw(format!("queued runs: {}", app.queue.len())));
+    }
+    lines
 }
 
 // ---------------------------------------------------------------- run
