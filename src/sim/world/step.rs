@@ -117,6 +117,7 @@ impl World {
 
     /// The first half-kick and the drift, or the last step's deferred second half-kick with
     /// this step's first; returns whether the radii are those of the pair cache.
+    #[inline(always)]
     fn kick_and_drift(&mut self, dt: f64) -> bool {
         if let Some(pk) = self.pending.take() {
             let (disp2, speed2, unchanged) = self.kick_pass(pk, false, Some(dt));
@@ -204,6 +205,7 @@ impl World {
     }
 
     /// Each servo wall's speed for the next step, from its stress error.
+    #[inline(always)]
     fn servo_walls(&mut self, dt_next: f64) {
         for w in &mut self.walls {
             if let Some(s) = w.servo {
@@ -222,6 +224,7 @@ impl World {
     }
 
     /// Record the first contact past the overlap cap (the phases stop on it).
+    #[inline(always)]
     fn check_overlap(&mut self, stats: &PairStats) {
         self.overlap_ratio = stats.overlap_ratio;
         if stats.overlap_ratio > self.params.overlap_cap && self.divergence.is_none() {
