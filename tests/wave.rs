@@ -89,6 +89,46 @@ fn tiny_under_wave_agrees_on_threads_and_closes_its_ledger() {
     assert_eq!(csv("t1"), csv("t2"));
 }
 
+/// `blow.switch_wave_energy` holds the switch until the rod bar's waves are below that share
+/// of the hammer's work: the first blow (the same seated state) switches later than without
+/// it, with the rod's energy at its switch under the bound where it was above it before (tiny's
+/// 10 m rod still carries 1.5 % of W_H at its default switch, and not 0.5 % within 0.3 s); the
+/// rigid rod, which has no waves, refuses the field by name.
+#[test]
+fn the_switch_can_wait_for_the_rod_waves() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("c");
+    let one = ["driving.model=wave", "blow.count=1"];
+    let base = run_tiny(&tmp.path().join("a"), &ck, 1, &one);
+    let held = run_tiny(
+        &tmp.path().join("b"),
+        &ck,
+        1,
+        &[one[0], one[1], "blow.switch_wave_energy=0.012"],
+    );
+    let (a, b) = (&base["blows"][0], &held["blows"][0]);
+    let bound = |r: &Value| 0.012 * num(r, "w_h");
+    let at_switch = |r: &Value| num(&r["wave"], "rod_energy_switch");
+    assert!(
+        at_switch(a) > bound(a),
+        "the default switch already waited: {a}"
+    );
+    assert!(at_switch(b) <= bound(b), "{b}");
+    assert!(num(b, "t_switch") > num(a, "t_switch"), "{a}\n{b}");
+    let o = spt_vcc()
+        .args(["run", "presets/tiny.toml", "--explain"])
+        .args(["--set", "blow.switch_wave_energy=0.01"])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("blow.switch_wave_energy") && err.contains("wave"),
+        "{err}"
+    );
+}
+
 #[test]
 fn a_hammer_wave_speed_off_the_steels_is_refused_under_wave() {
     let o = spt_vcc()

@@ -320,6 +320,10 @@ pub struct WaveBlow {
     /// The hammer's balance: hammer_energy + hammer_gravity_work − W_H − damping − end
     /// energy, J (round-off only).
     pub hammer_residual: f64,
+    /// The rod bar's kinetic and strain energy at the switch to settling, J: what the
+    /// settling damping finds in it (`blow.switch_wave_energy` bounds it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rod_energy_switch: Option<f64>,
     /// Kinetic and strain energy of the rod bar at the blow's end, J.
     pub rod_kinetic_end: f64,
     pub rod_strain_end: f64,

@@ -286,6 +286,14 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                     b.max_duration,
                 ),
             );
+            if let Some(f) = b.switch_wave_energy {
+                e.on(
+                    "switch waits for the rod's waves",
+                    format!(
+                        "blow.switch_wave_energy = {f}: settling starts only once the rod bar's kinetic and strain energy is below {f} of the hammer's work so far (else the settling damping takes waves a long rod still carries: docs/results.md)"
+                    ),
+                );
+            }
             if let Some(f) = p.numerics.settle_dt_fraction {
                 e.on(
                     "settling Δt",

@@ -168,6 +168,15 @@ fn wave_mean_velocity(w: &World) -> Option<f64> {
     Some(-wr.bars.mean_velocities().1)
 }
 
+/// Whether the rod bar's kinetic and strain energy is below `blow.switch_wave_energy` of the
+/// hammer's work so far (true without the field or the bars).
+fn waves_quiet(w: &World, b: &Blow) -> bool {
+    match (b.switch_wave_energy, bar_energies(w)) {
+        (Some(f), Some((kinetic, strain))) => kinetic + strain <= f * w.ledger.w_h,
+        _ => true,
+    }
+}
+
 /// What the bars did in the blow, for its result.
 fn wave_result(w: &World) -> Option<Box<WaveBlow>> {
     let wr = w.rod.as_ref()?.wave.as_ref()?;
@@ -197,6 +206,7 @@ fn wave_result(w: &World) -> Option<Box<WaveBlow>> {
         hammer_gravity_work: work.hammer_gravity,
         hammer_energy_end: end,
         hammer_residual: hammer_energy + work.hammer_gravity - work.top - work.hammer_damping - end,
+        rod_energy_switch: None,
         rod_kinetic_end: e.rod_kinetic,
         rod_strain_end: e.rod_strain,
         cell: b.dx(),
@@ -346,6 +356,8 @@ struct Switch {
     t: f64,
     set: f64,
     e_blow: f64,
+    /// Under `wave`: the rod bar's kinetic and strain energy at the switch, J.
+    rod_energy: Option<f64>,
 }
 
 /// A blow's stages (model.md §5).
@@ -387,12 +399,14 @@ impl Stage {
         b: &Blow,
     ) -> Option<Switch> {
         let mut found = None;
-        if matches!(self, Stage::Dynamic) && search.reached(b, after.t, after.vz, after.hammer_down)
+        if matches!(self, Stage::Dynamic)
+            && search.reached(b, after.t, after.vz, after.hammer_down && after.waves_quiet)
         {
             let switch = Switch {
                 t: after.t,
                 set: after.set,
                 e_blow: w.ledger.w_h + w.ledger.u_r,
+                rod_energy: bar_energies(w).map(|(k, s)| k + s),
             };
             found = Some(switch);
             *self = Stage::Switched(switch);
@@ -417,6 +431,8 @@ struct StepEnd {
     t: f64,
     vz: f64,
     hammer_down: bool,
+    /// The rod bar's waves are below `blow.switch_wave_energy` (always, without it).
+    waves_quiet: bool,
     set: f64,
 }
 
@@ -700,6 +716,7 @@ pub fn blow(
                 t,
                 vz,
                 hammer_down,
+                waves_quiet: waves_quiet(w, b),
                 set: now,
             };
             if let Some(switch) = stage.advance(&mut search, &after, w, ch, p, b) {
@@ -872,6 +889,9 @@ fn measure(
         er_top: w_h / potential,
         e_soil: -w.ledger.w_soil,
         n60_top: n.map(|n| n * w_h / potential / ER_REFERENCE),
-        wave: wave_result(w),
+        wave: wave_result(w).map(|mut wave| {
+            wave.rod_energy_switch = switch.and_then(|s| s.rod_energy);
+            wave
+        }),
     }
 }

@@ -578,6 +578,11 @@ pub struct Blow {
     /// The settling stage starts this long after t_switch, s (default: 0). A sensitivity
     /// knob: the settled Δρ should not depend on it.
     pub switch_delay: f64,
+    /// Under `driving.model = "wave"`: the switch also waits until the rod bar's kinetic and
+    /// strain energy is below this fraction of the hammer's work so far (default: none, the
+    /// rod's motion alone), so that settling does not damp waves the rod still carries.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub switch_wave_energy: Option<f64>,
     /// Rod speed below which it counts as at rest, m/s (default: 1e-4).
     pub rest_velocity: f64,
     /// How long rest must hold, s (default: 2e-3).
@@ -619,6 +624,7 @@ impl Default for Blow {
             seating: true,
             switch_at: SwitchAt::Rebound,
             switch_delay: 0.0,
+            switch_wave_energy: None,
             rest_velocity: 1e-4,
             rest_duration: 2e-3,
             rest_unbalanced: 1e-3,

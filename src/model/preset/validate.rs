@@ -340,6 +340,15 @@ impl Preset {
                 "a hard stop, not a target: a blow rests within the default 0.3 s, and each second of a blow is millions of steps",
             );
             v.non_negative("blow.switch_delay", b.switch_delay);
+            if let Some(f) = b.switch_wave_energy {
+                v.range_open("blow.switch_wave_energy", f, 0.0, 1.0);
+                if self.driving.model != super::DrivingModel::Wave {
+                    v.err(
+                        "blow.switch_wave_energy",
+                        format!("waits for the rod bar's waves, which only driving.model = \"wave\" has, got {f}"),
+                    );
+                }
+            }
             if let Some(tau) = b.servo_response {
                 v.positive("blow.servo_response", tau);
             }
