@@ -171,10 +171,11 @@ fn wave_mean_velocity(w: &World) -> Option<f64> {
 /// Whether the rod bar's kinetic and strain energy is below `blow.switch_wave_energy` of the
 /// hammer's work so far (true without the field or the bars).
 fn waves_quiet(w: &World, b: &Blow) -> bool {
-    match (b.switch_wave_energy, bar_energies(w)) {
-        (Some(f), Some((kinetic, strain))) => kinetic + strain <= f * w.ledger.w_h,
-        _ => true,
-    }
+    // The bars' energies are summed only when asked for: every step of the dynamic stage.
+    let Some(f) = b.switch_wave_energy else {
+        return true;
+    };
+    bar_energies(w).is_none_or(|(kinetic, strain)| kinetic + strain <= f * w.ledger.w_h)
 }
 
 /// What the bars did in the blow, for its result.
@@ -517,8 +518,14 @@ impl SwitchSearch {
 }
 
 /// The blow's driving: the bars under `wave`, else the rigid rod freed under the Fairhurst
-/// force. Returns the force history (its t_max and F_max are reported under both models).
-fn start_driving(w: &mut World, p: &Preset, b: &Blow, h: &Hammer, rod_p: &RodSpec) -> Fairhurst {
+/// force with local damping `rod_damping` (the dynamic stage's). Returns the force history
+/// (its t_max and F_max are reported under both models).
+fn start_driving(
+    w: &mut World,
+    p: &Preset,
+    (b, h, rod_p): (&Blow, &Hammer, &RodSpec),
+    rod_damping: f64,
+) -> Fairhurst {
     let g = p.gravity.acceleration;
     let force = Fairhurst::new(
         &h.params(),
@@ -531,7 +538,6 @@ fn start_driving(w: &mut World, p: &Preset, b: &Blow, h: &Hammer, rod_p: &RodSpe
     if p.driving.model == DrivingModel::Wave {
         wave_rod(w, h, rod_p, p, b.eta_d);
     } else {
-        let rod_damping = StageSettings::of(p, RunStage::Dynamic).map_or(0.0, |s| s.rod_damping());
         free_rod(w, rod_p.mass(), Some(force), rod_damping);
     }
     force
@@ -603,14 +609,16 @@ fn begin(
     rod_p: &RodSpec,
 ) -> (BlowStart, Fairhurst) {
     let clock = std::time::Instant::now();
-    if let Some(stage) = StageSettings::of(p, RunStage::Dynamic) {
+    let stage = StageSettings::of(p, RunStage::Dynamic);
+    if let Some(stage) = &stage {
         stage.enter(w, ch);
     }
     // The unbalanced-force ratio is measured for the samples, the last step and, while
     // the rod is slow in the settling, the rest test (see the loop).
     w.set_unbalanced_on_request(true);
     let (t0, steps0, rebuilds0) = (w.time, w.step_count, w.rebuilds);
-    let force = start_driving(w, p, b, h, rod_p);
+    let rod_damping = stage.map_or(0.0, |s| s.rod_damping());
+    let force = start_driving(w, p, (b, h, rod_p), rod_damping);
     // The scene renumbers particles along a Morton curve from the start; turning it on again
     // rebuilds the lists here, so a blow starts from the same lists whether the state came
     // from a checkpoint or not.
