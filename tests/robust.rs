@@ -1,8 +1,8 @@
 //! A run that cannot succeed stops before any work, and one whose disk fills leaves whole
 //! files: absurd values are refused naming the field and its bound, a run larger than the
-//! machine's memory is refused with the figures, output folders that cannot be written are
-//! refused before the first step, and a write that fails as on a full disk names the file,
-//! leaves no temporary and is made on the next run.
+//! machine's memory is refused with the figures (and runs with `--force`), output folders
+//! that cannot be written are refused before the first step, and a write that fails as on a
+//! full disk names the file, leaves no temporary and is made on the next run.
 #![allow(clippy::unwrap_used)]
 
 use serde_json::Value;
@@ -321,4 +321,45 @@ fn a_kill_while_a_checkpoint_is_written_loses_only_that_state() {
         let again = summary(tmp.path());
         assert_eq!(blows(&again), blows(&clean_summary), "{kind}");
     }
+}
+
+/// On a machine too small for the run (a test hook stands for one of 1 MiB), `run` and
+/// `study` refuse before any work, with the figures and the way past it; `--force` runs them,
+/// and the forced run's blows are the unforced run's on this machine.
+#[test]
+fn force_runs_past_the_memory_refusal() {
+    let small = [("SPT_VCC_TEST_MEMORY_BYTES", "1048576")];
+    let clean = tempfile::tempdir().unwrap();
+    let o = run_tiny(clean.path(), &[], &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let tmp = tempfile::tempdir().unwrap();
+    let o = run_tiny(tmp.path(), &[], &small);
+    assert_refused_before_work(tmp.path(), &o, "a run larger than the machine");
+    let err = stderr(&o);
+    for part in ["more than this machine's 1.0 MiB", "--force"] {
+        assert!(err.contains(part), "'{part}' not in: {err}");
+    }
+    let o = run_tiny(tmp.path(), &["--force"], &small);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(blows(&summary(tmp.path())), blows(&summary(clean.path())));
+
+    let study = |extra: &[&str]| {
+        let mut c = spt_vcc();
+        c.args(["study", "tiny", "--threads", "1", "--out"])
+            .arg(tmp.path().join("study"))
+            .arg("--checkpoints")
+            .arg(tmp.path().join("study-ck"))
+            .args(extra)
+            .envs(small);
+        c.output().unwrap()
+    };
+    let o = study(&[]);
+    let err = stderr(&o);
+    assert!(!o.status.success(), "the study was not refused: {err}");
+    assert!(err.contains("--force") && !err.contains("started"), "{err}");
+    assert!(!tmp.path().join("study").exists() && !tmp.path().join("study-ck").exists());
+    let o = study(&["--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(tmp.path().join("study/cases.csv").exists());
 }

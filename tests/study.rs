@@ -645,22 +645,57 @@ fn report_refuses_a_study_of_an_older_format_by_name() {
     );
 }
 
+/// The sweep of the interrupted-study tests: η_d 0.8 and 1 on tiny, seeds 1–2 (four cases).
+const INTERRUPTED_SWEEP: [&str; 4] = ["--set", "sweep.eta_d=[0.8, 1.0]", "--seeds", "1,2"];
+
+/// The uninterrupted study of [`INTERRUPTED_SWEEP`] that the interrupted ones must reproduce,
+/// run once for every test that compares against it (in the target's scratch folder).
+fn whole_tiny_study() -> &'static Path {
+    static WHOLE: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    WHOLE.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("whole-tiny-study");
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let whole = dir.join("whole");
+        let mut args = vec![
+            "study",
+            "presets/tiny.toml",
+            "--out",
+            whole.to_str().unwrap(),
+        ];
+        args.extend(INTERRUPTED_SWEEP);
+        spt(&args, &dir);
+        whole
+    })
+}
+
+/// results.csv without its last column (the wall time).
+fn physics(dir: &Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("results.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+        .collect()
+}
+
+/// `dir`'s results.csv (wall time aside) and cases.csv equal the whole study's.
+fn assert_same_as_whole(dir: &Path) {
+    let whole = whole_tiny_study();
+    assert_eq!(physics(dir), physics(whole));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("cases.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("cases.csv")).unwrap()
+    );
+}
+
 /// A study killed (SIGKILL) once its first case file exists, then run again with `--resume`,
 /// gives the same results.csv and cases.csv as a study never interrupted (wall-clock columns
 /// aside): finished cases are whole files and are skipped, the others run.
 #[test]
 fn a_killed_study_resumes_to_the_same_results() {
     let tmp = tempfile::tempdir().unwrap();
-    let sweep = ["--set", "sweep.eta_d=[0.8, 1.0]", "--seeds", "1,2"];
-    let whole = tmp.path().join("whole");
-    let mut args = vec![
-        "study",
-        "presets/tiny.toml",
-        "--out",
-        whole.to_str().unwrap(),
-    ];
-    args.extend(sweep);
-    spt(&args, tmp.path());
+    let sweep = INTERRUPTED_SWEEP;
+    whole_tiny_study();
     let killed = tmp.path().join("killed");
     let mut child = spt_vcc()
         .args(["study", "presets/tiny.toml", "--out"])
@@ -697,18 +732,7 @@ fn a_killed_study_resumes_to_the_same_results() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(err.contains("cases done"), "{err}");
-    let physics = |dir: &Path| -> Vec<String> {
-        std::fs::read_to_string(dir.join("results.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
-            .collect()
-    };
-    assert_eq!(physics(&killed), physics(&whole));
-    assert_eq!(
-        std::fs::read_to_string(killed.join("cases.csv")).unwrap(),
-        std::fs::read_to_string(whole.join("cases.csv")).unwrap()
-    );
+    assert_same_as_whole(&killed);
 
     // Killed halfway through writing the first installed state (a test hook at that point,
     // so not a race): the resumed study makes it again and ends as the whole one.
@@ -729,9 +753,71 @@ fn a_killed_study_resumes_to_the_same_results() {
     again.push("--resume");
     let o = spt_in(&again, &ck);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(physics(&hooked), physics(&whole));
-    assert_eq!(
-        std::fs::read_to_string(hooked.join("cases.csv")).unwrap(),
-        std::fs::read_to_string(whole.join("cases.csv")).unwrap()
+    assert_same_as_whole(&hooked);
+}
+
+/// The disk fills as case files are written (a test hook makes every write of seed 2's case
+/// files fail with ENOSPC): those cases fail naming the file and the full disk, seed 1's
+/// finish, no half file is left; once there is room `--resume` runs only the failed cases
+/// and ends as the whole study. A case file broken afterwards is named, with its case, by
+/// `--collect` and by `--resume`, and nothing is merged from it.
+#[test]
+fn a_full_disk_fails_only_its_cases_and_resume_completes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let ck = tmp.path().join("ck");
+    let mut first = vec!["study", "presets/tiny.toml", "--out", out.to_str().unwrap()];
+    first.extend(INTERRUPTED_SWEEP);
+    let o = spt_vcc()
+        .args(&first)
+        .arg("--checkpoints")
+        .arg(&ck)
+        .env("SPT_VCC_TEST_ENOSPC", "seed2.json")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains("2 case(s) failed") && err.contains("No space left on device"),
+        "{err}"
     );
+    let seed2 = out.join("cases").join("eta1-l10-seed2.json");
+    assert!(err.contains(&seed2.display().to_string()), "{err}");
+    let mut left: Vec<String> = std::fs::read_dir(out.join("cases"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    left.sort();
+    assert_eq!(left, ["eta0.8-l10-seed1.json", "eta1-l10-seed1.json"]);
+
+    let mut again = first.clone();
+    again.push("--resume");
+    let o = spt_in(&again, &ck);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("2 of 4 cases done, 2 to run"), "{err}");
+    assert_same_as_whole(&out);
+
+    // A broken case file: named with its case, never merged.
+    let text = std::fs::read(&seed2).unwrap();
+    std::fs::write(&seed2, &text[..text.len() / 2]).unwrap();
+    let cases_before = std::fs::read(out.join("cases.csv")).unwrap();
+    let mut collect = vec![
+        "study",
+        "presets/tiny.toml",
+        "--collect",
+        out.to_str().unwrap(),
+    ];
+    collect.extend(INTERRUPTED_SWEEP);
+    for args in [collect, again] {
+        let o = spt_in(&args, &ck);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}: {err}");
+        assert!(
+            err.contains(&seed2.display().to_string())
+                && err.contains("unreadable as case 3 (η_d = 1, l = 10 m, seed 2)"),
+            "{args:?}: {err}"
+        );
+        assert_eq!(std::fs::read(out.join("cases.csv")).unwrap(), cases_before);
+    }
 }

@@ -177,6 +177,9 @@ pub struct MachineMemory {
 impl MachineMemory {
     /// This machine's, read from /proc/meminfo and the cgroup (v2 or v1) limit.
     pub fn read() -> Option<MachineMemory> {
+        if let Some(m) = injected_memory() {
+            return Some(m);
+        }
         let info = std::fs::read_to_string("/proc/meminfo").ok()?;
         let field = |name: &str| {
             info.lines()
@@ -207,6 +210,25 @@ impl MachineMemory {
             available: field("MemAvailable:").map(|a| a.min(total)),
         })
     }
+}
+
+/// Test builds only: `SPT_VCC_TEST_MEMORY_BYTES=B` stands for a machine of B bytes, so that
+/// the refusal and `--force` can be tested on a scene this machine holds.
+#[cfg(feature = "testing")]
+fn injected_memory() -> Option<MachineMemory> {
+    let total = std::env::var("SPT_VCC_TEST_MEMORY_BYTES")
+        .ok()?
+        .parse::<f64>()
+        .ok()?;
+    Some(MachineMemory {
+        total,
+        available: Some(total),
+    })
+}
+
+#[cfg(not(feature = "testing"))]
+fn injected_memory() -> Option<MachineMemory> {
+    None
 }
 
 /// A run that would not fit in the machine's memory.

@@ -260,7 +260,13 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
         let mut r: CaseResult = match serde_json::from_str(&text) {
             Ok(r) => r,
             Err(e) => {
-                inv.foreign.push((path, format!("unreadable: {e}")));
+                inv.foreign.push((
+                    path,
+                    format!(
+                        "unreadable as {}'s result ({e}): a broken file; delete it to run the case again",
+                        case.label()
+                    ),
+                ));
                 continue;
             }
         };
