@@ -821,3 +821,133 @@ fn a_full_disk_fails_only_its_cases_and_resume_completes() {
         assert_eq!(std::fs::read(out.join("cases.csv")).unwrap(), cases_before);
     }
 }
+
+/// Starts the interrupted-study sweep into `out` (checkpoints in `ck`), its stderr collected
+/// by a thread, and waits until its first case file exists.
+fn study_with_a_finished_case(
+    out: &Path,
+    ck: &Path,
+) -> (std::process::Child, std::thread::JoinHandle<String>) {
+    use std::io::Read;
+    let mut child = spt_vcc()
+        .args(["study", "presets/tiny.toml", "--out"])
+        .arg(out)
+        .args(INTERRUPTED_SWEEP)
+        .arg("--checkpoints")
+        .arg(ck)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut pipe = child.stderr.take().unwrap();
+    let log = std::thread::spawn(move || {
+        let mut s = String::new();
+        pipe.read_to_string(&mut s).unwrap();
+        s
+    });
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(600);
+    while case_files(out).is_empty() {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no case file appeared"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    (child, log)
+}
+
+/// The finished case files in `out/cases`, each of which must read as JSON.
+fn case_files(out: &Path) -> Vec<PathBuf> {
+    let Ok(dir) = std::fs::read_dir(out.join("cases")) else {
+        return Vec::new();
+    };
+    let mut v: Vec<PathBuf> = dir
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "json"))
+        .collect();
+    v.sort();
+    v
+}
+
+/// Ctrl-C, as the terminal sends it.
+fn sigint(child: &std::process::Child) {
+    let status = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(status.success());
+}
+
+/// Ctrl-C during a study cancels the running case, keeps every finished case file whole,
+/// exits non-zero and prints the command that resumes; that command ends as the whole study.
+/// A second Ctrl-C stops at once, and the finished cases it leaves are still whole and taken
+/// by `--resume`.
+#[test]
+fn ctrl_c_keeps_the_finished_cases_and_prints_the_resume_command() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let ck = tmp.path().join("ck");
+    whole_tiny_study();
+    let (mut child, log) = study_with_a_finished_case(&out, &ck);
+    sigint(&child);
+    let status = child.wait().unwrap();
+    let err = log.join().unwrap();
+    assert!(!status.success(), "{err}");
+    assert!(
+        err.contains("cancelling the running cases") && err.contains("study cancelled"),
+        "{err}"
+    );
+    let done = case_files(&out);
+    assert!((1..4).contains(&done.len()), "{done:?}");
+    for f in &done {
+        let _: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(f).unwrap()).unwrap();
+    }
+    assert!(!out.join("cases.csv").exists());
+    let command = err
+        .lines()
+        .skip_while(|l| !l.contains("resume with:"))
+        .nth(1)
+        .expect("no resume command printed");
+    let words = shlex::split(command.trim()).unwrap();
+    assert!(words.iter().any(|w| w == "--resume"), "{command}");
+    let o = std::process::Command::new(&words[0])
+        .args(&words[1..])
+        .current_dir(common::root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains(&format!("{} of 4 cases done", done.len())),
+        "{err}"
+    );
+    assert_same_as_whole(&out);
+
+    // Twice: the process stops at once (exit 130 when the second press comes before the
+    // cancelled case has wound down), and what it leaves resumes to the same results.
+    let out = tmp.path().join("twice");
+    let (mut child, log) = study_with_a_finished_case(&out, &ck);
+    sigint(&child);
+    sigint(&child);
+    let start = std::time::Instant::now();
+    let status = child.wait().unwrap();
+    let err = log.join().unwrap();
+    assert!(
+        start.elapsed() < std::time::Duration::from_secs(10),
+        "{err}"
+    );
+    assert!(!status.success(), "{err}");
+    if status.code() == Some(130) {
+        assert!(err.contains("stopped; finished cases are kept"), "{err}");
+    }
+    for f in case_files(&out) {
+        let _: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&f).unwrap()).unwrap();
+    }
+    let mut again = vec!["study", "presets/tiny.toml", "--resume", "--out"];
+    again.push(out.to_str().unwrap());
+    again.extend(INTERRUPTED_SWEEP);
+    let o = spt_in(&again, &ck);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_same_as_whole(&out);
+}
