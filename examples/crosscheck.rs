@@ -15,7 +15,7 @@ use glam::DVec3;
 use plotters::prelude::*;
 use spt_vcc::run::bench::read_xyzr;
 use spt_vcc::sim::contact::{mix, ContactLaw, ShearHistory};
-use spt_vcc::sim::{Servo, Shape, Wall, World, WorldParams};
+use spt_vcc::sim::{Cylinder, Servo, Shape, Wall, World, WorldParams};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -249,10 +249,7 @@ fn scene(
         overlap_cap: 0.5,
     };
     let mut w = World::new(pos, rad, m.density, g, nu, law, params);
-    let plane = |n: DVec3| Shape::Plane {
-        normal: n,
-        hole_radius: 0.0,
-    };
+    let plane = Shape::plane;
     w.add_wall(Wall::new(plane(DVec3::Z), 0.0, wall_law));
     let area = match (c.r#box, c.diameter) {
         (Some(l), None) => {
@@ -263,7 +260,7 @@ fn scene(
             l * l
         }
         (None, Some(d)) => {
-            w.add_wall(Wall::new(Shape::Cylinder, d / 2.0, wall_law));
+            w.add_wall(Wall::new(Shape::Cylinder(Cylinder), d / 2.0, wall_law));
             std::f64::consts::PI * d * d / 4.0
         }
         _ => bail!("give --box L or --diameter D"),

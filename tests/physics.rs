@@ -4,7 +4,7 @@
 
 use glam::DVec3;
 use spt_vcc::sim::contact::{mix, ContactLaw};
-use spt_vcc::sim::{Shape, Wall, World, WorldParams};
+use spt_vcc::sim::{Cylinder, Shape, Wall, World, WorldParams};
 
 const G: f64 = 9e9;
 const NU: f64 = 0.2;
@@ -126,14 +126,7 @@ fn sphere_on_plane_hertz() {
         params(0.02),
     );
     let (law, e_star) = wall_law();
-    w.add_wall(Wall::new(
-        Shape::Plane {
-            normal: DVec3::Z,
-            hole_radius: 0.0,
-        },
-        0.0,
-        law,
-    ));
+    w.add_wall(Wall::new(Shape::plane(DVec3::Z), 0.0, law));
     w.velocities[0] = DVec3::new(0.0, 0.0, -v);
     let imp = impact(
         &mut w,
@@ -159,7 +152,7 @@ fn sphere_on_cylinder_wall_hertz() {
         params(0.02),
     );
     let (law, e_star) = wall_law();
-    w.add_wall(Wall::new(Shape::Cylinder, big_r, law));
+    w.add_wall(Wall::new(Shape::Cylinder(Cylinder), big_r, law));
     w.velocities[0] = DVec3::new(0.6 * v, 0.8 * v, 0.0);
     let rho = |w: &World| (w.positions[0].x.powi(2) + w.positions[0].y.powi(2)).sqrt();
     let imp = impact(
@@ -189,10 +182,7 @@ fn sphere_on_frictional_plane(r: f64, mu: f64, g: f64, damping: f64) -> World {
         p,
     );
     w.add_wall(Wall::new(
-        Shape::Plane {
-            normal: DVec3::Z,
-            hole_radius: 0.0,
-        },
+        Shape::plane(DVec3::Z),
         0.0,
         ContactLaw::new(m_law, mu),
     ));

@@ -2,8 +2,9 @@
 //! rod, gravity on particles only when asked), and the chamber's stress bookkeeping.
 
 use crate::model::preset::Preset;
+use crate::protocol::events::WallOutline;
 use crate::sim::contact::{mix, ContactLaw};
-use crate::sim::{Rod, Servo, Shape, Wall, World, WorldParams};
+use crate::sim::{Cylinder, Plane, Rod, Servo, Shape, Wall, World, WorldParams};
 use glam::DVec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -61,8 +62,8 @@ impl ChamberWalls {
     /// Open the top plate's hole for a rod of radius `r`.
     pub fn open_hole(&mut self, w: &mut World, r: f64) {
         self.hole = r;
-        if let Shape::Plane { hole_radius, .. } = &mut w.walls[self.top].shape {
-            *hole_radius = r;
+        if let Shape::Plane(plate) = &mut w.walls[self.top].shape {
+            plate.hole_radius = r;
         }
         self.update_areas(w);
     }
@@ -74,6 +75,28 @@ impl ChamberWalls {
         w.walls[self.bottom].area = PI * r * r;
         w.walls[self.top].area = PI * (r * r - self.hole * self.hole);
         w.walls[self.lateral].area = 2.0 * PI * r * h;
+    }
+
+    /// Every wall of `w` as the front ends draw it, in the world's order of walls: a plate
+    /// (the chamber's planes are horizontal) spans the lateral wall's radius, the lateral wall
+    /// the plates' heights.
+    pub fn outlines(&self, w: &World) -> Vec<WallOutline> {
+        let (radius, z_bottom, z_top) = (self.radius(w), self.z_bottom(w), self.z_top(w));
+        w.walls
+            .iter()
+            .map(|wall| match wall.shape {
+                Shape::Plane(plate) => WallOutline::Plate {
+                    z: wall.position / plate.normal.z,
+                    radius,
+                    hole: plate.hole_radius,
+                },
+                Shape::Cylinder(_) => WallOutline::Tube {
+                    radius: wall.position,
+                    z_bottom,
+                    z_top,
+                },
+            })
+            .collect()
     }
 
     /// (top, bottom, lateral) stresses, Pa.
@@ -321,24 +344,17 @@ pub fn specimen_world(p: &Preset) -> Result<(World, ChamberWalls, Vec<f64>), Sce
     // The top plate's hole opens when the rod arrives (see `ChamberWalls::open_hole`); during
     // preparation it is closed so the specimen does not depend on the rod.
     let hole = 0.0;
-    let bottom = w.add_wall(Wall::new(
-        Shape::Plane {
-            normal: DVec3::Z,
-            hole_radius: 0.0,
-        },
-        0.0,
-        laws.wall,
-    ));
+    let bottom = w.add_wall(Wall::new(Shape::plane(DVec3::Z), 0.0, laws.wall));
     let top = w.add_wall(Wall::new(
-        Shape::Plane {
+        Shape::Plane(Plane {
             normal: -DVec3::Z,
             hole_radius: hole,
-        },
+        }),
         -p.chamber.height,
         laws.wall,
     ));
     let lateral = w.add_wall(Wall::new(
-        Shape::Cylinder,
+        Shape::Cylinder(Cylinder),
         p.chamber.diameter / 2.0,
         laws.wall,
     ));
@@ -361,4 +377,37 @@ pub fn rod_part(p: &Preset, tip_z: f64) -> Option<Rod> {
     let laws = laws(p).ok()?;
     let r = p.rod.as_ref()?;
     Some(Rod::new(r.diameter / 2.0, tip_z, r.mass(), laws.rod?))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::protocol::events::Geometry;
+
+    /// The front ends draw the chamber from the world's own walls: the lateral wall spans the
+    /// plates, each plate the lateral wall's radius, and the top plate shows the rod's hole
+    /// once it is opened; a wall that moves moves its outline.
+    #[test]
+    fn outlines_follow_the_worlds_walls() {
+        let tiny = crate::model::embedded::PRESETS[0].1;
+        let p = Preset::from_toml_str(tiny, "tiny", &[]).unwrap();
+        let (mut w, mut ch, _) = specimen_world(&p).unwrap();
+        let closed = Geometry::chamber(0.1, 0.0, 0.2, 0.0, None);
+        let mut outlines = ch.outlines(&w);
+        // In the world's order (bottom, top, lateral); `chamber` lists the lateral wall first.
+        outlines.rotate_right(1);
+        assert_eq!(outlines, closed.walls);
+        ch.open_hole(&mut w, 0.02);
+        w.walls[ch.lateral].position = 0.11;
+        let open = Geometry {
+            walls: ch.outlines(&w),
+            rod: None,
+        };
+        assert_eq!(open.radius(), 0.11);
+        assert_eq!((open.z_bottom(), open.z_top()), (0.0, 0.2));
+        assert!(open.walls.iter().any(|o| o.hole() == 0.02));
+        assert!(open.moved(&closed, 1e-5));
+        assert!(!open.moved(&open.clone(), 0.0));
+    }
 }

@@ -98,16 +98,125 @@ pub struct BlowSample {
     pub v_top: f64,
 }
 
-/// Geometry a frame needs to draw the chamber and the rod.
+/// A wall as the front ends draw it, in the chamber's frame (z up, the rod on the axis).
+/// A new wall shape adds a variant here, and each front end's `match` on it (the compiler
+/// names them) draws it.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq)]
+pub enum WallOutline {
+    /// A horizontal plate at height `z` out to `radius`, with a hole of `hole` around the
+    /// axis (0: none).
+    Plate { z: f64, radius: f64, hole: f64 },
+    /// A cylinder of `radius` around the axis from `z_bottom` to `z_top`.
+    Tube {
+        radius: f64,
+        z_bottom: f64,
+        z_top: f64,
+    },
+}
+
+impl WallOutline {
+    /// Its outer radius and the heights it spans, m.
+    pub fn extent(&self) -> (f64, f64, f64) {
+        match *self {
+            WallOutline::Plate { z, radius, .. } => (radius, z, z),
+            WallOutline::Tube {
+                radius,
+                z_bottom,
+                z_top,
+            } => (radius, z_bottom, z_top),
+        }
+    }
+
+    /// The radius of its hole around the axis, m (0: none).
+    pub fn hole(&self) -> f64 {
+        match *self {
+            WallOutline::Plate { hole, .. } => hole,
+            WallOutline::Tube { .. } => 0.0,
+        }
+    }
+
+    /// Whether it differs from `other` by more than `eps` anywhere (or is another kind).
+    fn moved(&self, other: &WallOutline, eps: f64) -> bool {
+        let ((ra, za, ta), (rb, zb, tb)) = (self.extent(), other.extent());
+        std::mem::discriminant(self) != std::mem::discriminant(other)
+            || [(ra, rb), (za, zb), (ta, tb), (self.hole(), other.hole())]
+                .iter()
+                .any(|(a, b)| (a - b).abs() > eps)
+    }
+}
+
+/// Geometry a frame needs to draw the chamber and the rod.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Geometry {
-    /// Chamber inner radius, m.
-    pub radius: f64,
-    /// Bottom and top wall heights, m.
-    pub z_bottom: f64,
-    pub z_top: f64,
+    /// The walls (the calibration chamber: lateral wall, bottom plate, top plate).
+    pub walls: Vec<WallOutline>,
     /// Rod tip height and outside radius, m (None without a rod).
     pub rod: Option<(f64, f64)>,
+}
+
+impl Geometry {
+    /// The calibration chamber of inner radius `radius` between plates at `z_bottom` and
+    /// `z_top`, the top one with a hole of `hole` for the rod.
+    pub fn chamber(
+        radius: f64,
+        z_bottom: f64,
+        z_top: f64,
+        hole: f64,
+        rod: Option<(f64, f64)>,
+    ) -> Geometry {
+        Geometry {
+            walls: vec![
+                WallOutline::Tube {
+                    radius,
+                    z_bottom,
+                    z_top,
+                },
+                WallOutline::Plate {
+                    z: z_bottom,
+                    radius,
+                    hole: 0.0,
+                },
+                WallOutline::Plate {
+                    z: z_top,
+                    radius,
+                    hole,
+                },
+            ],
+            rod,
+        }
+    }
+
+    /// The largest radius of any wall, m (what a view must span across).
+    pub fn radius(&self) -> f64 {
+        self.walls.iter().map(|w| w.extent().0).fold(0.0, f64::max)
+    }
+
+    /// The lowest height any wall reaches, m.
+    pub fn z_bottom(&self) -> f64 {
+        let low = self.walls.iter().map(|w| w.extent().1);
+        low.fold(f64::INFINITY, f64::min)
+    }
+
+    /// The highest height any wall reaches, m.
+    pub fn z_top(&self) -> f64 {
+        let high = self.walls.iter().map(|w| w.extent().2);
+        high.fold(f64::NEG_INFINITY, f64::max)
+    }
+
+    /// Whether a wall or the rod moved by more than `eps` (or the rod appeared or went).
+    pub fn moved(&self, other: &Geometry, eps: f64) -> bool {
+        let rod = match (self.rod, other.rod) {
+            (Some((ta, ra)), Some((tb, rb))) => (ta - tb).abs() > eps || (ra - rb).abs() > eps,
+            (None, None) => false,
+            _ => true,
+        };
+        rod || self.walls.len() != other.walls.len()
+            || self
+                .walls
+                .iter()
+                .zip(&other.walls)
+                .any(|(a, b)| a.moved(b, eps))
+    }
 }
 
 /// The particles at one step, for drawing and for ParaView frames (f32: it is for display

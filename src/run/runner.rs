@@ -282,9 +282,7 @@ impl Driver<'_> {
 
 fn geometry(w: &World, ch: &ChamberWalls) -> Geometry {
     Geometry {
-        radius: ch.radius(w),
-        z_bottom: ch.z_bottom(w),
-        z_top: ch.z_top(w),
+        walls: ch.outlines(w),
         rod: w.rod.as_ref().map(|r| (r.tip_z, r.radius)),
     }
 }

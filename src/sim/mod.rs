@@ -9,4 +9,7 @@ pub mod phase_timers;
 pub mod wave;
 pub mod world;
 
-pub use world::{rayleigh_step, Divergence, Rod, RodDrive, Servo, Shape, Wall, World, WorldParams};
+pub use world::{
+    rayleigh_step, Cylinder, Divergence, Plane, Rod, RodDrive, Servo, Shape, Surface, Wall, World,
+    WorldParams,
+};

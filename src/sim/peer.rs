@@ -4,7 +4,7 @@
 //! plain positions and radii.
 
 use crate::sim::contact::{mix, ContactLaw};
-use crate::sim::{Shape, Wall, World, WorldParams};
+use crate::sim::{Cylinder, Shape, Wall, World, WorldParams};
 use glam::DVec3;
 
 /// Container of a packing file.
@@ -31,10 +31,10 @@ pub fn peer_world(positions: Vec<DVec3>, radii: Vec<f64>, container: Container) 
         overlap_cap: 0.5,
     };
     let mut w = World::new(positions, radii, 2650.0, g, nu, law, params);
-    w.add_wall(Wall::new(plane(DVec3::Z), 0.0, law));
+    w.add_wall(Wall::new(Shape::plane(DVec3::Z), 0.0, law));
     match container {
         Container::Cylinder(d) => {
-            w.add_wall(Wall::new(Shape::Cylinder, d / 2.0, law));
+            w.add_wall(Wall::new(Shape::Cylinder(Cylinder), d / 2.0, law));
         }
         Container::Box(l) => add_box_sides(&mut w, law, l, l),
         Container::Rect(lx, ly) => add_box_sides(&mut w, law, lx, ly),
@@ -50,14 +50,6 @@ fn add_box_sides(w: &mut World, law: ContactLaw, lx: f64, ly: f64) {
         (DVec3::Y, 0.0),
         (-DVec3::Y, -ly),
     ] {
-        w.add_wall(Wall::new(plane(normal), offset, law));
-    }
-}
-
-/// A plane wall without a hole, facing `normal`.
-fn plane(normal: DVec3) -> Shape {
-    Shape::Plane {
-        normal,
-        hole_radius: 0.0,
+        w.add_wall(Wall::new(Shape::plane(normal), offset, law));
     }
 }

@@ -16,7 +16,9 @@
 //! hand it to the runner as an [`EventSink`], then call [`RerunSink::finish`].
 
 use crate::model::preset::{ColorBy, Record};
-use crate::protocol::events::{EventSink, Geometry, Phase, SimEvent, Snapshot, SnapshotRequest};
+use crate::protocol::events::{
+    EventSink, Geometry, Phase, SimEvent, Snapshot, SnapshotRequest, WallOutline,
+};
 use crate::protocol::series::{SeriesQuantity, BLOW_SERIES};
 use std::path::Path;
 use std::sync::mpsc::{self, Receiver, Sender};
@@ -514,7 +516,7 @@ impl Recorder {
         };
         if changed(&self.geometry, &frame.geometry) {
             self.geometry_log(&frame.geometry)?;
-            self.geometry = Some(frame.geometry);
+            self.geometry = Some(frame.geometry.clone());
         }
 
         let scale = color_scale(&frame.scalars);
@@ -562,9 +564,8 @@ impl Recorder {
 
     /// Chamber outline and rod.
     fn geometry_log(&self, g: &Geometry) -> LogResult {
-        let r = g.radius as f32;
-        let (zb, zt) = (g.z_bottom as f32, g.z_top as f32);
-        let circle = |z: f32| -> Vec<[f32; 3]> {
+        let circle = |r: f64, z: f64| -> Vec<[f32; 3]> {
+            let (r, z) = (r as f32, z as f32);
             (0..=CIRCLE_SEGMENTS)
                 .map(|i| {
                     let a = i as f32 / CIRCLE_SEGMENTS as f32 * std::f32::consts::TAU;
@@ -572,11 +573,29 @@ impl Recorder {
                 })
                 .collect()
         };
-        let mut strips = vec![circle(zb), circle(zt)];
-        for i in 0..VERTICALS {
-            let a = i as f32 / VERTICALS as f32 * std::f32::consts::TAU;
-            let (x, y) = (r * a.cos(), r * a.sin());
-            strips.push(vec![[x, y, zb], [x, y, zt]]);
+        let mut strips = Vec::new();
+        for wall in &g.walls {
+            match *wall {
+                // Its rims are drawn by the plates that close it.
+                WallOutline::Tube {
+                    radius,
+                    z_bottom,
+                    z_top,
+                } => {
+                    let (r, zb, zt) = (radius as f32, z_bottom as f32, z_top as f32);
+                    for i in 0..VERTICALS {
+                        let a = i as f32 / VERTICALS as f32 * std::f32::consts::TAU;
+                        let (x, y) = (r * a.cos(), r * a.sin());
+                        strips.push(vec![[x, y, zb], [x, y, zt]]);
+                    }
+                }
+                WallOutline::Plate { z, radius, hole } => {
+                    strips.push(circle(radius, z));
+                    if hole > 0.0 {
+                        strips.push(circle(hole, z));
+                    }
+                }
+            }
         }
         self.rec.log(
             PATH_CHAMBER,
@@ -588,7 +607,7 @@ impl Recorder {
         match g.rod {
             Some((tip, rod_radius)) => {
                 // Show the rod from the tip to some way above the top wall (it is ~10 m long).
-                let top = g.z_top + 0.4 * (g.z_top - g.z_bottom);
+                let top = g.z_top() + 0.4 * (g.z_top() - g.z_bottom());
                 let length = (top - tip).max(0.0) as f32;
                 let center = [0.0, 0.0, tip as f32 + 0.5 * length];
                 self.rec.log(
@@ -609,15 +628,7 @@ const VERTICALS: usize = 8;
 
 /// Walls or rod moved by more than 10 µm (or the rod appeared or went).
 fn geometry_moved(a: &Geometry, b: &Geometry) -> bool {
-    const EPS: f64 = 1e-5;
-    let rod = match (a.rod, b.rod) {
-        (Some((ta, ra)), Some((tb, rb))) => (ta - tb).abs() > EPS || (ra - rb).abs() > EPS,
-        (None, None) => false,
-        _ => true,
-    };
-    rod || (a.radius - b.radius).abs() > EPS
-        || (a.z_bottom - b.z_bottom).abs() > EPS
-        || (a.z_top - b.z_top).abs() > EPS
+    a.moved(b, 1e-5)
 }
 
 /// Top of the colour scale: the 99th percentile of the frame's scalars, so one outlier

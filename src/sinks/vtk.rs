@@ -10,7 +10,9 @@
 //! [`VtkSink::finish`] (or drop, e.g. after Ctrl-C) leaves one listing every file written.
 
 use crate::model::preset::Record;
-use crate::protocol::events::{EventSink, Geometry, SimEvent, Snapshot, SnapshotRequest};
+use crate::protocol::events::{
+    EventSink, Geometry, SimEvent, Snapshot, SnapshotRequest, WallOutline,
+};
 use std::fmt::Write as _;
 use std::fs;
 use std::io::{self, BufWriter, Write};
@@ -410,7 +412,7 @@ impl Surface {
 /// Top of the rod as drawn: the same reach above the top wall as the rerun view (the
 /// whole rod, ~10 m, would dwarf the chamber).
 fn rod_top(g: &Geometry) -> f64 {
-    g.z_top + 0.4 * (g.z_top - g.z_bottom)
+    g.z_top() + 0.4 * (g.z_top() - g.z_bottom())
 }
 
 /// The rod's side and tip (nothing before the rod is placed); its lowest points are at
@@ -426,20 +428,38 @@ fn rod(g: &Geometry) -> UnstructuredGridPiece {
     s.piece("surface")
 }
 
-/// The lateral wall (label 0), the bottom (1) and the top (2), which has the rod's hole
-/// once there is a rod.
+/// Every wall, each cell labelled by its wall's place in the geometry's list (a run's is
+/// the world's order: bottom 0, top 1 with the rod's hole once there is a rod, lateral 2).
 fn walls(g: &Geometry) -> UnstructuredGridPiece {
     let mut s = Surface::default();
-    let bottom = s.ring(g.radius, g.z_bottom);
-    let top = s.ring(g.radius, g.z_top);
-    s.band(bottom, top, 0);
-    s.disk(bottom, 1);
-    match g.rod {
-        Some((_, hole)) => {
-            let inner = s.ring(hole, g.z_top);
-            s.band(top, inner, 2);
+    // Disks go after every band: meshio's VTU reader fails on a file whose first cell is a
+    // polygon (its offsets are cast to float there).
+    let mut disks = Vec::new();
+    for (label, wall) in g.walls.iter().enumerate() {
+        let label = u8::try_from(label).unwrap_or(u8::MAX);
+        match *wall {
+            WallOutline::Tube {
+                radius,
+                z_bottom,
+                z_top,
+            } => {
+                let bottom = s.ring(radius, z_bottom);
+                let top = s.ring(radius, z_top);
+                s.band(bottom, top, label);
+            }
+            WallOutline::Plate { z, radius, hole } => {
+                let outer = s.ring(radius, z);
+                if hole > 0.0 {
+                    let inner = s.ring(hole, z);
+                    s.band(outer, inner, label);
+                } else {
+                    disks.push((outer, label));
+                }
+            }
         }
-        None => s.disk(top, 2),
+    }
+    for (ring, label) in disks {
+        s.disk(ring, label);
     }
     s.piece("wall")
 }
@@ -450,12 +470,7 @@ mod tests {
     use super::*;
 
     fn geometry(rod: Option<(f64, f64)>) -> Geometry {
-        Geometry {
-            radius: 0.1,
-            z_bottom: 0.0,
-            z_top: 0.2,
-            rod,
-        }
+        Geometry::chamber(0.1, 0.0, 0.2, rod.map_or(0.0, |r| r.1), rod)
     }
 
     #[test]
@@ -474,6 +489,8 @@ mod tests {
         assert_eq!(open.cells.types.len(), 2 * SEGMENTS + 1);
         let closed = walls(&geometry(None));
         assert_eq!(closed.cells.types.len(), SEGMENTS + 2);
+        // A polygon first would make the file unreadable to meshio.
+        assert_eq!(closed.cells.types[0], CellType::Quad);
     }
 
     #[test]

@@ -465,11 +465,12 @@ fn fake_frame(
         velocities: None,
         displacements: None,
         bars: None,
-        geometry: Geometry {
+        geometry: Geometry::chamber(
             radius,
-            z_bottom: 0.0,
-            z_top: height,
-            rod: with_rod.then_some(rod),
-        },
+            0.0,
+            height,
+            if with_rod { rod.1 } else { 0.0 },
+            with_rod.then_some(rod),
+        ),
     }
 }

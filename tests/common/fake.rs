@@ -81,12 +81,13 @@ impl Particles {
             velocities: None,
             displacements: None,
             bars: None,
-            geometry: Geometry {
-                radius: RADIUS,
-                z_bottom: 0.0,
-                z_top: HEIGHT,
-                rod: tip.map(|t| (t, ROD_RADIUS)),
-            },
+            geometry: Geometry::chamber(
+                RADIUS,
+                0.0,
+                HEIGHT,
+                if tip.is_some() { ROD_RADIUS } else { 0.0 },
+                tip.map(|t| (t, ROD_RADIUS)),
+            ),
         }
     }
 }

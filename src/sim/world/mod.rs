@@ -42,7 +42,7 @@ mod tests;
 pub use ledger::{det_sum, LedgerAcc};
 pub use rod::{Rod, RodDrive, WaveRod};
 pub use state::{StateMismatch, WorldState};
-pub use walls::{Servo, Shape, Wall};
+pub use walls::{Cylinder, Plane, Servo, Shape, Surface, Wall};
 
 use kick::PendingKick;
 use near::{Near, NEAR_SKIN};

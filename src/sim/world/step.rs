@@ -5,7 +5,7 @@
 use super::near::SegSlices;
 use super::rebuild::radii_unchanged_in;
 use super::rod::rod_half_kick;
-use super::walls::{wall_chunk, BodyStats, Shape};
+use super::walls::{wall_chunk, BodyStats};
 use super::{Divergence, World};
 use crate::sim::contact::{self, PairStats};
 use crate::sim::neighbors::CHUNK;
@@ -414,10 +414,8 @@ impl World {
             if ledger_on {
                 // Work of the moving wall on the particles: mean force times the wall's move.
                 let dx = w.speed * dt;
-                let sign = match w.shape {
-                    Shape::Plane { .. } => 1.0,
-                    Shape::Cylinder => -1.0,
-                };
+                // Positive when the wall moves into the specimen.
+                let sign = -w.outward();
                 wall_work += 0.5 * (old_force + force) * dx * sign;
                 if let Some(servo) = w.servo {
                     confinement_work += servo.target * w.area * dx * sign;

@@ -90,10 +90,7 @@ fn lid_rise_time(f: f64, response_time: Option<f64>) -> f64 {
         law,
         params,
     );
-    let plane = |n: DVec3| Shape::Plane {
-        normal: n,
-        hole_radius: 0.0,
-    };
+    let plane = Shape::plane;
     w.add_wall(Wall::new(plane(DVec3::Z), 0.0, law));
     let mut lid = Wall::new(plane(-DVec3::Z), -(2.0 * r + 2e-5), law);
     lid.area = 1e-4;

@@ -4,14 +4,131 @@
 use crate::sim::contact::{self, ContactLaw};
 use glam::DVec3;
 
-/// A wall's shape. Planes and the cylinder are infinite; a plane may have a hole around
-/// the z axis (the top plate's hole for the rod).
+/// What the contact pass and the servo ask of a wall's surface. `position` is the wall's one
+/// coordinate (a plane's offset n·x, a cylinder's radius), which the servo moves at `speed`.
+/// A new shape is a type implementing this, a variant of [`Shape`] and its arm in
+/// `each_shape!`.
+pub trait Surface {
+    /// Gap between the surface and the point x, and the unit normal from the wall to x.
+    fn probe(&self, position: f64, x: DVec3) -> (f64, DVec3);
+    /// Velocity of the surface at x.
+    fn velocity_at(&self, speed: f64, x: DVec3) -> DVec3;
+    /// Sign that turns "move away from the specimen" into d position/dt.
+    fn outward(&self) -> f64;
+}
+
+/// An infinite plane n·x = position, `normal` pointing into the specimen, with a hole of
+/// `hole_radius` around the z axis (the top plate's hole for the rod; 0: none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Plane {
+    pub normal: DVec3,
+    pub hole_radius: f64,
+}
+
+/// The inside of an infinite cylinder of radius = position around the z axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Cylinder;
+
+/// A wall's shape: the surfaces a wall can have, dispatched statically (the contact pass
+/// probes a wall once per candidate).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Shape {
-    /// Surface n·x = position; `normal` points into the specimen.
-    Plane { normal: DVec3, hole_radius: f64 },
-    /// Inside of a cylinder of radius = position around the z axis.
-    Cylinder,
+    Plane(Plane),
+    Cylinder(Cylinder),
+}
+
+impl Shape {
+    /// A plane without a hole, facing `normal`.
+    pub fn plane(normal: DVec3) -> Shape {
+        Shape::Plane(Plane {
+            normal,
+            hole_radius: 0.0,
+        })
+    }
+}
+
+/// `$body` with `$s` bound to the shape's surface, for every variant of [`Shape`].
+macro_rules! each_shape {
+    ($shape:expr, $s:ident => $body:expr) => {
+        match $shape {
+            Shape::Plane($s) => $body,
+            Shape::Cylinder($s) => $body,
+        }
+    };
+}
+
+impl Surface for Shape {
+    #[inline(always)]
+    fn probe(&self, position: f64, x: DVec3) -> (f64, DVec3) {
+        each_shape!(self, s => s.probe(position, x))
+    }
+    #[inline(always)]
+    fn velocity_at(&self, speed: f64, x: DVec3) -> DVec3 {
+        each_shape!(self, s => s.velocity_at(speed, x))
+    }
+    #[inline(always)]
+    fn outward(&self) -> f64 {
+        each_shape!(self, s => s.outward())
+    }
+}
+
+impl Surface for Plane {
+    #[inline(always)]
+    fn probe(&self, position: f64, x: DVec3) -> (f64, DVec3) {
+        let (normal, hole_radius) = (self.normal, self.hole_radius);
+        let d = normal.dot(x) - position;
+        if hole_radius > 0.0 {
+            let rho = (x.x * x.x + x.y * x.y).sqrt();
+            if rho < hole_radius {
+                // Closest point is the hole's rim.
+                if rho == 0.0 {
+                    return (f64::INFINITY, normal);
+                }
+                let on_plane = x - d * normal;
+                let rim = DVec3::new(
+                    on_plane.x * hole_radius / rho,
+                    on_plane.y * hole_radius / rho,
+                    on_plane.z,
+                );
+                let v = x - rim;
+                let l = v.length();
+                return (l, v / l);
+            }
+        }
+        (d, normal)
+    }
+    #[inline(always)]
+    fn velocity_at(&self, speed: f64, _: DVec3) -> DVec3 {
+        self.normal * speed
+    }
+    fn outward(&self) -> f64 {
+        -1.0
+    }
+}
+
+impl Surface for Cylinder {
+    #[inline(always)]
+    fn probe(&self, position: f64, x: DVec3) -> (f64, DVec3) {
+        let rho = (x.x * x.x + x.y * x.y).sqrt();
+        let n = if rho > 0.0 {
+            DVec3::new(-x.x / rho, -x.y / rho, 0.0)
+        } else {
+            DVec3::X
+        };
+        (position - rho, n)
+    }
+    #[inline(always)]
+    fn velocity_at(&self, speed: f64, x: DVec3) -> DVec3 {
+        let rho = (x.x * x.x + x.y * x.y).sqrt();
+        if rho > 0.0 {
+            DVec3::new(x.x / rho, x.y / rho, 0.0) * speed
+        } else {
+            DVec3::ZERO
+        }
+    }
+    fn outward(&self) -> f64 {
+        1.0
+    }
 }
 
 /// Stress control of a wall: speed = gain·(σ − target), capped.
@@ -109,67 +226,21 @@ impl Wall {
 
     /// Sign that turns "move away from the specimen" into d position/dt.
     pub(super) fn outward(&self) -> f64 {
-        match self.shape {
-            Shape::Plane { .. } => -1.0,
-            Shape::Cylinder => 1.0,
-        }
+        self.shape.outward()
     }
 
     /// Gap between particle surface and wall, and the unit normal from wall to particle.
     #[inline(always)]
     pub(super) fn probe(&self, x: DVec3) -> (f64, DVec3) {
-        match self.shape {
-            Shape::Plane {
-                normal,
-                hole_radius,
-            } => {
-                let d = normal.dot(x) - self.position;
-                if hole_radius > 0.0 {
-                    let rho = (x.x * x.x + x.y * x.y).sqrt();
-                    if rho < hole_radius {
-                        // Closest point is the hole's rim.
-                        if rho == 0.0 {
-                            return (f64::INFINITY, normal);
-                        }
-                        let on_plane = x - d * normal;
-                        let rim = DVec3::new(
-                            on_plane.x * hole_radius / rho,
-                            on_plane.y * hole_radius / rho,
-                            on_plane.z,
-                        );
-                        let v = x - rim;
-                        let l = v.length();
-                        return (l, v / l);
-                    }
-                }
-                (d, normal)
-            }
-            Shape::Cylinder => {
-                let rho = (x.x * x.x + x.y * x.y).sqrt();
-                let n = if rho > 0.0 {
-                    DVec3::new(-x.x / rho, -x.y / rho, 0.0)
-                } else {
-                    DVec3::X
-                };
-                (self.position - rho, n)
-            }
-        }
+        // The match right here rather than through `Shape`'s `Surface`: one call level less
+        // in the contact pass, which the interleaved benchmark could tell apart.
+        each_shape!(&self.shape, s => s.probe(self.position, x))
     }
 
     /// Velocity of the wall surface at x.
     #[inline(always)]
     fn velocity_at(&self, x: DVec3) -> DVec3 {
-        match self.shape {
-            Shape::Plane { normal, .. } => normal * self.speed,
-            Shape::Cylinder => {
-                let rho = (x.x * x.x + x.y * x.y).sqrt();
-                if rho > 0.0 {
-                    DVec3::new(x.x / rho, x.y / rho, 0.0) * self.speed
-                } else {
-                    DVec3::ZERO
-                }
-            }
-        }
+        each_shape!(&self.shape, s => s.velocity_at(self.speed, x))
     }
 }
 

@@ -2,7 +2,7 @@
 //! with the rod.
 
 use super::*;
-use crate::protocol::events::Snapshot;
+use crate::protocol::events::{Snapshot, WallOutline};
 use ratatui::widgets::canvas::{Canvas, Line as CLine, Painter, Points, Shape};
 
 const SPEED_COLORS: [Color; 5] = [
@@ -98,7 +98,8 @@ fn draw_chamber(
     area: Rect,
     buf: &mut Buffer,
 ) {
-    let g = frame.geometry;
+    let g = &frame.geometry;
+    let (radius, z_bottom, z_top) = (g.radius(), g.z_bottom(), g.z_top());
     let in_slice: Vec<usize> = (0..frame.positions.len())
         .filter(|&i| f64::from(frame.positions[i][0]).abs() < half_width)
         .collect();
@@ -112,7 +113,7 @@ fn draw_chamber(
         ((s * SPEED_COLORS.len() as f32) as usize).min(SPEED_COLORS.len() - 1)
     };
     // Outlines only when a particle spans a few dots; otherwise one dot per particle.
-    let dots_per_m = f64::from(area.width.saturating_sub(2)) * 2.0 / (2.0 * g.radius.max(1e-9));
+    let dots_per_m = f64::from(area.width.saturating_sub(2)) * 2.0 / (2.0 * radius.max(1e-9));
     let r_typ = frame.radii.first().map_or(0.0, |r| f64::from(*r));
     // Rings cost ~20 points each: past a few thousand particles one dot each reads as well.
     let circles = r_typ * dots_per_m >= 1.5 && in_slice.len() <= 6000;
@@ -123,7 +124,7 @@ fn draw_chamber(
             buckets[bucket(i)].push((f64::from(p[1]), f64::from(p[2])));
         }
     }
-    let top_extra = 0.1 * (g.z_top - g.z_bottom);
+    let top_extra = 0.1 * (z_top - z_bottom);
     Canvas::default()
         .block(
             Block::bordered()
@@ -132,8 +133,8 @@ fn draw_chamber(
                 .border_style(focus_style(focused)),
         )
         .marker(Marker::Braille)
-        .x_bounds([-g.radius * 1.02, g.radius * 1.02])
-        .y_bounds([g.z_bottom - 0.01, g.z_top + top_extra])
+        .x_bounds([-radius * 1.02, radius * 1.02])
+        .y_bounds([z_bottom - 0.01, z_top + top_extra])
         .paint(|ctx| {
             if circles {
                 for &i in &in_slice {
@@ -156,27 +157,36 @@ fn draw_chamber(
             }
             ctx.layer();
             let wall = Color::White;
-            for y in [-g.radius, g.radius] {
+            // The walls as cut by the y–z plane.
+            let mut line = |(x1, y1): (f64, f64), (x2, y2): (f64, f64)| {
                 ctx.draw(&CLine {
-                    x1: y,
-                    y1: g.z_bottom,
-                    x2: y,
-                    y2: g.z_top,
+                    x1,
+                    y1,
+                    x2,
+                    y2,
                     color: wall,
                 });
-            }
-            for z in [g.z_bottom, g.z_top] {
-                ctx.draw(&CLine {
-                    x1: -g.radius,
-                    y1: z,
-                    x2: g.radius,
-                    y2: z,
-                    color: wall,
-                });
+            };
+            for w in &g.walls {
+                match *w {
+                    WallOutline::Tube {
+                        radius,
+                        z_bottom,
+                        z_top,
+                    } => {
+                        for y in [-radius, radius] {
+                            line((y, z_bottom), (y, z_top));
+                        }
+                    }
+                    WallOutline::Plate { z, radius, hole } => {
+                        line((-radius, z), (-hole, z));
+                        line((hole, z), (radius, z));
+                    }
+                }
             }
             if let Some((tip, r)) = g.rod {
                 let rod = Color::LightMagenta;
-                let top = g.z_top + top_extra;
+                let top = z_top + top_extra;
                 for y in [-r, r] {
                     ctx.draw(&CLine {
                         x1: y,
