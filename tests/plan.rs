@@ -104,7 +104,10 @@ fn the_plan_names_every_phase_and_its_steps_hold_within_a_quarter() {
         assert_eq!((runs, reused), (0, 1), "{phase}: {again}");
     }
     let (_, _, _, rest) = row(&again, "dynamic, blow 1").unwrap();
-    assert!(rest.contains("steps: history (1 run)"), "{again}");
+    assert!(
+        rest.contains("steps: history (1 run with this rod and blow)"),
+        "{again}"
+    );
     let (runs, _, _, rest) = row(&again, "settling, later blows").unwrap();
     assert!(runs == 1 && rest.contains("steps: default"), "{again}");
     let first: f64 = ["dynamic, blow 1", "settling, blow 1"]
@@ -126,5 +129,8 @@ fn the_plan_names_every_phase_and_its_steps_hold_within_a_quarter() {
     );
     let (runs, reused, _, rest) = row(&seed2, "preparation").unwrap();
     assert_eq!((runs, reused), (1, 0), "{seed2}");
-    assert!(rest.contains("steps: history (1 run)"), "{seed2}");
+    assert!(
+        rest.contains("steps: history (1 run with this rod and blow)"),
+        "{seed2}"
+    );
 }

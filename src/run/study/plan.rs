@@ -5,7 +5,9 @@
 //! Steps come from each phase's simulated duration divided by its Δt (the estimate's
 //! f·Δt_Rayleigh, [`crate::model::estimate::phase_dt`]). The durations come from the
 //! checkpoint folder's history of earlier runs of the same chamber and sand
-//! ([`HISTORY_FILE`], one JSON line per phase a study ran), else from [`DEFAULTS`]. The rate
+//! ([`HISTORY_FILE`], one JSON line per phase a study ran), those with the same rod, hammer,
+//! driving model and blow rules ([`drive_key`]) when there are any, else from [`DEFAULTS`].
+//! The rate
 //! (particle-steps per second per job) comes from that history at the same thread count,
 //! else from [`DEFAULT_RATE_PER_THREAD`].
 
@@ -108,6 +110,9 @@ pub struct Record {
     /// The run it came from (a case: its preset hash and key), so a run enters once.
     #[serde(default)]
     pub source: String,
+    /// The rest of what decides the durations ([`drive_key`]; empty in older histories).
+    #[serde(default)]
+    pub drive: String,
 }
 
 /// The chamber and sand of `p`, which (with the numerics) decide how long each phase lasts
@@ -116,11 +121,36 @@ pub fn scale_key(p: &Preset) -> String {
     serde_json::json!({"chamber": p.chamber, "sand": p.sand}).to_string()
 }
 
+/// The rod, hammer, installation, damping, driving model and blow rules of `p` (the blow's
+/// count aside), which with the scale decide how long a phase lasts: a 12 m rod under
+/// `wave` switches to settling later than a 3 m one, and `blow.switch_wave_energy` later
+/// still.
+pub fn drive_key(p: &Preset) -> String {
+    let blow = p.blow.as_ref().map(|b| {
+        let mut v = serde_json::to_value(b).unwrap_or_default();
+        if let Some(o) = v.as_object_mut() {
+            o.remove("count");
+            o.remove("counted_from");
+        }
+        v
+    });
+    serde_json::json!({
+        "rod": p.rod,
+        "hammer": p.hammer,
+        "install": p.install,
+        "damping": p.damping,
+        "driving": p.driving,
+        "blow": blow,
+    })
+    .to_string()
+}
+
 /// The history records of what a run did itself (states loaded from checkpoints cost
 /// nothing and are left out).
 pub fn records(p: &Preset, s: &Summary, source: &str) -> Vec<Record> {
     let d = phase_dt(p);
     let scale = scale_key(p);
+    let drive = drive_key(p);
     let mut out = Vec::new();
     let mut add = |phase: Phase, steps: u64, wall: f64| {
         let mut sim = steps as f64 * phase.dt(&d);
@@ -137,6 +167,7 @@ pub fn records(p: &Preset, s: &Summary, source: &str) -> Vec<Record> {
             wall_seconds: wall,
             threads: s.threads,
             source: source.into(),
+            drive: drive.clone(),
         });
     };
     if !s.specimen.from_checkpoint && s.specimen.steps > 0 {
@@ -214,6 +245,8 @@ pub fn read_history(ckpt: &Path) -> Vec<Record> {
 pub enum Source {
     /// Runs of the same chamber and sand in the history: how many.
     History(usize),
+    /// Runs of the same chamber and sand with the same rod and blow ([`drive_key`]).
+    Alike(usize),
     Default,
 }
 
@@ -221,6 +254,11 @@ impl std::fmt::Display for Source {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Source::History(n) => write!(f, "history ({n} run{})", if *n == 1 { "" } else { "s" }),
+            Source::Alike(n) => write!(
+                f,
+                "history ({n} run{} with this rod and blow)",
+                if *n == 1 { "" } else { "s" }
+            ),
             Source::Default => write!(f, "default"),
         }
     }
@@ -281,15 +319,19 @@ fn figures(p: &Preset, phase: Phase, history: &[Record], threads: usize) -> Phas
         .iter()
         .filter(|r| r.phase == phase && r.scale == scale)
         .collect();
-    let (sim, duration_from) = if same.is_empty() {
+    let drive = drive_key(p);
+    let alike: Vec<&Record> = same.iter().copied().filter(|r| r.drive == drive).collect();
+    let mean = |rs: &[&Record]| rs.iter().map(|r| r.sim_seconds).sum::<f64>() / rs.len() as f64;
+    let (sim, duration_from) = if !alike.is_empty() {
+        (mean(&alike), Source::Alike(alike.len()))
+    } else if !same.is_empty() {
+        (mean(&same), Source::History(same.len()))
+    } else {
         let sim = DEFAULTS
             .iter()
             .find(|(q, _)| *q == phase)
             .map_or(0.0, |x| x.1);
         (sim, Source::Default)
-    } else {
-        let sim = same.iter().map(|r| r.sim_seconds).sum::<f64>() / same.len() as f64;
-        (sim, Source::History(same.len()))
     };
     let mut steps = sim / phase.dt(&d);
     if phase == Phase::Installation {
@@ -601,6 +643,7 @@ mod tests {
             wall_seconds: 2.0,
             threads: 1,
             source: String::new(),
+            drive: String::new(),
         };
         let dir = tempfile::tempdir().unwrap();
         let h = [rec(&p, 0.02), rec(&p, 0.04)];
@@ -620,6 +663,49 @@ mod tests {
             pl.phases[Phase::Seating as usize].rate_from,
             Source::History(2)
         );
+    }
+
+    /// Runs with the same rod and blow rules are preferred to the rest of the scale's
+    /// history: a case of another rod length falls back to the whole scale's mean.
+    #[test]
+    fn history_with_the_same_rod_and_blow_is_preferred() {
+        let p = tiny(&[]);
+        let d = phase_dt(&p);
+        let rec = |sim: f64, drive: String| Record {
+            scale: scale_key(&p),
+            preset: "tiny".into(),
+            phase: Phase::FirstDynamic,
+            particles: 500,
+            steps: (sim / d.blow) as u64,
+            sim_seconds: sim,
+            wall_seconds: 2.0,
+            threads: 1,
+            source: String::new(),
+            drive,
+        };
+        let h = [
+            rec(0.02, String::new()),
+            rec(0.04, String::new()),
+            rec(0.12, drive_key(&p)),
+        ];
+        let dir = tempfile::tempdir().unwrap();
+        let first = |q: &Preset| {
+            let pl = plan("tiny", &[case(q, 1)], dir.path(), &h, 1);
+            pl.phases[Phase::FirstDynamic as usize].clone()
+        };
+        let same = first(&p);
+        assert_eq!(same.duration_from, Source::Alike(1));
+        assert!((same.steps - 0.12 / d.blow).abs() < 1e-6);
+        // The blow count is not part of what decides a blow's length.
+        assert_eq!(
+            first(&tiny(&["blow.count=3"])).duration_from,
+            Source::Alike(1)
+        );
+        let longer = tiny(&["rod.length=12.0"]);
+        let other = first(&longer);
+        assert_eq!(other.duration_from, Source::History(3));
+        let mean = (0.02 + 0.04 + 0.12) / 3.0;
+        assert!((other.steps - mean / phase_dt(&longer).blow).abs() < 1e-6);
     }
 
     /// The wall time: one job does all the work; many jobs no less than the longest case;
