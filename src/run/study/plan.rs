@@ -627,26 +627,32 @@ mod tests {
         assert_eq!(plan.cases.iter().map(|c| c.blows).sum::<usize>(), 6);
     }
 
+    /// A history line of `p`'s scale: `sim` seconds of `phase` in 2 s of wall time on one
+    /// thread, 500 particles, with the given drive key.
+    fn record(p: &Preset, phase: Phase, sim: f64, drive: String) -> Record {
+        Record {
+            scale: scale_key(p),
+            preset: "tiny".into(),
+            phase,
+            particles: 500,
+            steps: (sim / phase_dt(p).blow) as u64,
+            sim_seconds: sim,
+            wall_seconds: 2.0,
+            threads: 1,
+            source: String::new(),
+            drive,
+        }
+    }
+
     /// History of the same chamber and sand replaces a default by its mean duration and
     /// its rate; a history of another chamber changes only the rate.
     #[test]
     fn history_of_the_same_scale_is_used() {
         let p = tiny(&[]);
         let d = phase_dt(&p);
-        let rec = |p: &Preset, sim: f64| Record {
-            scale: scale_key(p),
-            preset: "tiny".into(),
-            phase: Phase::Seating,
-            particles: 500,
-            steps: (sim / d.blow) as u64,
-            sim_seconds: sim,
-            wall_seconds: 2.0,
-            threads: 1,
-            source: String::new(),
-            drive: String::new(),
-        };
         let dir = tempfile::tempdir().unwrap();
-        let h = [rec(&p, 0.02), rec(&p, 0.04)];
+        let rec = |sim| record(&p, Phase::Seating, sim, String::new());
+        let h = [rec(0.02), rec(0.04)];
         let pl = plan("tiny", &[case(&p, 1)], dir.path(), &h, 1);
         let seat = &pl.phases[Phase::Seating as usize];
         assert!((seat.steps - 0.03 / d.blow).abs() < 1e-6);
@@ -671,18 +677,7 @@ mod tests {
     fn history_with_the_same_rod_and_blow_is_preferred() {
         let p = tiny(&[]);
         let d = phase_dt(&p);
-        let rec = |sim: f64, drive: String| Record {
-            scale: scale_key(&p),
-            preset: "tiny".into(),
-            phase: Phase::FirstDynamic,
-            particles: 500,
-            steps: (sim / d.blow) as u64,
-            sim_seconds: sim,
-            wall_seconds: 2.0,
-            threads: 1,
-            source: String::new(),
-            drive,
-        };
+        let rec = |sim, drive| record(&p, Phase::FirstDynamic, sim, drive);
         let h = [
             rec(0.02, String::new()),
             rec(0.04, String::new()),
