@@ -394,10 +394,7 @@ mod tests {
         let p = Preset::from_toml_str(tiny, "tiny", &[]).unwrap();
         let (mut w, mut ch, _) = specimen_world(&p).unwrap();
         let closed = Geometry::chamber(0.1, 0.0, 0.2, 0.0, None);
-        let mut outlines = ch.outlines(&w);
-        // In the world's order (bottom, top, lateral); `chamber` lists the lateral wall first.
-        outlines.rotate_right(1);
-        assert_eq!(outlines, closed.walls);
+        assert_eq!(ch.outlines(&w), closed.walls);
         ch.open_hole(&mut w, 0.02);
         w.walls[ch.lateral].position = 0.11;
         let open = Geometry {

@@ -148,7 +148,8 @@ impl WallOutline {
 /// Geometry a frame needs to draw the chamber and the rod.
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 pub struct Geometry {
-    /// The walls (the calibration chamber: lateral wall, bottom plate, top plate).
+    /// The walls, in the world's order (the chamber's: bottom plate, top plate, lateral
+    /// wall).
     pub walls: Vec<WallOutline>,
     /// Rod tip height and outside radius, m (None without a rod).
     pub rod: Option<(f64, f64)>,
@@ -156,7 +157,7 @@ pub struct Geometry {
 
 impl Geometry {
     /// The calibration chamber of inner radius `radius` between plates at `z_bottom` and
-    /// `z_top`, the top one with a hole of `hole` for the rod.
+    /// `z_top`, the top one with a hole of `hole` for the rod, in the world's order of walls.
     pub fn chamber(
         radius: f64,
         z_bottom: f64,
@@ -166,11 +167,6 @@ impl Geometry {
     ) -> Geometry {
         Geometry {
             walls: vec![
-                WallOutline::Tube {
-                    radius,
-                    z_bottom,
-                    z_top,
-                },
                 WallOutline::Plate {
                     z: z_bottom,
                     radius,
@@ -180,6 +176,11 @@ impl Geometry {
                     z: z_top,
                     radius,
                     hole,
+                },
+                WallOutline::Tube {
+                    radius,
+                    z_bottom,
+                    z_top,
                 },
             ],
             rod,
