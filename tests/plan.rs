@@ -133,4 +133,30 @@ fn the_plan_names_every_phase_and_its_steps_hold_within_a_quarter() {
         rest.contains("steps: history (1 run with this rod and blow)"),
         "{seed2}"
     );
+
+    // Resumed with another seed on a machine without that history, the study's own finished
+    // case plans the rest.
+    let fresh = tmp.path().join("fresh");
+    let resumed = spt(
+        &[
+            "study",
+            "tiny",
+            "--seeds",
+            "1,2",
+            "--threads",
+            "1",
+            "--out",
+            out_s,
+            "--resume",
+            "--plan",
+        ],
+        &fresh,
+    );
+    for phase in ["preparation", "dynamic, blow 1", "settling, blow 1"] {
+        let (runs, _, _, rest) = row(&resumed, phase).unwrap();
+        assert!(
+            runs == 1 && rest.contains("steps: history (1 run with this rod and blow)"),
+            "{phase}: {resumed}"
+        );
+    }
 }

@@ -128,25 +128,34 @@ fn check_outputs(
     Ok(())
 }
 
-/// The cost plan of the `selected` cases of `plan` (states in `ckpt` reused).
+/// The cost plan of the `selected` cases of `plan` (states in `ckpt` reused), its
+/// durations from the history in `ckpt` and from the study's own finished cases in `out`.
 fn cost_plan(
     plan: &Plan,
     selected: &[usize],
     ckpt: &std::path::Path,
+    out: &std::path::Path,
     threads: usize,
 ) -> spt_vcc::run::study::plan::StudyPlan {
-    use spt_vcc::run::study::plan;
+    use spt_vcc::run::study::{self, plan};
     let cases: Vec<_> = selected
         .iter()
         .map(|&k| (plan.cases[k].clone(), plan.presets[k].clone()))
         .collect();
-    plan::plan(
-        &plan.p.name,
-        &cases,
-        ckpt,
-        &plan::read_history(ckpt),
-        threads,
-    )
+    let mut history = plan::read_history(ckpt);
+    // A resumed study's finished cases are its best guide, and on a new machine the only
+    // one; they replace their own older history lines, which may lack the drive key.
+    if let Ok(inv) = study::inventory(out, &plan.expected) {
+        for r in &inv.done {
+            let Some(k) = plan.cases.iter().position(|c| c.same_as(&r.case)) else {
+                continue;
+            };
+            let source = plan::case_source(&plan.expected[k].1, &r.case);
+            history.retain(|h| h.source != source);
+            history.extend(plan::records(&plan.presets[k], &r.summary, &source));
+        }
+    }
+    plan::plan(&plan.p.name, &cases, ckpt, &history, threads)
 }
 
 /// `--target-ci R`: a half-width in (0, 1).
@@ -283,6 +292,7 @@ pub fn study(a: StudyArgs) -> anyhow::Result<()> {
             &plan,
             &todo,
             &ckpt,
+            &out,
             threads_per_job(a.threads.threads, a.jobs),
         );
         print!("{}", cost.render(a.jobs, a.tasks));
@@ -562,6 +572,7 @@ fn run_cases(
         plan,
         selected,
         ckpt,
+        out,
         threads_per_job(a.threads.threads, jobs),
     );
     if !selected.is_empty() {

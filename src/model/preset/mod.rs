@@ -581,7 +581,12 @@ pub struct Blow {
     /// Under `driving.model = "wave"`: the switch also waits until the rod bar's kinetic and
     /// strain energy is below this fraction of the hammer's work so far (default: none, the
     /// rod's motion alone), so that settling does not damp waves the rod still carries.
-    #[serde(skip_serializing_if = "Option::is_none")]
+    /// 0 reads as none, so `--set blow.switch_wave_energy=0` undoes a preset's gate and
+    /// gives the key of a preset without one.
+    #[serde(
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "zero_is_none"
+    )]
     pub switch_wave_energy: Option<f64>,
     /// Rod speed below which it counts as at rest, m/s (default: 1e-4).
     pub rest_velocity: f64,
@@ -681,12 +686,36 @@ impl Default for Record {
     }
 }
 
+/// An optional fraction where 0 means "not set".
+fn zero_is_none<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.filter(|f| *f != 0.0))
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
     const MIN: &str = "name = \"t\"\n";
+
+    #[test]
+    fn a_wave_energy_share_of_zero_is_no_gate_and_keeps_the_key() {
+        let tiny = crate::model::embedded::PRESETS
+            .iter()
+            .find(|(n, _)| *n == "tiny")
+            .unwrap()
+            .1;
+        let with = |extra: &[&str]| {
+            let mut sets = vec!["driving.model=\"wave\"".to_string()];
+            sets.extend(extra.iter().map(|s| s.to_string()));
+            Preset::from_toml_str(tiny, "x", &sets).unwrap()
+        };
+        let (none, zero) = (with(&[]), with(&["blow.switch_wave_energy=0"]));
+        let gated = with(&["blow.switch_wave_energy=0.01"]);
+        assert_eq!(zero.blow.as_ref().unwrap().switch_wave_energy, None);
+        assert_eq!(zero.case_hash(), none.case_hash());
+        assert_ne!(gated.case_hash(), none.case_hash());
+    }
 
     #[test]
     fn poisson_052_is_refused_by_name() {
