@@ -14,7 +14,7 @@ use clap::{Parser, Subcommand};
 use glam::DVec3;
 use plotters::prelude::*;
 use spt_vcc::run::bench::read_xyzr;
-use spt_vcc::sim::contact::{mix, ContactLaw, ShearHistory};
+use spt_vcc::sim::contact::{mix, ContactLaw, Kept, ShearHistory, Turn};
 use spt_vcc::sim::{Cylinder, Servo, Shape, Wall, World, WorldParams};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -74,11 +74,11 @@ struct Material {
     /// Threads (rayon).
     #[arg(long, default_value_t = 2)]
     threads: usize,
-    /// Control: LIGGGHTS' total shear form, F_s = k_s(δ)·ξ (see `ShearHistory::total`).
+    /// Control: LIGGGHTS' total shear form, F_s = k_s(δ)·ξ (see `Kept::Displacement`).
     #[arg(long)]
     shear_total: bool,
     /// Control: LIGGGHTS' projection of the shear history, magnitude not kept (see
-    /// `ShearHistory::project_only`).
+    /// `Turn::Project`).
     #[arg(long)]
     shear_project_only: bool,
 }
@@ -232,8 +232,16 @@ fn scene(
     let mixed = mix(g, nu, g, nu).map_err(|nu| anyhow::anyhow!("mixed ν {nu} out of range"))?;
     let law = ContactLaw {
         shear: ShearHistory {
-            total: m.shear_total,
-            project_only: m.shear_project_only,
+            kept: if m.shear_total {
+                Kept::Displacement
+            } else {
+                Kept::Force
+            },
+            turn: if m.shear_project_only {
+                Turn::Project
+            } else {
+                Turn::Rotate
+            },
         },
         ..ContactLaw::new(mixed, m.friction)
     };

@@ -1,15 +1,17 @@
-//! The pair kernel written with AVX2 intrinsics: the auto-vectorised `portable::block` is
-//! fragile (small source changes made LLVM fall back to scalar square roots). Lane for lane
-//! the same IEEE operations in the same order as `portable::block`, without FMA, so both
-//! paths give the same bits (tested). Two 4-lane vectors are carried side by side: one
-//! block's chain of square roots is longer than the out-of-order window can hide, two
-//! interleaved blocks fill it.
+//! The pair kernel on AVX2 registers: the auto-vectorised `portable::block` is fragile
+//! (small source changes made LLVM fall back to scalar square roots). Its lane type `V`
+//! implements [`Lane`] with intrinsics, one IEEE operation per lane and no FMA, so the law
+//! it runs (`law::apply_law`) is the portable kernel's code and gives its bits (tested).
+//! Two 4-lane vectors are carried side by side: one block's chain of square roots is longer
+//! than the out-of-order window can hide, two interleaved blocks fill it.
 //!
 //! Safety: everything here runs below [`chunk`] and [`listed`], whose only callers
 //! (`pair_chunk_avx2` and `listed_avx2` in the parent module) are reached after
 //! `is_x86_feature_detected!("avx2")` (which implies the AVX the helpers use). The safe
 //! helpers below rely on that: they are private to this file and called only from there.
 
+use super::lane::Lane;
+use super::law::{apply_law, spheres, strain_lane, Hertz};
 use super::*;
 use std::arch::x86_64::*;
 
@@ -121,6 +123,59 @@ fn lanes(v: V) -> [f64; W] {
     }
     a
 }
+macro_rules! lift_op {
+    ($tr:ident, $m:ident) => {
+        impl std::ops::$tr for V {
+            type Output = V;
+            #[inline(always)]
+            fn $m(self, b: V) -> V {
+                $m(self, b)
+            }
+        }
+    };
+}
+lift_op!(Add, add);
+lift_op!(Sub, sub);
+lift_op!(Mul, mul);
+lift_op!(Div, div);
+
+/// The law's arithmetic on W lanes; a mask is all ones in a set lane.
+impl Lane for V {
+    type Mask = V;
+    #[inline(always)]
+    fn splat(x: f64) -> V {
+        splat(x)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> V {
+        sqrt(self)
+    }
+    #[inline(always)]
+    fn lt(self, b: V) -> V {
+        lt(self, b)
+    }
+    #[inline(always)]
+    fn select(a: V, b: V, m: V) -> V {
+        select(a, b, m)
+    }
+    #[inline(always)]
+    fn keep(self, m: V) -> V {
+        and(self, m)
+    }
+    #[inline(always)]
+    fn both(a: V, b: V) -> V {
+        and(a, b)
+    }
+    #[inline(always)]
+    fn any(m: V) -> bool {
+        bits(m) != 0
+    }
+    #[inline(always)]
+    fn none() -> V {
+        zero()
+    }
+}
+
 /// Four consecutive DVec3 (12 contiguous f64) as x, y, z vectors: three loads and a
 /// 3×4 transpose instead of twelve scalar inserts.
 ///
@@ -603,102 +658,33 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     let reach = add(ri, rj);
     let rmin = min(ri, rj);
     let h = mul(splat(law.c_n), rs);
-    let d2 = dot(d, d);
-    let touch = lt(d2, mul(reach, reach));
+    let (touch, nrm, delta) = spheres(d, reach);
     let touch_bits = bits(touch);
-    let dist = sqrt(d2);
-    let nrm = [div(d[0], dist), div(d[1], dist), div(d[2], dist)];
-    let delta = sub(reach, dist);
-    let sqrt_d = sqrt(delta);
-    let f_n = mul(mul(h, delta), sqrt_d);
-    let k_n = mul(mul(splat(1.5), h), sqrt_d);
-    let mut slp = zero();
-    let mut slide_bits = 0;
-    let k_s = mul(splat(law.shear_ratio), k_n);
-    if FRIC {
-        // Rotate the stored force into the contact plane, keeping its magnitude.
-        let on = dot(t, nrm);
-        let m_old2 = dot(t, t);
-        t = [
-            sub(t[0], mul(on, nrm[0])),
-            sub(t[1], mul(on, nrm[1])),
-            sub(t[2], mul(on, nrm[2])),
-        ];
-        if !law.shear.project_only {
-            let m_new2 = dot(t, t);
-            let sc = select(splat(1.0), sqrt(div(m_old2, m_new2)), gt(m_new2, zero()));
-            t = [mul(t[0], sc), mul(t[1], sc), mul(t[2], sc)];
-        }
-        if law.shear.total {
-            t = [mul(t[0], k_s), mul(t[1], k_s), mul(t[2], k_s)];
-        }
-        let r = t;
-        let mut a = v;
-        if ROT {
-            let om = b.omega;
-            let wl = |l: usize| {
-                let (i, j) = pp[l];
-                // SAFETY: i and j are below rad's length, and with ROT omega has pos's
-                // length (`check_chunk`).
-                unsafe {
-                    *om.get_unchecked(i) * *rad.get_unchecked(i)
-                        + *om.get_unchecked(j) * *rad.get_unchecked(j)
-                }
-            };
-            let w = soa(lanes_of!(l => wl(l)));
-            // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
-            a = [
-                sub(a[0], sub(mul(w[1], nrm[2]), mul(w[2], nrm[1]))),
-                sub(a[1], sub(mul(w[2], nrm[0]), mul(w[0], nrm[2]))),
-                sub(a[2], sub(mul(w[0], nrm[1]), mul(w[1], nrm[0]))),
-            ];
-        }
-        let vn = dot(a, nrm);
-        let dtv = splat(dt);
-        let u = [
-            mul(sub(a[0], mul(vn, nrm[0])), dtv),
-            mul(sub(a[1], mul(vn, nrm[1])), dtv),
-            mul(sub(a[2], mul(vn, nrm[2])), dtv),
-        ];
-        t = [
-            sub(t[0], mul(k_s, u[0])),
-            sub(t[1], mul(k_s, u[1])),
-            sub(t[2], mul(k_s, u[2])),
-        ];
-        let cap = mul(splat(law.friction), f_n);
-        let m2 = dot(t, t);
-        let slide = and(touch, gt(m2, mul(cap, cap)));
-        // Sliding contacts are few in a packing: the cap's square root and division
-        // run only for a block that has one.
-        slide_bits = bits(slide);
-        if slide_bits != 0 {
-            let c = div(cap, sqrt(m2));
-            let capped = [mul(t[0], c), mul(t[1], c), mul(t[2], c)];
-            if LEDGER {
-                let e = [
-                    add(u[0], div(sub(capped[0], r[0]), k_s)),
-                    add(u[1], div(sub(capped[1], r[1]), k_s)),
-                    add(u[2], div(sub(capped[2], r[2]), k_s)),
-                ];
-                let sum = [
-                    add(r[0], capped[0]),
-                    add(r[1], capped[1]),
-                    add(r[2], capped[2]),
-                ];
-                slp = and(mul(splat(-0.5), dot(sum, e)), slide);
+    let mut a = v;
+    if ROT {
+        let om = b.omega;
+        let wl = |l: usize| {
+            let (i, j) = pp[l];
+            // SAFETY: i and j are below rad's length, and with ROT omega has pos's length
+            // (`check_chunk`).
+            unsafe {
+                *om.get_unchecked(i) * *rad.get_unchecked(i)
+                    + *om.get_unchecked(j) * *rad.get_unchecked(j)
             }
-            t = [
-                select(t[0], capped[0], slide),
-                select(t[1], capped[1], slide),
-                select(t[2], capped[2], slide),
-            ];
-        }
+        };
+        let w = soa(lanes_of!(l => wl(l)));
+        // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
+        a = [
+            sub(a[0], sub(mul(w[1], nrm[2]), mul(w[2], nrm[1]))),
+            sub(a[1], sub(mul(w[2], nrm[0]), mul(w[0], nrm[2]))),
+            sub(a[2], sub(mul(w[0], nrm[1]), mul(w[1], nrm[0]))),
+        ];
     }
-    let g = [
-        add(mul(f_n, nrm[0]), t[0]),
-        add(mul(f_n, nrm[1]), t[1]),
-        add(mul(f_n, nrm[2]), t[2]),
-    ];
+    let out = apply_law::<V, Hertz, FRIC, LEDGER>(law, &Hertz, dt, nrm, delta, h, a, t, touch);
+    let slide_bits = bits(out.slide);
+    let (f_n, k_n, slp) = (out.f_n, out.k_n, out.slip);
+    t = out.shear;
+    let g = out.force(nrm);
     *kmax = max(*kmax, and(k_n, touch));
     // Non-touching lanes (only among a chunk's last pairs) store zeros (the mask clears
     // their NaNs).
@@ -714,11 +700,7 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             )
         };
     };
-    let kept = match (FRIC, law.shear.total) {
-        (false, _) => [zero(); 3],
-        (true, false) => t,
-        (true, true) => [div(t[0], k_s), div(t[1], k_s), div(t[2], k_s)],
-    };
+    let kept = if FRIC { out.kept(law) } else { [zero(); 3] };
     store(shp, kept);
     // Force on i; j gets the opposite.
     match &mut s.sums {
@@ -746,16 +728,8 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     if touch_bits == 0 {
         return;
     }
-    // strain_energy's operations, lane by lane: 0.4·F_n·δ + |F_s|²/(2k_s).
     let energy = if s.strain {
-        let normal = mul(mul(splat(0.4), f_n), delta);
-        let e = if FRIC {
-            let ks2 = mul(splat(2.0 * law.shear_ratio), k_n);
-            select(normal, add(normal, div(dot(t, t), ks2)), gt(k_n, zero()))
-        } else {
-            normal
-        };
-        and(e, gt(delta, zero()))
+        strain_lane::<V, FRIC>(law, f_n, delta, k_n, t)
     } else {
         zero()
     };

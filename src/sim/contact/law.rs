@@ -1,6 +1,8 @@
 //! The contact law: material mixing, the law's constants, one contact's evaluation and its
-//! elastic energy. The pair kernels repeat `evaluate`'s operations in the same order.
+//! elastic energy, written once over [`Lane`] for the pair kernels and the walls' and rod's
+//! contacts.
 
+use super::lane::{dot, less, minus, plus, scale, Lane, V3};
 use glam::DVec3;
 
 /// Elastic constants of a contact pair after mixing.
@@ -40,18 +42,33 @@ pub struct ContactLaw {
     pub shear: ShearHistory,
 }
 
-/// The shear-history variants. The model's is the default (both `false`); the others are
-/// LIGGGHTS' `tangential history` choices, for the cross-check's control runs
-/// (docs/crosscheck.md), one switch per difference.
+/// How the shear history is carried from step to step. The model's is the default; the
+/// others are LIGGGHTS' `tangential history` choices, for the cross-check's control runs
+/// (docs/crosscheck.md), one choice per difference.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct ShearHistory {
-    /// Keep the shear displacement ξ and take F_s = k_s(δ)·ξ with the current stiffness,
-    /// instead of adding k_s(δ)·Δξ to the kept force (the incremental Mindlin form). The
-    /// shear slots then hold F_s/k_s.
-    pub total: bool,
-    /// Project the kept shear onto the contact plane and leave it shorter, instead of
-    /// rotating it with its magnitude kept.
-    pub project_only: bool,
+    pub kept: Kept,
+    pub turn: Turn,
+}
+
+/// What a contact's shear slot keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Kept {
+    /// The shear force, incremented by k_s(δ)·Δξ each step (the incremental Mindlin form).
+    #[default]
+    Force,
+    /// The shear displacement ξ, the force being k_s(δ)·ξ with the current stiffness.
+    Displacement,
+}
+
+/// How the kept shear follows the contact plane as it turns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Turn {
+    /// Rotated into the new plane, its magnitude kept.
+    #[default]
+    Rotate,
+    /// Projected onto the new plane, left shorter.
+    Project,
 }
 
 impl ContactLaw {
@@ -94,9 +111,171 @@ pub struct ContactOut {
     pub slip: f64,
 }
 
+/// A normal contact law: the force and its tangent stiffness at overlap δ for a pair of
+/// geometric factor h, given the speed at which the bodies close (asked for only by a law
+/// that reads it).
+pub(super) trait NormalLaw {
+    fn normal<V: Lane>(&self, h: V, delta: V, closing: impl FnOnce() -> V) -> (V, V);
+}
+
+/// Hertz: F_n = h·δ^{3/2}, k_n = 1.5·h·δ^{1/2}, with h = c_n·√(2R̄).
+pub(super) struct Hertz;
+
+impl NormalLaw for Hertz {
+    #[inline(always)]
+    fn normal<V: Lane>(&self, h: V, delta: V, _closing: impl FnOnce() -> V) -> (V, V) {
+        let sqrt_d = delta.sqrt();
+        (h * delta * sqrt_d, V::splat(1.5) * h * sqrt_d)
+    }
+}
+
+/// What the law gives for a lane of contacts.
+pub(super) struct LawOut<V: Lane> {
+    pub f_n: V,
+    pub k_n: V,
+    pub k_s: V,
+    /// The shear force on B after this step: turned, incremented and capped.
+    pub shear: V3<V>,
+    /// Energy dissipated by slip (+0 where a contact stuck; with LEDGER only).
+    pub slip: V,
+    /// The touching contacts that slid.
+    pub slide: V::Mask,
+}
+
+impl<V: Lane> LawOut<V> {
+    /// The total force on B.
+    #[inline(always)]
+    pub fn force(&self, n: V3<V>) -> V3<V> {
+        plus(scale(n, self.f_n), self.shear)
+    }
+
+    /// What the shear slot keeps: the force, or with [`Kept::Displacement`] F_s/k_s.
+    #[inline(always)]
+    pub fn kept(&self, law: &ContactLaw) -> V3<V> {
+        match law.shear.kept {
+            Kept::Force => self.shear,
+            Kept::Displacement => {
+                let s = self.shear;
+                [s[0] / self.k_s, s[1] / self.k_s, s[2] / self.k_s]
+            }
+        }
+    }
+}
+
+/// The contact law on a lane of contacts with overlaps `delta`, unit normals `n` from A to
+/// B, geometric factors `h`, the relative velocity of B's contact point `v_rel` and the
+/// shear slots `slot`; `touch` marks the lanes in contact.
+/// `dt` is the step that produced this configuration. Every kernel and the walls' and rod's
+/// contacts run this, so they share its bits.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn apply_law<V: Lane, N: NormalLaw, const FRIC: bool, const LEDGER: bool>(
+    law: &ContactLaw,
+    normal: &N,
+    dt: f64,
+    n: V3<V>,
+    delta: V,
+    h: V,
+    v_rel: V3<V>,
+    slot: V3<V>,
+    touch: V::Mask,
+) -> LawOut<V> {
+    let (f_n, k_n) = normal.normal(h, delta, || V::splat(0.0) - dot(v_rel, n));
+    let k_s = V::splat(law.shear_ratio) * k_n;
+    let (mut t, mut slip, mut slide) = (slot, V::splat(0.0), V::none());
+    if FRIC {
+        // Turn the kept shear into the contact plane (a kept displacement is turned, then
+        // made a force).
+        let on = dot(slot, n);
+        let m_old2 = dot(slot, slot);
+        t = less(slot, on, n);
+        if law.shear.turn == Turn::Rotate {
+            let m_new2 = dot(t, t);
+            let zero = V::splat(0.0);
+            let sc = V::select(V::splat(1.0), (m_old2 / m_new2).sqrt(), m_new2.gt(zero));
+            t = scale(t, sc);
+        }
+        if law.shear.kept == Kept::Displacement {
+            t = scale(t, k_s);
+        }
+        let turned = t;
+        let u = scale(less(v_rel, dot(v_rel, n), n), V::splat(dt));
+        t = less(t, k_s, u);
+        let cap = V::splat(law.friction) * f_n;
+        let m2 = dot(t, t);
+        slide = V::both(touch, m2.gt(cap * cap));
+        // Sliding contacts are few in a packing: the cap's square root and division run
+        // only for a lane that has one.
+        if V::any(slide) {
+            let capped = scale(t, cap / m2.sqrt());
+            if LEDGER {
+                // The slip part of the increment: what the spring did not take up.
+                let d = minus(capped, turned);
+                let e = plus(u, [d[0] / k_s, d[1] / k_s, d[2] / k_s]);
+                slip = (V::splat(-0.5) * dot(plus(turned, capped), e)).keep(slide);
+            }
+            t = [
+                V::select(t[0], capped[0], slide),
+                V::select(t[1], capped[1], slide),
+                V::select(t[2], capped[2], slide),
+            ];
+        }
+    }
+    LawOut {
+        f_n,
+        k_n,
+        k_s,
+        shear: t,
+        slip,
+        slide,
+    }
+}
+
+/// The sphere–sphere geometry of a lane of pairs B − A = `d` with radii summing to
+/// `reach`: (in contact, unit normal from A to B, overlap). Lanes not in contact carry
+/// whatever the arithmetic gives (NaN at d = 0); the masks clear them.
+#[inline(always)]
+pub(super) fn spheres<V: Lane>(d: V3<V>, reach: V) -> (V::Mask, V3<V>, V) {
+    let d2 = dot(d, d);
+    let touch = d2.lt(reach * reach);
+    let dist = d2.sqrt();
+    (touch, [d[0] / dist, d[1] / dist, d[2] / dist], reach - dist)
+}
+
+/// Elastic energy stored in a lane of contacts with shear force `shear`: 0.4·F_n·δ +
+/// |F_s|²/(2k_s), +0 where δ ≤ 0.
+#[inline(always)]
+pub(super) fn strain_lane<V: Lane, const FRIC: bool>(
+    law: &ContactLaw,
+    f_n: V,
+    delta: V,
+    k_n: V,
+    shear: V3<V>,
+) -> V {
+    let zero = V::splat(0.0);
+    let normal = V::splat(0.4) * f_n * delta;
+    let e = if FRIC {
+        let twice_ks = V::splat(2.0 * law.shear_ratio) * k_n;
+        V::select(normal, normal + dot(shear, shear) / twice_ks, k_n.gt(zero))
+    } else {
+        normal
+    };
+    e.keep(delta.gt(zero))
+}
+
+#[inline(always)]
+fn v3(v: DVec3) -> V3<f64> {
+    [v.x, v.y, v.z]
+}
+
+#[inline(always)]
+fn dv(v: V3<f64>) -> DVec3 {
+    DVec3::new(v[0], v[1], v[2])
+}
+
 /// Evaluate a contact with overlap `delta > 0` and unit normal `n` pointing from body A to
 /// body B. `v_rel` is B's velocity relative to A at the contact; `shear` is the stored shear
-/// force on B, updated in place; `dt` is the step that produced this configuration.
+/// slot of B, updated in place; `dt` is the step that produced this configuration.
 #[inline(always)]
 pub fn evaluate(
     law: &ContactLaw,
@@ -107,50 +286,20 @@ pub fn evaluate(
     shear: &mut DVec3,
     dt: f64,
 ) -> ContactOut {
-    let sqrt_d = delta.sqrt();
-    let f_n = h_n * delta * sqrt_d;
-    let k_n = 1.5 * h_n * sqrt_d;
-    let mut slip = 0.0;
+    let (n3, v, slot) = (v3(n), v3(v_rel), v3(*shear));
+    let out = if law.friction > 0.0 {
+        apply_law::<f64, Hertz, true, true>(law, &Hertz, dt, n3, delta, h_n, v, slot, true)
+    } else {
+        apply_law::<f64, Hertz, false, true>(law, &Hertz, dt, n3, delta, h_n, v, slot, true)
+    };
     if law.friction > 0.0 {
-        let k_s = law.shear_ratio * k_n;
-        // Rotate the stored force into the current contact plane, keeping its magnitude.
-        let old = *shear;
-        let mut fs = old - old.dot(n) * n;
-        if !law.shear.project_only {
-            let m_old2 = old.length_squared();
-            let m_new2 = fs.length_squared();
-            if m_new2 > 0.0 {
-                fs *= (m_old2 / m_new2).sqrt();
-            }
-        }
-        if law.shear.total {
-            fs *= k_s;
-        }
-        let rotated = fs;
-        let du = (v_rel - v_rel.dot(n) * n) * dt;
-        fs -= k_s * du;
-        let cap = law.friction * f_n;
-        let m2 = fs.length_squared();
-        if m2 > cap * cap {
-            let capped = fs * (cap / m2.sqrt());
-            // Slip part of the increment: what the spring did not take up.
-            let du_slip = du + (capped - rotated) / k_s;
-            slip = -0.5 * (rotated + capped).dot(du_slip);
-            fs = capped;
-        }
-        *shear = if law.shear.total { fs / k_s } else { fs };
-        return ContactOut {
-            force: f_n * n + fs,
-            f_n,
-            k_n,
-            slip,
-        };
+        *shear = dv(out.kept(law));
     }
     ContactOut {
-        force: f_n * n + *shear,
-        f_n,
-        k_n,
-        slip,
+        force: dv(out.force(n3)),
+        f_n: out.f_n,
+        k_n: out.k_n,
+        slip: out.slip,
     }
 }
 
@@ -158,25 +307,17 @@ pub fn evaluate(
 /// [`strain_energy`] of the law's F_n and k_n, with the same operations as the kernels.
 #[inline(always)]
 pub fn contact_strain(law: &ContactLaw, h: f64, delta: f64, shear: DVec3) -> f64 {
-    let sqrt_d = delta.sqrt();
-    let k_n = 1.5 * h * sqrt_d;
-    strain_energy(
-        law,
-        h * delta * sqrt_d,
-        delta,
-        k_n,
-        shear_force(law, k_n, shear),
-    )
+    let (f_n, k_n) = Hertz.normal(h, delta, || 0.0);
+    strain_energy(law, f_n, delta, k_n, shear_force(law, k_n, shear))
 }
 
 /// The shear force a shear slot stands for at normal stiffness `k_n`: the slot itself, or
-/// with [`ShearHistory::total`] the kept displacement times k_s.
+/// with [`Kept::Displacement`] the kept displacement times k_s.
 #[inline(always)]
 pub fn shear_force(law: &ContactLaw, k_n: f64, slot: DVec3) -> DVec3 {
-    if law.shear.total {
-        slot * (law.shear_ratio * k_n)
-    } else {
-        slot
+    match law.shear.kept {
+        Kept::Force => slot,
+        Kept::Displacement => slot * (law.shear_ratio * k_n),
     }
 }
 

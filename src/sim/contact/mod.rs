@@ -21,6 +21,7 @@ macro_rules! with_flags {
     };
 }
 
+mod lane;
 mod law;
 mod portable;
 
@@ -32,8 +33,8 @@ mod avx2;
 mod tests;
 
 pub use law::{
-    contact_strain, evaluate, mix, r_bar, shear_force, strain_energy, ContactLaw, ContactOut,
-    Mixed, ShearHistory,
+    contact_strain, evaluate, mix, r_bar, shear_force, strain_energy, ContactLaw, ContactOut, Kept,
+    Mixed, ShearHistory, Turn,
 };
 use portable::{listed_generic, pair_chunk_generic};
 

@@ -1,7 +1,9 @@
 //! The portable pair kernel: blocks of pairs with the branches turned into selects, for the
 //! compiler to vectorise. The AVX2 kernel shares its precondition check and its pair step.
 
-use super::{shear_force, strain_energy, Bodies, ContactLaw, PairSlots, PairStats};
+use super::lane::dot;
+use super::law::{apply_law, spheres, strain_lane, Hertz};
+use super::{Bodies, ContactLaw, PairSlots, PairStats};
 use glam::DVec3;
 
 /// Lanes per block: one AVX2 register of f64.
@@ -205,83 +207,40 @@ unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT:
     let mut touch = [false; L];
     let (mut fx, mut fy, mut fz) = (z, z, z);
     let (mut sx, mut sy, mut sz) = (z, z, z);
-    let (mut kn, mut flen, mut ratio, mut slp) = (z, z, z, z);
-    let (mut fnl, mut dl) = (z, z);
+    let (mut kn, mut flen, mut ratio, mut slp, mut energy) = (z, z, z, z, z);
     for l in 0..L {
-        let d2 = (dx[l] * dx[l] + dy[l] * dy[l]) + dz[l] * dz[l];
-        touch[l] = d2 < reach[l] * reach[l];
-        let dist = d2.sqrt();
-        let (nx, ny, nz) = (dx[l] / dist, dy[l] / dist, dz[l] / dist);
-        let delta = reach[l] - dist;
-        let sqrt_d = delta.sqrt();
-        let f_n = h[l] * delta * sqrt_d;
-        let k_n = 1.5 * h[l] * sqrt_d;
-        let (mut tx, mut ty, mut tz) = (ox[l], oy[l], oz[l]);
-        let k_s = law.shear_ratio * k_n;
-        if FRIC {
-            // Rotate the stored force into the contact plane, keeping its magnitude.
-            let on = (tx * nx + ty * ny) + tz * nz;
-            let m_old2 = (tx * tx + ty * ty) + tz * tz;
-            (tx, ty, tz) = (tx - on * nx, ty - on * ny, tz - on * nz);
-            if !law.shear.project_only {
-                let m_new2 = (tx * tx + ty * ty) + tz * tz;
-                let sc = if m_new2 > 0.0 {
-                    (m_old2 / m_new2).sqrt()
-                } else {
-                    1.0
-                };
-                (tx, ty, tz) = (tx * sc, ty * sc, tz * sc);
-            }
-            if law.shear.total {
-                (tx, ty, tz) = (tx * k_s, ty * k_s, tz * k_s);
-            }
-            let (rx, ry, rz) = (tx, ty, tz);
-            let (mut ax, mut ay, mut az) = (vx[l], vy[l], vz[l]);
-            if ROT {
-                // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
-                ax -= wy[l] * nz - wz[l] * ny;
-                ay -= wz[l] * nx - wx[l] * nz;
-                az -= wx[l] * ny - wy[l] * nx;
-            }
-            let vn = (ax * nx + ay * ny) + az * nz;
-            let (ux, uy, uz) = (
-                (ax - vn * nx) * dt,
-                (ay - vn * ny) * dt,
-                (az - vn * nz) * dt,
-            );
-            (tx, ty, tz) = (tx - k_s * ux, ty - k_s * uy, tz - k_s * uz);
-            let cap = law.friction * f_n;
-            let m2 = (tx * tx + ty * ty) + tz * tz;
-            let slide = m2 > cap * cap;
-            let c = cap / m2.sqrt();
-            let (cx, cy, cz) = (tx * c, ty * c, tz * c);
-            if LEDGER {
-                let (ex, ey, ez) = (
-                    ux + (cx - rx) / k_s,
-                    uy + (cy - ry) / k_s,
-                    uz + (cz - rz) / k_s,
-                );
-                let e = -0.5 * (((rx + cx) * ex + (ry + cy) * ey) + (rz + cz) * ez);
-                slp[l] = if slide { e } else { 0.0 };
-            }
-            if slide {
-                (tx, ty, tz) = (cx, cy, cz);
-            }
+        let (t, n, delta) = spheres([dx[l], dy[l], dz[l]], reach[l]);
+        touch[l] = t;
+        let mut a = [vx[l], vy[l], vz[l]];
+        if ROT {
+            // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
+            a = [
+                a[0] - (wy[l] * n[2] - wz[l] * n[1]),
+                a[1] - (wz[l] * n[0] - wx[l] * n[2]),
+                a[2] - (wx[l] * n[1] - wy[l] * n[0]),
+            ];
         }
-        (sx[l], sy[l], sz[l]) = if FRIC && law.shear.total {
-            (tx / k_s, ty / k_s, tz / k_s)
-        } else {
-            (tx, ty, tz)
-        };
+        let slot = [ox[l], oy[l], oz[l]];
+        let out =
+            apply_law::<f64, Hertz, FRIC, LEDGER>(law, &Hertz, dt, n, delta, h[l], a, slot, t);
+        [sx[l], sy[l], sz[l]] = out.kept(law);
+        let f = out.shear;
         if ROT {
             // Torque on either end is −r·(n × F_s).
-            (cx_[l], cy_[l], cz_[l]) = (ny * tz - nz * ty, nz * tx - nx * tz, nx * ty - ny * tx);
+            (cx_[l], cy_[l], cz_[l]) = (
+                n[1] * f[2] - n[2] * f[1],
+                n[2] * f[0] - n[0] * f[2],
+                n[0] * f[1] - n[1] * f[0],
+            );
         }
-        let (gx, gy, gz) = (f_n * nx + tx, f_n * ny + ty, f_n * nz + tz);
-        (fx[l], fy[l], fz[l]) = (gx, gy, gz);
-        kn[l] = k_n;
-        (fnl[l], dl[l]) = (f_n, delta);
-        flen[l] = ((gx * gx + gy * gy) + gz * gz).sqrt();
+        let g = out.force(n);
+        [fx[l], fy[l], fz[l]] = g;
+        kn[l] = out.k_n;
+        slp[l] = out.slip;
+        if strain {
+            energy[l] = strain_lane::<f64, FRIC>(law, out.f_n, delta, out.k_n, f);
+        }
+        flen[l] = dot(g, g).sqrt();
         ratio[l] = delta / rmin[l];
     }
     for l in 0..L {
@@ -303,8 +262,8 @@ unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT:
         pf[l] = DVec3::new(-fx[l], -fy[l], -fz[l]);
         st.contacts += 1;
         st.k_max = st.k_max.max(kn[l]);
-        if strain && dl[l] > 0.0 {
-            st.strain += strain_energy(law, fnl[l], dl[l], kn[l], shear_force(law, kn[l], sh[l]));
+        if strain {
+            st.strain += energy[l];
         }
         if force_sum {
             st.sum_force += flen[l];

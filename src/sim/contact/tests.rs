@@ -216,14 +216,15 @@ fn kernels_add_forces_into_the_sums_in_pair_order() {
 #[test]
 fn simd_and_portable_kernels_give_the_same_bits() {
     let model = ContactLaw::new(mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.28);
-    let variants =
-        [(false, true), (true, false), (true, true)].map(|(total, project_only)| ContactLaw {
-            shear: ShearHistory {
-                total,
-                project_only,
-            },
-            ..model
-        });
+    let variants = [
+        (Kept::Force, Turn::Project),
+        (Kept::Displacement, Turn::Rotate),
+        (Kept::Displacement, Turn::Project),
+    ]
+    .map(|(kept, turn)| ContactLaw {
+        shear: ShearHistory { kept, turn },
+        ..model
+    });
     let cases = [(false, false), (true, false), (false, true)].map(|c| (model, c));
     let controls = variants.map(|law| (law, (true, false)));
     for (law, (ledger, rot)) in cases.into_iter().chain(controls) {
@@ -270,13 +271,12 @@ fn simd_and_portable_kernels_give_the_same_bits() {
         assert_eq!(a.0.k_max.to_bits(), b.0.k_max.to_bits());
         assert_eq!(a.0.sum_force.to_bits(), b.0.sum_force.to_bits());
         assert_eq!(a.0.overlap_ratio.to_bits(), b.0.overlap_ratio.to_bits());
-        if law.shear.total {
-            // The SIMD kernel's energy takes the force it has at hand, the portable one
-            // rebuilds it from the kept displacement: equal to rounding.
-            assert!((a.0.strain / b.0.strain - 1.0).abs() < 1e-12);
+        assert_eq!(a.0.strain.to_bits(), b.0.strain.to_bits());
+        if law.shear.kept == Kept::Displacement {
+            // The kernels' energy takes the force at hand; contact_strain rebuilds it from
+            // the kept displacement, equal to rounding.
             continue;
         }
-        assert_eq!(a.0.strain.to_bits(), b.0.strain.to_bits());
         // The kernel's strain energy is strain_energy's, summed over the contacts.
         let mut e = 0.0;
         for (k, &(i, j)) in pairs.iter().enumerate() {
@@ -379,8 +379,8 @@ fn total_shear_form_takes_the_current_stiffness() {
     let model = ContactLaw::new(mix(9e9, 0.2, 9e9, 0.2).unwrap(), 1e3);
     let total = ContactLaw {
         shear: ShearHistory {
-            total: true,
-            project_only: true,
+            kept: Kept::Displacement,
+            turn: Turn::Project,
         },
         ..model
     };
@@ -399,4 +399,72 @@ fn total_shear_form_takes_the_current_stiffness() {
     let xi = v * dt * steps as f64;
     assert!((fb / (-k_s * xi) - 1.0).abs() < 1e-9, "{fb}");
     assert!((fb / fa - 1.5).abs() < 1e-3, "{}", fb / fa);
+}
+
+/// A linear spring-dashpot normal law, F_n = k·δ + c·δ̇: the law the model does not use,
+/// added as one `NormalLaw` to show a law is one type.
+struct LinearDashpot {
+    k: f64,
+    c: f64,
+}
+
+impl law::NormalLaw for LinearDashpot {
+    fn normal<V: lane::Lane>(&self, _h: V, delta: V, closing: impl FnOnce() -> V) -> (V, V) {
+        (
+            V::splat(self.k) * delta + V::splat(self.c) * closing(),
+            V::splat(self.k),
+        )
+    }
+}
+
+#[test]
+fn a_linear_spring_dashpot_through_the_shared_law_gives_its_closed_form_restitution() {
+    // Two equal spheres head on: a damped oscillator of the reduced mass m/2 while they
+    // touch, so e = exp(−ζπ/√(1 − ζ²)) and the contact lasts π/ω_d.
+    let (m, k, zeta): (f64, f64, f64) = (1.0, 1e5, 0.2);
+    let mr = m / 2.0;
+    let c = 2.0 * zeta * (k * mr).sqrt();
+    let w_d = (k / mr).sqrt() * (1.0 - zeta * zeta).sqrt();
+    let law_ = ContactLaw::new(mix(9e9, 0.2, 9e9, 0.2).unwrap(), 0.0);
+    let normal = LinearDashpot { k, c };
+    let dt = std::f64::consts::PI / w_d / 20_000.0;
+    // B − A along x: the gap, and B's speed relative to A.
+    let (mut gap, mut v) = (1e-4, -1.0);
+    let (mut t_in, mut t) = (None, 0.0);
+    loop {
+        let delta = -gap;
+        let mut f = 0.0;
+        if delta > 0.0 {
+            t_in.get_or_insert(t);
+            let out = law::apply_law::<f64, _, false, false>(
+                &law_,
+                &normal,
+                dt,
+                [1.0, 0.0, 0.0],
+                delta,
+                0.0,
+                [v, 0.0, 0.0],
+                [0.0; 3],
+                true,
+            );
+            f = out.force([1.0, 0.0, 0.0])[0];
+        } else if t_in.is_some() {
+            break;
+        }
+        // Semi-implicit Euler on the relative motion: B gets +f, A gets −f.
+        v += f / mr * dt;
+        gap += v * dt;
+        t += dt;
+    }
+    let e_closed = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
+    assert!(
+        (v - e_closed).abs() < 2e-4,
+        "e = {v}, closed form {e_closed}"
+    );
+    let lasted = t - t_in.unwrap();
+    let closed = std::f64::consts::PI / w_d;
+    assert!(
+        (lasted / closed - 1.0).abs() < 2e-4,
+        "{lasted} against {closed}"
+    );
 }
