@@ -47,12 +47,13 @@ pub const PRESETS: &[(&str, &str)] = &[
 
 /// (name, expected wall time on 2 cores from nothing) of the full-scale shipped presets, the
 /// study presets run as `spt-vcc study --jobs 2` runs them: `study --plan` from an empty
-/// checkpoint folder, rounded (the README's Set-up section).
+/// checkpoint folder, rounded, except the wave study's, from its committed runs (the README's
+/// Set-up section).
 pub const FULL_SCALE: &[(&str, &str)] = &[
     ("paper", "≈ 12 min"),
     ("paper-energy", "≈ 2.5 h"),
     ("paper-rod-length", "≈ 3.5 h"),
-    ("paper-rod-length-wave", "≈ 3.5 h"),
+    ("paper-rod-length-wave", "≈ 5 h"),
     ("paper-confinement", "≈ 4 h"),
 ];
 
