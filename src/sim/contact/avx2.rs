@@ -11,7 +11,7 @@
 //! helpers below rely on that: they are private to this file and called only from there.
 
 use super::lane::Lane;
-use super::law::{apply_law, spheres, strain_lane, Hertz};
+use super::law::{apply_law, spheres, strain_lane, Hertz, Mindlin};
 use super::*;
 use std::arch::x86_64::*;
 
@@ -680,7 +680,8 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             sub(a[2], sub(mul(w[0], nrm[1]), mul(w[1], nrm[0]))),
         ];
     }
-    let out = apply_law::<V, Hertz, FRIC, LEDGER>(law, &Hertz, dt, nrm, delta, h, a, t, touch);
+    let m = Mindlin::of(law);
+    let out = apply_law::<V, _, _, FRIC, LEDGER>(&Hertz, &m, dt, nrm, delta, h, a, t, touch);
     let slide_bits = bits(out.slide);
     let (f_n, k_n, slp) = (out.f_n, out.k_n, out.slip);
     t = out.shear;
@@ -700,7 +701,7 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
             )
         };
     };
-    let kept = if FRIC { out.kept(law) } else { [zero(); 3] };
+    let kept = if FRIC { out.kept(&m) } else { [zero(); 3] };
     store(shp, kept);
     // Force on i; j gets the opposite.
     match &mut s.sums {

@@ -129,6 +129,112 @@ impl NormalLaw for Hertz {
     }
 }
 
+/// A tangential contact law: its stiffness from the normal one, the shear force on B after
+/// a step from the kept slot, and what the slot keeps of it.
+pub(super) trait ShearLaw {
+    fn stiffness<V: Lane>(&self, k_n: V) -> V;
+    /// (the shear force, the slip energy (+0 where a contact stuck; with LEDGER only), the
+    /// touching lanes that slid) for normal force `f_n` and stiffness `k_s`.
+    #[allow(clippy::too_many_arguments)]
+    fn shear<V: Lane, const LEDGER: bool>(
+        &self,
+        f_n: V,
+        k_s: V,
+        n: V3<V>,
+        v_rel: V3<V>,
+        slot: V3<V>,
+        touch: V::Mask,
+        dt: f64,
+    ) -> (V3<V>, V, V::Mask);
+    fn kept<V: Lane>(&self, shear: V3<V>, k_s: V) -> V3<V>;
+}
+
+/// Mindlin's incremental spring, k_s = (k_s/k_n)·k_n, with a Coulomb cap μ·F_n, its history
+/// carried as `history` says.
+pub(super) struct Mindlin {
+    pub ratio: f64,
+    pub friction: f64,
+    pub history: ShearHistory,
+}
+
+impl Mindlin {
+    #[inline(always)]
+    pub fn of(law: &ContactLaw) -> Self {
+        Mindlin {
+            ratio: law.shear_ratio,
+            friction: law.friction,
+            history: law.shear,
+        }
+    }
+}
+
+impl ShearLaw for Mindlin {
+    #[inline(always)]
+    fn stiffness<V: Lane>(&self, k_n: V) -> V {
+        V::splat(self.ratio) * k_n
+    }
+
+    #[inline(always)]
+    fn shear<V: Lane, const LEDGER: bool>(
+        &self,
+        f_n: V,
+        k_s: V,
+        n: V3<V>,
+        v_rel: V3<V>,
+        slot: V3<V>,
+        touch: V::Mask,
+        dt: f64,
+    ) -> (V3<V>, V, V::Mask) {
+        // Turn the kept shear into the contact plane (a kept displacement is turned, then
+        // made a force).
+        let on = dot(slot, n);
+        let m_old2 = dot(slot, slot);
+        let mut t = less(slot, on, n);
+        if self.history.turn == Turn::Rotate {
+            let m_new2 = dot(t, t);
+            let zero = V::splat(0.0);
+            let sc = V::select(V::splat(1.0), (m_old2 / m_new2).sqrt(), m_new2.gt(zero));
+            t = scale(t, sc);
+        }
+        if self.history.kept == Kept::Displacement {
+            t = scale(t, k_s);
+        }
+        let turned = t;
+        let u = scale(less(v_rel, dot(v_rel, n), n), V::splat(dt));
+        t = less(t, k_s, u);
+        let cap = V::splat(self.friction) * f_n;
+        let m2 = dot(t, t);
+        let slide = V::both(touch, m2.gt(cap * cap));
+        let mut slip = V::splat(0.0);
+        // Sliding contacts are few in a packing: the cap's square root and division run
+        // only for a lane that has one.
+        if V::any(slide) {
+            let capped = scale(t, cap / m2.sqrt());
+            if LEDGER {
+                // The slip part of the increment: what the spring did not take up.
+                let d = minus(capped, turned);
+                let e = plus(u, [d[0] / k_s, d[1] / k_s, d[2] / k_s]);
+                slip = (V::splat(-0.5) * dot(plus(turned, capped), e)).keep(slide);
+            }
+            t = [
+                V::select(t[0], capped[0], slide),
+                V::select(t[1], capped[1], slide),
+                V::select(t[2], capped[2], slide),
+            ];
+        }
+        (t, slip, slide)
+    }
+
+    /// The force, or with [`Kept::Displacement`] F_s/k_s.
+    #[inline(always)]
+    fn kept<V: Lane>(&self, s: V3<V>, k_s: V) -> V3<V> {
+        match self.history.kept {
+            Kept::Force => s,
+            Kept::Displacement => [s[0] / k_s, s[1] / k_s, s[2] / k_s],
+        }
+    }
+}
+
 /// What the law gives for a lane of contacts.
 pub(super) struct LawOut<V: Lane> {
     pub f_n: V,
@@ -149,29 +255,29 @@ impl<V: Lane> LawOut<V> {
         plus(scale(n, self.f_n), self.shear)
     }
 
-    /// What the shear slot keeps: the force, or with [`Kept::Displacement`] F_s/k_s.
+    /// What the shear slot keeps under the shear law `s`.
     #[inline(always)]
-    pub fn kept(&self, law: &ContactLaw) -> V3<V> {
-        match law.shear.kept {
-            Kept::Force => self.shear,
-            Kept::Displacement => {
-                let s = self.shear;
-                [s[0] / self.k_s, s[1] / self.k_s, s[2] / self.k_s]
-            }
-        }
+    pub fn kept(&self, s: &impl ShearLaw) -> V3<V> {
+        s.kept(self.shear, self.k_s)
     }
 }
 
-/// The contact law on a lane of contacts with overlaps `delta`, unit normals `n` from A to
-/// B, geometric factors `h`, the relative velocity of B's contact point `v_rel` and the
-/// shear slots `slot`; `touch` marks the lanes in contact.
-/// `dt` is the step that produced this configuration. Every kernel and the walls' and rod's
-/// contacts run this, so they share its bits.
+/// A contact law, normal and shear, on a lane of contacts with overlaps `delta`, unit
+/// normals `n` from A to B, geometric factors `h`, the relative velocity of B's contact
+/// point `v_rel` and the shear slots `slot`; `touch` marks the lanes in contact, `dt` is the
+/// step that produced this configuration. Without FRIC the slots are left as they are.
+/// Every kernel and the walls' and rod's contacts run this, so they share its bits.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(super) fn apply_law<V: Lane, N: NormalLaw, const FRIC: bool, const LEDGER: bool>(
-    law: &ContactLaw,
+pub(super) fn apply_law<
+    V: Lane,
+    N: NormalLaw,
+    S: ShearLaw,
+    const FRIC: bool,
+    const LEDGER: bool,
+>(
     normal: &N,
+    shear: &S,
     dt: f64,
     n: V3<V>,
     delta: V,
@@ -181,46 +287,12 @@ pub(super) fn apply_law<V: Lane, N: NormalLaw, const FRIC: bool, const LEDGER: b
     touch: V::Mask,
 ) -> LawOut<V> {
     let (f_n, k_n) = normal.normal(h, delta, || V::splat(0.0) - dot(v_rel, n));
-    let k_s = V::splat(law.shear_ratio) * k_n;
-    let (mut t, mut slip, mut slide) = (slot, V::splat(0.0), V::none());
-    if FRIC {
-        // Turn the kept shear into the contact plane (a kept displacement is turned, then
-        // made a force).
-        let on = dot(slot, n);
-        let m_old2 = dot(slot, slot);
-        t = less(slot, on, n);
-        if law.shear.turn == Turn::Rotate {
-            let m_new2 = dot(t, t);
-            let zero = V::splat(0.0);
-            let sc = V::select(V::splat(1.0), (m_old2 / m_new2).sqrt(), m_new2.gt(zero));
-            t = scale(t, sc);
-        }
-        if law.shear.kept == Kept::Displacement {
-            t = scale(t, k_s);
-        }
-        let turned = t;
-        let u = scale(less(v_rel, dot(v_rel, n), n), V::splat(dt));
-        t = less(t, k_s, u);
-        let cap = V::splat(law.friction) * f_n;
-        let m2 = dot(t, t);
-        slide = V::both(touch, m2.gt(cap * cap));
-        // Sliding contacts are few in a packing: the cap's square root and division run
-        // only for a lane that has one.
-        if V::any(slide) {
-            let capped = scale(t, cap / m2.sqrt());
-            if LEDGER {
-                // The slip part of the increment: what the spring did not take up.
-                let d = minus(capped, turned);
-                let e = plus(u, [d[0] / k_s, d[1] / k_s, d[2] / k_s]);
-                slip = (V::splat(-0.5) * dot(plus(turned, capped), e)).keep(slide);
-            }
-            t = [
-                V::select(t[0], capped[0], slide),
-                V::select(t[1], capped[1], slide),
-                V::select(t[2], capped[2], slide),
-            ];
-        }
-    }
+    let k_s = shear.stiffness(k_n);
+    let (t, slip, slide) = if FRIC {
+        shear.shear::<V, LEDGER>(f_n, k_s, n, v_rel, slot, touch, dt)
+    } else {
+        (slot, V::splat(0.0), V::none())
+    };
     LawOut {
         f_n,
         k_n,
@@ -287,13 +359,14 @@ pub fn evaluate(
     dt: f64,
 ) -> ContactOut {
     let (n3, v, slot) = (v3(n), v3(v_rel), v3(*shear));
+    let m = Mindlin::of(law);
     let out = if law.friction > 0.0 {
-        apply_law::<f64, Hertz, true, true>(law, &Hertz, dt, n3, delta, h_n, v, slot, true)
+        apply_law::<f64, _, _, true, true>(&Hertz, &m, dt, n3, delta, h_n, v, slot, true)
     } else {
-        apply_law::<f64, Hertz, false, true>(law, &Hertz, dt, n3, delta, h_n, v, slot, true)
+        apply_law::<f64, _, _, false, true>(&Hertz, &m, dt, n3, delta, h_n, v, slot, true)
     };
     if law.friction > 0.0 {
-        *shear = dv(out.kept(law));
+        *shear = dv(out.kept(&m));
     }
     ContactOut {
         force: dv(out.force(n3)),

@@ -2,7 +2,7 @@
 //! compiler to vectorise. The AVX2 kernel shares its precondition check and its pair step.
 
 use super::lane::dot;
-use super::law::{apply_law, spheres, strain_lane, Hertz};
+use super::law::{apply_law, spheres, strain_lane, Hertz, Mindlin};
 use super::{Bodies, ContactLaw, PairSlots, PairStats};
 use glam::DVec3;
 
@@ -208,6 +208,7 @@ unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT:
     let (mut fx, mut fy, mut fz) = (z, z, z);
     let (mut sx, mut sy, mut sz) = (z, z, z);
     let (mut kn, mut flen, mut ratio, mut slp, mut energy) = (z, z, z, z, z);
+    let m = Mindlin::of(law);
     for l in 0..L {
         let (t, n, delta) = spheres([dx[l], dy[l], dz[l]], reach[l]);
         touch[l] = t;
@@ -221,9 +222,8 @@ unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT:
             ];
         }
         let slot = [ox[l], oy[l], oz[l]];
-        let out =
-            apply_law::<f64, Hertz, FRIC, LEDGER>(law, &Hertz, dt, n, delta, h[l], a, slot, t);
-        [sx[l], sy[l], sz[l]] = out.kept(law);
+        let out = apply_law::<f64, _, _, FRIC, LEDGER>(&Hertz, &m, dt, n, delta, h[l], a, slot, t);
+        [sx[l], sy[l], sz[l]] = out.kept(&m);
         let f = out.shear;
         if ROT {
             // Torque on either end is −r·(n × F_s).

@@ -436,9 +436,9 @@ fn a_linear_spring_dashpot_through_the_shared_law_gives_its_closed_form_restitut
         let mut f = 0.0;
         if delta > 0.0 {
             t_in.get_or_insert(t);
-            let out = law::apply_law::<f64, _, false, false>(
-                &law_,
+            let out = law::apply_law::<f64, _, _, false, false>(
                 &normal,
+                &law::Mindlin::of(&law_),
                 dt,
                 [1.0, 0.0, 0.0],
                 delta,
