@@ -240,6 +240,55 @@ pub fn read_history(ckpt: &Path) -> Vec<Record> {
         .unwrap_or_default()
 }
 
+/// A drive key without its rod's length, and that length (None for a key without a rod).
+fn without_length(drive: &str) -> Option<(String, f64)> {
+    let mut v: serde_json::Value = serde_json::from_str(drive).ok()?;
+    let length = v
+        .get_mut("rod")?
+        .as_object_mut()?
+        .remove("length")?
+        .as_f64()?;
+    Some((v.to_string(), length))
+}
+
+/// The simulated duration of runs alike to `drive` but for the rod's length, interpolated
+/// linearly in that length between the nearest lengths run on either side (the nearest one
+/// beyond them), and how many runs it rests on: the blows of a 5 m rod lie between those of
+/// a 3 m and a 10 m one, not at the mean of every rod and driving model.
+fn other_lengths(drive: &str, same: &[&Record]) -> Option<(f64, usize)> {
+    let (key, length) = without_length(drive)?;
+    let mut by_length: Vec<(f64, f64, usize)> = Vec::new();
+    for r in same {
+        let Some((k, l)) = without_length(&r.drive) else {
+            continue;
+        };
+        if k != key {
+            continue;
+        }
+        match by_length.iter_mut().find(|x| x.0 == l) {
+            Some(x) => (x.1, x.2) = (x.1 + r.sim_seconds, x.2 + 1),
+            None => by_length.push((l, r.sim_seconds, 1)),
+        }
+    }
+    let mean = |x: &(f64, f64, usize)| x.1 / x.2 as f64;
+    let below = by_length
+        .iter()
+        .filter(|x| x.0 <= length)
+        .max_by(|a, b| a.0.total_cmp(&b.0));
+    let above = by_length
+        .iter()
+        .filter(|x| x.0 >= length)
+        .min_by(|a, b| a.0.total_cmp(&b.0));
+    match (below, above) {
+        (Some(a), Some(b)) if b.0 > a.0 => {
+            let w = (length - a.0) / (b.0 - a.0);
+            Some((mean(a) + w * (mean(b) - mean(a)), a.2 + b.2))
+        }
+        (Some(x), _) | (None, Some(x)) => Some((mean(x), x.2)),
+        (None, None) => None,
+    }
+}
+
 /// Where a phase's figure came from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Source {
@@ -247,6 +296,8 @@ pub enum Source {
     History(usize),
     /// Runs of the same chamber and sand with the same rod and blow ([`drive_key`]).
     Alike(usize),
+    /// Runs alike but for the rod's length, interpolated in it: how many.
+    OtherLengths(usize),
     Default,
 }
 
@@ -257,6 +308,11 @@ impl std::fmt::Display for Source {
             Source::Alike(n) => write!(
                 f,
                 "history ({n} run{} with this rod and blow)",
+                if *n == 1 { "" } else { "s" }
+            ),
+            Source::OtherLengths(n) => write!(
+                f,
+                "history ({n} run{} with this blow, other rod lengths)",
                 if *n == 1 { "" } else { "s" }
             ),
             Source::Default => write!(f, "default"),
@@ -324,6 +380,8 @@ fn figures(p: &Preset, phase: Phase, history: &[Record], threads: usize) -> Phas
     let mean = |rs: &[&Record]| rs.iter().map(|r| r.sim_seconds).sum::<f64>() / rs.len() as f64;
     let (sim, duration_from) = if !alike.is_empty() {
         (mean(&alike), Source::Alike(alike.len()))
+    } else if let Some((sim, n)) = other_lengths(&drive, &same) {
+        (sim, Source::OtherLengths(n))
     } else if !same.is_empty() {
         (mean(&same), Source::History(same.len()))
     } else {
@@ -696,11 +754,32 @@ mod tests {
             first(&tiny(&["blow.count=3"])).duration_from,
             Source::Alike(1)
         );
+        // Another rod length takes the nearest length's runs of this blow; another blow the
+        // mean of the scale's.
         let longer = tiny(&["rod.length=12.0"]);
         let other = first(&longer);
+        assert_eq!(other.duration_from, Source::OtherLengths(1));
+        assert!((other.steps - 0.12 / phase_dt(&longer).blow).abs() < 1e-6);
+        let gentler = tiny(&["blow.eta_d=0.5"]);
+        let other = first(&gentler);
         assert_eq!(other.duration_from, Source::History(3));
         let mean = (0.02 + 0.04 + 0.12) / 3.0;
-        assert!((other.steps - mean / phase_dt(&longer).blow).abs() < 1e-6);
+        assert!((other.steps - mean / phase_dt(&gentler).blow).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_rod_length_between_two_run_ones_is_interpolated() {
+        let at = |l: f64| tiny(&[&format!("rod.length={l}"), "blow.count=3"]);
+        let rec = |l: f64, sim| record(&at(l), Phase::LaterDynamic, sim, drive_key(&at(l)));
+        let h = [rec(3.0, 0.1), rec(3.0, 0.12), rec(10.0, 0.3)];
+        let dir = tempfile::tempdir().unwrap();
+        let mid = at(5.0);
+        let pl = plan("tiny", &[case(&mid, 1)], dir.path(), &h, 1);
+        let ph = &pl.phases[Phase::LaterDynamic as usize];
+        assert_eq!(ph.duration_from, Source::OtherLengths(3));
+        let want = 0.11 + (5.0 - 3.0) / 7.0 * (0.3 - 0.11);
+        // Two later blows, each planned at the interpolated duration.
+        assert!((ph.steps / 2.0 - want / phase_dt(&mid).blow).abs() < 1e-6);
     }
 
     /// The wall time: one job does all the work; many jobs no less than the longest case;
