@@ -298,6 +298,8 @@ pub enum Source {
     Alike(usize),
     /// Runs alike but for the rod's length, interpolated in it: how many.
     OtherLengths(usize),
+    /// Runs of this scale at other thread counts, their rate per thread: how many.
+    OtherThreads(usize),
     Default,
 }
 
@@ -313,6 +315,11 @@ impl std::fmt::Display for Source {
             Source::OtherLengths(n) => write!(
                 f,
                 "history ({n} run{} with this blow, other rod lengths)",
+                if *n == 1 { "" } else { "s" }
+            ),
+            Source::OtherThreads(n) => write!(
+                f,
+                "history ({n} run{} at other thread counts, per thread)",
                 if *n == 1 { "" } else { "s" }
             ),
             Source::Default => write!(f, "default"),
@@ -408,10 +415,31 @@ fn figures(p: &Preset, phase: Phase, history: &[Record], threads: usize) -> Phas
         .copied()
         .filter(|r| r.scale == scale && r.phase == phase)
         .collect();
-    let (rate, rate_from) = at(this_scale).or_else(|| at(by_threads.clone())).map_or(
-        (DEFAULT_RATE_PER_THREAD * threads as f64, Source::Default),
-        |(r, n)| (r, Source::History(n)),
-    );
+    // Else this scale's runs at other thread counts, per thread (which leans fast: two
+    // threads give 1.8–1.9× one, docs/performance.md).
+    let per_thread = || -> Option<(f64, usize)> {
+        let rs: Vec<&Record> = history
+            .iter()
+            .filter(|r| r.scale == scale && r.phase == phase && r.threads > 0)
+            .collect();
+        let (ps, wall) = rs.iter().fold((0.0, 0.0), |(ps, w), r| {
+            (
+                ps + r.particles as f64 * r.steps as f64,
+                w + r.wall_seconds * r.threads as f64,
+            )
+        });
+        (wall > 0.0).then(|| (ps / wall * threads as f64, rs.len()))
+    };
+    let (rate, rate_from) = match at(this_scale) {
+        Some((r, n)) => (r, Source::History(n)),
+        None => match per_thread() {
+            Some((r, n)) => (r, Source::OtherThreads(n)),
+            None => at(by_threads.clone()).map_or(
+                (DEFAULT_RATE_PER_THREAD * threads as f64, Source::Default),
+                |(r, n)| (r, Source::History(n)),
+            ),
+        },
+    };
     PhaseFigures {
         steps,
         duration_from,
@@ -727,6 +755,11 @@ mod tests {
             pl.phases[Phase::Seating as usize].rate_from,
             Source::History(2)
         );
+        // Planned on two threads, the scale's one-thread runs give their rate per thread.
+        let pl = plan("tiny", &[case(&p, 1)], dir.path(), &h, 2);
+        let seat = &pl.phases[Phase::Seating as usize];
+        assert_eq!(seat.rate_from, Source::OtherThreads(2));
+        assert!((seat.seconds - seat.particle_steps / (2.0 * rate)).abs() < 1e-9 * seat.seconds);
     }
 
     /// Runs with the same rod and blow rules are preferred to the rest of the scale's
