@@ -10,7 +10,7 @@
 //! `is_x86_feature_detected!("avx2")` (which implies the AVX the helpers use). The safe
 //! helpers below rely on that: they are private to this file and called only from there.
 
-use super::lane::Lane;
+use super::lane::{cross, minus, Lane};
 use super::law::{apply_law, spheres, strain_lane, Hertz, Mindlin};
 use super::*;
 use std::arch::x86_64::*;
@@ -674,11 +674,7 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
         };
         let w = soa(lanes_of!(l => wl(l)));
         // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
-        a = [
-            sub(a[0], sub(mul(w[1], nrm[2]), mul(w[2], nrm[1]))),
-            sub(a[1], sub(mul(w[2], nrm[0]), mul(w[0], nrm[2]))),
-            sub(a[2], sub(mul(w[0], nrm[1]), mul(w[1], nrm[0]))),
-        ];
+        a = minus(a, cross(w, nrm));
     }
     let m = Mindlin::of(law);
     let out = apply_law::<V, _, _, FRIC, LEDGER>(&Hertz, &m, dt, nrm, delta, h, a, t, touch);
@@ -717,14 +713,7 @@ unsafe fn block<const FRIC: bool, const LEDGER: bool, const ROT: bool>(
     }
     if ROT {
         // Torque on either end is −r·(n × F_s).
-        store(
-            s.torque.as_mut_ptr(),
-            [
-                sub(mul(nrm[1], t[2]), mul(nrm[2], t[1])),
-                sub(mul(nrm[2], t[0]), mul(nrm[0], t[2])),
-                sub(mul(nrm[0], t[1]), mul(nrm[1], t[0])),
-            ],
-        );
+        store(s.torque.as_mut_ptr(), cross(nrm, t));
     }
     if touch_bits == 0 {
         return;

@@ -102,3 +102,13 @@ pub(super) fn plus<V: Lane>(a: V3<V>, b: V3<V>) -> V3<V> {
 pub(super) fn minus<V: Lane>(a: V3<V>, b: V3<V>) -> V3<V> {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
+
+/// a × b, each component as the kernels compute it: a_y·b_z − a_z·b_y, …
+#[inline(always)]
+pub(super) fn cross<V: Lane>(a: V3<V>, b: V3<V>) -> V3<V> {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}

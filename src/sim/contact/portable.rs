@@ -1,7 +1,7 @@
 //! The portable pair kernel: blocks of pairs with the branches turned into selects, for the
 //! compiler to vectorise. The AVX2 kernel shares its precondition check and its pair step.
 
-use super::lane::dot;
+use super::lane::{cross, dot, minus};
 use super::law::{apply_law, spheres, strain_lane, Hertz, Mindlin};
 use super::{Bodies, ContactLaw, PairSlots, PairStats};
 use glam::DVec3;
@@ -215,11 +215,7 @@ unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT:
         let mut a = [vx[l], vy[l], vz[l]];
         if ROT {
             // Contact-point velocity: v_j − v_i − (r_i ω_i + r_j ω_j) × n.
-            a = [
-                a[0] - (wy[l] * n[2] - wz[l] * n[1]),
-                a[1] - (wz[l] * n[0] - wx[l] * n[2]),
-                a[2] - (wx[l] * n[1] - wy[l] * n[0]),
-            ];
+            a = minus(a, cross([wx[l], wy[l], wz[l]], n));
         }
         let slot = [ox[l], oy[l], oz[l]];
         let out = apply_law::<f64, _, _, FRIC, LEDGER>(&Hertz, &m, dt, n, delta, h[l], a, slot, t);
@@ -227,11 +223,7 @@ unsafe fn block<const L: usize, const FRIC: bool, const LEDGER: bool, const ROT:
         let f = out.shear;
         if ROT {
             // Torque on either end is −r·(n × F_s).
-            (cx_[l], cy_[l], cz_[l]) = (
-                n[1] * f[2] - n[2] * f[1],
-                n[2] * f[0] - n[0] * f[2],
-                n[0] * f[1] - n[1] * f[0],
-            );
+            [cx_[l], cy_[l], cz_[l]] = cross(n, f);
         }
         let g = out.force(n);
         [fx[l], fy[l], fz[l]] = g;
