@@ -100,3 +100,39 @@ fn a_lighter_rod_in_settling_keeps_the_dynamic_stage_and_the_ledger_and_settles_
     );
     assert_eq!(b["end"], serde_json::Value::String("rest".into()));
 }
+
+#[test]
+fn a_looser_rest_after_an_unread_blow_leaves_the_read_blows_criterion_whole() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let three = ["blow.count=3", "blow.switch_at=rebound"];
+    let base = run(&ck, &tmp.path().join("a"), &three);
+    let mut set = three.to_vec();
+    set.push("blow.unread_rest_factor=10");
+    let loose = run(&ck, &tmp.path().join("b"), &set);
+    let (a, b) = (&base["blows"], &loose["blows"]);
+    // Blow 1 is read (counted_from = 2 reads the set after it): the same bits, wall clock
+    // aside.
+    let timeless = |x: &serde_json::Value| {
+        let mut x = x.clone();
+        x.as_object_mut()
+            .unwrap()
+            .retain(|k, _| !k.contains("wall_seconds"));
+        x
+    };
+    assert_eq!(timeless(&a[0]), timeless(&b[0]));
+    // Blow 2 is read by no count: it stops at the looser criterion, sooner, and says so.
+    let settle = |x: &serde_json::Value| x["settling_steps"].as_u64().unwrap();
+    assert_eq!(b[1]["loose_rest"], serde_json::json!(10.0));
+    assert!(a[1].get("loose_rest").is_none());
+    assert!(
+        settle(&b[1]) < settle(&a[1]),
+        "blow 2's settling: {} steps at the full criterion, {} at 10×",
+        settle(&a[1]),
+        settle(&b[1])
+    );
+    // The last blow is read: the full criterion, at rest.
+    assert!(b[2].get("loose_rest").is_none());
+    assert_eq!(b[2]["end"], serde_json::Value::String("rest".into()));
+    assert_eq!(loose["sequence"]["complete"], serde_json::Value::Bool(true));
+}

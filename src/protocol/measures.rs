@@ -89,6 +89,10 @@ pub struct BlowResult {
     /// End of the blow (of its settling stage), s.
     pub t_eq: f64,
     pub end: BlowEnd,
+    /// The factor the rest criterion was loosened by (`blow.unread_rest_factor`, a blow no
+    /// count reads); none: the preset's criterion.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loose_rest: Option<f64>,
     /// End of the dynamic stage: the first zero of the rod's velocity after t_max, s (None:
     /// the rod never stopped before the hard stop).
     #[serde(default)]
@@ -222,10 +226,11 @@ impl BlowResult {
             self.er,
             opt(self.n60),
             self.ledger.residual,
-            match self.end {
-                BlowEnd::Rest => "at rest",
-                BlowEnd::MaxDuration => "stopped by blow.max_duration",
-                BlowEnd::Cancelled => "cancelled",
+            match (self.end, self.loose_rest) {
+                (BlowEnd::Rest, Some(_)) => "at the unread blows' looser rest",
+                (BlowEnd::Rest, None) => "at rest",
+                (BlowEnd::MaxDuration, _) => "stopped by blow.max_duration",
+                (BlowEnd::Cancelled, _) => "cancelled",
             },
             self.t_eq * 1e3
         ) + &match (self.end, self.rest_last_unmet) {

@@ -294,6 +294,24 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                     ),
                 );
             }
+            if let Some(f) = b.unread_rest_factor {
+                let unread: Vec<String> = (1..=b.count)
+                    .filter(|&k| !b.is_read(k))
+                    .map(|k| k.to_string())
+                    .collect();
+                let which = if unread.is_empty() {
+                    "none in this sequence".to_string()
+                } else {
+                    format!("blow(s) {}", unread.join(", "))
+                };
+                e.on(
+                    "looser rest between the read blows",
+                    format!(
+                        "blow.unread_rest_factor = {f}: after {which} (no count reads their settled position) the rest criterion's speeds and unbalanced ratio are {f}× the above; blow {} and the last keep it whole, and each next blow starts from the motion left",
+                        b.counted_from().saturating_sub(1)
+                    ),
+                );
+            }
             if let Some(f) = p.numerics.settle_dt_fraction {
                 e.on(
                     "settling Δt",

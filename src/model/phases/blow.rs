@@ -670,7 +670,7 @@ pub fn blow(
     let end;
     let mut stop: Option<Stop> = None;
     let mut watch = RestWatch::new();
-    let rest = b.rest();
+    let (rest, _) = b.rest_after(number);
     loop {
         // The step that reaches the next sample time sums the strain energy and the
         // unbalanced force on the way (the same test as `sampled_last` below, in the same
@@ -863,6 +863,7 @@ fn measure(
         t_max: force.t_max,
         t_eq,
         end,
+        loose_rest: b.rest_after(number).1,
         t_switch: switch.map(|s| s.t),
         w_h,
         u_r,

@@ -596,6 +596,12 @@ pub struct Blow {
     pub rest_unbalanced: f64,
     /// Servo wall speed below which a wall counts as at rest, m/s (default: 1e-4).
     pub rest_wall_speed: f64,
+    /// The rest criterion's rod and wall speeds and unbalanced ratio times this after the
+    /// blows whose settled position no count reads (neither blow `counted_from` − 1 nor the
+    /// last; default: none, every blow at the full criterion). The next blow starts from the
+    /// motion left.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unread_rest_factor: Option<f64>,
     /// Hard stop of seating and of each blow, s after it starts (default: 0.3); reported.
     pub max_duration: f64,
     /// Overlap cap of the blows alone (default: `numerics.overlap_cap`): left out of every
@@ -609,6 +615,26 @@ impl Blow {
     /// The first counted blow j: `counted_from`, else min(2, count).
     pub fn counted_from(&self) -> u32 {
         self.counted_from.unwrap_or(self.count.min(2))
+    }
+
+    /// Whether blow `number`'s settled position is read by the count (blow j − 1, or the
+    /// last): the blows between settle only as far as `unread_rest_factor` asks.
+    pub fn is_read(&self, number: u32) -> bool {
+        number + 1 == self.counted_from() || number >= self.count
+    }
+
+    /// The rest criterion after blow `number` and the factor it was loosened by, if any.
+    pub fn rest_after(&self, number: u32) -> (Rest, Option<f64>) {
+        let mut rest = self.rest();
+        match self.unread_rest_factor {
+            Some(f) if !self.is_read(number) => {
+                rest.velocity *= f;
+                rest.unbalanced = (rest.unbalanced * f).min(0.5);
+                rest.wall_speed *= f;
+                (rest, Some(f))
+            }
+            _ => (rest, None),
+        }
     }
 
     /// The overlap cap the blows run under.
@@ -634,6 +660,7 @@ impl Default for Blow {
             rest_duration: 2e-3,
             rest_unbalanced: 1e-3,
             rest_wall_speed: 1e-4,
+            unread_rest_factor: None,
             max_duration: 0.3,
             overlap_cap: None,
         }
@@ -715,6 +742,45 @@ mod tests {
         assert_eq!(zero.blow.as_ref().unwrap().switch_wave_energy, None);
         assert_eq!(zero.case_hash(), none.case_hash());
         assert_ne!(gated.case_hash(), none.case_hash());
+    }
+
+    #[test]
+    fn the_read_blows_are_the_one_before_the_count_and_the_last() {
+        let b = |count, counted_from| Blow {
+            count,
+            counted_from,
+            unread_rest_factor: Some(10.0),
+            ..Blow::default()
+        };
+        let read = |b: &Blow| (1..=b.count).filter(|&k| b.is_read(k)).collect::<Vec<_>>();
+        assert_eq!(read(&b(5, None)), vec![1, 5]);
+        assert_eq!(read(&b(3, Some(3))), vec![2, 3]);
+        // Counted from the first: the seated state is the reading before it.
+        assert_eq!(read(&b(4, Some(1))), vec![4]);
+        assert_eq!(read(&b(1, None)), vec![1]);
+        let seq = b(5, None);
+        let (full, none) = seq.rest_after(1);
+        let (loose, f) = seq.rest_after(3);
+        assert_eq!((full, none), (seq.rest(), None));
+        assert_eq!(f, Some(10.0));
+        assert_eq!(loose.velocity, 10.0 * seq.rest_velocity);
+        assert_eq!(loose.duration, seq.rest_duration);
+    }
+
+    #[test]
+    fn an_unread_rest_factor_below_one_is_refused_by_name() {
+        let tiny = crate::model::embedded::PRESETS
+            .iter()
+            .find(|(n, _)| *n == "tiny")
+            .unwrap()
+            .1;
+        let e = Preset::from_toml_str(tiny, "x", &["blow.unread_rest_factor=0.5".into()])
+            .unwrap_err();
+        assert_eq!(e.fields(), vec!["blow.unread_rest_factor"]);
+        let plain = Preset::from_toml_str(tiny, "x", &[]).unwrap();
+        let loose = Preset::from_toml_str(tiny, "x", &["blow.unread_rest_factor=10".into()]).unwrap();
+        // A new field, absent from every key that has no value for it.
+        assert_ne!(loose.case_hash(), plain.case_hash());
     }
 
     #[test]

@@ -328,6 +328,16 @@ impl Preset {
             v.non_negative("blow.rest_duration", b.rest_duration);
             v.range_open("blow.rest_unbalanced", b.rest_unbalanced, 0.0, 1.0);
             v.positive("blow.rest_wall_speed", b.rest_wall_speed);
+            if let Some(f) = b.unread_rest_factor {
+                v.positive("blow.unread_rest_factor", f);
+                v.within(
+                    "blow.unread_rest_factor",
+                    f,
+                    (1.0, 1000.0),
+                    "",
+                    "a factor on the rest criterion of the blows no count reads: below 1 would be stricter than the read blows",
+                );
+            }
             v.positive("blow.max_duration", b.max_duration);
             if let Some(cap) = b.overlap_cap {
                 v.range_open("blow.overlap_cap", cap, 0.0, 0.5);
