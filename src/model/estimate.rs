@@ -85,8 +85,10 @@ pub struct PhaseDt {
     pub preparation: f64,
     /// Installation (its fraction and `numerics.install_density_scale`).
     pub installation: f64,
-    /// Seating and the blows (the blow fraction, physical masses).
+    /// The blows' dynamic stages (the blow fraction, physical masses).
     pub blow: f64,
+    /// Seating.
+    pub seating: f64,
     /// A blow's settling stage.
     pub settling: f64,
 }
@@ -114,6 +116,7 @@ pub fn phase_dt(p: &Preset) -> PhaseDt {
         preparation: n.dt_fraction * rayleigh(p, n.density_scale),
         installation: n.install_fraction() * rayleigh(p, n.install_density_scale),
         blow: n.blow_fraction() * rayleigh(p, 1.0),
+        seating: n.seat_fraction() * rayleigh(p, 1.0),
         settling: n.settle_fraction() * rayleigh(p, 1.0),
     }
 }
@@ -139,7 +142,8 @@ pub fn estimate(p: &Preset) -> Estimate {
     }
     if let Some(b) = &p.blow {
         let seating = if b.seating { 1.0 } else { 0.0 };
-        steps.blows_max = (f64::from(b.count) + seating) * b.max_duration / dt.blow;
+        steps.blows_max =
+            (f64::from(b.count) / dt.blow + seating / dt.seating) * b.max_duration;
     }
     Estimate {
         particles,

@@ -321,6 +321,15 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                     ),
                 );
             }
+            if let Some(f) = p.numerics.seat_dt_fraction {
+                e.on(
+                    "seating Δt",
+                    format!(
+                        "numerics.seat_dt_fraction = {f}: seating at Δt = {f}·min(Δt_R, …) instead of the blow's {} (docs/numerics.md)",
+                        p.numerics.blow_fraction()
+                    ),
+                );
+            }
             if let Some(s) = p.numerics.settle_rod_inertia.filter(|&s| s != 1.0) {
                 e.on(
                     "settling rod inertia",

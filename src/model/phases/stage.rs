@@ -181,7 +181,7 @@ impl StageSettings {
     pub fn seating(s: &SeatingInputs, overlap_cap: f64) -> StageSettings {
         StageSettings {
             stage: Stage::Seating,
-            dt_fraction: s.blow_fraction,
+            dt_fraction: s.dt_fraction,
             density_scale: 1.0,
             damping: s.settle,
             overlap_cap,

@@ -16,6 +16,7 @@ impl Preset {
             blow_dt_fraction: None,
             install_dt_fraction: None,
             settle_dt_fraction: None,
+            seat_dt_fraction: None,
             settle_rod_inertia: None,
             ..self.numerics.clone()
         };
@@ -150,8 +151,10 @@ pub struct SeatingInputs {
     /// Seating's damping (under the key `settle`, which it was before seating had its own
     /// field).
     pub settle: f64,
-    /// Seating runs at the blows' Δt fraction.
-    pub blow_fraction: f64,
+    /// Seating's Δt fraction (under the key `blow_fraction`, seating's fraction before it
+    /// had its own field).
+    #[serde(rename = "blow_fraction")]
+    pub dt_fraction: f64,
     pub gravity: Gravity,
     /// The servo walls' target, Pa: the specimen's confinement, already in `installed`.
     #[serde(skip)]
@@ -171,7 +174,7 @@ impl Preset {
             rest: b.rest(),
             max_duration: b.max_duration,
             settle: self.damping.seat(),
-            blow_fraction: self.numerics.blow_fraction(),
+            dt_fraction: self.numerics.seat_fraction(),
             gravity: self.gravity.clone(),
             confinement: self.specimen.confinement,
         }

@@ -264,6 +264,10 @@ pub struct Numerics {
     /// where the rod and the packing come to rest, may take a longer step than the impact.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settle_dt_fraction: Option<f64>,
+    /// f of seating (default: the blow's f): the rod's sink under its weight to rest before
+    /// the first blow, a quiet stage like each blow's settling.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seat_dt_fraction: Option<f64>,
     /// Factor on the rigid rod's inertial mass in each blow's settling stage (default: 1); its
     /// weight stays m_r·g. The stage starts where the rod stands still, so the change moves no
     /// energy, and a lighter rod follows the packing's slow return to rest in fewer steps.
@@ -287,6 +291,12 @@ impl Numerics {
         self.settle_dt_fraction
             .unwrap_or_else(|| self.blow_fraction())
     }
+
+    /// The fraction f seating runs at.
+    pub fn seat_fraction(&self) -> f64 {
+        self.seat_dt_fraction
+            .unwrap_or_else(|| self.blow_fraction())
+    }
 }
 
 impl Default for Numerics {
@@ -301,6 +311,7 @@ impl Default for Numerics {
             blow_dt_fraction: None,
             install_dt_fraction: None,
             settle_dt_fraction: None,
+            seat_dt_fraction: None,
             settle_rod_inertia: None,
         }
     }
@@ -910,6 +921,29 @@ mod tests {
         );
         let e = Preset::from_toml_str(text, "x", &["damping.seat=1.0".into()]).unwrap_err();
         assert_eq!(e.fields(), vec!["damping.seat"]);
+    }
+
+    #[test]
+    fn the_seating_f_keys_the_seated_state_alone() {
+        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
+        let at = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Preset::from_toml_str(text, "x", &set).unwrap()
+        };
+        let base = at(&[]);
+        // At the blows' f it is the key seating had before it had its own field.
+        let same = at(&[&format!(
+            "numerics.seat_dt_fraction={}",
+            base.numerics.blow_fraction()
+        )]);
+        assert_eq!(base.seating_hash(), same.seating_hash());
+        let longer = at(&["numerics.seat_dt_fraction=0.8"]);
+        assert_eq!(base.specimen_hash(), longer.specimen_hash());
+        assert_eq!(base.install_hash(), longer.install_hash());
+        assert_ne!(base.seating_hash(), longer.seating_hash());
+        let e = Preset::from_toml_str(text, "x", &["numerics.seat_dt_fraction=1.5".into()])
+            .unwrap_err();
+        assert_eq!(e.fields(), vec!["numerics.seat_dt_fraction"]);
     }
 
     #[test]

@@ -109,6 +109,10 @@ impl Preset {
             v.range_open("numerics.install_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.install_dt_fraction", f);
         }
+        if let Some(f) = n.seat_dt_fraction {
+            v.range_open("numerics.seat_dt_fraction", f, 0.0, 1.0);
+            v.fraction("numerics.seat_dt_fraction", f);
+        }
         if let Some(f) = n.settle_dt_fraction {
             v.range_open("numerics.settle_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.settle_dt_fraction", f);

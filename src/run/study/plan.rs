@@ -75,6 +75,7 @@ impl Phase {
         match self {
             Phase::Preparation => d.preparation,
             Phase::Installation => d.installation,
+            Phase::Seating => d.seating,
             Phase::FirstSettling | Phase::LaterSettling => d.settling,
             _ => d.blow,
         }
