@@ -287,7 +287,10 @@ fn seat_steps(
         summary.duration * 1e3,
         match end {
             BlowEnd::Rest => "at rest".to_string(),
-            _ => format!("stopped by blow.max_duration = {} s before rest", s.max_duration),
+            _ => format!(
+                "stopped by blow.seating_max_duration = {} s before rest",
+                s.max_duration
+            ),
         },
         summary.stresses[0] / 1e3,
         summary.stresses[1] / 1e3,

@@ -172,7 +172,7 @@ impl Preset {
             walls: b.walls,
             servo_response: b.servo_response,
             rest: b.rest(),
-            max_duration: b.max_duration,
+            max_duration: b.seating_max_duration(),
             settle: self.damping.seat(),
             dt_fraction: self.numerics.seat_fraction(),
             gravity: self.gravity.clone(),

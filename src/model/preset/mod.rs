@@ -615,6 +615,10 @@ pub struct Blow {
     pub unread_rest_factor: Option<f64>,
     /// Hard stop of seating and of each blow, s after it starts (default: 0.3); reported.
     pub max_duration: f64,
+    /// Seating's own hard stop, s (default: `max_duration`): a study that lengthens only the
+    /// blows' stop keeps its seated states by pinning seating's here.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seating_max_duration: Option<f64>,
     /// Overlap cap of the blows alone (default: `numerics.overlap_cap`): left out of every
     /// checkpoint key, so a study may allow its blows more than the preparation without
     /// making its specimens again.
@@ -648,6 +652,11 @@ impl Blow {
         }
     }
 
+    /// Seating's hard stop, s.
+    pub fn seating_max_duration(&self) -> f64 {
+        self.seating_max_duration.unwrap_or(self.max_duration)
+    }
+
     /// The overlap cap the blows run under.
     pub fn overlap_cap(&self, numerics: &Numerics) -> f64 {
         self.overlap_cap.unwrap_or(numerics.overlap_cap)
@@ -673,6 +682,7 @@ impl Default for Blow {
             rest_wall_speed: 1e-4,
             unread_rest_factor: None,
             max_duration: 0.3,
+            seating_max_duration: None,
             overlap_cap: None,
         }
     }
@@ -944,6 +954,24 @@ mod tests {
         let e = Preset::from_toml_str(text, "x", &["numerics.seat_dt_fraction=1.5".into()])
             .unwrap_err();
         assert_eq!(e.fields(), vec!["numerics.seat_dt_fraction"]);
+    }
+
+    #[test]
+    fn seating_s_own_hard_stop_lets_the_blows_stop_move_without_seating_again() {
+        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
+        let at = |set: &[&str]| {
+            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+            Preset::from_toml_str(text, "x", &set).unwrap()
+        };
+        let base = at(&[]);
+        let longer_blows = at(&["blow.max_duration=0.5"]);
+        let pinned = at(&["blow.max_duration=0.5", "blow.seating_max_duration=0.3"]);
+        assert_ne!(base.seating_hash(), longer_blows.seating_hash());
+        assert_eq!(base.seating_hash(), pinned.seating_hash());
+        assert_ne!(base.case_hash(), pinned.case_hash());
+        let e = Preset::from_toml_str(text, "x", &["blow.seating_max_duration=-1".into()])
+            .unwrap_err();
+        assert_eq!(e.fields(), vec!["blow.seating_max_duration"]);
     }
 
     #[test]

@@ -353,6 +353,16 @@ impl Preset {
                 "s",
                 "a hard stop, not a target: a blow rests within the default 0.3 s, and each second of a blow is millions of steps",
             );
+            if let Some(d) = b.seating_max_duration {
+                v.positive("blow.seating_max_duration", d);
+                v.within(
+                    "blow.seating_max_duration",
+                    d,
+                    (1e-3, 10.0),
+                    "s",
+                    "a hard stop, not a target: seating rests well within the default 0.3 s",
+                );
+            }
             v.non_negative("blow.switch_delay", b.switch_delay);
             if let Some(f) = b.switch_wave_energy {
                 v.range_open("blow.switch_wave_energy", f, 0.0, 1.0);
