@@ -305,7 +305,7 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                     format!("blow(s) {}", unread.join(", "))
                 };
                 e.on(
-                    "looser rest between the read blows",
+                    "looser rest of the unread blows",
                     format!(
                         "blow.unread_rest_factor = {f}: after {which} (no count reads their settled position) the rest criterion's speeds and unbalanced ratio are {f}× the above; blow {} and the last keep it whole, and each next blow starts from the motion left",
                         b.counted_from().saturating_sub(1)
