@@ -142,9 +142,8 @@ pub fn estimate(p: &Preset) -> Estimate {
     }
     if let Some(b) = &p.blow {
         let seating = if b.seating { 1.0 } else { 0.0 };
-        steps.blows_max =
-            f64::from(b.count) * b.max_duration / dt.blow
-                + seating * b.seating_max_duration() / dt.seating;
+        steps.blows_max = f64::from(b.count) * b.max_duration / dt.blow
+            + seating * b.seating_max_duration() / dt.seating;
     }
     Estimate {
         particles,

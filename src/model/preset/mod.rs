@@ -795,11 +795,12 @@ mod tests {
             .find(|(n, _)| *n == "tiny")
             .unwrap()
             .1;
-        let e = Preset::from_toml_str(tiny, "x", &["blow.unread_rest_factor=0.5".into()])
-            .unwrap_err();
+        let e =
+            Preset::from_toml_str(tiny, "x", &["blow.unread_rest_factor=0.5".into()]).unwrap_err();
         assert_eq!(e.fields(), vec!["blow.unread_rest_factor"]);
         let plain = Preset::from_toml_str(tiny, "x", &[]).unwrap();
-        let loose = Preset::from_toml_str(tiny, "x", &["blow.unread_rest_factor=10".into()]).unwrap();
+        let loose =
+            Preset::from_toml_str(tiny, "x", &["blow.unread_rest_factor=10".into()]).unwrap();
         // A new field, absent from every key that has no value for it.
         assert_ne!(loose.case_hash(), plain.case_hash());
     }
@@ -969,8 +970,8 @@ mod tests {
         assert_ne!(base.seating_hash(), longer_blows.seating_hash());
         assert_eq!(base.seating_hash(), pinned.seating_hash());
         assert_ne!(base.case_hash(), pinned.case_hash());
-        let e = Preset::from_toml_str(text, "x", &["blow.seating_max_duration=-1".into()])
-            .unwrap_err();
+        let e =
+            Preset::from_toml_str(text, "x", &["blow.seating_max_duration=-1".into()]).unwrap_err();
         assert_eq!(e.fields(), vec!["blow.seating_max_duration"]);
     }
 
