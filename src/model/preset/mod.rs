@@ -746,6 +746,15 @@ mod tests {
 
     const MIN: &str = "name = \"t\"\n";
 
+    /// A preset with a rod, an installation, a hammer and a blow, all defaults.
+    const BLOW_PRESET: &str = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
+
+    /// [`BLOW_PRESET`] under `--set` assignments.
+    fn blow_preset(set: &[&str]) -> Preset {
+        let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
+        Preset::from_toml_str(BLOW_PRESET, "x", &set).unwrap()
+    }
+
     #[test]
     fn a_wave_energy_share_of_zero_is_no_gate_and_keeps_the_key() {
         let tiny = crate::model::embedded::PRESETS
@@ -842,7 +851,7 @@ mod tests {
 
     #[test]
     fn the_blows_overlap_cap_is_checked_and_left_out_of_every_checkpoint_key() {
-        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
+        let text = BLOW_PRESET;
         let e = Preset::from_toml_str(text, "x", &["blow.overlap_cap=0.5".into()]).unwrap_err();
         assert_eq!(e.fields(), vec!["blow.overlap_cap"]);
         let a = Preset::from_toml_str(text, "x", &[]).unwrap();
@@ -907,71 +916,56 @@ mod tests {
 
     #[test]
     fn seating_is_keyed_by_its_own_damping_and_the_settling_damping_leaves_it() {
-        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
-        let at = |set: &[&str]| {
-            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-            Preset::from_toml_str(text, "x", &set).unwrap()
-        };
-        let base = at(&[]);
+        let base = blow_preset(&[]);
         assert_eq!(base.damping.seat(), base.damping.settle());
         // The default's key is the one seating had before it had its own field.
         assert_eq!(
             base.seating_hash(),
-            at(&["damping.seat=0.7"]).seating_hash()
+            blow_preset(&["damping.seat=0.7"]).seating_hash()
         );
-        let settle_only = at(&["damping.settle=0.5", "damping.seat=0.7"]);
+        let settle_only = blow_preset(&["damping.settle=0.5", "damping.seat=0.7"]);
         assert_eq!(settle_only.damping.settle(), 0.5);
         assert_eq!(base.seating_hash(), settle_only.seating_hash());
         assert_ne!(
             base.seating_hash(),
-            at(&["damping.settle=0.5"]).seating_hash()
+            blow_preset(&["damping.settle=0.5"]).seating_hash()
         );
         assert_ne!(
             base.seating_hash(),
-            at(&["damping.seat=0.5"]).seating_hash()
+            blow_preset(&["damping.seat=0.5"]).seating_hash()
         );
-        let e = Preset::from_toml_str(text, "x", &["damping.seat=1.0".into()]).unwrap_err();
+        let e = Preset::from_toml_str(BLOW_PRESET, "x", &["damping.seat=1.0".into()]).unwrap_err();
         assert_eq!(e.fields(), vec!["damping.seat"]);
     }
 
     #[test]
     fn the_seating_f_keys_the_seated_state_alone() {
-        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
-        let at = |set: &[&str]| {
-            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-            Preset::from_toml_str(text, "x", &set).unwrap()
-        };
-        let base = at(&[]);
+        let base = blow_preset(&[]);
         // At the blows' f it is the key seating had before it had its own field.
-        let same = at(&[&format!(
+        let same = blow_preset(&[&format!(
             "numerics.seat_dt_fraction={}",
             base.numerics.blow_fraction()
         )]);
         assert_eq!(base.seating_hash(), same.seating_hash());
-        let longer = at(&["numerics.seat_dt_fraction=0.8"]);
+        let longer = blow_preset(&["numerics.seat_dt_fraction=0.8"]);
         assert_eq!(base.specimen_hash(), longer.specimen_hash());
         assert_eq!(base.install_hash(), longer.install_hash());
         assert_ne!(base.seating_hash(), longer.seating_hash());
-        let e = Preset::from_toml_str(text, "x", &["numerics.seat_dt_fraction=1.5".into()])
+        let e = Preset::from_toml_str(BLOW_PRESET, "x", &["numerics.seat_dt_fraction=1.5".into()])
             .unwrap_err();
         assert_eq!(e.fields(), vec!["numerics.seat_dt_fraction"]);
     }
 
     #[test]
     fn seating_s_own_hard_stop_lets_the_blows_stop_move_without_seating_again() {
-        let text = "name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n";
-        let at = |set: &[&str]| {
-            let set: Vec<String> = set.iter().map(|s| s.to_string()).collect();
-            Preset::from_toml_str(text, "x", &set).unwrap()
-        };
-        let base = at(&[]);
-        let longer_blows = at(&["blow.max_duration=0.5"]);
-        let pinned = at(&["blow.max_duration=0.5", "blow.seating_max_duration=0.3"]);
+        let base = blow_preset(&[]);
+        let longer_blows = blow_preset(&["blow.max_duration=0.5"]);
+        let pinned = blow_preset(&["blow.max_duration=0.5", "blow.seating_max_duration=0.3"]);
         assert_ne!(base.seating_hash(), longer_blows.seating_hash());
         assert_eq!(base.seating_hash(), pinned.seating_hash());
         assert_ne!(base.case_hash(), pinned.case_hash());
-        let e =
-            Preset::from_toml_str(text, "x", &["blow.seating_max_duration=-1".into()]).unwrap_err();
+        let e = Preset::from_toml_str(BLOW_PRESET, "x", &["blow.seating_max_duration=-1".into()])
+            .unwrap_err();
         assert_eq!(e.fields(), vec!["blow.seating_max_duration"]);
     }
 
