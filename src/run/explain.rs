@@ -295,20 +295,23 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                 );
             }
             if let Some(f) = b.unread_rest_factor {
-                let unread: Vec<String> = (1..=b.count)
-                    .filter(|&k| !b.is_read(k))
-                    .map(|k| k.to_string())
-                    .collect();
-                let which = if unread.is_empty() {
-                    "none in this sequence".to_string()
-                } else {
-                    format!("blow(s) {}", unread.join(", "))
+                let blows = |read: bool| {
+                    let list: Vec<String> = (1..=b.count)
+                        .filter(|&k| b.is_read(k) == read)
+                        .map(|k| k.to_string())
+                        .collect();
+                    if list.is_empty() {
+                        "none".to_string()
+                    } else {
+                        list.join(", ")
+                    }
                 };
                 e.on(
                     "looser rest of the unread blows",
                     format!(
-                        "blow.unread_rest_factor = {f}: after {which} (no count reads their settled position) the rest criterion's speeds and unbalanced ratio are {f}× the above; blow {} and the last keep it whole, and each next blow starts from the motion left",
-                        b.counted_from().saturating_sub(1)
+                        "blow.unread_rest_factor = {f}: after blow(s) {} (no count reads their settled position) the rest criterion's speeds and unbalanced ratio are {f}× the above; blow(s) {} keep it whole, and each next blow starts from the motion left",
+                        blows(false),
+                        blows(true)
                     ),
                 );
             }

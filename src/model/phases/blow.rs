@@ -288,7 +288,7 @@ fn seat_steps(
         match end {
             BlowEnd::Rest => "at rest".to_string(),
             _ => format!(
-                "stopped by blow.seating_max_duration = {} s before rest",
+                "stopped by seating's hard stop (blow.seating_max_duration, default blow.max_duration) = {} s before rest",
                 s.max_duration
             ),
         },
