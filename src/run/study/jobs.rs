@@ -305,11 +305,13 @@ pub fn run_parallel(
     use crate::run::study;
     let presets: Vec<&Preset> = selected.iter().map(|&k| &ctx.presets[k]).collect();
     let keys = state_groups(&presets);
-    let schedule = std::sync::Mutex::new((
-        study::Schedule::new(keys),
-        Outcome::default(),
-        Vec::<(usize, f64)>::new(),
-    ));
+    let mut order = study::Schedule::new(keys);
+    use crate::run::checkpoint::{Key, Kind};
+    for (i, p) in presets.iter().enumerate() {
+        let on_disk = |kind| Key::new(kind, p, ctx.ckpt).file.exists();
+        order.found(i, on_disk(Kind::Installed), on_disk(Kind::Seated));
+    }
+    let schedule = std::sync::Mutex::new((order, Outcome::default(), Vec::<(usize, f64)>::new()));
     let wake = std::sync::Condvar::new();
     eprintln!(
         "{} cases on {jobs} jobs of {} thread(s); each line names its case",

@@ -35,6 +35,19 @@ impl Schedule {
         }
     }
 
+    /// Case `i`'s installed state (and, with it, its seated state where `seated`) is already
+    /// in the checkpoint folder: no case has to make it first, so every case it serves may
+    /// start at once. A seated state without its installed state counts for nothing.
+    pub fn found(&mut self, i: usize, installed: bool, seated: bool) {
+        let (sp, g) = self.keys[i];
+        if installed {
+            self.specimens[sp] = State::Done;
+            if seated {
+                self.groups[g] = State::Done;
+            }
+        }
+    }
+
     /// The next case to start, marking the states it will make as busy; None when every
     /// remaining case waits for a state another job is making (or none remains).
     pub fn start_next(&mut self) -> Option<usize> {
@@ -131,5 +144,32 @@ mod tests {
         }
         assert!(s.all_taken());
         assert!(made_by.iter().all(Option::is_some));
+    }
+
+    #[test]
+    fn states_found_in_the_folder_let_their_cases_start_together() {
+        let mut s = study();
+        // Specimen 0 with both its seated states is on disk; specimen 1 is installed but
+        // not seated.
+        for i in 0..4 {
+            s.found(i, true, true);
+        }
+        s.found(4, true, false);
+        // The two new seatings on specimen 1 first (no specimen to wait for), then the four
+        // cases from specimen 0's seated states, all at once; specimen 1's other cases wait
+        // for their seatings.
+        let a = s.start_next().unwrap();
+        let b = s.start_next().unwrap();
+        assert_eq!((s.keys[a], s.keys[b]), ((1, 2), (1, 3)));
+        let more: Vec<_> = std::iter::from_fn(|| s.start_next()).collect();
+        assert_eq!(more.len(), 4);
+        assert!(more.iter().all(|&i| s.keys[i].0 == 0));
+        // Without the finds, only the two specimens could start.
+        let mut fresh = study();
+        assert_eq!(std::iter::from_fn(|| fresh.start_next()).count(), 2);
+        // A seated state found without its installed state is not taken as made.
+        let mut t = study();
+        t.found(0, false, true);
+        assert_eq!((t.specimens[0], t.groups[0]), (State::Free, State::Free));
     }
 }
