@@ -755,6 +755,12 @@ mod tests {
         Preset::from_toml_str(BLOW_PRESET, "x", &set).unwrap()
     }
 
+    /// The fields [`BLOW_PRESET`] under `set` is refused for.
+    fn blow_preset_refuses(set: &str) -> Vec<String> {
+        let e = Preset::from_toml_str(BLOW_PRESET, "x", &[set.into()]).unwrap_err();
+        e.fields().into_iter().map(|f| f.to_string()).collect()
+    }
+
     #[test]
     fn a_wave_energy_share_of_zero_is_no_gate_and_keeps_the_key() {
         let tiny = crate::model::embedded::PRESETS
@@ -851,11 +857,12 @@ mod tests {
 
     #[test]
     fn the_blows_overlap_cap_is_checked_and_left_out_of_every_checkpoint_key() {
-        let text = BLOW_PRESET;
-        let e = Preset::from_toml_str(text, "x", &["blow.overlap_cap=0.5".into()]).unwrap_err();
-        assert_eq!(e.fields(), vec!["blow.overlap_cap"]);
-        let a = Preset::from_toml_str(text, "x", &[]).unwrap();
-        let b = Preset::from_toml_str(text, "x", &["blow.overlap_cap=0.15".into()]).unwrap();
+        assert_eq!(
+            blow_preset_refuses("blow.overlap_cap=0.5"),
+            vec!["blow.overlap_cap"]
+        );
+        let a = blow_preset(&[]);
+        let b = blow_preset(&["blow.overlap_cap=0.15"]);
         assert_eq!(a.specimen_hash(), b.specimen_hash());
         assert_eq!(a.install_hash(), b.install_hash());
         assert_eq!(a.seating_hash(), b.seating_hash());
@@ -934,8 +941,10 @@ mod tests {
             base.seating_hash(),
             blow_preset(&["damping.seat=0.5"]).seating_hash()
         );
-        let e = Preset::from_toml_str(BLOW_PRESET, "x", &["damping.seat=1.0".into()]).unwrap_err();
-        assert_eq!(e.fields(), vec!["damping.seat"]);
+        assert_eq!(
+            blow_preset_refuses("damping.seat=1.0"),
+            vec!["damping.seat"]
+        );
     }
 
     #[test]
@@ -951,9 +960,10 @@ mod tests {
         assert_eq!(base.specimen_hash(), longer.specimen_hash());
         assert_eq!(base.install_hash(), longer.install_hash());
         assert_ne!(base.seating_hash(), longer.seating_hash());
-        let e = Preset::from_toml_str(BLOW_PRESET, "x", &["numerics.seat_dt_fraction=1.5".into()])
-            .unwrap_err();
-        assert_eq!(e.fields(), vec!["numerics.seat_dt_fraction"]);
+        assert_eq!(
+            blow_preset_refuses("numerics.seat_dt_fraction=1.5"),
+            vec!["numerics.seat_dt_fraction"]
+        );
     }
 
     #[test]
@@ -964,9 +974,10 @@ mod tests {
         assert_ne!(base.seating_hash(), longer_blows.seating_hash());
         assert_eq!(base.seating_hash(), pinned.seating_hash());
         assert_ne!(base.case_hash(), pinned.case_hash());
-        let e = Preset::from_toml_str(BLOW_PRESET, "x", &["blow.seating_max_duration=-1".into()])
-            .unwrap_err();
-        assert_eq!(e.fields(), vec!["blow.seating_max_duration"]);
+        assert_eq!(
+            blow_preset_refuses("blow.seating_max_duration=-1"),
+            vec!["blow.seating_max_duration"]
+        );
     }
 
     #[test]
