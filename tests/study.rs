@@ -431,7 +431,8 @@ fn a_failed_case_leaves_the_others_and_is_named() {
 /// A case stopped by a numerical failure (here a contact overlap cap of 0.03 R, which the
 /// tiny scene's blows pass at η_d = 1) keeps its case file: the study names it and exits
 /// non-zero, the report lists it as incomplete with the reason, and `--resume` counts it as
-/// run (the failure is the preset's result, the same on every rerun).
+/// run (the failure is the preset's result, the same on every rerun), unless the blows' cap
+/// is raised.
 #[test]
 fn a_numerical_failure_is_recorded_listed_and_not_rerun() {
     let tmp = tempfile::tempdir().unwrap();
@@ -489,6 +490,31 @@ fn a_numerical_failure_is_recorded_listed_and_not_rerun() {
     assert!(o.status.success(), "{err}");
     assert!(err.contains("2 of 2 cases done"), "{err}");
     assert_eq!(std::fs::read(&file).unwrap(), before);
+    // A higher cap for the blows alone runs the stopped case again and keeps the other,
+    // whose contacts never reached the old cap, to the byte.
+    let other = out.join("cases/eta0.2-l10-seed1.json");
+    let kept = std::fs::read(&other).unwrap();
+    let o = spt_vcc()
+        .args(args(true))
+        .args(["--set", "blow.overlap_cap=0.3", "--out"])
+        .arg(&out)
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("1 of 2 cases done, 1 to run")
+            && err.contains("eta1-l10-seed1.json: stopped under blow.overlap_cap 0.03"),
+        "{err}"
+    );
+    assert_eq!(std::fs::read(&other).unwrap(), kept);
+    let case: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    assert!(case["summary"]["run"]["failure"].is_null(), "{case}");
+    assert_eq!(case["summary"]["sequence"]["complete"], true);
+    assert_eq!(case["blow_overlap_cap"], 0.3);
 }
 
 /// The overburden study: a `tiny` confinement sweep of two values over two seeds (four
@@ -950,4 +976,48 @@ fn ctrl_c_keeps_the_finished_cases_and_prints_the_resume_command() {
     let o = spt_in(&again, &ck);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_same_as_whole(&out);
+}
+
+/// With two jobs, a case waiting for a seated state another case is making starts as soon
+/// as that state is saved, not when its maker's case ends: the maker is held 10 s after
+/// writing the seated checkpoint, and the other case starts (from it) in that time.
+#[test]
+fn a_case_starts_once_the_state_it_waits_on_is_saved() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = spt_vcc()
+        .args([
+            "study",
+            "presets/tiny.toml",
+            "--set",
+            "sweep.eta_d=[0.5, 1.0]",
+            "--seeds",
+            "1",
+            "--jobs",
+            "2",
+            "--threads",
+            "1",
+            "--out",
+        ])
+        .arg(tmp.path().join("out"))
+        .arg("--checkpoints")
+        .arg(tmp.path().join("ck"))
+        .env("SPT_VCC_TEST_PAUSE_AFTER_WRITE", "seated-:10")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let at = |what: &str| {
+        err.lines()
+            .position(|l| l.starts_with(what))
+            .unwrap_or_else(|| panic!("no line starting {what:?}:\n{err}"))
+    };
+    let waiter = at("case 1 (η_d = 1, l = 10 m, seed 1) started");
+    let maker_done = at("case 0 (η_d = 0.5, l = 10 m, seed 1) done");
+    assert!(waiter < maker_done, "{err}");
+    assert!(
+        err.lines().any(|l| l.starts_with("case 1: ")
+            && l.contains("seating")
+            && l.contains("from the checkpoint")),
+        "{err}"
+    );
 }

@@ -150,7 +150,7 @@ fn cost_plan(
             let Some(k) = plan.cases.iter().position(|c| c.same_as(&r.case)) else {
                 continue;
             };
-            let source = plan::case_source(&plan.expected[k].1, &r.case);
+            let source = plan::case_source(&plan.expected[k].1.hash, &r.case);
             history.retain(|h| h.source != source);
             history.extend(plan::records(&plan.presets[k], &r.summary, &source));
         }
@@ -222,8 +222,8 @@ struct Plan {
     p: Preset,
     cases: Vec<spt_vcc::run::study::Case>,
     presets: Vec<Preset>,
-    /// Each case with its preset's case hash.
-    expected: Vec<(spt_vcc::run::study::Case, String)>,
+    /// Each case with its preset's case key.
+    expected: Vec<(spt_vcc::run::study::Case, spt_vcc::run::study::CaseKey)>,
     hammer_energy: f64,
 }
 
@@ -258,7 +258,7 @@ impl Plan {
         let expected = cases
             .iter()
             .cloned()
-            .zip(presets.iter().map(Preset::case_hash))
+            .zip(presets.iter().map(study::CaseKey::of))
             .collect();
         Ok(Plan {
             p,
@@ -488,6 +488,9 @@ fn whole_study(
             plan.cases.len(),
             todo.len()
         );
+        if !inv.outgrown.is_empty() {
+            eprintln!("{}", inv.outgrown_list());
+        }
         todo
     } else {
         (0..plan.cases.len()).collect()
@@ -599,7 +602,7 @@ fn slurm_study(
     a: &StudyArgs,
     p: &Preset,
     out: &std::path::Path,
-    expected: &[(spt_vcc::run::study::Case, String)],
+    expected: &[(spt_vcc::run::study::Case, spt_vcc::run::study::CaseKey)],
 ) -> anyhow::Result<()> {
     use spt_vcc::run::slurm;
     let s = &a.slurm;
@@ -620,6 +623,9 @@ fn slurm_study(
             expected.len(),
             inv.missing.len()
         );
+        if !inv.outgrown.is_empty() {
+            eprintln!("{}", inv.outgrown_list());
+        }
     }
     if s.dry_run {
         for (n, sc) in scripts.iter().enumerate() {
@@ -669,7 +675,7 @@ fn slurm_study(
 fn slurm_inventory(
     a: &StudyArgs,
     out: &std::path::Path,
-    expected: &[(spt_vcc::run::study::Case, String)],
+    expected: &[(spt_vcc::run::study::Case, spt_vcc::run::study::CaseKey)],
 ) -> anyhow::Result<spt_vcc::run::study::Inventory> {
     use spt_vcc::run::{slurm, study};
     let inv = study::inventory(out, expected)?;
@@ -811,8 +817,16 @@ fn collect_study(
         .collect();
     if !missing.is_empty() {
         let list: Vec<String> = missing.iter().map(|c| format!("  {}", c.label())).collect();
+        let outgrown = if inv.outgrown.is_empty() {
+            String::new()
+        } else {
+            format!(
+                "\nof them, these files ran under another blows' cap (--resume runs them again):\n{}",
+                inv.outgrown_list()
+            )
+        };
         bail!(
-            "{} of {} cases are missing in {} (nothing written):\n{}",
+            "{} of {} cases are missing in {} (nothing written):\n{}{outgrown}",
             missing.len(),
             plan.expected.len(),
             dir.join("cases").display(),
@@ -833,7 +847,7 @@ fn collect_study(
         let Some(k) = plan.cases.iter().position(|c| c.same_as(&r.case)) else {
             continue;
         };
-        let source = study::plan::case_source(hash, &r.case);
+        let source = study::plan::case_source(&hash.hash, &r.case);
         if let Err(e) = study::plan::add_to_history(ckpt, &plan.presets[k], &r.summary, &source) {
             eprintln!(
                 "could not add to the timing history in {}: {e}",

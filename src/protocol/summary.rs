@@ -224,6 +224,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         let _ = std::fs::remove_file(&tmp);
     }
     written.map_err(named)?;
+    injected_pause(path);
     // The rename is durable once the folder is synced (best effort: not every filesystem
     // lets a folder be opened for it).
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
@@ -264,6 +265,28 @@ fn injected_kill(path: &Path) -> bool {
 fn injected_kill(_: &Path) -> bool {
     false
 }
+
+/// Test builds only: `SPT_VCC_TEST_PAUSE_AFTER_WRITE=NAME:SECONDS` holds the writer for that
+/// long after each atomic write of a file whose name contains NAME (a slow case after the
+/// state it saved, to show who waits on it).
+#[cfg(feature = "testing")]
+fn injected_pause(path: &Path) {
+    let Ok(spec) = std::env::var("SPT_VCC_TEST_PAUSE_AFTER_WRITE") else {
+        return;
+    };
+    let Some((pattern, seconds)) = spec.split_once(':') else {
+        return;
+    };
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
+    if !pattern.is_empty() && name.is_some_and(|n| n.contains(pattern)) {
+        if let Ok(s) = seconds.parse::<f64>() {
+            std::thread::sleep(std::time::Duration::from_secs_f64(s));
+        }
+    }
+}
+
+#[cfg(not(feature = "testing"))]
+fn injected_pause(_: &Path) {}
 
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]

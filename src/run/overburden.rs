@@ -543,6 +543,7 @@ mod tests {
                         seed,
                     },
                     preset_hash: String::new(),
+                    blow_overlap_cap: None,
                     summary: Summary {
                         sequence: Some(sequence),
                         ..Default::default()

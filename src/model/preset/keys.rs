@@ -35,8 +35,25 @@ impl Preset {
     }
 
     /// Hash of what decides one case's physics: the whole preset without its `[sweep]`, so
-    /// a case keeps its key when a study adds seeds or sweep points around it.
+    /// a case keeps its key when a study adds seeds or sweep points around it, and without
+    /// the blows' overlap cap, which changes nothing until a contact reaches it: a case file
+    /// records its cap, and a study decides from the file whether the case needs running
+    /// again under another ([`crate::run::study::CaseKey`]).
     pub fn case_hash(&self) -> String {
+        let mut case = Preset {
+            sweep: None,
+            ..self.clone()
+        };
+        if let Some(b) = case.blow.as_mut() {
+            b.overlap_cap = None;
+        }
+        case.hash()
+    }
+
+    /// The case hash that files written before [`Preset::case_hash`] left out the blows'
+    /// overlap cap record: the whole preset without its `[sweep]`. The same as
+    /// [`Preset::case_hash`] for a preset that does not set `blow.overlap_cap`.
+    pub fn case_hash_with_cap(&self) -> String {
         let case = Preset {
             sweep: None,
             ..self.clone()

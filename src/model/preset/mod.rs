@@ -620,8 +620,9 @@ pub struct Blow {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seating_max_duration: Option<f64>,
     /// Overlap cap of the blows alone (default: `numerics.overlap_cap`): left out of every
-    /// checkpoint key, so a study may allow its blows more than the preparation without
-    /// making its specimens again.
+    /// checkpoint key and of the case key, so a study may allow its blows more than the
+    /// preparation without making its specimens again, and rerun only the cases a lower cap
+    /// stopped.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub overlap_cap: Option<f64>,
 }
@@ -866,7 +867,10 @@ mod tests {
         assert_eq!(a.specimen_hash(), b.specimen_hash());
         assert_eq!(a.install_hash(), b.install_hash());
         assert_eq!(a.seating_hash(), b.seating_hash());
-        assert_ne!(a.case_hash(), b.case_hash());
+        // The case key too: the case file records the cap instead.
+        assert_eq!(a.case_hash(), b.case_hash());
+        assert_eq!(a.case_hash(), a.case_hash_with_cap());
+        assert_ne!(b.case_hash(), b.case_hash_with_cap());
         let blow = b.blow.as_ref().unwrap();
         assert_eq!(blow.overlap_cap(&b.numerics), 0.15);
         assert_eq!(

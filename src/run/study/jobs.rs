@@ -5,7 +5,7 @@
 use crate::model::preset::Preset;
 use crate::protocol::events::{Command as SimCommand, EventSink};
 use crate::run::runner::{self, RunOptions};
-use crate::run::study::Case;
+use crate::run::study::{Case, CaseKey};
 use anyhow::bail;
 use std::path::Path;
 use std::sync::mpsc;
@@ -121,7 +121,7 @@ pub struct CaseRun<'a> {
     pub cases: &'a [Case],
     pub presets: &'a [Preset],
     /// Each case with its [`Preset::case_hash`], which its file records.
-    pub expected: &'a [(Case, String)],
+    pub expected: &'a [(Case, CaseKey)],
     /// The study's folder (case files in `cases/`) and the checkpoint folder.
     pub out: &'a Path,
     pub ckpt: &'a Path,
@@ -217,7 +217,8 @@ impl CaseRun<'_> {
                 self.out,
                 &study::CaseResult {
                     case: c.clone(),
-                    preset_hash: self.expected[k].1.clone(),
+                    preset_hash: self.expected[k].1.hash.clone(),
+                    blow_overlap_cap: Some(self.expected[k].1.blow_cap),
                     summary,
                 },
             ) {
@@ -231,7 +232,7 @@ impl CaseRun<'_> {
                 )),
             };
         }
-        let source = study::plan::case_source(&self.expected[k].1, c);
+        let source = study::plan::case_source(&self.expected[k].1.hash, c);
         if let Err(e) = study::plan::add_to_history(self.ckpt, cp, &summary, &source) {
             eprintln!(
                 "could not add to the timing history in {}: {e}",
@@ -243,7 +244,8 @@ impl CaseRun<'_> {
             self.out,
             &study::CaseResult {
                 case: c.clone(),
-                preset_hash: self.expected[k].1.clone(),
+                preset_hash: self.expected[k].1.hash.clone(),
+                blow_overlap_cap: Some(self.expected[k].1.blow_cap),
                 summary,
             },
         ) {
@@ -291,6 +293,10 @@ pub fn state_groups(presets: &[&Preset]) -> Vec<(usize, usize)> {
         .collect()
 }
 
+/// How often a job with nothing to start looks for the states it waits on in the
+/// checkpoint folder.
+const STATE_POLL: std::time::Duration = std::time::Duration::from_secs(2);
+
 /// `study --jobs J`: the cases on J jobs in this process, each job a case at a time. A case
 /// that must make a specimen or a seated state runs before the cases that start from it
 /// ([`Schedule`](crate::run::study::Schedule)). A failed case leaves the others running unless
@@ -307,10 +313,21 @@ pub fn run_parallel(
     let keys = state_groups(&presets);
     let mut order = study::Schedule::new(keys);
     use crate::run::checkpoint::{Key, Kind};
-    for (i, p) in presets.iter().enumerate() {
-        let on_disk = |kind| Key::new(kind, p, ctx.ckpt).file.exists();
-        order.found(i, on_disk(Kind::Installed), on_disk(Kind::Seated));
-    }
+    let files: Vec<_> = presets
+        .iter()
+        .map(|p| {
+            let file = |kind| Key::new(kind, p, ctx.ckpt).file;
+            (file(Kind::Installed), file(Kind::Seated))
+        })
+        .collect();
+    // A state on disk is made, whoever made it: the checkpoints are written whole (a rename),
+    // so the cases it serves start as soon as it is saved, not when its maker's case ends.
+    let look = |order: &mut study::Schedule| {
+        for (i, (installed, seated)) in files.iter().enumerate() {
+            order.found(i, installed.exists(), seated.exists());
+        }
+    };
+    look(&mut order);
     let schedule = std::sync::Mutex::new((order, Outcome::default(), Vec::<(usize, f64)>::new()));
     let wake = std::sync::Condvar::new();
     eprintln!(
@@ -331,10 +348,11 @@ pub fn run_parallel(
                         if let Some(i) = s.0.start_next() {
                             break Some(i);
                         }
-                        s = match wake.wait(s) {
-                            Ok(s) => s,
+                        s = match wake.wait_timeout(s, STATE_POLL) {
+                            Ok((s, _)) => s,
                             Err(_) => return,
                         };
+                        look(&mut s.0);
                     }
                 };
                 let Some(i) = next else {

@@ -205,11 +205,82 @@ pub fn cases(p: &Preset) -> Vec<Case> {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CaseResult {
     pub case: Case,
-    /// [`Preset::case_hash`] of the case's preset (its `[sweep]` left out): a case file from
-    /// another preset is refused.
+    /// [`Preset::case_hash`] of the case's preset (its `[sweep]` and the blows' overlap cap
+    /// left out; [`Preset::case_hash_with_cap`] in files that record no cap): a case file
+    /// from another preset is refused.
     #[serde(default)]
     pub preset_hash: String,
+    /// The overlap cap its blows ran under (absent in files from before the case key left
+    /// it out, whose hash then holds it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub blow_overlap_cap: Option<f64>,
     pub summary: Summary,
+}
+
+/// What a case file must match to be its case's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseKey {
+    /// [`Preset::case_hash`].
+    pub hash: String,
+    /// [`Preset::case_hash_with_cap`], which older files record.
+    pub hash_with_cap: String,
+    /// The overlap cap the case's blows run under.
+    pub blow_cap: f64,
+    /// `numerics.overlap_cap`: the blows' cap of an older file whose preset set none.
+    pub general_cap: f64,
+}
+
+impl CaseKey {
+    pub fn of(p: &Preset) -> CaseKey {
+        CaseKey {
+            hash: p.case_hash(),
+            hash_with_cap: p.case_hash_with_cap(),
+            blow_cap: p
+                .blow
+                .as_ref()
+                .map_or(p.numerics.overlap_cap, |b| b.overlap_cap(&p.numerics)),
+            general_cap: p.numerics.overlap_cap,
+        }
+    }
+
+    /// The blows' cap `r` ran under, if `r` is from this case's preset (None: another).
+    fn cap_of(&self, r: &CaseResult) -> Option<f64> {
+        match r.blow_overlap_cap {
+            Some(cap) => (r.preset_hash == self.hash).then_some(cap),
+            None if r.preset_hash == self.hash_with_cap => Some(self.blow_cap),
+            None => (r.preset_hash == self.hash).then_some(self.general_cap),
+        }
+    }
+
+    /// Why `r`, run under the blows' cap `cap`, needs running again under this key's cap
+    /// (None: it holds the same numbers). No contact below both caps sees either, so a case
+    /// stands unless a cap stopped it (any numerical failure counts, to be safe) or it
+    /// reached the lower new cap.
+    fn outgrown(&self, r: &CaseResult, cap: f64) -> Option<String> {
+        if cap == self.blow_cap {
+            return None;
+        }
+        let why = if let Some(f) = &r.summary.run.failure {
+            format!("stopped under blow.overlap_cap {cap} ({f})")
+        } else if self.blow_cap < cap {
+            let reached = r
+                .summary
+                .blows
+                .iter()
+                .map(|b| b.max_overlap)
+                .fold(0.0, f64::max);
+            if reached > 0.0 && reached <= self.blow_cap {
+                return None;
+            }
+            format!("ran under blow.overlap_cap {cap}, its contacts reached {reached:.3} (0: not recorded)")
+        } else {
+            return None;
+        };
+        Some(format!(
+            "{why}; this study's cap is {}: it runs again",
+            self.blow_cap
+        ))
+    }
 }
 
 /// Where a study in `dir` keeps `case`'s result.
@@ -227,8 +298,10 @@ pub fn write_case(dir: &Path, r: &CaseResult) -> std::io::Result<()> {
 pub struct Inventory {
     /// Finished cases whose case and preset hash match, in case order.
     pub done: Vec<CaseResult>,
-    /// Cases with no file.
+    /// Cases with no file, or with one a different blows' cap outgrew (run again).
     pub missing: Vec<Case>,
+    /// The files of `missing` a different blows' overlap cap outgrew, with the reason.
+    pub outgrown: Vec<(PathBuf, String)>,
     /// Files whose case or preset hash differ from the study's (with the reason).
     pub foreign: Vec<(PathBuf, String)>,
 }
@@ -236,18 +309,27 @@ pub struct Inventory {
 impl Inventory {
     /// The foreign files, one indented line each with its reason.
     pub fn foreign_list(&self) -> String {
-        self.foreign
-            .iter()
-            .map(|(f, why)| format!("  {}: {why}", f.display()))
-            .collect::<Vec<_>>()
-            .join("\n")
+        list(&self.foreign)
+    }
+
+    /// The outgrown files, one indented line each with its reason.
+    pub fn outgrown_list(&self) -> String {
+        list(&self.outgrown)
     }
 }
 
+fn list(files: &[(PathBuf, String)]) -> String {
+    files
+        .iter()
+        .map(|(f, why)| format!("  {}: {why}", f.display()))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
 /// Sort the files of `dir` against the expected cases and their preset hashes.
-pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inventory> {
+pub fn inventory(dir: &Path, expected: &[(Case, CaseKey)]) -> anyhow::Result<Inventory> {
     let mut inv = Inventory::default();
-    for (case, hash) in expected {
+    for (case, key) in expected {
         let path = case_file(dir, case);
         let text = match std::fs::read_to_string(&path) {
             Ok(t) => t,
@@ -287,15 +369,22 @@ pub fn inventory(dir: &Path, expected: &[(Case, String)]) -> anyhow::Result<Inve
                     case.label()
                 ),
             ));
-        } else if r.preset_hash != *hash {
+        } else if let Some(why) = key.cap_of(&r).map(|cap| key.outgrown(&r, cap)) {
+            match why {
+                Some(why) => {
+                    inv.outgrown.push((path, why));
+                    inv.missing.push(case.clone());
+                }
+                None => {
+                    r.case = case.clone();
+                    inv.done.push(r);
+                }
+            }
+        } else {
             inv.foreign.push((
                 path,
                 "was made from a different preset (hash mismatch)".into(),
             ));
-        } else {
-            // Its place in this study's list, which more seeds or points may have moved.
-            r.case = case.clone();
-            inv.done.push(r);
         }
     }
     Ok(inv)
@@ -634,6 +723,70 @@ mod tests {
         }
     }
 
+    /// A case file keeps its case under another blows' overlap cap unless a cap stopped it
+    /// or its contacts reached the new, lower cap; files from before the case key left the
+    /// cap out are read by their old hash.
+    #[test]
+    fn a_case_file_stands_under_another_blows_cap_unless_a_cap_could_have_acted() {
+        let preset = |cap: &str| {
+            Preset::from_toml_str(
+                &format!("name = \"t\"\n[rod]\n[install]\n[hammer]\n[blow]\n{cap}\n"),
+                "x",
+                &[],
+            )
+            .unwrap()
+        };
+        let (general, raised) = (preset(""), preset("overlap_cap = 0.15"));
+        let tmp = tempfile::tempdir().unwrap();
+        let case = cases(&general).remove(0);
+        let write = |hash: String, cap: Option<f64>, reached: f64, failure: Option<&str>| {
+            let mut b = blow(1, 0.004, 0.4);
+            b.max_overlap = reached;
+            let mut summary = Summary {
+                format: FORMAT,
+                blows: vec![b],
+                ..Default::default()
+            };
+            summary.run.failure = failure.map(String::from);
+            let r = CaseResult {
+                case: case.clone(),
+                preset_hash: hash,
+                blow_overlap_cap: cap,
+                summary,
+            };
+            write_case(tmp.path(), &r).unwrap();
+        };
+        let sort = |p: &Preset| {
+            let inv = inventory(tmp.path(), &[(case.clone(), CaseKey::of(p))]).unwrap();
+            (inv.done.len(), inv.missing.len(), inv.foreign.len())
+        };
+        let (g, r) = (CaseKey::of(&general), CaseKey::of(&raised));
+        assert_eq!((g.hash == r.hash, r.blow_cap), (true, 0.15));
+        // Finished under the general 0.1 (a file of before, no cap recorded): stands at 0.15.
+        write(general.case_hash_with_cap(), None, 0.0, None);
+        assert_eq!(sort(&raised), (1, 0, 0));
+        // Stopped at the 0.1 cap: runs again under 0.15, stands under 0.1.
+        write(
+            g.hash.clone(),
+            Some(0.1),
+            0.1,
+            Some("contact overlap exceeds the cap"),
+        );
+        assert_eq!(sort(&raised), (0, 1, 0));
+        assert_eq!(sort(&general), (1, 0, 0));
+        // Finished under 0.15: stands under 0.1 only if its contacts stayed below 0.1.
+        write(r.hash.clone(), Some(0.15), 0.08, None);
+        assert_eq!(sort(&general), (1, 0, 0));
+        write(r.hash.clone(), Some(0.15), 0.12, None);
+        assert_eq!(sort(&general), (0, 1, 0));
+        write(r.hash.clone(), Some(0.15), 0.0, None);
+        assert_eq!(sort(&general), (0, 1, 0));
+        // A file of before from the raised preset: its old hash holds the cap.
+        write(raised.case_hash_with_cap(), None, 0.12, None);
+        assert_eq!(sort(&raised), (1, 0, 0));
+        assert_eq!(sort(&general), (0, 0, 1));
+    }
+
     /// A case of four blows counted from the second: seeds.csv and cases.csv hold the
     /// counted sequence, computed by hand here.
     #[test]
@@ -658,6 +811,7 @@ mod tests {
                         seed: k as u64 + 1,
                     },
                     preset_hash: String::new(),
+                    blow_overlap_cap: None,
                     summary: Summary {
                         format: FORMAT,
                         sequence: Some(Sequence::of(&blows, 2, 4, None)),
