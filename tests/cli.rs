@@ -501,3 +501,73 @@ fn presets_by_name_from_any_folder() {
         .unwrap();
     assert!(out.status.success());
 }
+
+/// `convergence --sequence` ladders the whole counted sequence: a rung's row is the same
+/// sequence `run` gives at that f (its counted set, N and the steps of every blow), and the
+/// CSV names the counted set.
+#[test]
+fn a_sequence_ladder_rung_is_the_run_at_its_fraction() {
+    let dir = tempfile::tempdir().unwrap();
+    let (ladder, ckpt) = (dir.path().join("ladder"), dir.path().join("ckpt"));
+    let out = spt_vcc()
+        .args([
+            "convergence",
+            "presets/tiny.toml",
+            "--set",
+            "blow.count=2",
+            "--sequence",
+            "--fractions",
+            "0.2,0.4",
+            "--seeds",
+            "3",
+            "--threads",
+            "2",
+            "--out",
+        ])
+        .arg(&ladder)
+        .arg("--checkpoints")
+        .arg(&ckpt)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let csv = std::fs::read_to_string(ladder.join("convergence.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rung: Vec<&str> = lines
+        .find(|l| l.starts_with("ladder,0.4,1,"))
+        .unwrap()
+        .split(',')
+        .collect();
+    let run = run_tiny(
+        &dir.path().join("run"),
+        &ckpt,
+        1,
+        &[
+            "--set",
+            "blow.count=2",
+            "--set",
+            "numerics.blow_dt_fraction=0.4",
+        ],
+    );
+    let seq = &run["sequence"];
+    assert_eq!(seq["counted_from"], 2);
+    let counted_set: f64 = rung[col("counted_set")].parse().unwrap();
+    let n: f64 = rung[col("N")].parse().unwrap();
+    let rel = |a: f64, b: f64| ((a - b) / b).abs();
+    // The CSV carries 10 significant digits of the same deterministic run.
+    assert!(rel(counted_set, seq["counted_set"].as_f64().unwrap()) < 1e-8);
+    assert!(rel(n, seq["N"].as_f64().unwrap()) < 1e-8);
+    let steps: u64 = run["blows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| b["steps"].as_u64().unwrap())
+        .sum();
+    assert_eq!(rung[col("steps")].parse::<u64>().unwrap(), steps);
+}

@@ -17,6 +17,11 @@ pub struct ConvergenceArgs {
     /// Seeds in all at the reference f, for the noise floor (at least 3).
     #[arg(long, default_value_t = 3)]
     seeds: usize,
+    /// Run the preset's whole blow sequence (`blow.count`) at every rung and compare the
+    /// counted set, the counted blows' means and the sequence's N; without it, the first
+    /// blow alone.
+    #[arg(long)]
+    sequence: bool,
     #[command(flatten)]
     threads: ThreadArgs,
     #[command(flatten)]
@@ -52,6 +57,7 @@ pub fn convergence(a: ConvergenceArgs) -> anyhow::Result<()> {
         seeds: a.seeds,
         threads: a.threads.threads,
         checkpoint_dir: a.checkpoints.dir(),
+        sequence: a.sequence,
     };
     let r = cv::run(&p, &o, &mut |line| eprintln!("{line}"))?;
     for f in cv::write(&out, &r)? {

@@ -240,9 +240,16 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 #[cfg(feature = "testing")]
 fn injected_failure(path: &Path) -> Option<std::io::Error> {
     let pattern = std::env::var("SPT_VCC_TEST_ENOSPC").ok()?;
-    let name = path.file_name()?.to_string_lossy();
-    (!pattern.is_empty() && name.contains(pattern.as_str()))
-        .then(|| std::io::Error::from_raw_os_error(libc::ENOSPC))
+    name_matches(path, &pattern).then(|| std::io::Error::from_raw_os_error(libc::ENOSPC))
+}
+
+/// Test builds only: whether a test hook's NAME pattern (non-empty) is in the file's name.
+#[cfg(feature = "testing")]
+fn name_matches(path: &Path, pattern: &str) -> bool {
+    !pattern.is_empty()
+        && path
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().contains(pattern))
 }
 
 #[cfg(not(feature = "testing"))]
@@ -254,11 +261,7 @@ fn injected_failure(_: &Path) -> Option<std::io::Error> {
 /// first atomic write of a file whose name contains NAME.
 #[cfg(feature = "testing")]
 fn injected_kill(path: &Path) -> bool {
-    let Ok(pattern) = std::env::var("SPT_VCC_TEST_KILL_IN_WRITE") else {
-        return false;
-    };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
-    !pattern.is_empty() && name.is_some_and(|n| n.contains(pattern.as_str()))
+    std::env::var("SPT_VCC_TEST_KILL_IN_WRITE").is_ok_and(|pattern| name_matches(path, &pattern))
 }
 
 #[cfg(not(feature = "testing"))]
@@ -277,8 +280,7 @@ fn injected_pause(path: &Path) {
     let Some((pattern, seconds)) = spec.split_once(':') else {
         return;
     };
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
-    if !pattern.is_empty() && name.is_some_and(|n| n.contains(pattern)) {
+    if name_matches(path, pattern) {
         if let Ok(s) = seconds.parse::<f64>() {
             std::thread::sleep(std::time::Duration::from_secs_f64(s));
         }

@@ -1,20 +1,26 @@
-//! Error against run time (`spt-vcc convergence`): one blow of a preset at a ladder of
-//! time-step fractions f, all from the same installed checkpoint (only
-//! `numerics.blow_dt_fraction` changes, which the checkpoint hashes leave out), and the
-//! finest f repeated at more seeds for the seed-scatter noise floor 1.96·σ/√n.
+//! Error against run time (`spt-vcc convergence`): one blow of a preset (or, with
+//! `sequence`, its whole counted sequence) at a ladder of time-step fractions f, all from the
+//! same installed checkpoint (only `numerics.blow_dt_fraction` changes, which the checkpoint
+//! hashes leave out), and the finest f repeated at more seeds for the seed-scatter noise
+//! floor 1.96·σ/√n.
 //!
 //! The reference is the finest f at the preset's seed. Errors are relative to it; the
 //! observed order is the least-squares slope of log(error) against log(f).
 
 use crate::model::preset::Preset;
 use crate::protocol::events::BlowResult;
+use crate::protocol::measures::Sequence;
 use crate::run::runner::{self, RunOptions};
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-/// The measured quantities, in CSV and plot order.
+/// The measured quantities of one blow, in CSV and plot order.
 pub const QUANTITIES: [&str; 5] = ["penetration", "W_H", "E_blow", "ER", "N"];
+
+/// The same of a counted sequence: its counted set S, the counted blows' mean W_H, E_blow
+/// and ER, and the sequence's N.
+pub const SEQUENCE_QUANTITIES: [&str; 5] = ["counted_set", "W_H", "E_blow", "ER", "N"];
 
 fn quantities(b: &BlowResult) -> [f64; 5] {
     [
@@ -23,6 +29,16 @@ fn quantities(b: &BlowResult) -> [f64; 5] {
         b.e_blow,
         b.er,
         b.n.unwrap_or(f64::NAN),
+    ]
+}
+
+fn sequence_quantities(q: &Sequence) -> [f64; 5] {
+    [
+        q.counted_set,
+        q.w_h,
+        q.e_blow,
+        q.er,
+        q.n.unwrap_or(f64::NAN),
     ]
 }
 
@@ -35,6 +51,9 @@ pub struct Options {
     pub seeds: usize,
     pub threads: usize,
     pub checkpoint_dir: PathBuf,
+    /// Run the preset's whole blow sequence and compare its counted quantities (the
+    /// sequence's answer), instead of its first blow alone.
+    pub sequence: bool,
 }
 
 impl Default for Options {
@@ -42,6 +61,7 @@ impl Default for Options {
         Options {
             fractions: vec![0.025, 0.05, 0.1, 0.2, 0.4],
             seeds: 3,
+            sequence: false,
             threads: 0,
             checkpoint_dir: PathBuf::from(crate::run::checkpoint::DEFAULT_DIR),
         }
@@ -57,11 +77,13 @@ pub struct RunRow {
     pub seed: u64,
     /// Δt of the blow's last step, s.
     pub dt: f64,
+    /// Steps of the blow (of every blow of a sequence).
     pub steps: u64,
-    /// Wall seconds of the blow alone (specimen and installation come from checkpoints).
+    /// Wall seconds of the blow (of every blow of a sequence) alone: specimen and
+    /// installation come from checkpoints.
     pub wall_seconds: f64,
     pub values: [f64; 5],
-    /// Ledger residual over E_blow.
+    /// Ledger residual over E_blow (of a sequence: the largest of its blows').
     pub residual_rel: f64,
     /// Relative error against the reference (ladder rows; NaN for seed rows).
     pub errors: [f64; 5],
@@ -71,6 +93,8 @@ pub struct RunRow {
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
     pub preset: String,
+    /// The rows measure whole sequences ([`SEQUENCE_QUANTITIES`]), not first blows.
+    pub sequence: bool,
     pub rows: Vec<RunRow>,
     /// Index of the reference row.
     pub reference: usize,
@@ -80,6 +104,17 @@ pub struct Report {
     pub order: [Option<f64>; 5],
     /// The largest f whose errors are all under the noise floor.
     pub recommended: Option<f64>,
+}
+
+impl Report {
+    /// The names of the rows' quantities.
+    pub fn quantities(&self) -> [&'static str; 5] {
+        if self.sequence {
+            SEQUENCE_QUANTITIES
+        } else {
+            QUANTITIES
+        }
+    }
 }
 
 /// Run the study. `log` receives one line per finished blow.
@@ -109,15 +144,14 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
         .iter()
         .map(|&(_, f, seed)| {
             let text = toml::to_string(p)?;
-            Ok(Preset::from_toml_str(
-                &text,
-                &p.name,
-                &[
-                    format!("numerics.blow_dt_fraction={f}"),
-                    format!("seed={seed}"),
-                    "blow.count=1".into(),
-                ],
-            )?)
+            let mut set = vec![
+                format!("numerics.blow_dt_fraction={f}"),
+                format!("seed={seed}"),
+            ];
+            if !o.sequence {
+                set.push("blow.count=1".into());
+            }
+            Ok(Preset::from_toml_str(&text, &p.name, &set)?)
         })
         .collect::<anyhow::Result<_>>()?;
     let opts = RunOptions {
@@ -135,19 +169,44 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
             .blows
             .first()
             .ok_or_else(|| anyhow::anyhow!("f = {f}, seed {seed}: no blow finished"))?;
+        let values = if o.sequence {
+            let q = s
+                .sequence
+                .as_ref()
+                .ok_or_else(|| anyhow::anyhow!("f = {f}, seed {seed}: no sequence"))?;
+            if !q.complete {
+                anyhow::bail!(
+                    "f = {f}, seed {seed}: the sequence is not complete: {}",
+                    q.incomplete.as_deref().unwrap_or("no reason given")
+                );
+            }
+            sequence_quantities(q)
+        } else {
+            quantities(b)
+        };
+        let blows = if o.sequence {
+            &s.blows[..]
+        } else {
+            &s.blows[..1]
+        };
+        let residual_rel = blows
+            .iter()
+            .map(|b| b.ledger.residual / b.e_blow)
+            .fold(0.0, |m: f64, r| if r.abs() > m.abs() { r } else { m });
         let row = RunRow {
             kind,
             fraction: f,
             seed,
             dt: s.run.dt,
-            steps: b.steps,
-            wall_seconds: b.wall_seconds,
-            values: quantities(b),
-            residual_rel: b.ledger.residual / b.e_blow,
+            steps: blows.iter().map(|b| b.steps).sum(),
+            wall_seconds: blows.iter().map(|b| b.wall_seconds).sum(),
+            values,
+            residual_rel,
             errors: [f64::NAN; 5],
         };
+        let what = if o.sequence { "S" } else { "Δρ" };
         log(format!(
-            "{kind} f = {f}, seed {seed}: Δt = {:.3e} s, {} steps, {:.2} s, Δρ = {:.3} mm, E_blow = {:.2} J, residual {:.1e} of E_blow",
+            "{kind} f = {f}, seed {seed}: Δt = {:.3e} s, {} steps, {:.2} s, {what} = {:.3} mm, E_blow = {:.2} J, residual {:.1e} of E_blow",
             row.dt,
             row.steps,
             row.wall_seconds,
@@ -157,7 +216,9 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
         ));
         rows.push(row);
     }
-    Ok(analyse(&p.name, rows))
+    let mut r = analyse(&p.name, rows);
+    r.sequence = o.sequence;
+    Ok(r)
 }
 
 /// Errors, noise floor, orders and recommendation from finished rows (row 0 is the
@@ -204,6 +265,7 @@ pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
     }
     Report {
         preset: preset.into(),
+        sequence: false,
         rows,
         reference,
         noise,
@@ -251,10 +313,10 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<Vec<PathBuf>> {
 /// The CSV: one line per blow, then the noise floor and order lines.
 pub fn csv(r: &Report) -> String {
     let mut s = String::from("kind,fraction,seed,dt_s,steps,wall_s,residual_rel");
-    for q in QUANTITIES {
+    for q in r.quantities() {
         s += &format!(",{q}");
     }
-    for q in QUANTITIES {
+    for q in r.quantities() {
         s += &format!(",err_{q}");
     }
     s.push('\n');
@@ -350,7 +412,7 @@ fn plot(path: &Path, r: &Report) -> anyhow::Result<()> {
         chart
             .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
             .map_err(e)?
-            .label(QUANTITIES[q])
+            .label(r.quantities()[q])
             .legend(move |(x, y)| {
                 PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
             });
@@ -378,8 +440,13 @@ fn plot(path: &Path, r: &Report) -> anyhow::Result<()> {
 
 /// A Markdown table of the ladder for the README and the terminal.
 pub fn markdown(r: &Report) -> String {
-    let mut s = String::from(
-        "| f | Δt (s) | steps | blow wall (s) | Δρ (mm) | err Δρ | err W_H | err E_blow | err ER | err N | residual / E_blow |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    let (set, wall) = if r.sequence {
+        ("S", "blows' wall")
+    } else {
+        ("Δρ", "blow wall")
+    };
+    let mut s = format!(
+        "| f | Δt (s) | steps | {wall} (s) | {set} (mm) | err {set} | err W_H | err E_blow | err ER | err N | residual / E_blow |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let mut rows: Vec<(usize, &RunRow)> = r.rows.iter().enumerate().collect();
     rows.sort_by(|a, b| {

@@ -40,10 +40,7 @@ impl Preset {
     /// records its cap, and a study decides from the file whether the case needs running
     /// again under another ([`crate::run::study::CaseKey`]).
     pub fn case_hash(&self) -> String {
-        let mut case = Preset {
-            sweep: None,
-            ..self.clone()
-        };
+        let mut case = self.without_sweep();
         if let Some(b) = case.blow.as_mut() {
             b.overlap_cap = None;
         }
@@ -54,11 +51,15 @@ impl Preset {
     /// overlap cap record: the whole preset without its `[sweep]`. The same as
     /// [`Preset::case_hash`] for a preset that does not set `blow.overlap_cap`.
     pub fn case_hash_with_cap(&self) -> String {
-        let case = Preset {
+        self.without_sweep().hash()
+    }
+
+    /// The case this preset runs: itself without its `[sweep]`.
+    fn without_sweep(&self) -> Preset {
+        Preset {
             sweep: None,
             ..self.clone()
-        };
-        case.hash()
+        }
     }
 
     /// The tip's smallest distance above the base plate through a sequence, m:
