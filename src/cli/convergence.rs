@@ -22,6 +22,10 @@ pub struct ConvergenceArgs {
     /// blow alone.
     #[arg(long)]
     sequence: bool,
+    /// Runs per rung at the preset's seed: f, then f·(1 ± 0.001), f·(1 ± 0.002), …; a rung
+    /// is judged by their mean, and their scatter is the trajectory's at that Δt.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    draws: u16,
     #[command(flatten)]
     threads: ThreadArgs,
     #[command(flatten)]
@@ -58,6 +62,7 @@ pub fn convergence(a: ConvergenceArgs) -> anyhow::Result<()> {
         threads: a.threads.threads,
         checkpoint_dir: a.checkpoints.dir(),
         sequence: a.sequence,
+        draws: a.draws.into(),
     };
     let r = cv::run(&p, &o, &mut |line| eprintln!("{line}"))?;
     for f in cv::write(&out, &r)? {

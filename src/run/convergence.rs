@@ -6,6 +6,11 @@
 //!
 //! The reference is the finest f at the preset's seed. Errors are relative to it; the
 //! observed order is the least-squares slope of log(error) against log(f).
+//!
+//! A blow sequence is ill-conditioned on its trajectory: a change of f in the fourth digit
+//! moves its set as much as a different seed may. With `draws` > 1 every rung is run at
+//! f·(1 ± m·10⁻³) as well, and a rung is judged by the mean of its draws, so one lucky draw
+//! does not pass a biased f.
 
 use crate::model::preset::Preset;
 use crate::protocol::events::BlowResult;
@@ -54,6 +59,9 @@ pub struct Options {
     /// Run the preset's whole blow sequence and compare its counted quantities (the
     /// sequence's answer), instead of its first blow alone.
     pub sequence: bool,
+    /// Runs per rung at the preset's seed: f itself, then f·(1 + 10⁻³), f·(1 − 10⁻³),
+    /// f·(1 + 2·10⁻³), … (≥ 1).
+    pub draws: usize,
 }
 
 impl Default for Options {
@@ -62,6 +70,7 @@ impl Default for Options {
             fractions: vec![0.025, 0.05, 0.1, 0.2, 0.4],
             seeds: 3,
             sequence: false,
+            draws: 1,
             threads: 0,
             checkpoint_dir: PathBuf::from(crate::run::checkpoint::DEFAULT_DIR),
         }
@@ -71,9 +80,13 @@ impl Default for Options {
 /// One blow of the study.
 #[derive(Debug, Clone, Serialize)]
 pub struct RunRow {
-    /// "ladder" (preset seed, varying f) or "seed" (reference f, other seeds).
+    /// "ladder" (preset seed, varying f), "draw" (preset seed, f nudged by [`draw_offset`])
+    /// or "seed" (reference f, other seeds).
     pub kind: &'static str,
+    /// The rung's f.
     pub fraction: f64,
+    /// The f this row ran at: the rung's, or a draw's nudged one.
+    pub draw_fraction: f64,
     pub seed: u64,
     /// Δt of the blow's last step, s.
     pub dt: f64,
@@ -85,8 +98,40 @@ pub struct RunRow {
     pub values: [f64; 5],
     /// Ledger residual over E_blow (of a sequence: the largest of its blows').
     pub residual_rel: f64,
-    /// Relative error against the reference (ladder rows; NaN for seed rows).
+    /// Relative error against the reference rung's mean (ladder and draw rows; NaN for seed
+    /// rows).
     pub errors: [f64; 5],
+}
+
+/// One f of the ladder at the preset's seed: the mean of its draws.
+#[derive(Debug, Clone, Serialize)]
+pub struct Rung {
+    pub fraction: f64,
+    pub draws: usize,
+    pub mean: [f64; 5],
+    /// The draws' sample standard deviation over |mean| (NaN with one draw).
+    pub draw_scatter: [f64; 5],
+    /// |mean − the reference rung's mean| / |the reference rung's mean|.
+    pub errors: [f64; 5],
+    /// Mean wall seconds of a draw.
+    pub wall_seconds: f64,
+    pub steps: u64,
+}
+
+/// The relative nudge of f for draw `d` of a rung: 0, +10⁻³, −10⁻³, +2·10⁻³, −2·10⁻³, …
+pub fn draw_offset(d: usize) -> f64 {
+    let m = d.div_ceil(2) as f64 * 1e-3;
+    if d % 2 == 1 {
+        m
+    } else {
+        -m
+    }
+}
+
+/// f·(1 + δ) rounded to 12 decimals, so that it prints (and parses back) as typed: a
+/// draw's f is its decimal, the same bits as `--set numerics.blow_dt_fraction=…`.
+fn nudged(f: f64, delta: f64) -> f64 {
+    (f * (1.0 + delta) * 1e12).round() / 1e12
 }
 
 /// The whole study.
@@ -96,13 +141,15 @@ pub struct Report {
     /// The rows measure whole sequences ([`SEQUENCE_QUANTITIES`]), not first blows.
     pub sequence: bool,
     pub rows: Vec<RunRow>,
-    /// Index of the reference row.
+    /// The ladder's rungs, finest first; the first is the reference.
+    pub rungs: Vec<Rung>,
+    /// Index of the reference row (the finest f at the preset's seed, not nudged).
     pub reference: usize,
     /// Relative seed noise floor 1.96·σ/(√n·|mean|) per quantity at the reference f.
     pub noise: [f64; 5],
     /// Observed order of convergence in Δt per quantity (None with fewer than two errors).
     pub order: [Option<f64>; 5],
-    /// The largest f whose errors are all under the noise floor.
+    /// The largest f whose rung errors are all under the noise floor, with every finer f.
     pub recommended: Option<f64>,
 }
 
@@ -124,6 +171,7 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
         "convergence needs a preset with [rod], [install], [hammer] and [blow]"
     );
     anyhow::ensure!(o.seeds >= 3, "the noise floor needs at least 3 seeds");
+    anyhow::ensure!(o.draws >= 1, "draws: a rung needs at least one run");
     let mut fractions = o.fractions.clone();
     fractions.sort_by(f64::total_cmp);
     fractions.dedup();
@@ -135,14 +183,17 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
     // Validate every case before any work.
     let mut cases = Vec::new();
     for &f in &fractions {
-        cases.push(("ladder", f, p.seed));
+        cases.push(("ladder", f, f, p.seed));
+        for d in 1..o.draws {
+            cases.push(("draw", f, nudged(f, draw_offset(d)), p.seed));
+        }
     }
     for k in 1..o.seeds as u64 {
-        cases.push(("seed", f_ref, p.seed + k));
+        cases.push(("seed", f_ref, f_ref, p.seed + k));
     }
     let presets: Vec<Preset> = cases
         .iter()
-        .map(|&(_, f, seed)| {
+        .map(|&(_, _, f, seed)| {
             let text = toml::to_string(p)?;
             let mut set = vec![
                 format!("numerics.blow_dt_fraction={f}"),
@@ -160,7 +211,7 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
         ..Default::default()
     };
     let mut rows = Vec::new();
-    for (&(kind, f, seed), cp) in cases.iter().zip(&presets) {
+    for (&(kind, rung, f, seed), cp) in cases.iter().zip(&presets) {
         let s = runner::run(cp, &opts, &mut [], None)?;
         if let Some(why) = &s.run.failure {
             anyhow::bail!("f = {f}, seed {seed}: numerical failure: {why}");
@@ -195,7 +246,8 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
             .fold(0.0, |m: f64, r| if r.abs() > m.abs() { r } else { m });
         let row = RunRow {
             kind,
-            fraction: f,
+            fraction: rung,
+            draw_fraction: f,
             seed,
             dt: s.run.dt,
             steps: blows.iter().map(|b| b.steps).sum(),
@@ -222,51 +274,90 @@ pub fn run(p: &Preset, o: &Options, log: &mut dyn FnMut(String)) -> anyhow::Resu
 }
 
 /// Errors, noise floor, orders and recommendation from finished rows (row 0 is the
-/// reference: finest f, preset seed).
+/// reference: finest f, preset seed, not nudged).
 pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
     let reference = 0;
-    let r = rows[reference].values;
-    for row in rows.iter_mut().filter(|r| r.kind == "ladder") {
-        for (e, (v, r)) in row.errors.iter_mut().zip(row.values.iter().zip(&r)) {
-            *e = ((v - r) / r).abs();
-        }
-    }
     let f_ref = rows[reference].fraction;
+    let at_seed = |row: &RunRow| row.kind == "ladder" || row.kind == "draw";
+    let mut fractions: Vec<f64> = rows
+        .iter()
+        .filter(|r| at_seed(r))
+        .map(|r| r.fraction)
+        .collect();
+    fractions.sort_by(f64::total_cmp);
+    fractions.dedup();
+    let mut rungs: Vec<Rung> = fractions
+        .iter()
+        .map(|&f| {
+            let members: Vec<&RunRow> = rows
+                .iter()
+                .filter(|r| at_seed(r) && r.fraction == f)
+                .collect();
+            let n = members.len() as f64;
+            let mut mean = [0.0; 5];
+            let mut draw_scatter = [f64::NAN; 5];
+            for q in 0..5 {
+                let v: Vec<f64> = members.iter().map(|r| r.values[q]).collect();
+                mean[q] = v.iter().sum::<f64>() / n;
+                if v.len() > 1 {
+                    let var = v.iter().map(|x| (x - mean[q]).powi(2)).sum::<f64>() / (n - 1.0);
+                    draw_scatter[q] = var.sqrt() / mean[q].abs();
+                }
+            }
+            Rung {
+                fraction: f,
+                draws: members.len(),
+                mean,
+                draw_scatter,
+                errors: [f64::NAN; 5],
+                wall_seconds: members.iter().map(|r| r.wall_seconds).sum::<f64>() / n,
+                steps: (members.iter().map(|r| r.steps).sum::<u64>() as f64 / n).round() as u64,
+            }
+        })
+        .collect();
+    let r = rungs[0].mean;
+    let rel = |v: f64, r: f64| ((v - r) / r).abs();
+    for rung in &mut rungs {
+        rung.errors = std::array::from_fn(|q| rel(rung.mean[q], r[q]));
+    }
+    for row in rows.iter_mut().filter(|r| at_seed(r)) {
+        row.errors = std::array::from_fn(|q| rel(row.values[q], r[q]));
+    }
+    // The floor is the seeds' scatter: the reference f's unnudged runs, one per seed.
     let mut noise = [f64::NAN; 5];
     for (q, nq) in noise.iter_mut().enumerate() {
         let v: Vec<f64> = rows
             .iter()
-            .filter(|row| row.fraction == f_ref)
+            .filter(|row| row.fraction == f_ref && row.kind != "draw")
             .map(|row| row.values[q])
             .collect();
         *nq = noise_floor(&v);
     }
     let mut order = [None; 5];
     for (q, oq) in order.iter_mut().enumerate() {
-        let pts: Vec<(f64, f64)> = rows
+        let pts: Vec<(f64, f64)> = rungs
             .iter()
-            .filter(|row| row.kind == "ladder" && row.fraction > f_ref && row.errors[q] > 0.0)
-            .map(|row| (row.fraction.ln(), row.errors[q].ln()))
+            .filter(|g| g.fraction > f_ref && g.errors[q] > 0.0)
+            .map(|g| (g.fraction.ln(), g.errors[q].ln()))
             .collect();
         *oq = slope(&pts);
     }
     // The largest f of the unbroken run of passing fractions from the finest up: an f past
     // one that fails is not trusted even if its error happens to be small.
-    let mut ladder: Vec<&RunRow> = rows.iter().filter(|r| r.kind == "ladder").collect();
-    ladder.sort_by(|a, b| a.fraction.total_cmp(&b.fraction));
     let mut recommended = None;
-    for row in ladder {
-        let ok = row.fraction == f_ref
-            || (0..5).all(|q| row.errors[q].is_finite() && row.errors[q] < noise[q]);
+    for g in &rungs {
+        let ok = g.fraction == f_ref
+            || (0..5).all(|q| g.errors[q].is_finite() && g.errors[q] < noise[q]);
         if !ok {
             break;
         }
-        recommended = Some(row.fraction);
+        recommended = Some(g.fraction);
     }
     Report {
         preset: preset.into(),
         sequence: false,
         rows,
+        rungs,
         reference,
         noise,
         order,
@@ -312,7 +403,7 @@ pub fn write(dir: &Path, r: &Report) -> anyhow::Result<Vec<PathBuf>> {
 
 /// The CSV: one line per blow, then the noise floor and order lines.
 pub fn csv(r: &Report) -> String {
-    let mut s = String::from("kind,fraction,seed,dt_s,steps,wall_s,residual_rel");
+    let mut s = String::from("kind,fraction,draw_fraction,seed,dt_s,steps,wall_s,residual_rel");
     for q in r.quantities() {
         s += &format!(",{q}");
     }
@@ -327,8 +418,14 @@ pub fn csv(r: &Report) -> String {
             row.kind
         };
         s += &format!(
-            "{kind},{},{},{:.6e},{},{:.4},{:.3e}",
-            row.fraction, row.seed, row.dt, row.steps, row.wall_seconds, row.residual_rel
+            "{kind},{},{},{},{:.6e},{},{:.4},{:.3e}",
+            row.fraction,
+            row.draw_fraction,
+            row.seed,
+            row.dt,
+            row.steps,
+            row.wall_seconds,
+            row.residual_rel
         );
         for v in row.values {
             s += &format!(",{v:.9e}");
@@ -338,12 +435,30 @@ pub fn csv(r: &Report) -> String {
         }
         s.push('\n');
     }
-    s += "noise_floor,,,,,,";
+    // A rung's mean over its draws and its error; a second line with the draws' scatter.
+    for g in &r.rungs {
+        s += &format!(
+            "rung_mean,{},,,,{},{:.4},",
+            g.fraction, g.steps, g.wall_seconds
+        );
+        for v in g.mean {
+            s += &format!(",{v:.9e}");
+        }
+        for e in g.errors {
+            s += &format!(",{e:.4e}");
+        }
+        s += &format!("\nrung_draw_scatter,{},,,,,,", g.fraction);
+        for d in g.draw_scatter {
+            s += &format!(",{d:.4e}");
+        }
+        s.push('\n');
+    }
+    s += "noise_floor,,,,,,,";
     for n in r.noise {
         s += &format!(",{n:.4e}");
     }
     s.push('\n');
-    s += "order,,,,,,";
+    s += "order,,,,,,,";
     for o in r.order {
         s += &format!(",{}", o.map_or(String::new(), |o| format!("{o:.3}")));
     }
@@ -351,19 +466,13 @@ pub fn csv(r: &Report) -> String {
     s
 }
 
-/// Work-precision plot: relative error (x, log) against blow wall seconds (y, log), one
-/// line per quantity over the ladder, the noise floor of each as a dashed vertical line.
+/// Work-precision plot: a rung's relative error (x, log) against its blow wall seconds (y,
+/// log), one line per quantity over the ladder, the noise floor of each as a dashed
+/// vertical line.
 #[allow(clippy::needless_range_loop)] // q indexes errors, noise and names together
 fn plot(path: &Path, r: &Report) -> anyhow::Result<()> {
     let e = crate::run::figure::plot_error;
-    let mut ladder: Vec<&RunRow> = r
-        .rows
-        .iter()
-        .enumerate()
-        .filter(|(k, row)| row.kind == "ladder" && *k != r.reference)
-        .map(|(_, row)| row)
-        .collect();
-    ladder.sort_by(|a, b| a.fraction.total_cmp(&b.fraction));
+    let ladder = &r.rungs[1..];
     let errs: Vec<f64> = ladder
         .iter()
         .flat_map(|row| row.errors)
@@ -448,17 +557,28 @@ pub fn markdown(r: &Report) -> String {
     let mut s = format!(
         "| f | Δt (s) | steps | {wall} (s) | {set} (mm) | err {set} | err W_H | err E_blow | err ER | err N | residual / E_blow |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
+    // The ladder by f, each rung's draws after it, then the other seeds.
     let mut rows: Vec<(usize, &RunRow)> = r.rows.iter().enumerate().collect();
-    rows.sort_by(|a, b| {
-        (a.1.kind, a.1.fraction, a.1.seed)
-            .partial_cmp(&(b.1.kind, b.1.fraction, b.1.seed))
-            .unwrap_or(std::cmp::Ordering::Equal)
+    rows.sort_by(|(_, a), (_, b)| {
+        (a.kind == "seed")
+            .cmp(&(b.kind == "seed"))
+            .then(a.fraction.total_cmp(&b.fraction))
+            .then((a.kind == "draw").cmp(&(b.kind == "draw")))
+            .then(a.draw_fraction.total_cmp(&b.draw_fraction))
+            .then(a.seed.cmp(&b.seed))
     });
     for (k, row) in rows {
+        let label = if row.kind == "draw" {
+            row.draw_fraction
+        } else {
+            row.fraction
+        };
         let tag = if k == r.reference {
             " (reference)".to_string()
         } else if row.kind == "seed" {
             format!(" (seed {})", row.seed)
+        } else if row.kind == "draw" {
+            format!(" (draw of {})", row.fraction)
         } else {
             String::new()
         };
@@ -471,7 +591,7 @@ pub fn markdown(r: &Report) -> String {
         };
         s += &format!(
             "| {}{tag} | {:.3e} | {} | {:.2} | {:.3} | {} | {} | {} | {} | {} | {:.1e} |\n",
-            row.fraction,
+            label,
             row.dt,
             row.steps,
             row.wall_seconds,
@@ -493,6 +613,39 @@ pub fn markdown(r: &Report) -> String {
         s += &format!(" {} |", o.map_or("–".into(), |o| format!("{o:.2}")));
     }
     s += "  |\n";
+    if r.rungs.iter().any(|g| g.draws > 1) {
+        s += &format!(
+            "\nEach rung as the mean of its draws (errors against the reference rung's mean):\n\n| f | draws | steps | {wall} (s) | {set} (mm) | draw scatter {set} | err {set} | err W_H | err E_blow | err ER | err N |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for (k, g) in r.rungs.iter().enumerate() {
+            let err = |q: usize| {
+                if k == 0 {
+                    "–".to_string()
+                } else {
+                    format!("{:.2e}", g.errors[q])
+                }
+            };
+            let scatter = if g.draw_scatter[0].is_finite() {
+                format!("{:.2e}", g.draw_scatter[0])
+            } else {
+                "–".into()
+            };
+            s += &format!(
+                "| {}{} | {} | {} | {:.2} | {:.3} | {scatter} | {} | {} | {} | {} | {} |\n",
+                g.fraction,
+                if k == 0 { " (reference)" } else { "" },
+                g.draws,
+                g.steps,
+                g.wall_seconds,
+                g.mean[0] * 1e3,
+                err(0),
+                err(1),
+                err(2),
+                err(3),
+                err(4),
+            );
+        }
+    }
     s
 }
 
@@ -505,6 +658,7 @@ mod tests {
         RunRow {
             kind,
             fraction: f,
+            draw_fraction: f,
             seed,
             dt: f * 1e-5,
             steps: 1,
@@ -534,5 +688,50 @@ mod tests {
         assert!((r.noise[0] / expect - 1.0).abs() < 1e-9);
         // err(0.1) = 0.5(0.01 − 0.000625) ≈ 4.7e-3 < 1.13e-2 < err(0.2) ≈ 1.97e-2.
         assert_eq!(r.recommended, Some(0.1));
+    }
+
+    #[test]
+    fn draw_offsets_alternate_and_print_as_decimals() {
+        let d: Vec<f64> = (0..5).map(draw_offset).collect();
+        assert_eq!(d, [0.0, 1e-3, -1e-3, 2e-3, -2e-3]);
+        assert_eq!(nudged(0.1, 1e-3).to_string(), "0.1001");
+        assert_eq!(nudged(0.4, -1e-3).to_string(), "0.3996");
+    }
+
+    /// A biased rung whose plain run happens to land on the reference passes a one-draw
+    /// ladder and fails once its draws are averaged.
+    #[test]
+    fn a_rung_is_judged_by_the_mean_of_its_draws() {
+        let draw = |f: f64, nudge: usize, v: f64| RunRow {
+            kind: "draw",
+            draw_fraction: nudged(f, draw_offset(nudge)),
+            ..row("ladder", f, 1, v)
+        };
+        // Seeds 1.00 / 1.03 / 0.97: floor 1.96·0.03/√3 = 3.4 %. f = 0.2 is unbiased with a
+        // draw scatter of 1 %; f = 0.4 averages −6 % but its plain run reads −1 %.
+        let rows = vec![
+            row("ladder", 0.1, 1, 1.0),
+            draw(0.1, 1, 1.01),
+            draw(0.1, 2, 0.99),
+            row("ladder", 0.2, 1, 1.01),
+            draw(0.2, 1, 0.99),
+            draw(0.2, 2, 1.0),
+            row("ladder", 0.4, 1, 0.99),
+            draw(0.4, 1, 0.92),
+            draw(0.4, 2, 0.91),
+            row("seed", 0.1, 2, 1.03),
+            row("seed", 0.1, 3, 0.97),
+        ];
+        let one_draw: Vec<RunRow> = rows.iter().filter(|r| r.kind != "draw").cloned().collect();
+        assert_eq!(analyse("t", one_draw).recommended, Some(0.4));
+        let r = analyse("t", rows);
+        assert_eq!(r.rungs.len(), 3);
+        assert!(r.rungs.iter().all(|g| g.draws == 3));
+        assert!((r.rungs[2].errors[0] - 0.06).abs() < 1e-12);
+        assert!((r.rungs[1].draw_scatter[0] - 0.01).abs() < 1e-12);
+        // The draws of the reference f are not seeds: the floor is the three seeds'.
+        let floor = 1.96 * 0.03 / 3f64.sqrt();
+        assert!((r.noise[0] / floor - 1.0).abs() < 1e-9);
+        assert_eq!(r.recommended, Some(0.2));
     }
 }
