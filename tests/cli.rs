@@ -540,7 +540,7 @@ fn a_sequence_ladder_rung_is_the_run_at_its_fraction() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
     let rung: Vec<&str> = lines
-        .find(|l| l.starts_with("ladder,0.4,1,"))
+        .find(|l| l.starts_with("ladder,0.4,0.4,1,"))
         .unwrap()
         .split(',')
         .collect();
