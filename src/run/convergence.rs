@@ -16,6 +16,7 @@ use crate::model::preset::Preset;
 use crate::protocol::events::BlowResult;
 use crate::protocol::measures::Sequence;
 use crate::run::runner::{self, RunOptions};
+use crate::run::study::Stats;
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -298,10 +299,9 @@ pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
             let mut draw_scatter = [f64::NAN; 5];
             for q in 0..5 {
                 let v: Vec<f64> = members.iter().map(|r| r.values[q]).collect();
-                mean[q] = v.iter().sum::<f64>() / n;
-                if v.len() > 1 {
-                    let var = v.iter().map(|x| (x - mean[q]).powi(2)).sum::<f64>() / (n - 1.0);
-                    draw_scatter[q] = var.sqrt() / mean[q].abs();
+                if let Some(st) = Stats::of(&v) {
+                    mean[q] = st.mean;
+                    draw_scatter[q] = st.sd.map_or(f64::NAN, |sd| sd / st.mean.abs());
                 }
             }
             Rung {
@@ -367,13 +367,12 @@ pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
 
 /// 1.96·σ/(√n·|mean|) of a sample (σ with n − 1).
 pub fn noise_floor(v: &[f64]) -> f64 {
-    let n = v.len() as f64;
-    if v.len() < 2 {
-        return f64::NAN;
-    }
-    let mean = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
-    1.96 * var.sqrt() / (n.sqrt() * mean.abs())
+    Stats::of(v)
+        .and_then(|st| {
+            st.sd
+                .map(|sd| 1.96 * sd / ((st.n as f64).sqrt() * st.mean.abs()))
+        })
+        .unwrap_or(f64::NAN)
 }
 
 /// Least-squares slope of y on x (None with fewer than two points).
