@@ -1,5 +1,6 @@
 //! The quiet stage made cheaper: `numerics.settle_dt_fraction` (a longer step in each blow's
-//! settling stage) and `numerics.settle_rod_inertia` (a lighter rod there, its weight kept).
+//! settling stage), `numerics.settle_rod_inertia` (a lighter rod there, its weight kept) and
+//! `numerics.settle_inertia_diameter` (the light grains made heavy there, their weight kept).
 //! The dynamic stage is untouched, so everything up to the switch is the same bits; the
 //! settling stage takes fewer steps.
 #![allow(clippy::unwrap_used)]
@@ -8,11 +9,27 @@ mod common;
 use common::spt_vcc;
 
 fn run(ck: &std::path::Path, out: &std::path::Path, set: &[&str]) -> serde_json::Value {
+    run_on(1, ck, out, set)
+}
+
+fn run_on(
+    threads: u32,
+    ck: &std::path::Path,
+    out: &std::path::Path,
+    set: &[&str],
+) -> serde_json::Value {
     let mut c = spt_vcc();
-    c.args(["run", "tiny", "--quiet", "--threads", "1", "--out"])
-        .arg(out)
-        .arg("--checkpoints")
-        .arg(ck);
+    c.args([
+        "run",
+        "tiny",
+        "--quiet",
+        "--threads",
+        &threads.to_string(),
+        "--out",
+    ])
+    .arg(out)
+    .arg("--checkpoints")
+    .arg(ck);
     for s in set {
         c.args(["--set", s]);
     }
@@ -99,6 +116,64 @@ fn a_lighter_rod_in_settling_keeps_the_dynamic_stage_and_the_ledger_and_settles_
         settle(b)
     );
     assert_eq!(b["end"], serde_json::Value::String("rest".into()));
+}
+
+#[test]
+fn heavier_light_grains_in_settling_keep_the_dynamic_stage_and_the_ledger_and_take_a_longer_step() {
+    let tmp = tempfile::tempdir().unwrap();
+    let ck = tmp.path().join("ck");
+    let base = run(&ck, &tmp.path().join("a"), &[]);
+    // tiny's D50 against its smallest grain, 15.2 mm: Δt 1.75× longer in settling.
+    let heavy = run(
+        &ck,
+        &tmp.path().join("b"),
+        &["numerics.settle_inertia_diameter=0.0266"],
+    );
+    let (a, b) = (&base["blows"][0], &heavy["blows"][0]);
+    for k in [
+        "t_switch",
+        "penetration_switch",
+        "e_blow_switch",
+        "penetration_peak",
+        "w_h",
+    ] {
+        assert_eq!(a[k], b[k], "{k}");
+    }
+    let f = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
+    // The grains still move at the switch, so the heavier ones carry more kinetic energy:
+    // the ledger books the change, and closes as well as the unscaled blow's does.
+    let change = f(&b["ledger"], "inertia_change");
+    assert!(change > 0.0, "inertia change {change} J");
+    assert!(a["ledger"].get("inertia_change").is_none());
+    let residual = |x: &serde_json::Value| (f(&x["ledger"], "residual") / f(x, "e_blow")).abs();
+    assert!(
+        residual(b) < 2.0 * residual(a).max(1e-4),
+        "residual/E_blow {:e} against {:e}",
+        residual(b),
+        residual(a)
+    );
+    // Settling is quasi-static: E_blow within model.md §5's 0.5 %.
+    let moved = (f(b, "e_blow") / f(a, "e_blow") - 1.0).abs();
+    assert!(moved < 5e-3, "E_blow moved by {moved:e}");
+    // Rest at about the same sim time in steps 1.75× longer: well under 3/4 of the steps.
+    let settle = |x: &serde_json::Value| x["settling_steps"].as_u64().unwrap() as f64;
+    assert!(
+        settle(b) < 0.75 * settle(a),
+        "settling: {} steps with the grains' masses, {} with the floor",
+        settle(a),
+        settle(b)
+    );
+    assert_eq!(b["end"], serde_json::Value::String("rest".into()));
+    // The floor is per grain, not per thread: two threads give the same bits.
+    let two = run_on(
+        2,
+        &ck,
+        &tmp.path().join("c"),
+        &["numerics.settle_inertia_diameter=0.0266"],
+    );
+    for k in ["penetration", "e_blow", "settling_steps", "ledger"] {
+        assert_eq!(two["blows"][0][k], b[k], "{k}");
+    }
 }
 
 #[test]

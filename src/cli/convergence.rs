@@ -78,5 +78,15 @@ pub fn convergence(a: ConvergenceArgs) -> anyhow::Result<()> {
         Some(f) => println!("cheapest f with every error under the seed noise floor: {f}"),
         None => println!("no f of the ladder has every error under the seed noise floor"),
     }
+    if r.trend.iter().all(Option::is_some) {
+        match r.trend_recommended {
+            Some(f) => println!(
+                "largest f whose bias the trend with f bounds under the seed noise floor: {f}"
+            ),
+            None => {
+                println!("the trend with f bounds no coarser f's bias under the seed noise floor")
+            }
+        }
+    }
     Ok(())
 }

@@ -8,7 +8,8 @@ use serde::{Deserialize, Serialize};
 /// where kinetic and strain are changes since the blow started.
 #[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, Default)]
 pub struct Ledger {
-    /// W_H + U_R + wall work + particle gravity work.
+    /// W_H + U_R + wall work + particle gravity work (+ the kinetic energy an inertia floor
+    /// changed, `inertia_change`).
     pub input: f64,
     pub kinetic: f64,
     pub strain: f64,
@@ -19,7 +20,15 @@ pub struct Ledger {
     /// to `wall_work` when the servo holds the stress.
     #[serde(default)]
     pub confinement_work: f64,
+    /// The kinetic energy the settling stage's inertia floor changed at the switch
+    /// (`numerics.settle_inertia_diameter`; 0 without one).
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub inertia_change: f64,
     pub residual: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 /// The SPT's counted penetration (model.md §7): N blows drive the sampler this far, m.

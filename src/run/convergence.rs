@@ -10,13 +10,15 @@
 //! A blow sequence is ill-conditioned on its trajectory: a change of f in the fourth digit
 //! moves its set as much as a different seed may. With `draws` > 1 every rung is run at
 //! f·(1 ± m·10⁻³) as well, and a rung is judged by the mean of its draws, so one lucky draw
-//! does not pass a biased f.
+//! does not pass a biased f. Over every run at the preset's seed the least-squares trend of
+//! each quantity with f and its 95 % interval bound the bias a coarser f can carry, whatever
+//! the scatter of one draw.
 
 use crate::model::preset::Preset;
 use crate::protocol::events::BlowResult;
 use crate::protocol::measures::Sequence;
 use crate::run::runner::{self, RunOptions};
-use crate::run::study::Stats;
+use crate::run::study::{t95, Stats};
 use plotters::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -152,6 +154,63 @@ pub struct Report {
     pub order: [Option<f64>; 5],
     /// The largest f whose rung errors are all under the noise floor, with every finer f.
     pub recommended: Option<f64>,
+    /// Each quantity's linear trend with f over every run at the preset's seed (None with
+    /// fewer than three runs or a single f).
+    pub trend: [Option<Trend>; 5],
+    /// The largest rung f up to which the trends' 95 % bounds keep the bias against the
+    /// reference under the noise floor for every quantity (None without trends).
+    pub trend_recommended: Option<f64>,
+}
+
+/// The least-squares line of a quantity on f, as a share of the quantity's mean per 0.1 of
+/// f, with its 95 % Student-t interval. A curved dependence on f widens the interval rather
+/// than hiding in it, through the residuals.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Trend {
+    pub runs: usize,
+    pub per_tenth: f64,
+    pub ci95_low: f64,
+    pub ci95_high: f64,
+}
+
+impl Trend {
+    /// The line through `(f, value)` points; None with fewer than three or a single f.
+    pub fn of(pts: &[(f64, f64)]) -> Option<Trend> {
+        let n = pts.len();
+        if n < 3 || pts.iter().all(|p| p.0 == pts[0].0) {
+            return None;
+        }
+        let nf = n as f64;
+        let mx = pts.iter().map(|p| p.0).sum::<f64>() / nf;
+        let my = pts.iter().map(|p| p.1).sum::<f64>() / nf;
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        if my == 0.0 {
+            return None;
+        }
+        let b = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx;
+        let ssr: f64 = pts
+            .iter()
+            .map(|p| (p.1 - my - b * (p.0 - mx)).powi(2))
+            .sum();
+        let half = t95(n - 2) * (ssr / (nf - 2.0) / sxx).sqrt();
+        let rel = |v: f64| v * 0.1 / my.abs();
+        Some(Trend {
+            runs: n,
+            per_tenth: rel(b),
+            ci95_low: rel(b - half),
+            ci95_high: rel(b + half),
+        })
+    }
+
+    /// Whether the interval leaves out zero.
+    pub fn resolved(&self) -> bool {
+        self.ci95_low > 0.0 || self.ci95_high < 0.0
+    }
+
+    /// The largest relative bias between two f a `df` apart that the interval allows.
+    pub fn bias_bound(&self, df: f64) -> f64 {
+        self.ci95_low.abs().max(self.ci95_high.abs()) * df.abs() / 0.1
+    }
 }
 
 impl Report {
@@ -353,6 +412,25 @@ pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
         }
         recommended = Some(g.fraction);
     }
+    let trend: [Option<Trend>; 5] = std::array::from_fn(|q| {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| at_seed(r))
+            .map(|r| (r.draw_fraction, r.values[q]))
+            .collect();
+        Trend::of(&pts)
+    });
+    let mut trend_recommended = None;
+    if trend.iter().all(Option::is_some) {
+        for g in &rungs {
+            let ok = (0..5)
+                .all(|q| trend[q].is_some_and(|t| t.bias_bound(g.fraction - f_ref) < noise[q]));
+            if !ok {
+                break;
+            }
+            trend_recommended = Some(g.fraction);
+        }
+    }
     Report {
         preset: preset.into(),
         sequence: false,
@@ -362,6 +440,8 @@ pub fn analyse(preset: &str, mut rows: Vec<RunRow>) -> Report {
         noise,
         order,
         recommended,
+        trend,
+        trend_recommended,
     }
 }
 
@@ -462,6 +542,25 @@ pub fn csv(r: &Report) -> String {
         s += &format!(",{}", o.map_or(String::new(), |o| format!("{o:.3}")));
     }
     s.push('\n');
+    // The trend with f, as a share of the mean per 0.1 of f, in the quantities' columns.
+    if r.trend.iter().any(Option::is_some) {
+        type Part = fn(&Trend) -> f64;
+        let parts: [(&str, Part); 3] = [
+            ("trend_per_tenth", |t| t.per_tenth),
+            ("trend_ci95_low", |t| t.ci95_low),
+            ("trend_ci95_high", |t| t.ci95_high),
+        ];
+        for (kind, part) in parts {
+            s += &format!("{kind},,,,,,,");
+            for t in &r.trend {
+                s += &format!(
+                    ",{}",
+                    t.map_or(String::new(), |t| format!("{:.4e}", part(&t)))
+                );
+            }
+            s.push('\n');
+        }
+    }
     s
 }
 
@@ -612,6 +711,26 @@ pub fn markdown(r: &Report) -> String {
         s += &format!(" {} |", o.map_or("–".into(), |o| format!("{o:.2}")));
     }
     s += "  |\n";
+    if let Some(t0) = r.trend.iter().flatten().next() {
+        let span = r.rungs.last().map_or(0.0, |g| g.fraction) - r.rungs[0].fraction;
+        s += &format!(
+            "\nTrend with f over the {} runs at the preset's seed (least squares, share of the mean per 0.1 of f, 95 %), and the largest bias it allows between the finest and the coarsest f:\n\n| quantity | trend per 0.1 of f | 95 % interval | resolved | bias bound over the ladder | noise floor |\n|---|---|---|---|---|---|\n",
+            t0.runs
+        );
+        for (q, name) in r.quantities().iter().enumerate() {
+            if let Some(t) = r.trend[q] {
+                s += &format!(
+                    "| {name} | {:+.2} % | [{:+.2} %, {:+.2} %] | {} | {:.2} % | {:.2} % |\n",
+                    t.per_tenth * 100.0,
+                    t.ci95_low * 100.0,
+                    t.ci95_high * 100.0,
+                    if t.resolved() { "yes" } else { "no" },
+                    t.bias_bound(span) * 100.0,
+                    r.noise[q] * 100.0
+                );
+            }
+        }
+    }
     if r.rungs.iter().any(|g| g.draws > 1) {
         s += &format!(
             "\nEach rung as the mean of its draws (errors against the reference rung's mean):\n\n| f | draws | steps | {wall} (s) | {set} (mm) | draw scatter {set} | err {set} | err W_H | err E_blow | err ER | err N |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
@@ -732,5 +851,64 @@ mod tests {
         let floor = 1.96 * 0.03 / 3f64.sqrt();
         assert!((r.noise[0] / floor - 1.0).abs() < 1e-9);
         assert_eq!(r.recommended, Some(0.2));
+        // The line through all nine runs falls by 2.2 % per 0.1 of f, [−3.9 %, −0.5 %]; a
+        // bias of 3.9 % between f = 0.1 and 0.2 is not excluded by it, against a 3.4 % floor.
+        let t = r.trend[0].unwrap();
+        assert!(t.resolved());
+        assert!((t.per_tenth + 0.021863).abs() < 1e-6, "{t:?}");
+        assert!((t.ci95_low + 0.039051).abs() < 1e-6, "{t:?}");
+        assert_eq!(r.trend_recommended, Some(0.1));
+    }
+
+    /// y = 1 + 0.5 f with residuals ±0.01 at each of three f: the slope is exact, and its
+    /// interval is t(4 dof)·√(SSR/4/Sxx) with SSR = 6·10⁻⁴ and Sxx = 0.04.
+    #[test]
+    fn a_trend_is_the_least_squares_line_with_its_t_interval() {
+        let mut pts = vec![];
+        for f in [0.1, 0.2, 0.3] {
+            pts.push((f, 1.0 + 0.5 * f + 0.01));
+            pts.push((f, 1.0 + 0.5 * f - 0.01));
+        }
+        let t = Trend::of(&pts).unwrap();
+        let mean = 1.1;
+        let half = 2.776445 * (6e-4 / 4.0 / 0.04f64).sqrt();
+        assert_eq!(t.runs, 6);
+        assert!((t.per_tenth - 0.05 / mean).abs() < 1e-12);
+        assert!((t.ci95_high - (0.5 + half) * 0.1 / mean).abs() < 1e-7);
+        assert!((t.ci95_low - (0.5 - half) * 0.1 / mean).abs() < 1e-7);
+        assert!(t.resolved());
+        assert!((t.bias_bound(0.2) - 2.0 * t.ci95_high).abs() < 1e-15);
+        assert!(Trend::of(&pts[..2]).is_none());
+        assert!(Trend::of(&[(0.1, 1.0), (0.1, 1.1), (0.1, 0.9)]).is_none());
+    }
+
+    /// The committed quick-scale ladder's 23 draws (`assets/quick-energy-convergence/
+    /// draws.csv`): the trend with f the docs quote, computed by hand from that file.
+    #[test]
+    fn the_quick_ladder_resolves_no_trend_with_f() {
+        let path = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/assets/quick-energy-convergence/draws.csv"
+        );
+        let text = std::fs::read_to_string(path).unwrap();
+        let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        let trend = |name: &str| {
+            let pts: Vec<(f64, f64)> = rows.iter().map(|r| (r[0], r[col(name)])).collect();
+            Trend::of(&pts).unwrap()
+        };
+        let s = trend("counted_set");
+        assert_eq!(s.runs, 23);
+        assert!((s.per_tenth + 0.00193).abs() < 1e-5, "{s:?}");
+        assert!((s.ci95_high - s.per_tenth - 0.01514).abs() < 1e-5, "{s:?}");
+        assert!(!s.resolved());
+        let e = trend("E_blow");
+        assert!((e.per_tenth + 0.00025).abs() < 1e-5, "{e:?}");
+        assert!((e.ci95_high - e.per_tenth - 0.00309).abs() < 1e-5, "{e:?}");
+        assert!(!e.resolved());
     }
 }

@@ -341,6 +341,14 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                     ),
                 );
             }
+            if let Some(d) = p.numerics.settle_inertia_diameter {
+                e.on(
+                    "settling grain inertia",
+                    format!(
+                        "numerics.settle_inertia_diameter = {d} m: in each blow's settling stage every grain smaller moves with a {d} m grain's mass under its own weight, and Δt follows that grain (a candidate under measurement: docs/numerics.md)"
+                    ),
+                );
+            }
             e.on(
                 "energy ledger",
                 "during blows only (W_H, U_R, wall work, kinetic, strain, slip, damping)".into(),

@@ -108,6 +108,7 @@ pub fn sample(blow: u32, t: f64, sim_time: f64) -> BlowSample {
         damping: 0.15 * e,
         wall_work: 0.01 * e,
         confinement_work: 0.01 * e,
+        inertia_change: 0.0,
         residual: w_h - 0.95 * e,
     };
     BlowSample {

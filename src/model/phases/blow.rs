@@ -45,7 +45,7 @@ fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
         0.0
     };
     let l = &w.ledger;
-    let input = l.w_h + l.u_r + l.wall_work + gravity;
+    let input = l.w_h + l.u_r + l.wall_work + gravity + l.inertia_change;
     Ledger {
         input,
         kinetic,
@@ -54,6 +54,7 @@ fn ledger_now(w: &World, base: &Baseline, g: f64) -> Ledger {
         damping,
         wall_work: l.wall_work,
         confinement_work: l.confinement_work,
+        inertia_change: l.inertia_change,
         residual: input - (kinetic + strain + slip + damping),
     }
 }
@@ -591,6 +592,9 @@ fn start_settling(w: &mut World, ch: &ChamberWalls, p: &Preset) {
         return;
     };
     stage.enter(w, ch);
+    if let Some(d) = p.numerics.settle_inertia_diameter {
+        w.ledger.inertia_change += w.set_inertia_floor(0.5 * d);
+    }
     if let Some(r) = &mut w.rod {
         r.damping = stage.rod_damping();
         match (&mut r.wave, stage.rod) {
@@ -763,6 +767,10 @@ pub fn blow(
     );
     result.max_overlap = max_overlap;
     w.set_ledger(false);
+    // The next blow's dynamic stage, and anything after, has the grains' own masses.
+    if w.inertia_floor.0 > 0.0 {
+        w.set_inertia_floor(0.0);
+    }
     match stop {
         Some(s) => Err(Box::new((s, Some(result)))),
         None => Ok(result),

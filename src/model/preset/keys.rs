@@ -18,6 +18,7 @@ impl Preset {
             settle_dt_fraction: None,
             seat_dt_fraction: None,
             settle_rod_inertia: None,
+            settle_inertia_diameter: None,
             ..self.numerics.clone()
         };
         let key = serde_json::json!({

@@ -273,6 +273,12 @@ pub struct Numerics {
     /// energy, and a lighter rod follows the packing's slow return to rest in fewer steps.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settle_rod_inertia: Option<f64>,
+    /// In each blow's settling stage every grain smaller than this diameter, m, moves with
+    /// the inertial mass of a grain of it, its weight kept (default: none): density scaling
+    /// of the light grains, so that Δt is set by a grain of this size instead of the
+    /// smallest. The kinetic energy it changes at the switch enters the ledger.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settle_inertia_diameter: Option<f64>,
 }
 
 impl Numerics {
@@ -313,6 +319,7 @@ impl Default for Numerics {
             settle_dt_fraction: None,
             seat_dt_fraction: None,
             settle_rod_inertia: None,
+            settle_inertia_diameter: None,
         }
     }
 }
@@ -854,6 +861,36 @@ mod tests {
         let b =
             Preset::from_toml_str(MIN, "x", &["numerics.settle_rod_inertia=0.1".into()]).unwrap();
         assert_eq!(a.specimen_hash(), b.specimen_hash());
+    }
+
+    #[test]
+    fn a_settling_inertia_diameter_beyond_the_grading_is_refused_by_name() {
+        let d_max = Sand::default().grading.last().unwrap()[0];
+        for bad in ["0".to_string(), "-0.01".into(), format!("{}", 1.5 * d_max)] {
+            let e = Preset::from_toml_str(
+                MIN,
+                "x",
+                &[format!("numerics.settle_inertia_diameter={bad}")],
+            )
+            .unwrap_err();
+            assert_eq!(
+                e.fields(),
+                vec!["numerics.settle_inertia_diameter"],
+                "{bad}"
+            );
+            assert!(e.to_string().contains("must lie in (0, "), "{e}");
+        }
+        // A settling-stage field: no part of the specimen's (or so the installation's) key.
+        let a = Preset::from_toml_str(MIN, "x", &[]).unwrap();
+        let b = Preset::from_toml_str(
+            MIN,
+            "x",
+            &["numerics.settle_inertia_diameter=0.0166".into()],
+        )
+        .unwrap();
+        assert_eq!(a.specimen_hash(), b.specimen_hash());
+        assert_eq!(a.install_hash(), b.install_hash());
+        assert_ne!(a.case_hash(), b.case_hash());
     }
 
     #[test]

@@ -127,6 +127,11 @@ impl Preset {
                 );
             }
         }
+        if let Some(d) = n.settle_inertia_diameter {
+            // A floor above the largest grain would make every grain heavier than any is.
+            let d_max = self.sand.grading.last().map_or(0.0, |r| r[0]);
+            v.range_open_closed("numerics.settle_inertia_diameter", d, 0.0, d_max);
+        }
         if let Some(f) = n.blow_dt_fraction {
             v.range_open("numerics.blow_dt_fraction", f, 0.0, 1.0);
             v.fraction("numerics.blow_dt_fraction", f);

@@ -29,6 +29,8 @@ pub struct LedgerAcc {
     pub gravity_work: f64,
     /// Slip dissipation of pairs that have left the pair list.
     pub slip_retired: f64,
+    /// Kinetic energy changed by setting an inertia floor ([`World::set_inertia_floor`]).
+    pub inertia_change: f64,
     /// Per-particle damping dissipation.
     pub(super) damping: Vec<f64>,
     /// Per-particle slip at walls and rod.
@@ -135,8 +137,19 @@ impl World {
         det_sum(&self.ledger.damping)
     }
 
-    /// Σ m z (scaled masses), for the work of gravity on particles.
+    /// Σ m z (scaled masses, as gravity weighs them), for the work of gravity on particles.
     pub fn mass_moment_z(&self) -> f64 {
+        if self.inertia_floor.0 > 0.0 {
+            // The floor raises inertial masses only: weigh by the density-scaled ones.
+            let s = self.density_scale;
+            let parts: Vec<f64> = self
+                .positions
+                .par_chunks(CHUNK)
+                .zip(self.base_masses.par_chunks(CHUNK))
+                .map(|(x, m)| x.iter().zip(m).map(|(x, m)| x.z * (m * s)).sum::<f64>())
+                .collect();
+            return parts.iter().sum();
+        }
         let parts: Vec<f64> = self
             .positions
             .par_chunks(CHUNK)

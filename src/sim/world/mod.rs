@@ -92,6 +92,9 @@ pub struct World {
     pub base_masses: Vec<f64>,
     /// Density scaling factor in use.
     pub density_scale: f64,
+    /// The smallest inertial mass, kg, and the radius of the grain that has it, m (zero:
+    /// none; see [`World::set_inertia_floor`]).
+    pub inertia_floor: (f64, f64),
     /// Viscous drag on every particle, −c·v with c in N·s/m (0: none; see
     /// [`World::set_viscous_drag`]).
     pub viscous_drag: f64,
@@ -212,6 +215,7 @@ impl World {
             pair_strain: None,
             base_masses,
             density_scale: 1.0,
+            inertia_floor: (0.0, 0.0),
             viscous_drag: 0.0,
             law,
             particle_g: g,
@@ -280,10 +284,38 @@ impl World {
         self.settle();
         self.density_scale = s;
         self.scratch.min_base_mass = fold_min(&self.base_masses);
-        self.scratch.inv_masses = self.base_masses.iter().map(|m| 1.0 / (m * s)).collect();
+        let floor = self.inertia_floor.0;
+        self.scratch.inv_masses = if floor > 0.0 {
+            self.base_masses
+                .iter()
+                .map(|m| 1.0 / (m * s).max(floor))
+                .collect()
+        } else {
+            self.base_masses.iter().map(|m| 1.0 / (m * s)).collect()
+        };
         // Radii may have been edited since the pair cache (expansion): fold them afresh.
         let r_min = fold_min(&self.radii);
         self.dt = self.params.dt_fraction * self.critical_dt_for(r_min, self.scratch.min_base_mass);
+    }
+
+    /// Give every grain smaller than `radius` the inertial mass of a grain of that radius
+    /// (at the density in use; 0: every grain its own), its weight kept: PFC's density
+    /// scaling of the light grains, so that Δt is set by the grain of that size, not the
+    /// smallest. Velocities are kept, so the kinetic energy changes; returns the change, J,
+    /// for the ledger.
+    pub fn set_inertia_floor(&mut self, radius: f64) -> f64 {
+        self.settle();
+        let before = self.kinetic_energy();
+        let mass = self.particle_density * self.density_scale * 4.0 / 3.0
+            * std::f64::consts::PI
+            * radius.powi(3);
+        self.inertia_floor = if radius > 0.0 {
+            (mass, radius)
+        } else {
+            (0.0, 0.0)
+        };
+        self.set_density_scale(self.density_scale);
+        self.kinetic_energy() - before
     }
 
     /// Recompute masses after a radius change (radius expansion keeps final masses).
@@ -324,7 +356,16 @@ impl World {
     }
 
     fn critical_dt_for(&self, r_min: f64, base_mass_min: f64) -> f64 {
-        let m_min = base_mass_min * self.density_scale;
+        // Under an inertia floor the lightest grain, and the Rayleigh step's, is the floor's.
+        let (floor_m, floor_r) = self.inertia_floor;
+        let (r_min, m_min) = if floor_m > 0.0 {
+            (
+                r_min.max(floor_r),
+                (base_mass_min * self.density_scale).max(floor_m),
+            )
+        } else {
+            (r_min, base_mass_min * self.density_scale)
+        };
         let contact = if self.k_max > 0.0 {
             2.0 * (m_min / self.k_max).sqrt()
         } else {

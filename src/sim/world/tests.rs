@@ -436,3 +436,45 @@ fn spatial_sort_keeps_the_physics_and_is_thread_independent() {
         "{ss} vs {sp}"
     );
 }
+
+#[test]
+fn an_inertia_floor_makes_light_grains_heavy_but_not_their_weight() {
+    // Two free grains far apart, radii 5 and 9 mm, falling from rest under gravity.
+    let mut w = free_world(
+        vec![DVec3::ZERO, DVec3::new(0.1, 0.0, 0.0)],
+        vec![0.005, 0.009],
+        0.0,
+    );
+    w.params.particle_gravity = 9.81;
+    w.velocities = vec![DVec3::new(0.0, 0.0, -0.3), DVec3::new(0.2, 0.0, 0.0)];
+    let dt0 = w.critical_dt();
+    let inv0 = w.scratch.inv_masses.clone();
+    let m = w.base_masses.clone();
+    // The floor at 7 mm: the 5 mm grain takes a 7 mm grain's mass, the 9 mm one keeps its
+    // own. Its kinetic energy grows by ½·v²·(m_7 − m_5), which the call returns.
+    let change = w.set_inertia_floor(0.007);
+    let m7 = 2650.0 * 4.0 / 3.0 * std::f64::consts::PI * 0.007f64.powi(3);
+    assert!((1.0 / w.scratch.inv_masses[0] / m7 - 1.0).abs() < 1e-12);
+    assert_eq!(w.scratch.inv_masses[1], inv0[1]);
+    assert!(
+        (change / (0.5 * 0.09 * (m7 - m[0])) - 1.0).abs() < 1e-12,
+        "{change}"
+    );
+    // No contact: the Rayleigh step, which grows with the radius, is the 7 mm grain's.
+    assert!((w.critical_dt() / dt0 - 1.4).abs() < 1e-12);
+    // Weighed by its own mass, the heavier grain falls at g·m_5/m_7.
+    // From the second step on: the first half-kick has no force computed yet.
+    w.step();
+    w.settle();
+    let (v0, t0) = (w.velocities[0].z, w.time);
+    for _ in 0..100 {
+        w.step();
+    }
+    w.settle();
+    let a = (w.velocities[0].z - v0) / (w.time - t0);
+    assert!((a / (-9.81 * m[0] / m7) - 1.0).abs() < 1e-9, "a = {a}");
+    // Lifted, every grain has its own mass and the step its own bits again.
+    w.set_inertia_floor(0.0);
+    assert_eq!(w.scratch.inv_masses, inv0);
+    assert_eq!(w.critical_dt().to_bits(), dt0.to_bits());
+}
