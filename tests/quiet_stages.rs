@@ -174,6 +174,17 @@ fn heavier_light_grains_in_settling_keep_the_dynamic_stage_and_the_ledger_and_ta
     for k in ["penetration", "e_blow", "settling_steps", "ledger"] {
         assert_eq!(two["blows"][0][k], b[k], "{k}");
     }
+    // `--explain` names the field, as it does every quiet-stage candidate.
+    let o = spt_vcc()
+        .args(["run", "tiny", "--explain", "--set"])
+        .arg("numerics.settle_inertia_diameter=0.0266")
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("numerics.settle_inertia_diameter = 0.0266"),
+        "{text}"
+    );
 }
 
 #[test]

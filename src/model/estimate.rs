@@ -95,7 +95,17 @@ pub struct PhaseDt {
 
 /// Δt_Rayleigh = π·r_min·√(ρ·scale/G)/(0.1631ν + 0.8766) of `p`'s sand.
 fn rayleigh(p: &Preset, scale: f64) -> f64 {
-    let r_min = p.sand.grading.first().map_or(f64::NAN, |r| r[0] / 2.0);
+    rayleigh_above(p, scale, 0.0)
+}
+
+/// The same with every grain under radius `floor` as heavy as a grain of it
+/// (`numerics.settle_inertia_diameter`): the Rayleigh step of the larger radius.
+fn rayleigh_above(p: &Preset, scale: f64, floor: f64) -> f64 {
+    let r_min = p
+        .sand
+        .grading
+        .first()
+        .map_or(f64::NAN, |r| (r[0] / 2.0).max(floor));
     let s = &p.sand;
     crate::sim::rayleigh_step(r_min, s.density * scale, s.shear_modulus, s.poisson)
 }
@@ -117,7 +127,8 @@ pub fn phase_dt(p: &Preset) -> PhaseDt {
         installation: n.install_fraction() * rayleigh(p, n.install_density_scale),
         blow: n.blow_fraction() * rayleigh(p, 1.0),
         seating: n.seat_fraction() * rayleigh(p, 1.0),
-        settling: n.settle_fraction() * rayleigh(p, 1.0),
+        settling: n.settle_fraction()
+            * rayleigh_above(p, 1.0, n.settle_inertia_diameter.unwrap_or(0.0) / 2.0),
     }
 }
 
@@ -343,6 +354,23 @@ mod tests {
 
     /// The blow budget is (count + seating)·max_duration/Δt: doubling the blows doubles it
     /// less the seating's share.
+    #[test]
+    fn an_inertia_floor_lengthens_the_settling_step_by_its_diameter_over_the_smallest() {
+        let plain = phase_dt(&preset(&[]));
+        let floored = phase_dt(&preset(&["numerics.settle_inertia_diameter=0.0166"]));
+        let d_min = preset(&[]).sand.grading[0][0];
+        // The Rayleigh step is linear in the radius; the other phases keep theirs.
+        assert!((floored.settling / plain.settling - 0.0166 / d_min).abs() < 1e-12);
+        assert_eq!(floored.blow, plain.blow);
+        assert_eq!(floored.seating, plain.seating);
+        // Under the smallest grain the floor changes nothing.
+        let below = phase_dt(&preset(&[&format!(
+            "numerics.settle_inertia_diameter={}",
+            d_min / 2.0
+        )]));
+        assert_eq!(below.settling, plain.settling);
+    }
+
     #[test]
     fn blow_steps_follow_the_count_and_the_step() {
         let one = estimate(&preset(&[])).steps.blows_max;

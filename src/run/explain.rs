@@ -345,7 +345,7 @@ fn blow_parts(e: &mut Explanation, p: &Preset) {
                 e.on(
                     "settling grain inertia",
                     format!(
-                        "numerics.settle_inertia_diameter = {d} m: in each blow's settling stage every grain smaller moves with a {d} m grain's mass under its own weight, and Δt follows that grain (a candidate under measurement: docs/numerics.md)"
+                        "numerics.settle_inertia_diameter = {d} m: in each blow's settling stage every grain smaller moves with a {d} m grain's mass under its own weight, and Δt follows that grain (blow 1's set moves by under 0.2 %: docs/numerics.md)"
                     ),
                 );
             }
