@@ -38,6 +38,31 @@ fn run_on(
     serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
 }
 
+/// Blow `b`'s dynamic stage, up to the switch and the hammer's work, is `a`'s to the bit.
+fn assert_same_dynamic_stage(a: &serde_json::Value, b: &serde_json::Value) {
+    for k in [
+        "t_switch",
+        "penetration_switch",
+        "e_blow_switch",
+        "penetration_peak",
+        "w_h",
+    ] {
+        assert_eq!(a[k], b[k], "{k}");
+    }
+}
+
+/// Blow `b`'s ledger residual, over its E_blow, is within twice `a`'s (or 10⁻⁴).
+fn assert_ledger_closes_as_well(a: &serde_json::Value, b: &serde_json::Value) {
+    let f = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
+    let residual = |x: &serde_json::Value| (f(&x["ledger"], "residual") / f(x, "e_blow")).abs();
+    assert!(
+        residual(b) < 2.0 * residual(a).max(1e-4),
+        "residual/E_blow {:e} against {:e}",
+        residual(b),
+        residual(a)
+    );
+}
+
 #[test]
 fn a_longer_settling_step_leaves_the_dynamic_stage_alone_and_settles_in_fewer_steps() {
     let tmp = tempfile::tempdir().unwrap();
@@ -85,15 +110,7 @@ fn a_lighter_rod_in_settling_keeps_the_dynamic_stage_and_the_ledger_and_settles_
         &["numerics.settle_rod_inertia=0.1"],
     );
     let (a, b) = (&base["blows"][0], &light["blows"][0]);
-    for k in [
-        "t_switch",
-        "penetration_switch",
-        "e_blow_switch",
-        "penetration_peak",
-        "w_h",
-    ] {
-        assert_eq!(a[k], b[k], "{k}");
-    }
+    assert_same_dynamic_stage(a, b);
     let f = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
     // The stage starts with the rod at rest, so the lighter rod changes no kinetic energy:
     // model.md §5 allows a quasi-static stage 0.5 % of E_blow.
@@ -101,13 +118,7 @@ fn a_lighter_rod_in_settling_keeps_the_dynamic_stage_and_the_ledger_and_settles_
     assert!(moved < 5e-3, "E_blow moved by {moved:e}");
     // The rod's kinetic energy is booked with its inertial mass, so the ledger still closes
     // as well as the unscaled blow's does.
-    let residual = |x: &serde_json::Value| (f(&x["ledger"], "residual") / f(x, "e_blow")).abs();
-    assert!(
-        residual(b) < 2.0 * residual(a).max(1e-4),
-        "residual/E_blow {:e} against {:e}",
-        residual(b),
-        residual(a)
-    );
+    assert_ledger_closes_as_well(a, b);
     let settle = |x: &serde_json::Value| x["settling_steps"].as_u64().unwrap();
     assert!(
         settle(b) < settle(a),
@@ -130,28 +141,14 @@ fn heavier_light_grains_in_settling_keep_the_dynamic_stage_and_the_ledger_and_ta
         &["numerics.settle_inertia_diameter=0.0266"],
     );
     let (a, b) = (&base["blows"][0], &heavy["blows"][0]);
-    for k in [
-        "t_switch",
-        "penetration_switch",
-        "e_blow_switch",
-        "penetration_peak",
-        "w_h",
-    ] {
-        assert_eq!(a[k], b[k], "{k}");
-    }
+    assert_same_dynamic_stage(a, b);
     let f = |x: &serde_json::Value, k: &str| x[k].as_f64().unwrap();
     // The grains still move at the switch, so the heavier ones carry more kinetic energy:
     // the ledger books the change, and closes as well as the unscaled blow's does.
     let change = f(&b["ledger"], "inertia_change");
     assert!(change > 0.0, "inertia change {change} J");
     assert!(a["ledger"].get("inertia_change").is_none());
-    let residual = |x: &serde_json::Value| (f(&x["ledger"], "residual") / f(x, "e_blow")).abs();
-    assert!(
-        residual(b) < 2.0 * residual(a).max(1e-4),
-        "residual/E_blow {:e} against {:e}",
-        residual(b),
-        residual(a)
-    );
+    assert_ledger_closes_as_well(a, b);
     // Settling is quasi-static: E_blow within model.md §5's 0.5 %.
     let moved = (f(b, "e_blow") / f(a, "e_blow") - 1.0).abs();
     assert!(moved < 5e-3, "E_blow moved by {moved:e}");

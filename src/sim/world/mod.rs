@@ -284,15 +284,13 @@ impl World {
         self.settle();
         self.density_scale = s;
         self.scratch.min_base_mass = fold_min(&self.base_masses);
+        // A zero floor leaves every (positive) mass as it is, to the bit.
         let floor = self.inertia_floor.0;
-        self.scratch.inv_masses = if floor > 0.0 {
-            self.base_masses
-                .iter()
-                .map(|m| 1.0 / (m * s).max(floor))
-                .collect()
-        } else {
-            self.base_masses.iter().map(|m| 1.0 / (m * s)).collect()
-        };
+        self.scratch.inv_masses = self
+            .base_masses
+            .iter()
+            .map(|m| 1.0 / (m * s).max(floor))
+            .collect();
         // Radii may have been edited since the pair cache (expansion): fold them afresh.
         let r_min = fold_min(&self.radii);
         self.dt = self.params.dt_fraction * self.critical_dt_for(r_min, self.scratch.min_base_mass);
@@ -358,14 +356,10 @@ impl World {
     fn critical_dt_for(&self, r_min: f64, base_mass_min: f64) -> f64 {
         // Under an inertia floor the lightest grain, and the Rayleigh step's, is the floor's.
         let (floor_m, floor_r) = self.inertia_floor;
-        let (r_min, m_min) = if floor_m > 0.0 {
-            (
-                r_min.max(floor_r),
-                (base_mass_min * self.density_scale).max(floor_m),
-            )
-        } else {
-            (r_min, base_mass_min * self.density_scale)
-        };
+        let (r_min, m_min) = (
+            r_min.max(floor_r),
+            (base_mass_min * self.density_scale).max(floor_m),
+        );
         let contact = if self.k_max > 0.0 {
             2.0 * (m_min / self.k_max).sqrt()
         } else {
