@@ -183,11 +183,11 @@ impl Trend {
         let nf = n as f64;
         let mx = pts.iter().map(|p| p.0).sum::<f64>() / nf;
         let my = pts.iter().map(|p| p.1).sum::<f64>() / nf;
-        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
         if my == 0.0 {
             return None;
         }
-        let b = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum::<f64>() / sxx;
+        let b = slope(pts)?;
+        let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
         let ssr: f64 = pts
             .iter()
             .map(|p| (p.1 - my - b * (p.0 - mx)).powi(2))
