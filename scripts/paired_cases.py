@@ -3,8 +3,8 @@
 (`DIR/cases/*.json`): the first blow, which starts from the same state in both and so shows
 the change's own effect, and the counted sequence (blows `counted_from` … `count`), whose later
 blows start from states the change has already moved. Prints a Markdown table and the paired
-geometric mean of N60(B)/N60(A) over the cases with its 95 % Student-t interval, and the
-settling and total steps of each study's blows.
+geometric mean of N60(B)/N60(A) over the cases with its 95 % Student-t interval and the sd of
+one case's move, and the settling and total steps of each study's blows.
 
     python3 scripts/paired_cases.py STUDY_A STUDY_B
 """
@@ -82,7 +82,8 @@ def main(a_dir, b_dir):
         sd = math.sqrt(sum((v - m) ** 2 for v in logs) / (len(logs) - 1))
         half = t95(len(logs) - 1) * sd / math.sqrt(len(logs))
         print(f"\nN60(B)/N60(A), paired over {len(logs)} cases: {math.exp(m):.3f} "
-              f"[{math.exp(m - half):.3f}, {math.exp(m + half):.3f}]")
+              f"[{math.exp(m - half):.3f}, {math.exp(m + half):.3f}]; a case's move "
+              f"(sd of ln N60(B)/N60(A)): {sd * 100:.1f} %")
 
 
 if __name__ == "__main__":
