@@ -1,13 +1,21 @@
 //! Puts the git commit that built the binary in `SPT_VCC_COMMIT` (for `--version`), or
 //! "unknown" outside a checkout (a source tarball, `cargo install` from a registry).
 
+use std::path::PathBuf;
 use std::process::Command;
+
+/// The package's folder as cargo names it when it runs this script. Not `env!`: that is
+/// fixed when the script is compiled, and cargo reuses the compiled script for a checkout of
+/// the same package at another path that shares the target folder.
+fn manifest_dir() -> PathBuf {
+    std::env::var_os("CARGO_MANIFEST_DIR").map_or_else(|| PathBuf::from("."), PathBuf::from)
+}
 
 /// `git ARGS` in the package's folder, its trimmed output if it succeeded.
 fn git(args: &[&str]) -> Option<String> {
     let out = Command::new("git")
         .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .current_dir(manifest_dir())
         .output()
         .ok()?;
     let text = String::from_utf8(out.stdout).ok()?.trim().to_string();
@@ -33,7 +41,7 @@ fn main() {
     }
     // A checkout's HEAD is watched even when git failed this time (a lock held by a commit
     // under way), so the next commit reruns this script instead of keeping "unknown".
-    let git_dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".git");
+    let git_dir = manifest_dir().join(".git");
     let head = git_dir.join("HEAD");
     if head.exists() {
         println!("cargo:rerun-if-changed={}", head.display());
