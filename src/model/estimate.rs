@@ -352,8 +352,7 @@ mod tests {
         assert!(check_memory(&e, None).is_ok());
     }
 
-    /// The blow budget is (count + seating)·max_duration/Δt: doubling the blows doubles it
-    /// less the seating's share.
+    /// Under an inertia floor the settling step is the floor grain's Rayleigh step.
     #[test]
     fn an_inertia_floor_lengthens_the_settling_step_by_its_diameter_over_the_smallest() {
         let plain = phase_dt(&preset(&[]));
@@ -371,6 +370,8 @@ mod tests {
         assert_eq!(below.settling, plain.settling);
     }
 
+    /// The blow budget is (count + seating)·max_duration/Δt: doubling the blows doubles it
+    /// less the seating's share.
     #[test]
     fn blow_steps_follow_the_count_and_the_step() {
         let one = estimate(&preset(&[])).steps.blows_max;
